@@ -38,18 +38,8 @@ def simulate_single_car(
     Runs until the car reaches the route end, or for ``duration_s``. Writes
     ``out_dir/records.h5`` and ``out_dir/summary.json``; returns the summary.
     """
-    route = route or default_road()
-    if not irregularity:
-        route = route.with_irregularity(None)
-    car = car or CarParams()
-    sim = CarPlatoonDynamics(car, n_cars=1, routes=route, dt_s=dt_s, record_interval_s=0.01,
-                             irregularity_seeds=seed if irregularity else None)
+    route, car, sim, cruise = _car_run_setup(route, car, 1, irregularity, seed, dt_s, drive_mode, car_length_m)
     sim.reset()
-    aero = 0.5 * car.air_density_kgpm3 * car.drag_coefficient * car.frontal_area_m2
-    rolling = car.rolling_resistance_coeff * car.mass_kg * car.gravity_mps2
-    cruise = LeaderCruiseControl(route, CAR_DRIVE_MODES[drive_mode], car.equivalent_mass_kg, car_length_m,
-                                 lambda v: rolling + aero * v * abs(v), mass_kg=car.mass_kg,
-                                 gravity_mps2=car.gravity_mps2)
     front_offset = car_length_m / 2.0  # the records' x is the CG: the front bumper is ahead of it
     max_time = duration_s if duration_s is not None else 3600.0
     n_steps = int(round(max_time / control_period_s))
@@ -102,6 +92,19 @@ def simulate_single_car(
     write_run_hdf5(out / "records.h5", time_s, {"car_0": channels}, metadata)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car_length_m):
+    """Route (smoothed if asked), car, dynamics and the leader's cruise control of a car run."""
+    route = route or default_road()
+    if not irregularity:
+        route = route.with_irregularity(None)
+    car = car or CarParams()
+    sim = CarPlatoonDynamics(car, n_cars=n_cars, routes=route, dt_s=dt_s, record_interval_s=0.01,
+                             irregularity_seeds=seed if irregularity else None)
+    cruise = LeaderCruiseControl(route, CAR_DRIVE_MODES[drive_mode], car.equivalent_mass_kg, car_length_m,
+                                 car.running_resistance_n, mass_kg=car.mass_kg, gravity_mps2=car.gravity_mps2)
+    return route, car, sim, cruise
 
 
 class _NoBar:
@@ -172,19 +175,10 @@ def simulate_car_platoon(
     """
     from .control import CommunicationChannel, ConstantSpacing, Received, Topology
 
-    route = route or default_road()
-    if not irregularity:
-        route = route.with_irregularity(None)
-    car = car or CarParams()
-    sim = CarPlatoonDynamics(car, n_cars=n_cars, routes=route, dt_s=dt_s, record_interval_s=0.01,
-                             irregularity_seeds=seed if irregularity else None)
+    route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
+                                             car_length_m)
     sim.reset(spacing_m=spacing_m)
-    aero = 0.5 * car.air_density_kgpm3 * car.drag_coefficient * car.frontal_area_m2
-    rolling = car.rolling_resistance_coeff * car.mass_kg * car.gravity_mps2
-    mode = CAR_DRIVE_MODES[drive_mode]
-    cruise = LeaderCruiseControl(route, mode, car.equivalent_mass_kg, car_length_m,
-                                 lambda v: rolling + aero * v * abs(v), mass_kg=car.mass_kg,
-                                 gravity_mps2=car.gravity_mps2)
+    mode = cruise.mode
     topo = Topology.named(topology, n_cars - 1)
     law = make_spacing_controller(controller, topo, ConstantSpacing(spacing_m))
     channel = None
@@ -199,8 +193,8 @@ def simulate_car_platoon(
     bar = _progress(n_steps, progress)
     t = 0.0
     for _ in range(n_steps):
-        x = sim.state[0, 0].copy()  # carbody CG positions [m]
-        v = sim.state[7, 0].copy()
+        x = sim.positions_m[0]  # carbody CG positions [m]
+        v = sim.speeds_mps[0]
         if duration_s is None and x[-1] >= route.length_m:
             break
         forces = np.empty(n_cars)
@@ -210,7 +204,7 @@ def simulate_car_platoon(
         a_demand = np.clip(law.step(received, control_period_s), -mode.max_decel_mps2, mode.max_accel_mps2)
         grade = np.asarray(route.grade_at(x[1:]))
         gravity = car.mass_kg * car.gravity_mps2 * grade / np.sqrt(1.0 + grade * grade)
-        forces[1:] = car.equivalent_mass_kg * a_demand + rolling + aero * v[1:] * np.abs(v[1:]) + gravity
+        forces[1:] = car.equivalent_mass_kg * a_demand + car.running_resistance_n(v[1:]) + gravity
         drive = np.empty(n_cars)
         brake = np.empty(n_cars)
         for i in range(n_cars):

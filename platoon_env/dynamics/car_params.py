@@ -139,6 +139,11 @@ class CarParams:
         """Translational mass plus the wheels' spin inertia seen at the road, m + sum I / r^2."""
         return self.mass_kg + (self.spin_inertia_front_kgm2 + self.spin_inertia_rear_kgm2) / self.wheel_radius_m**2
 
+    def running_resistance_n(self, speed_mps):
+        """Rolling plus aerodynamic resistance on a level road [N] (magnitude; array-friendly)."""
+        aero = 0.5 * self.air_density_kgpm3 * self.drag_coefficient * self.frontal_area_m2
+        return self.rolling_resistance_coeff * self.mass_kg * self.gravity_mps2 + aero * speed_mps * abs(speed_mps)
+
     def free_rolling_deflection_m(self) -> tuple[float, float]:
         """Tyre longitudinal deflection (front, rear) [m] at which the Magic Formula force is
         zero under the static load: ``-sigma * SHx``. MF 5.2 has a small horizontal shift, so
