@@ -11,12 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ._validation import check_choice
 from .control.actuators import car_actuation
 from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
 from .dynamics.car_params import CarParams
 from .dynamics.car_platoon import CarPlatoonDynamics
 from .io.records import software_versions, write_run_hdf5
 from .route import Route, default_metro_line, default_road
+from .route.io import route_to_dict
 
 
 def simulate_single_car(
@@ -102,8 +104,11 @@ def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car
     car = car or CarParams()
     sim = CarPlatoonDynamics(car, n_cars=n_cars, routes=route, dt_s=dt_s, record_interval_s=0.01,
                              irregularity_seeds=seed if irregularity else None)
+    check_choice("simulate", "drive_mode", drive_mode, tuple(CAR_DRIVE_MODES))
     cruise = LeaderCruiseControl(route, CAR_DRIVE_MODES[drive_mode], car.equivalent_mass_kg, car_length_m,
-                                 car.running_resistance_n, mass_kg=car.mass_kg, gravity_mps2=car.gravity_mps2)
+                                 car.running_resistance_n, mass_kg=car.mass_kg, gravity_mps2=car.gravity_mps2,
+                                 traction_force_n=lambda v: min(car.max_drive_force_n,
+                                                                car.max_drive_power_w / max(abs(v), 1e-3)))
     return route, car, sim, cruise
 
 
@@ -129,14 +134,11 @@ def _progress(total: int, enabled: bool):
 
 def make_spacing_controller(name: str, topology, policy):
     """The follower controller by name: 'adaptive' (the paper's law), 'acc', 'path', 'ploeg'."""
-    from ._validation import check_choice
-    from .control import ACC, AdaptiveLawParams, AdaptiveSpacingLaw, PathCACC, PloegCACC
+    from .control import ACC, MULTIBODY_LAW_PARAMS, AdaptiveSpacingLaw, PathCACC, PloegCACC
 
     check_choice("simulate", "controller", name, ("adaptive", "acc", "path", "ploeg"))
     if name == "adaptive":
-        # the multibody vehicles apply their wheel torques without an actuator lag, so the
-        # law's lag-model variant (which also feeds back accelerations) is not used here
-        return AdaptiveSpacingLaw(topology, policy, AdaptiveLawParams(actuator_lag_s=None))
+        return AdaptiveSpacingLaw(topology, policy, MULTIBODY_LAW_PARAMS)
     if name == "acc":
         return ACC(topology)
     if name == "path":
@@ -193,12 +195,16 @@ def simulate_car_platoon(
     bar = _progress(n_steps, progress)
     t = 0.0
     for _ in range(n_steps):
-        x = sim.positions_m[0]  # carbody CG positions [m]
-        v = sim.speeds_mps[0]
-        if duration_s is None and x[-1] >= route.length_m:
+        # the controllers feed back each car's centre of mass (its rigid-body mode: the carbody
+        # alone carries the ~20 Hz fore-aft suspension mode); offset by a constant, the same
+        # for identical cars, it stands for the carbody centre
+        body = sim.positions_m[0]
+        x = sim.centre_of_mass_m()[0]
+        v = sim.centre_of_mass_speed_mps()[0]
+        if duration_s is None and body[-1] >= route.length_m:
             break
         forces = np.empty(n_cars)
-        forces[0] = cruise.force_demand(x[0] + front, v[0], control_period_s)
+        forces[0] = cruise.force_demand(body[0] + front, v[0], control_period_s)
         states = np.stack([x, v, accel], axis=1)
         received = Received.from_platoon(states[0], states[1:], topo, channel=channel, t_s=t)
         a_demand = np.clip(law.step(received, control_period_s), -mode.max_decel_mps2, mode.max_accel_mps2)
@@ -225,6 +231,7 @@ def simulate_car_platoon(
                             case="car platoon", topology=topology, controller=controller, seed=seed,
                             irregularity=irregularity, vehicle_length_m=car_length_m,
                             comfort_vehicle=min(3, n_cars - 1),
+                            extra={"model_natural_frequencies_hz": car.vertical_mode_frequencies_hz()},
                             metadata={"car": car, "dt_s": dt_s, "control_period_s": control_period_s,
                                       "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode})
 
@@ -236,7 +243,8 @@ def _stack_records(chunks):
 
 
 def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_dir, *, case, topology,
-                     controller, seed, irregularity, vehicle_length_m, comfort_vehicle, metadata) -> dict:
+                     controller, seed, irregularity, vehicle_length_m, comfort_vehicle, metadata,
+                     extra=None) -> dict:
     """Summary metrics of a platoon run. ``err``: (followers, n) spacing errors [m]; the leader's
     front position and speed decide the speed-limit check (a limit holds until its rear has
     cleared it); ``comfort_vehicle`` is the vehicle whose carbody vertical acceleration gives the
@@ -279,6 +287,7 @@ def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_
         "sperling_wz": float(sperling_index(ch["az_mps2"][k3], fs)),
         "numerical_failure": bool(sim.status[0] != 0),
         "status": sim.failure_message(0),
+        **(extra or {}),
     }
     if out_dir is not None:
         out = Path(out_dir)
@@ -286,7 +295,8 @@ def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_
         groups = {f"vehicle_{i}": {name: ch[name][i] for name in names} for i in range(x.shape[0])}
         groups["platoon"] = {f"spacing_error_{i + 1}_m": err[i] for i in range(err.shape[0])}
         write_run_hdf5(out / "records.h5", time_s, groups,
-                       {"summary": summary, **metadata, "versions": software_versions()})
+                       {"summary": summary, **metadata, "route": route_to_dict(route),
+                        "versions": software_versions()})
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
@@ -342,9 +352,12 @@ def simulate_train_platoon(
         v_kmh = 3.6 * abs(v)
         return sum(a + v_kmh * (b + cc * v_kmh) for (a, b, cc) in [lead_abc] + [trail_abc] * (n_per - 1))
 
+    check_choice("simulate", "drive_mode", drive_mode, tuple(TRAIN_DRIVE_MODES))
     mode = TRAIN_DRIVE_MODES[drive_mode]
     length = n_per * c.length_m
-    cruise = LeaderCruiseControl(route, mode, m_eq, length, davis, mass_kg=mass, gravity_mps2=c.gravity_mps2)
+    n_motors = train.layout.count("M")
+    cruise = LeaderCruiseControl(route, mode, m_eq, length, davis, mass_kg=mass, gravity_mps2=c.gravity_mps2,
+                                 traction_force_n=lambda v: n_motors * train.traction.force_n(v))
     topo = Topology.named(topology, n_trains - 1)
     # the controller's coordinate of a train is its front carriage's centre: front centres are
     # (n_per - 1) carriage lengths plus the carriage-centre spacing apart
@@ -362,17 +375,19 @@ def simulate_train_platoon(
     t_wall = time.perf_counter()
     bar = _progress(n_steps, progress)
     for _ in range(n_steps):
-        x = sim.state[0, 0, fronts].copy()  # front-carriage centres
-        v = sim.train_speeds_mps()[0]
+        # the controllers feed back each train's centre of mass (its rigid-body mode); offset
+        # by the constant 2.5 carriage lengths it is the front carriage's nominal position
+        x = sim.train_centre_of_mass_m()[0] + 0.5 * (n_per - 1) * c.length_m
+        v = sim.train_centre_of_mass_speed_mps()[0]
         if duration_s is None and sim.state[0, 0, -1] >= route.length_m:
             break
         demand = np.empty(n_trains)
-        demand[0] = cruise.force_demand(x[0] + 0.5 * c.length_m, v[0], control_period_s)
+        demand[0] = cruise.force_demand(sim.state[0, 0, 0] + 0.5 * c.length_m, v[0], control_period_s)
         states = np.stack([x, v, accel], axis=1)
         received = Received.from_platoon(states[0], states[1:], topo, channel=channel, t_s=t)
         a_demand = np.clip(law.step(received, control_period_s), -mode.max_decel_mps2, mode.max_accel_mps2)
         for k in range(1, n_trains):
-            grade = float(route.grade_at(x[k] - 0.5 * length))
+            grade = float(route.grade_at(x[k] - 0.5 * (n_per - 1) * c.length_m))  # at the centre of mass
             demand[k] = m_eq * a_demand[k - 1] + davis(v[k]) + mass * c.gravity_mps2 * grade / (1 + grade * grade) ** 0.5
         traction, brake, _ = sim.distribute(demand[None, :])
         rec = sim.advance(traction, brake, control_period_s)
@@ -388,9 +403,16 @@ def simulate_train_platoon(
     rear = fronts + n_per - 1
     err = (ch["x_m"][rear[:-1]] - ch["x_m"][fronts[1:]]) - spacing_m
     lead_v = ch["v_mps"][:n_per].mean(axis=0)
+    from .metrics import psd_peaks, psd_welch
+
+    k3 = min(n_per + 2, ch["x_m"].shape[0] - 1)  # carriage 3 of the first follower train
+    f_wr, p_wr = psd_welch(ch["wr_fz_1_n"][k3], 100.0)
     return _platoon_summary(time_s, ch, err, ch["x_m"][0] + 0.5 * c.length_m, lead_v, sim, route, wall, out_dir,
                             case="train platoon", topology=topology, controller=controller, seed=seed,
                             irregularity=irregularity, vehicle_length_m=length,
-                            comfort_vehicle=min(n_per + 2, ch["x_m"].shape[0] - 1),
+                            comfort_vehicle=k3,
+                            extra={"model_natural_frequencies_hz": c.vertical_mode_frequencies_hz(),
+                                   "wheel_rail_fz_psd_peaks_hz": [float(f) for f in psd_peaks(f_wr, p_wr, n=3)],
+                                   "wheel_rail_fz_psd_vehicle": int(k3)},
                             metadata={"train": train, "dt_s": dt_s, "control_period_s": control_period_s,
                                       "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode})

@@ -1,4 +1,4 @@
-"""``platoon simulate car``: files written, summary content, no limit violations on the full road."""
+"""``platoon simulate car|train|single-car``: files written, summary content, figures, targets."""
 import json
 
 import h5py
@@ -8,9 +8,9 @@ import pytest
 from platoon_env.cli import main
 
 
-def test_cli_short_run_writes_records_and_summary(tmp_path, capsys):
+def test_cli_single_car_short_run_writes_records_and_summary(tmp_path, capsys):
     out = tmp_path / "car"
-    rc = main(["simulate", "car", "--out", str(out), "--duration", "20", "--quiet", "--seed", "5"])
+    rc = main(["simulate", "single-car", "--out", str(out), "--duration", "20", "--quiet", "--seed", "5"])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary == json.loads(capsys.readouterr().out)
@@ -28,6 +28,50 @@ def test_cli_short_run_writes_records_and_summary(tmp_path, capsys):
 def test_cli_rejects_unknown_route_file(tmp_path):
     with pytest.raises(FileNotFoundError):
         main(["simulate", "car", "--out", str(tmp_path), "--route", str(tmp_path / "missing.json"), "--quiet"])
+
+
+def test_cli_rejects_unknown_drive_mode(tmp_path):
+    from platoon_env._validation import ParameterError
+
+    with pytest.raises(ParameterError, match="drive_mode.*'eco', 'normal', 'sport'"):
+        main(["simulate", "car", "--out", str(tmp_path), "--drive-mode", "fast", "--duration", "1", "--quiet"])
+
+
+REQUIRED_KEYS = ("max_abs_spacing_error_m", "steady_abs_spacing_error_m", "leader_speed_violations", "topology",
+                 "sim_time_s", "wall_time_s", "vertical_accel_psd_peaks_hz", "iso2631_wk_rms_mps2", "sperling_wz",
+                 "string_stability_l2", "string_stability_linf", "model_natural_frequencies_hz")
+
+
+def test_cli_car_case_writes_figures_records_and_summary(tmp_path, capsys):
+    out = tmp_path / "car"
+    rc = main(["simulate", "car", "--out", str(out), "--duration", "20", "--quiet"])
+    assert rc == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary == json.loads(capsys.readouterr().out)
+    for key in REQUIRED_KEYS:
+        assert key in summary, key
+    assert summary["n_followers"] == 5 and len(summary["max_abs_spacing_error_m"]) == 5
+    assert summary["topology"] == "PF" and summary["leader_speed_violations"] == 0
+    assert max(summary["max_abs_spacing_error_m"]) < 0.32  # the paper's car target
+    assert sorted(summary["figures"]) == sorted(p.name for p in out.glob("*.png")) and len(summary["figures"]) == 4
+    assert (out / "smooth" / "records.h5").exists()  # the with/without irregularity comparison
+    with h5py.File(out / "records.h5") as f:
+        meta = json.loads(f.attrs["metadata"])
+        assert f["platoon/spacing_error_5_m"].shape == (2000,)
+    assert meta["route"]["name"] and meta["summary"]["seed"] == 2022
+
+
+def test_cli_train_case_summary_and_topology_option(tmp_path, capsys):
+    out = tmp_path / "train"
+    rc = main(["simulate", "train", "--out", str(out), "--duration", "20", "--quiet", "--topology", "PLF",
+               "--no-compare", "--no-figures"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in REQUIRED_KEYS + ("wheel_rail_fz_psd_peaks_hz",):
+        assert key in summary, key
+    assert summary["topology"] == "PLF" and summary["n_followers"] == 2
+    assert max(summary["max_abs_spacing_error_m"]) < 0.23  # the paper's train target
+    assert not (out / "smooth").exists()
 
 
 @pytest.mark.slow

@@ -2,7 +2,7 @@
 the scalable adaptive law and baselines) and single-vehicle speed loops."""
 
 # --- follower spacing control (topology, policy, communication, adaptive law, baselines)
-from .adaptive_law import AdaptiveLawParams, AdaptiveSpacingLaw
+from .adaptive_law import MULTIBODY_LAW_PARAMS, AdaptiveLawParams, AdaptiveSpacingLaw
 from .baselines import ACC, PathCACC, PathCACCParams, PloegCACC
 from .communication import ACC as ACC_FIELD
 from .communication import (
@@ -27,6 +27,7 @@ __all__ = [
     "ACC",
     "ACC_FIELD",
     "CAR_SPACING_M",
+    "MULTIBODY_LAW_PARAMS",
     "N_FIELDS",
     "POS",
     "TOPOLOGY_NAMES",

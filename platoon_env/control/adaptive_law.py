@@ -147,6 +147,14 @@ class AdaptiveLawParams:
         return p_w, k_w
 
 
+#: The gains the simulation driver and the environments' baseline use on the multibody cars and
+#: trains: no actuator-lag model (torques act at once; the lag model would feed back a measured
+#: acceleration that carries the suspension and coupler vibrations) and a 3 rad/s bandwidth.
+#: On the built-in cases (PF): cars max |e| 0.038 -> 0.151 m along the platoon (0.082 -> 0.353 m
+#: at 2 rad/s, where the start-up transient grows 1.5x per car), trains 0.03 / 0.04 m.
+MULTIBODY_LAW_PARAMS = AdaptiveLawParams(actuator_lag_s=None, bandwidth_rad_s=3.0)
+
+
 def solve_are(a: np.ndarray, b: np.ndarray, q: np.ndarray, r_inv: float = 2.0) -> np.ndarray:
     """Stabilising solution ``X`` of ``A' X + X A - r_inv X B B' X + Q = 0`` (NumPy only:
     stable invariant subspace of the Hamiltonian ``[[A, -r_inv B B'], [-Q, -A']]``)."""

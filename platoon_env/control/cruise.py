@@ -9,7 +9,11 @@ A drive mode sets the acceleration and jerk limits and the PID gains. Each contr
 2. the commanded speed rises towards a higher reference along an S-curve within the mode's
    acceleration and jerk (so the PID never sees a step) and follows it down;
 3. PID on the speed error, with conditional integration (no wind-up while limited), gives an
-   acceleration demand, limited in value and in rate (jerk);
+   acceleration demand, limited in value and in rate (jerk), and, when the vehicle's traction
+   envelope is given, to what ``traction_reserve`` of that envelope can sustain after resistance
+   and grade: a leader that drives on its envelope leaves its followers, which have the same
+   envelope, no authority to close a gap (a metro platoon's second follower then falls 1 m
+   behind during every acceleration above the base speed), so it keeps a reserve;
 4. the demand becomes a T/B force ``m_eq a + resistance + grade``, which the vehicle's blending
    (:func:`platoon_env.control.actuators.car_actuation` or
    :func:`platoon_env.dynamics.rail_params.distribute_train_force`) splits into traction,
@@ -73,17 +77,27 @@ class LeaderCruiseControl:
         vehicle_length_m: front-to-rear length used for the limits over the vehicle.
         resistance_n: ``f(speed) -> running resistance [N]`` (magnitude), fed forward.
         gravity_mps2: for the grade feed-forward.
+        traction_force_n: ``f(speed) -> largest traction force of the whole vehicle [N]``
+            (None: the mode's acceleration limit only).
+        traction_reserve: fraction of ``traction_force_n`` the leader may use, in (0, 1]
+            (default 0.75: the followers keep a quarter of their traction to close gaps; on the
+            metro case 0.85 leaves the second follower 0.14 m behind after an acceleration at
+            the power limit, 0.75 0.03 m).
     """
 
     def __init__(self, route: Route, mode: DriveMode, equivalent_mass_kg: float, vehicle_length_m: float,
                  resistance_n: Callable[[float], float], mass_kg: float | None = None,
-                 gravity_mps2: float = 9.81) -> None:
+                 gravity_mps2: float = 9.81, traction_force_n: Callable[[float], float] | None = None,
+                 traction_reserve: float = 0.75) -> None:
         self.route, self.mode = route, mode
         self.equivalent_mass_kg = check_positive("LeaderCruiseControl", "equivalent_mass_kg", equivalent_mass_kg, "kg")
         self.mass_kg = equivalent_mass_kg if mass_kg is None else mass_kg
         self.length_m = check_nonnegative("LeaderCruiseControl", "vehicle_length_m", vehicle_length_m, "m")
         self.resistance_n = resistance_n
         self.gravity_mps2 = gravity_mps2
+        self.traction_force_n = traction_force_n
+        self.traction_reserve = check_range("LeaderCruiseControl", "traction_reserve", traction_reserve, 0.0, 1.0,
+                                            lo_open=True)
         self._starts = [float(v) for v in route.speed_limit_start_m]
         self._limits = [float(v) for v in route.speed_limit_mps]
         self.reset()
@@ -127,13 +141,18 @@ class LeaderCruiseControl:
         self.previous_error = err
         accel_ff = (command - previous) / dt_s
         wanted = accel_ff + m.kp_per_s * err + m.ki_per_s2 * self.integral + m.kd * derivative
-        limited = min(max(wanted, -m.max_decel_mps2), m.max_accel_mps2)
+        grade = float(self.route.grade_at(front_m - 0.5 * self.length_m))
+        gravity = self.mass_kg * self.gravity_mps2 * grade / (1.0 + grade * grade) ** 0.5
+        resistance = self.resistance_n(v_mps)
+        upper = m.max_accel_mps2
+        if self.traction_force_n is not None:
+            spare = self.traction_reserve * self.traction_force_n(v_mps) - resistance - gravity
+            upper = min(upper, max(spare / self.equivalent_mass_kg, 0.0))
+        limited = min(max(wanted, -m.max_decel_mps2), upper)
         step = m.max_jerk_mps3 * dt_s
         accel = min(max(limited, self.accel - step), self.accel + step)
         if accel == wanted:  # conditional integration: no wind-up while a limit is active
             bound = m.integral_term_limit_mps2 / max(m.ki_per_s2, 1e-9)
             self.integral = min(max(self.integral + err * dt_s, -bound), bound)
         self.accel = accel
-        grade = float(self.route.grade_at(front_m - 0.5 * self.length_m))
-        gravity = self.mass_kg * self.gravity_mps2 * grade / (1.0 + grade * grade) ** 0.5
-        return self.equivalent_mass_kg * accel + self.resistance_n(v_mps) + gravity
+        return self.equivalent_mass_kg * accel + resistance + gravity

@@ -139,6 +139,26 @@ class CarParams:
         """Translational mass plus the wheels' spin inertia seen at the road, m + sum I / r^2."""
         return self.mass_kg + (self.spin_inertia_front_kgm2 + self.spin_inertia_rear_kgm2) / self.wheel_radius_m**2
 
+    def vertical_mode_frequencies_hz(self) -> dict[str, float]:
+        """Undamped body-bounce and wheel-hop frequencies of the front and rear quarter cars [Hz].
+
+        Each axle carries the sprung mass share its static load gives; the 2-DOF quarter car's
+        frequencies are the roots of ``m_s m_u w^4 - (m_s (k_s + k_t) + m_u k_s) w^2 + k_s k_t``.
+        These explain the peaks of a carbody vertical-acceleration spectrum."""
+        b_s = self.wheelbase_m - self.sprung_cg_to_front_axle_m
+        out = {}
+        for axle, share, m_u, k_s in (
+            ("front", b_s / self.wheelbase_m, self.unsprung_mass_front_kg, self.susp_vertical_stiffness_front_npm),
+            ("rear", 1.0 - b_s / self.wheelbase_m, self.unsprung_mass_rear_kg, self.susp_vertical_stiffness_rear_npm),
+        ):
+            m_s = share * self.sprung_mass_kg
+            k_t = self.tyres_per_axle * self.tyre_vertical_stiffness_per_tyre_npm
+            a, b, c = m_s * m_u, -(m_s * (k_s + k_t) + m_u * k_s), k_s * k_t
+            disc = math.sqrt(b * b - 4.0 * a * c)
+            out[f"body_bounce_{axle}"] = math.sqrt((-b - disc) / (2.0 * a)) / (2.0 * math.pi)
+            out[f"wheel_hop_{axle}"] = math.sqrt((-b + disc) / (2.0 * a)) / (2.0 * math.pi)
+        return out
+
     def running_resistance_n(self, speed_mps):
         """Rolling plus aerodynamic resistance on a level road [N] (magnitude; array-friendly)."""
         aero = 0.5 * self.air_density_kgpm3 * self.drag_coefficient * self.frontal_area_m2

@@ -96,6 +96,10 @@ class CarPlatoonDynamics:
         for b, row in enumerate(self.cars):
             for i, p in enumerate(row):
                 self.params[:, b, i] = ck.car_param_vector(p)
+        # mass fractions (carbody, front axle, rear axle) of each car, for its centre of mass
+        self._mass_fraction = np.array([[[(q.mass_kg - q.unsprung_mass_front_kg - q.unsprung_mass_rear_kg) / q.mass_kg,
+                                          q.unsprung_mass_front_kg / q.mass_kg, q.unsprung_mass_rear_kg / q.mass_kg]
+                                         for q in row] for row in self.cars]).transpose(2, 0, 1)
         self.routes = self._route_list(routes)
         self.road_grid_m = check_range("CarPlatoonDynamics", "road_grid_m", road_grid_m, 0.001, 1.0, unit="m")
         self.set_irregularity_seeds(irregularity_seeds)
@@ -173,6 +177,19 @@ class CarPlatoonDynamics:
     @property
     def speeds_mps(self) -> np.ndarray:
         return self.state[ck.S_VX].copy()
+
+    def centre_of_mass_m(self) -> np.ndarray:
+        """(B, N) position of each car's centre of mass (carbody and axles) along the route [m].
+
+        The rigid-body coordinate a controller should feed back: the carbody alone carries the
+        fore-aft suspension mode (about 20 Hz), which speed feedback at a 10 ms period excites."""
+        w = self._mass_fraction
+        return w[0] * self.state[ck.S_X] + w[1] * self.state[ck.S_XWF] + w[2] * self.state[ck.S_XWR]
+
+    def centre_of_mass_speed_mps(self) -> np.ndarray:
+        """(B, N) speed of each car's centre of mass [m/s] (see :meth:`centre_of_mass_m`)."""
+        w = self._mass_fraction
+        return w[0] * self.state[ck.S_VX] + w[1] * self.state[ck.S_VXWF] + w[2] * self.state[ck.S_VXWR]
 
     def failure_message(self, b: int) -> str:
         return ck.STATUS_MESSAGES.get(int(self.status[b]), "unknown status")

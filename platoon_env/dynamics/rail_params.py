@@ -87,6 +87,20 @@ class RailCarriageParams:
         """Mass plus the wheelsets' spin inertia seen at the rail, m + 4 I / r^2."""
         return self.mass_kg + 4.0 * self.wheelset_spin_inertia_kgm2 / self.wheel_radius_m**2
 
+    def vertical_mode_frequencies_hz(self) -> dict[str, float]:
+        """Undamped vertical mode estimates [Hz]: carbody bounce (half carbody on secondary,
+        primary and contact springs in series), bogie bounce (secondary plus primary in series
+        with the contact) and the wheelset on its contact spring (``bench/rail_modes.py``
+        compares them with the full chain and with simulated free decay)."""
+        k1, k2, k3 = (self.secondary_vertical_stiffness_npm, 2.0 * self.primary_vertical_stiffness_npm,
+                      2.0 * self.contact_stiffness_npm)
+        ks = 1.0 / (1.0 / k1 + 1.0 / k2 + 1.0 / k3)
+        two_pi = 2.0 * math.pi
+        return {"carbody_bounce": math.sqrt(ks / (0.5 * self.carbody_mass_kg)) / two_pi,
+                "bogie_bounce": math.sqrt((k1 + k2 * k3 / (k2 + k3)) / self.bogie_mass_kg) / two_pi,
+                "wheelset_on_contact": math.sqrt((self.contact_stiffness_npm + self.primary_vertical_stiffness_npm)
+                                                 / self.wheelset_mass_kg) / two_pi}
+
     @property
     def static_wheelset_load_n(self) -> float:
         """Vertical contact force of each wheelset at rest on level track [N]."""

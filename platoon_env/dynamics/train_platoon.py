@@ -149,6 +149,28 @@ class TrainPlatoonDynamics:
         """(B, n_trains) mean carbody speed of each train."""
         return self.state[rk.S_VXC].reshape(self.n_platoons, self.n_trains, -1).mean(axis=2)
 
+    def _train_mean(self, carbody: int, bogie: int, wheelset: int) -> np.ndarray:
+        c = self.train.carriage
+        m = c.mass_kg
+        total = c.carbody_mass_kg * self.state[carbody]
+        for k in range(2):
+            total = total + c.bogie_mass_kg * self.state[rk.S_BOGIE + 6 * k + bogie]
+        for j in range(4):
+            total = total + c.wheelset_mass_kg * self.state[rk.S_WHEELSET + 5 * j + wheelset]
+        return (total / m).reshape(self.n_platoons, self.n_trains, -1).mean(axis=2)
+
+    def train_centre_of_mass_m(self) -> np.ndarray:
+        """(B, n_trains) position of each train's centre of mass (all bodies) [m].
+
+        The rigid-body coordinate a spacing controller should feed back: a single carriage's
+        position carries the coupler and suspension modes of the train, and feeding it back
+        to traction applied on other carriages (non-collocated) drives those modes."""
+        return self._train_mean(rk.S_XC, 0, 0)
+
+    def train_centre_of_mass_speed_mps(self) -> np.ndarray:
+        """(B, n_trains) speed of each train's centre of mass [m/s]."""
+        return self._train_mean(rk.S_VXC, 3, 2)
+
     def failure_message(self, b: int) -> str:
         return rk.STATUS_MESSAGES.get(int(self.status[b]), "unknown status")
 
