@@ -5,13 +5,15 @@ the compiled dynamics, records at 100 Hz to an HDF5 file and writes ``summary.js
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
+from typing import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from ._validation import check_choice
+from ._validation import ParameterError, check_choice, check_nonnegative
 from .control.actuators import car_actuation
 from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
 from .dynamics.car_params import CarParams
@@ -112,6 +114,56 @@ def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car
     return route, car, sim, cruise
 
 
+#: A car that will join starts this far behind its slot [m], so that the join is a transient.
+JOIN_OFFSET_M = 2.0
+
+
+@dataclasses.dataclass(frozen=True)
+class MembershipEvent:
+    """Car ``vehicle`` (1 .. n_cars - 1) joins or leaves the platoon at ``time_s`` [s]."""
+
+    time_s: float
+    kind: str  #: "join" or "leave"
+    vehicle: int
+    speed_drop_mps: float = 3.0  #: a car that leaves slows down by this much in the adjacent lane [m/s]
+
+
+def _check_events(events, n_cars: int) -> tuple[MembershipEvent, ...]:
+    events = tuple(sorted(events, key=lambda e: e.time_s))
+    seen_join, seen_leave = set(), set()
+    for k, e in enumerate(events):
+        where = f"simulate_car_platoon.events[{k}]"
+        if not isinstance(e, MembershipEvent):
+            raise ParameterError(f"{where} must be a MembershipEvent, got {type(e).__name__}")
+        check_choice(where, "kind", e.kind, ("join", "leave"))
+        if not (isinstance(e.vehicle, (int, np.integer)) and 1 <= e.vehicle <= n_cars - 1):
+            raise ParameterError(f"{where}.vehicle = {e.vehicle!r} is outside the followers [1, {n_cars - 1}]")
+        check_nonnegative(where, "time_s", e.time_s, "s")
+        check_nonnegative(where, "speed_drop_mps", e.speed_drop_mps, "m/s")
+        if e.kind == "join":
+            if e.vehicle in seen_join or e.vehicle in seen_leave:
+                raise ParameterError(f"{where}: car {e.vehicle} may join once, before it leaves")
+            seen_join.add(e.vehicle)
+        else:
+            if e.vehicle in seen_leave:
+                raise ParameterError(f"{where}: car {e.vehicle} leaves twice")
+            seen_leave.add(e.vehicle)
+    return events
+
+
+def _event_start_positions(n_cars: int, spacing_m: float, joiners) -> np.ndarray:
+    """Members spaced ``spacing_m`` apart; a joiner JOIN_OFFSET_M behind the slot behind the member ahead."""
+    x = np.empty(n_cars)
+    pos = 0.0
+    for i in range(n_cars):
+        if i in joiners:
+            x[i] = pos - JOIN_OFFSET_M
+        else:
+            x[i] = pos
+            pos -= spacing_m
+    return x - x.min() + 10.0  # the last car clear of the route start
+
+
 class _NoBar:
     def update(self, n):
         pass
@@ -164,6 +216,7 @@ def simulate_car_platoon(
     packet_loss: float = 0.0,
     drive_mode: str = "normal",
     car_length_m: float = 4.9,
+    events: Sequence[MembershipEvent] = (),
     progress: bool = True,
 ) -> dict:
     """The paper's car case: ``n_cars`` identical cars, the leader under cruise control, the
@@ -174,14 +227,27 @@ def simulate_car_platoon(
     (3) turns accelerations into wheel torques through the brake blending, (4) advances all
     cars' multibody dynamics in one compiled call. Returns the summary (and writes
     ``records.h5`` and ``summary.json`` into ``out_dir`` unless it is None).
+
+    ``events`` let cars join and leave mid-run (:class:`MembershipEvent`). A car that joins
+    later starts in the adjacent lane ``JOIN_OFFSET_M`` behind the slot ``spacing_m`` behind the
+    member ahead of it and, until it joins, tracks the leader's speed plus 0.2 1/s times its
+    distance to that slot (within +-2 m/s); it joins at the rank its position gives; a car that leaves moves to the adjacent lane and slows down by the event's
+    ``speed_drop_mps``, and the car behind it closes up. (A car joining mid-platoon needs a gap:
+    join where a car has left, or at the tail; nothing here opens one.) The
+    followers' laws do not change: the law adds or drops one follower
+    (:meth:`AdaptiveSpacingLaw.insert_follower <platoon_env.control.AdaptiveSpacingLaw.insert_follower>`).
+    The spacing error of a car outside the platoon is NaN.
     """
     from .control import CommunicationChannel, ConstantSpacing, Received, Topology
 
     route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
                                              car_length_m)
-    sim.reset(spacing_m=spacing_m)
+    events = _check_events(events, n_cars)
+    joiners = {e.vehicle for e in events if e.kind == "join"}
+    members = [i for i in range(n_cars) if i not in joiners]  # platoon order, leader first
+    sim.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
     mode = cruise.mode
-    topo = Topology.named(topology, n_cars - 1)
+    topo = Topology.named(topology, len(members) - 1)
     law = make_spacing_controller(controller, topo, ConstantSpacing(spacing_m))
     channel = None
     if delay_s > 0.0 or packet_loss > 0.0:
@@ -189,8 +255,12 @@ def simulate_car_platoon(
     front = car_length_m / 2.0
     max_time = duration_s if duration_s is not None else 3600.0
     n_steps = int(round(max_time / control_period_s))
-    chunks = []
+    chunks, predecessors = [], []
     accel = np.zeros(n_cars)
+    free_speed = {}  # cars outside the platoon (adjacent lane): target speed [m/s], None = the leader's
+    for i in joiners:
+        free_speed[i] = None
+    pending = list(events)
     t_wall = time.perf_counter()
     bar = _progress(n_steps, progress)
     t = 0.0
@@ -203,11 +273,31 @@ def simulate_car_platoon(
         v = sim.centre_of_mass_speed_mps()[0]
         if duration_s is None and body[-1] >= route.length_m:
             break
+        while pending and pending[0].time_s <= t + 1e-9:
+            ev = pending.pop(0)
+            if ev.kind == "join":
+                # its rank is where it is: behind the members that are ahead of it
+                rank = sum(1 for m in members if x[m] > x[ev.vehicle])
+                members.insert(rank, ev.vehicle)
+                law.insert_follower(rank - 1)
+                free_speed.pop(ev.vehicle)
+            else:
+                law.remove_follower(members.index(ev.vehicle) - 1)
+                members.remove(ev.vehicle)
+                free_speed[ev.vehicle] = max(v[ev.vehicle] - ev.speed_drop_mps, 0.0)
+        m = np.asarray(members)
         forces = np.empty(n_cars)
         forces[0] = cruise.force_demand(body[0] + front, v[0], control_period_s)
-        states = np.stack([x, v, accel], axis=1)
-        received = Received.from_platoon(states[0], states[1:], topo, channel=channel, t_s=t)
-        a_demand = np.clip(law.step(received, control_period_s), -mode.max_decel_mps2, mode.max_accel_mps2)
+        states = np.stack([x[m], v[m], accel[m]], axis=1)
+        received = Received.from_platoon(states[0], states[1:], law.topology, channel=channel, t_s=t)
+        a_demand = np.empty(n_cars)
+        a_demand[m[1:]] = law.step(received, control_period_s)
+        for i, target in free_speed.items():  # cars in the adjacent lane: a speed loop, 0.5 1/s
+            if target is None:  # a joiner approaches its slot: the leader's speed + 0.2 1/s x slot error
+                ahead = min((mm for mm in members if x[mm] > x[i]), key=lambda mm: x[mm], default=0)
+                target = v[0] + float(np.clip(0.2 * (x[ahead] - spacing_m - x[i]), -2.0, 2.0))
+            a_demand[i] = 0.5 * (target - v[i])
+        a_demand = np.clip(a_demand[1:], -mode.max_decel_mps2, mode.max_accel_mps2)
         grade = np.asarray(route.grade_at(x[1:]))
         gravity = car.mass_kg * car.gravity_mps2 * grade / np.sqrt(1.0 + grade * grade)
         forces[1:] = car.equivalent_mass_kg * a_demand + car.running_resistance_n(v[1:]) + gravity
@@ -218,6 +308,9 @@ def simulate_car_platoon(
             drive[i], brake[i] = act.drive_torque_nm, act.brake_torque_nm
         rec = sim.advance(drive, brake, control_period_s)
         chunks.append(rec)
+        pred = np.full(n_cars, -1)
+        pred[m[1:]] = m[:-1]
+        predecessors.append(np.broadcast_to(pred, (rec.time_s.size, n_cars)))
         accel = rec.channel("ax_mps2")[0, :, -1].copy()
         t += control_period_s
         bar.update(1)
@@ -226,14 +319,24 @@ def simulate_car_platoon(
     bar.close()
     wall = time.perf_counter() - t_wall
     time_s, ch = _stack_records(chunks)
-    err = (ch["x_m"][:-1] - ch["x_m"][1:]) - spacing_m  # positive: the gap is larger than desired
+    pred = np.concatenate(predecessors)[:, 1:].T  # (followers, n): the car each one follows, -1 outside
+    cols = np.arange(time_s.size)
+    x_ahead = ch["x_m"][np.maximum(pred, 0), cols[None, :]]
+    # positive: the gap is larger than desired; NaN while a car is outside the platoon
+    err = np.where(pred >= 0, x_ahead - ch["x_m"][1:] - spacing_m, np.nan)
     return _platoon_summary(time_s, ch, err, ch["x_m"][0] + front, ch["v_mps"][0], sim, route, wall, out_dir,
                             case="car platoon", topology=topology, controller=controller, seed=seed,
                             irregularity=irregularity, vehicle_length_m=car_length_m,
                             comfort_vehicle=min(3, n_cars - 1),
-                            extra={"model_natural_frequencies_hz": car.vertical_mode_frequencies_hz()},
+                            extra={"model_natural_frequencies_hz": car.vertical_mode_frequencies_hz(),
+                                   **({"events": [dataclasses.asdict(e) for e in events]} if events else {})},
                             metadata={"car": car, "dt_s": dt_s, "control_period_s": control_period_s,
                                       "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode})
+
+
+def _nanmax_rows(a: np.ndarray) -> list:
+    """Row maxima ignoring NaN (a car outside the platoon); None for a row with no value (JSON null)."""
+    return [float(np.nanmax(r)) if np.isfinite(r).any() else None for r in a]
 
 
 def _stack_records(chunks):
@@ -255,6 +358,7 @@ def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_
     x = ch["x_m"]
     names = tuple(ch)
     fs = 100.0
+    fixed = bool(np.isfinite(err).all())
     steady = steady_speed_mask(lead_v, fs)
     steady_err = err[:, steady] if steady.any() else np.zeros((err.shape[0], 0))
     limit = np.minimum(np.asarray(route.speed_limit_at(lead_front)),
@@ -273,14 +377,15 @@ def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_
         "sim_time_s": float(time_s[-1]),
         "wall_time_s": wall,
         "real_time_factor": float(time_s[-1] / wall),
-        "max_abs_spacing_error_m": np.abs(err).max(axis=1).tolist(),
-        "steady_abs_spacing_error_m": (np.abs(steady_err).max(axis=1) if steady_err.shape[1] else
-                                       np.full(err.shape[0], np.nan)).tolist(),
+        "max_abs_spacing_error_m": _nanmax_rows(np.abs(err)),
+        "steady_abs_spacing_error_m": (_nanmax_rows(np.abs(steady_err)) if steady_err.shape[1] else
+                                       [None] * err.shape[0]),
         "steady_fraction_of_time": float(steady.mean()),
         "leader_speed_violations": int(np.count_nonzero(np.diff(violations.astype(int)) == 1) + int(violations[0])),
         "leader_speed_violation_time_s": float(violations.sum() / fs),
-        "string_stability_l2": string_stability_ratios(err, "l2").tolist() if err.shape[0] > 1 else [],
-        "string_stability_linf": string_stability_ratios(err, "linf").tolist() if err.shape[0] > 1 else [],
+        # successive-follower ratios need a fixed membership; with joins and leaves they are empty
+        "string_stability_l2": string_stability_ratios(err, "l2").tolist() if fixed and err.shape[0] > 1 else [],
+        "string_stability_linf": string_stability_ratios(err, "linf").tolist() if fixed and err.shape[0] > 1 else [],
         "comfort_vehicle": int(k3),
         "vertical_accel_psd_peaks_hz": [float(p) for p in psd_peaks(f, pzz, n=3)],
         "iso2631_wk_rms_mps2": float(iso2631_weighted_rms(ch["az_mps2"][k3], fs, "Wk")),
