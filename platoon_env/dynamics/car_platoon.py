@@ -16,7 +16,7 @@ from .._validation import ParameterError, check_positive, check_range
 from ..route import Route, RouteSamples, default_road
 from . import car_kernel as ck
 from .car_params import CarParams
-from .platoon_base import checked_inputs, route_tables, whole_multiple
+from .platoon_base import checked_inputs, profile_height_m, route_tables, whole_multiple
 
 
 def road_table(samples: RouteSamples) -> np.ndarray:
@@ -149,7 +149,7 @@ class CarPlatoonDynamics:
 
     # ---- state ----
     def reset(self, x_m=None, v_mps=0.0, spacing_m: float = 12.0) -> None:
-        """Put every car at static equilibrium: CG positions ``x_m`` (B, N) and speeds ``v_mps``.
+        """Put every car at static equilibrium on its road: CG positions ``x_m`` (B, N), speeds ``v_mps``.
 
         Default positions: the last car's rear axle 5 m into the route, cars ``spacing_m`` apart
         (centre to centre).
@@ -163,8 +163,18 @@ class CarPlatoonDynamics:
         if not (np.all(np.isfinite(x_m)) and np.all(np.isfinite(v_mps))):
             raise ParameterError("CarPlatoonDynamics.reset: x_m and v_mps must be finite")
         for b, row in enumerate(self.cars):
+            table, dx = self.road[self.road_index[b]], float(self.road_dx[self.road_index[b]])
             for i, p in enumerate(row):
-                self.state[:, b, i] = ck.car_rest_state(p, x_m=x_m[b, i], v_mps=v_mps[b, i])
+                s = ck.car_rest_state(p, x_m=x_m[b, i], v_mps=v_mps[b, i])
+                # settle the car on the irregular road: wheels on the profile, the carbody on the
+                # line through them (a rigid-body displacement of the static equilibrium); at
+                # level-road heights the first substeps would bounce every car
+                z_f, z_r = profile_height_m(table, dx, [s[ck.S_XWF], s[ck.S_XWR]], ck.T_Z)
+                pitch = -(z_f - z_r) / p.wheelbase_m  # pitch is positive nose-down
+                s[ck.S_ZWF], s[ck.S_ZWR] = z_f, z_r
+                s[ck.S_PITCH] = pitch
+                s[ck.S_Z] = z_f + p.sprung_cg_to_front_axle_m * pitch
+                self.state[:, b, i] = s
                 self.state[ck.S_DEFL_F, b, i], self.state[ck.S_DEFL_R, b, i] = p.free_rolling_deflection_m()
         self.status[:] = ck.STATUS_OK
         self.time_s = 0.0

@@ -68,3 +68,10 @@ def checked_inputs(shape: tuple[int, int], signed, signed_name: str, nonnegative
             raise ValueError(f"{name}[{i}, {j}] = {arr[i, j]} is not finite")
     i, j = np.argwhere(b < 0.0)[0]
     raise ValueError(f"{nonnegative_name}[{i}, {j}] = {b[i, j]:.6g} {unit} is negative; allowed range [0, inf)")
+
+
+def profile_height_m(table: np.ndarray, dx_m: float, x_m, column: int = 0) -> np.ndarray:
+    """Height of a kernel road/track table's irregularity column at route positions ``x_m``,
+    interpolated linearly as the kernels do (clamped at the ends)."""
+    grid = np.arange(table.shape[0]) * dx_m
+    return np.interp(np.asarray(x_m, dtype=float), grid, table[:, column])

@@ -16,7 +16,7 @@ from .._validation import ParameterError, check_positive, check_range
 from ..route import Route, RouteSamples, default_metro_line
 from . import rail_kernel as rk
 from .car_platoon import StepRecords
-from .platoon_base import checked_inputs, route_tables, whole_multiple
+from .platoon_base import checked_inputs, profile_height_m, route_tables, whole_multiple
 from .rail_params import ForceSplit, TrainParams, check_rail_step, distribute_train_force
 
 
@@ -123,16 +123,36 @@ class TrainPlatoonDynamics:
         return x
 
     def reset(self, x_m=None, v_mps=0.0, gap_m: float = 30.0) -> None:
-        """Carriages at static equilibrium at carbody centres ``x_m`` (B, N) with speeds ``v_mps``."""
+        """Carriages at static equilibrium on the track at carbody centres ``x_m`` (B, N), speeds ``v_mps``."""
         if x_m is None:
             x_m = self.default_positions(gap_m)[None, :]
         x_m = np.broadcast_to(np.asarray(x_m, dtype=float), (self.n_platoons, self.n_carriages))
         v_mps = np.broadcast_to(np.asarray(v_mps, dtype=float), (self.n_platoons, self.n_carriages))
         if not (np.all(np.isfinite(x_m)) and np.all(np.isfinite(v_mps))):
             raise ParameterError("TrainPlatoonDynamics.reset: x_m and v_mps must be finite")
+        c = self.train.carriage
+        hb, hw = 0.5 * c.bogie_centre_spacing_m, 0.5 * c.wheelset_spacing_m
         for b in range(self.n_platoons):
+            table, dx = self.track[self.track_index[b]], float(self.track_dx[self.track_index[b]])
             for i in range(self.n_carriages):
-                self.state[:, b, i] = rk.carriage_rest_state(self.train.carriage, x_m=x_m[b, i], v_mps=v_mps[b, i])
+                s = rk.carriage_rest_state(c, x_m=x_m[b, i], v_mps=v_mps[b, i])
+                # settle the carriage on the irregular track: wheelsets on the rail profile, each
+                # bogie and the carbody on the line through what carries them (a rigid-body
+                # displacement of the static equilibrium). At level-track heights an 80 MN/m
+                # contact turns a millimetre of irregularity into a 300 kN wheel-load spike
+                z_w = profile_height_m(table, dx, [s[rk.S_WHEELSET + 5 * j + rk.W_X] for j in range(4)], rk.T_Z)
+                z_b = []
+                for k in range(2):
+                    o = rk.S_BOGIE + 6 * k
+                    zf, zr = z_w[2 * k], z_w[2 * k + 1]
+                    s[o + rk.B_Z] = 0.5 * (zf + zr)
+                    s[o + rk.B_TH] = -(zf - zr) / (2.0 * hw)  # pitch is positive nose-down
+                    z_b.append(s[o + rk.B_Z])
+                for j in range(4):
+                    s[rk.S_WHEELSET + 5 * j + rk.W_Z] = z_w[j]
+                s[rk.S_ZC] = 0.5 * (z_b[0] + z_b[1])
+                s[rk.S_THC] = -(z_b[0] - z_b[1]) / (2.0 * hb)
+                self.state[:, b, i] = s
         self.status[:] = rk.STATUS_OK
         self.time_s = 0.0
         self._substeps = 0

@@ -240,3 +240,17 @@ def test_blow_up_ends_with_a_flag_not_silent_nans():
     sim.advance(0.0, 0.0, 0.5)
     assert sim.status[0] != ck.STATUS_OK
     assert "blow-up" in sim.failure_message(0) or "beyond" in sim.failure_message(0)
+
+
+def test_reset_settles_cars_on_the_irregular_road():
+    """At rest on the ISO class B road, the tyre loads stay within 0.5 % of the static axle loads."""
+    from platoon_env.route import default_road
+
+    sim = CarPlatoonDynamics(CarParams(), n_cars=6, routes=default_road(), irregularity_seeds=3)
+    sim.reset()
+    assert np.ptp(sim.state[ck.S_ZWF]) > 1e-3
+    zero = np.zeros((1, 6))
+    rec = sim.advance(zero, zero, 0.2)
+    front, rear = CarParams().static_axle_loads_n
+    assert np.abs(rec.channel("tyre_fz_front_n")[0] / front - 1.0).max() < 5e-3
+    assert np.abs(rec.channel("tyre_fz_rear_n")[0] / rear - 1.0).max() < 5e-3

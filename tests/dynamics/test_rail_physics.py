@@ -548,3 +548,20 @@ def test_platoon_distribute_splits_every_train_at_its_own_speed():
     assert fric[0, 6] == pytest.approx((300e3 - 4 * dyn) / 6)  # the rest on friction
     assert np.all(fric[0, :6] == 0.0) and np.all(trac[0, [0, 5, 6, 11]] == 0.0)
     assert splits[0][1].achieved_n == pytest.approx(-300e3)
+
+
+def test_reset_settles_carriages_on_the_irregular_track():
+    """At rest on the German-low irregularity, the wheel loads stay within 1 % of the static load
+    (placed at level-track heights, an 80 MN/m contact turned the first millimetre into a 300 kN
+    spike and lifted wheels off the rail)."""
+    from platoon_env.dynamics.train_platoon import TrainPlatoonDynamics
+    from platoon_env.route import default_metro_line
+
+    sim = TrainPlatoonDynamics(n_trains=2, routes=default_metro_line(), irregularity_seeds=7)
+    sim.reset()
+    assert np.ptp(sim.state[rk.S_WHEELSET + rk.W_Z]) > 1e-3  # the wheelsets do sit on a rough track
+    zero = np.zeros((1, sim.n_carriages))
+    rec = sim.advance(zero, zero, 0.2)
+    fz = np.stack([rec.channel(f"wr_fz_{j}_n")[0] for j in range(1, 5)])
+    static = sim.train.carriage.static_wheelset_load_n
+    assert np.abs(fz / static - 1.0).max() < 0.01
