@@ -9,8 +9,8 @@ halves the dependency chain of Horner's rule: the kernels are bound by that late
 ================================  =====================  =================================
 function                          domain                 accuracy (tested)
 ================================  =====================  =================================
-:func:`fast_atan`                 all finite reals       <= 8e-11 rad absolute
-:func:`fast_atan_ratio`           ``atan(y/d)``          <= 8e-11 rad absolute
+:func:`fast_atan`                 all reals, +-inf       <= 3e-13 rad absolute
+:func:`fast_atan_ratio`           ``atan(y/d)``          <= 3e-13 rad absolute
 :func:`fast_sin`                  ``|x| <= 3 pi/2``      <= 1e-15 absolute
 :func:`fast_exp_small`            ``|x| <= 2.5``         <= 1e-13 relative, ``exp(0) = 1``
 :func:`small_angle_sin_cos`       ``|x| <= 0.35`` rad    <= 3e-13 absolute
@@ -52,14 +52,15 @@ def select_max(a: float, b: float) -> float:
     return b if b > a else a
 
 
-#: atan(t) = t * P(t^2) on [0, 1]: Chebyshev least-squares fit of degree 11 in t^2, highest
-#: power first (max error 7.3e-11 rad).
-ATAN_COEFFS = (
-    -0.0007142552379466508, 0.005011733636794073, -0.016490975875808705, 0.03471589343513108,
-    -0.05469963427658833, 0.07268232840737868, -0.08988022847812605, 0.1109493433381422,
-    -0.14284199125804942, 0.1999992696698402, -0.33333332000619154, 0.9999999999697037,
+#: atan(t) = t P(t^2) for |t| <= tan(pi/8): P of degree 7, lowest power first, fitted to
+#: atan(t)/t in relative error (Lawson-weighted least squares; max error 3e-13 rad absolute,
+#: 8e-13 relative, over the whole reduced range).
+ATAN_REDUCED_COEFFS = (
+    0.9999999999992911, -0.3333333327970349, 0.1999999331591743, -0.14285395771466974,
+    0.11103610801586249, -0.08993870715398718, 0.0697979123451571, -0.03774836161487388,
 )
-_A0, _A1, _A2, _A3, _A4, _A5, _A6, _A7, _A8, _A9, _A10, _A11 = ATAN_COEFFS
+_TAN_PI_8 = math.tan(math.pi / 8.0)
+_TAN_3PI_8 = math.tan(3.0 * math.pi / 8.0)
 #: sin(x) = x * S(x^2) on [-pi/2, pi/2]: Chebyshev interpolant of degree 7 in x^2, lowest power
 #: first (max error 6e-16)
 SIN_COEFFS = (
@@ -100,20 +101,31 @@ def _poly11(u, c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11):
 
 @njit(cache=True, inline="always")
 def fast_atan_ratio(y: float, d: float) -> float:
-    """``atan(y / d)`` without forming ``y / d``: ``t = min(|y|, |d|) / max(|y|, |d|)`` folds onto
-    [0, 1] (``atan(s) = pi/2 - atan(1/s)`` for ``s > 1``), so a ratio costs one division in all.
+    """``atan(y / d)`` without forming ``y / d``, by the classic three-range reduction: with
+    ``a = |y|``, ``b = |d|``, ``t = a/b``, ``(a - b)/(a + b)`` or ``-b/a`` (one division in all)
+    lies in ``[-tan(pi/8), tan(pi/8)]``, where :data:`ATAN_REDUCED_COEFFS` needs only degree 7
+    in ``t^2``, plus 0, pi/4 or pi/2.
 
-    The fold and the sign enter as ``offset + (+-t) P(t^2)``, both prepared while the
-    polynomial runs, so that only one multiply-add follows it on the dependency chain.
+    The range tests and the sign need only the inputs, so they run beside the division; the
+    sign and the offset enter as ``offset + (+-t) P(t^2)``, prepared while the polynomial runs,
+    so that a single multiply-add follows it on the dependency chain.
     """
-    ay = abs(y)
-    ad = abs(d)
-    big = ay > ad
+    c0, c1, c2, c3, c4, c5, c6, c7 = ATAN_REDUCED_COEFFS
+    a = abs(y)
+    b = abs(d)
     negative = (y < 0.0) != (d < 0.0)
-    t = select_min(ay, ad) / select_max(ay, ad)
-    signed_t = -t if big != negative else t
-    offset = (-_PI_2 if negative else _PI_2) if big else 0.0
-    return offset + signed_t * _poly11(t * t, _A11, _A10, _A9, _A8, _A7, _A6, _A5, _A4, _A3, _A2, _A1, _A0)
+    mid = a > _TAN_PI_8 * b
+    big = a > _TAN_3PI_8 * b
+    num = -b if big else (a - b if mid else a)
+    den = a if big else (a + b if mid else b)
+    offset = (0.25 * math.pi if mid else 0.0) + (0.25 * math.pi if big else 0.0)
+    t = num / den
+    u = t * t
+    u2 = u * u
+    lo = (c0 + c1 * u) + (c2 + c3 * u) * u2
+    hi = (c4 + c5 * u) + (c6 + c7 * u) * u2
+    signed_t = -t if negative else t
+    return (-offset if negative else offset) + signed_t * (lo + hi * (u2 * u2))
 
 
 @njit(cache=True, inline="always")
@@ -143,24 +155,38 @@ def fast_exp_small(x: float) -> float:
     return p * p
 
 
+_SIN_TAYLOR = (1.0, -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0)
+_COS_TAYLOR = (1.0, -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0)
+
+
 @njit(cache=True, inline="always")
 def small_angle_sin_cos(x: float):
     """``(sin x, cos x)`` for pitch angles ``|x| <= 0.35`` rad: Taylor to ``x^9`` and ``x^10``
-    (truncation ``0.35^11/11! = 2e-13``)."""
-    x2 = x * x
-    s = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0))))
-    c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0 * (1.0 - x2 / 90.0))))
+    (truncation ``0.35^11/11! = 2e-13``), as polynomials in ``u = x^2`` by Estrin's scheme:
+    the pitch opens each substep's chain (kinematics, tyre loads, Magic Formula), so its
+    latency counts."""
+    s0, s1, s2, s3, s4 = _SIN_TAYLOR
+    c0, c1, c2, c3, c4, c5 = _COS_TAYLOR
+    u = x * x
+    u2 = u * u
+    s = x * (((s0 + s1 * u) + (s2 + s3 * u) * u2) + s4 * (u2 * u2))
+    c = ((c0 + c1 * u) + (c2 + c3 * u) * u2) + (c4 + c5 * u) * (u2 * u2)
     return s, c
 
 
 # ---- NumPy twins for the reference implementation (same polynomials, array arguments) ----
 
+_ATAN_REDUCED_HIGH_FIRST = ATAN_REDUCED_COEFFS[::-1]
+
+
 def fast_atan_np(x):
     x = np.asarray(x, dtype=float)
-    ax = np.abs(x)
-    t = np.minimum(ax, 1.0) / np.maximum(ax, 1.0)
-    r = t * np.polyval(ATAN_COEFFS, t * t)
-    r = np.where(ax > 1.0, _PI_2 - r, r)
+    a = np.abs(x)
+    mid = a > _TAN_PI_8
+    big = a > _TAN_3PI_8
+    t = np.where(big, -1.0, np.where(mid, a - 1.0, a)) / np.where(big, a, np.where(mid, a + 1.0, 1.0))
+    r = np.where(mid, 0.25 * math.pi, 0.0) + np.where(big, 0.25 * math.pi, 0.0) + t * np.polyval(
+        _ATAN_REDUCED_HIGH_FIRST, t * t)
     return np.where(x < 0.0, -r, r)
 
 

@@ -63,7 +63,7 @@ import numpy as np
 from numba import njit
 
 from .._validation import ParameterError, check_choice, check_positive, check_range
-from .fastmath import select_max
+from .fastmath import _TAN_3PI_8, _TAN_PI_8, ATAN_REDUCED_COEFFS, select_max
 
 #: Shear modulus of wheel and rail steel [Pa] (models.md section 3).
 STEEL_SHEAR_MODULUS_PA = 8.4e10
@@ -243,15 +243,7 @@ def _exp_nonpositive(x):
     return p
 
 
-#: atan(t) = t P(t^2) for |t| <= tan(pi/8): P of degree 7, lowest power first, fitted to
-#: atan(t)/t in relative error (Lawson-weighted least squares; max error 3e-13 rad absolute,
-#: 8e-13 relative, over the whole reduced range).
-_ATAN_REDUCED_COEFFS = (
-    0.9999999999992911, -0.3333333327970349, 0.1999999331591743, -0.14285395771466974,
-    0.11103610801586249, -0.08993870715398718, 0.0697979123451571, -0.03774836161487388,
-)
-_TAN_PI_8 = math.tan(math.pi / 8.0)
-_TAN_3PI_8 = math.tan(3.0 * math.pi / 8.0)
+_ATAN_REDUCED_COEFFS = ATAN_REDUCED_COEFFS  # one fit for both kernels (fastmath)
 
 
 @njit(cache=True, inline="always")
