@@ -1,7 +1,24 @@
 """Baseline policies for the platoon environments (``from agents import ...``).
 
-The policies (adaptive spacing law, ACC, PATH CACC, Ploeg CACC, random) arrive with the RL
-environments; this package is installed with platoon_env so that import path is stable.
+Every policy is built from a PettingZoo parallel env (``Policy(env)``), then ``reset(seed)`` and
+``act(observations) -> actions``; see :mod:`agents.policies`.
 """
+from .policies import (
+    ACCPolicy,
+    AdaptiveLawPolicy,
+    PathCACCPolicy,
+    PloegCACCPolicy,
+    Policy,
+    RandomPolicy,
+    received_from_observations,
+)
 
-__all__: list[str] = []
+__all__ = [
+    "ACCPolicy",
+    "AdaptiveLawPolicy",
+    "PathCACCPolicy",
+    "PloegCACCPolicy",
+    "Policy",
+    "RandomPolicy",
+    "received_from_observations",
+]

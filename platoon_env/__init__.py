@@ -1,5 +1,37 @@
 """platoon_env: reinforcement-learning environments for car and train platoons on 2D
 multibody vehicle dynamics (Magic Formula tyres, Polach wheel-rail creep, suspensions,
-draft-gear couplers), with a compiled core fast enough to train on."""
+draft-gear couplers), with a compiled core fast enough to train on.
+
+Importing the package registers the Gymnasium environments (``platoon_env/CarPlatoon-v0``,
+``platoon_env/TrainPlatoon-v0``, ``platoon_env/CarPlatoonSingleFollower-v0``,
+``platoon_env/TrainPlatoonSingleFollower-v0``) without importing the compiled kernels; the
+PettingZoo environments are ``platoon_env.car_platoon_v0`` and ``platoon_env.train_platoon_v0``.
+"""
 
 __version__ = "0.1.0"
+
+#: registered Gymnasium ids -> (entry point class, vector entry point class) in platoon_env.envs
+GYM_ENV_IDS = {
+    "platoon_env/CarPlatoon-v0": ("gym_envs:CarPlatoonEnv", "vector:CarPlatoonVectorEnv"),
+    "platoon_env/TrainPlatoon-v0": ("gym_envs:TrainPlatoonEnv", "vector:TrainPlatoonVectorEnv"),
+    "platoon_env/CarPlatoonSingleFollower-v0": ("gym_envs:CarPlatoonSingleFollowerEnv",
+                                                "vector:CarPlatoonSingleFollowerVectorEnv"),
+    "platoon_env/TrainPlatoonSingleFollower-v0": ("gym_envs:TrainPlatoonSingleFollowerEnv",
+                                                  "vector:TrainPlatoonSingleFollowerVectorEnv"),
+}
+
+
+def _register_envs() -> None:
+    """Register the Gymnasium ids once (importing twice, or reloading, does not re-register)."""
+    try:
+        from gymnasium.envs.registration import register, registry
+    except ImportError:  # gymnasium is a dependency; tolerate its absence for the physics alone
+        return
+    for env_id, (entry, vector_entry) in GYM_ENV_IDS.items():
+        if env_id in registry:
+            continue
+        register(id=env_id, entry_point=f"platoon_env.envs.{entry}",
+                 vector_entry_point=f"platoon_env.envs.{vector_entry}")
+
+
+_register_envs()

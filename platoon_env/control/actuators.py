@@ -45,3 +45,34 @@ def car_actuation(p: CarParams, force_n: float, speed_mps: float) -> CarActuatio
     regen = min(need, regen_cap)
     friction = min(need - regen, p.max_friction_brake_force_n)
     return CarActuation(-regen * r, friction * r, 0.0, regen, friction)
+
+
+def car_actuation_batch(force_n, speed_mps, *, wheel_radius_m, max_drive_force_n, max_drive_power_w,
+                        max_friction_brake_force_n, max_regen_brake_force_n=0.0, max_regen_brake_power_w=0.0):
+    """Vectorised :func:`car_actuation` over arrays of cars (every argument broadcastable).
+
+    The same blending, element by element and with the same floating-point operations (so the
+    results equal the scalar function's bit for bit). Returns ``(drive_torque_nm,
+    brake_torque_nm, traction_n, regen_brake_n, friction_brake_n)`` as float arrays.
+    """
+    import numpy as np
+
+    f = np.asarray(force_n, dtype=float)
+    v = np.maximum(np.abs(np.asarray(speed_mps, dtype=float)), 1e-3)
+    r = np.asarray(wheel_radius_m, dtype=float)
+    shape = np.broadcast_shapes(f.shape, v.shape, r.shape, np.shape(max_drive_force_n))
+    f, v = np.broadcast_to(f, shape), np.broadcast_to(v, shape)
+    traction = np.minimum(np.minimum(f, max_drive_force_n), max_drive_power_w / v)
+    need = -f
+    regen_max = np.asarray(max_regen_brake_force_n, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        regen_cap = np.where(regen_max > 0, np.minimum(regen_max, max_regen_brake_power_w / v), 0.0)
+    regen = np.minimum(need, regen_cap)
+    friction = np.minimum(need - regen, max_friction_brake_force_n)
+    drive_pos = f >= 0.0
+    traction = np.where(drive_pos, traction, 0.0)
+    regen = np.where(drive_pos, 0.0, regen)
+    friction = np.where(drive_pos, 0.0, friction)
+    drive_torque = np.where(drive_pos, traction * r, -regen * r)
+    brake_torque = friction * r
+    return drive_torque, brake_torque + 0.0, traction, regen, friction

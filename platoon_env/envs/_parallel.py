@@ -1,0 +1,149 @@
+"""PettingZoo ParallelEnv base of the car and train platoon environments."""
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from .._validation import ParameterError, check_choice
+from ..control import follower_name
+from ._core import PlatoonCore, check_actions
+from .config import PlatoonEnvConfig
+
+RENDER_MODES = ("human", "rgb_array")
+
+
+class PlatoonParallelEnv(ParallelEnv):
+    """Common implementation; see :class:`~platoon_env.envs.car_platoon.CarPlatoonParallelEnv`."""
+
+    config_class: type[PlatoonEnvConfig] = PlatoonEnvConfig
+    metadata = {"render_modes": list(RENDER_MODES), "name": "platoon_v0", "is_parallelizable": True, "render_fps": 10}
+
+    def __init__(self, config: PlatoonEnvConfig | None = None, render_mode: str | None = None, **kwargs) -> None:
+        if config is None:
+            config = self.config_class.from_kwargs(**kwargs)
+        elif kwargs:
+            raise ParameterError(f"{type(self).__name__}: pass either config or keyword arguments, not both "
+                                 f"(got {sorted(kwargs)})")
+        if not isinstance(config, self.config_class):
+            raise ParameterError(f"{type(self).__name__}.config must be a {self.config_class.__name__}")
+        if render_mode is not None:
+            check_choice(type(self).__name__, "render_mode", render_mode, RENDER_MODES)
+        self.config = config
+        self.render_mode = render_mode
+        self.core = PlatoonCore(config, 1)
+        self.possible_agents = [follower_name(i) for i in range(config.n_followers)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        clip = float(config.obs_clip)
+        self.observation_spaces = {a: spaces.Box(-clip, clip, (self.core.obs_dim,), np.float32) for a in self.possible_agents}
+        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (1,), np.float32) for a in self.possible_agents}
+        self.state_space = spaces.Box(-clip, clip, (self.core.state_dim,), np.float32)
+        self._np_random: np.random.Generator | None = None
+        self._np_random_seed = None
+        self._renderer = None
+        if render_mode is not None:
+            from .rendering import PlatoonRenderer
+
+            self._renderer = PlatoonRenderer(render_mode)
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    @property
+    def observation_names(self) -> list[str]:
+        """Names of the observation entries (the same for every agent)."""
+        return self.core.observation_names()
+
+    @property
+    def topology(self):
+        return self.core.topology
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        if self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random()
+        return self._np_random
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
+        self.core.reset_platoon(0, self.np_random)
+        self.agents = list(self.possible_agents)
+        obs = self._obs()
+        infos = dict(zip(self.agents, self.core.agent_infos(0)))
+        if self._renderer is not None:
+            self._renderer.reset(self)
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def _obs(self) -> dict:
+        return {a: self.core.obs[0, self._index[a]].copy() for a in self.agents}
+
+    def step(self, actions: dict):
+        if not self.agents:
+            raise RuntimeError(f"{type(self).__name__}.step called after the episode ended; call reset()")
+        n = self.core.N
+        act = np.zeros(n)
+        for a, val in actions.items():
+            if a not in self._index:
+                raise ParameterError(f"{type(self).__name__}.step: unknown agent {a!r}; agents: {self.agents}")
+            arr = np.asarray(val, dtype=float).reshape(-1)
+            if arr.size != 1:
+                raise ValueError(f"action of {a} must be one number (shape (1,)), got shape {np.shape(val)}")
+            check_actions(arr, [a])
+            act[self._index[a]] = arr[0]
+        act = np.clip(act, -1.0, 1.0)
+        self.core.step(self.core.action_to_accel(act)[None, :], actions=act[None, :])
+        return self._finish_step()
+
+    def _finish_step(self):
+        core = self.core
+        obs = self._obs()
+        rewards = {a: float(core.rewards[0, self._index[a]]) for a in self.agents}
+        term, trunc = bool(core.terminated[0]), bool(core.truncated[0])
+        terminations = {a: term for a in self.agents}
+        truncations = {a: trunc for a in self.agents}
+        all_infos = core.agent_infos(0)
+        infos = {a: all_infos[self._index[a]] for a in self.agents}
+        if self._renderer is not None:
+            self._renderer.record(self)
+        if self.render_mode == "human":
+            self.render()
+        if term or trunc:
+            self.agents = []
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Global state for centralised critics (see :meth:`PlatoonCore.global_state`)."""
+        return self.core.global_state(0)
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from .rendering import PlatoonRenderer
+
+        if self._renderer is None:
+            self._renderer = PlatoonRenderer(self.render_mode)
+            self._renderer.reset(self)
+        return self._renderer.render(self)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        if d.get("_renderer") is not None:
+            from .rendering import PlatoonRenderer
+
+            d["_renderer"] = PlatoonRenderer(self.render_mode)  # figures are not pickled; history restarts
+        return d

@@ -1,0 +1,260 @@
+"""Configuration of the platoon environments: one frozen dataclass per environment family.
+
+Every field has an SI default and is validated at construction; a bad value raises
+:class:`~platoon_env._validation.ParameterError` naming the field and the allowed values or range.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
+
+Range = tuple[float, float]
+
+#: names accepted by ``topology`` (a :class:`~platoon_env.control.Topology` is accepted too)
+TOPOLOGIES = ("PF", "PLF", "BD", "BDL", "TPF", "TPLF")
+SPACING_POLICIES = ("constant", "cth")
+ROAD_IRREGULARITY = ("A", "B", "C", "D", "E", None)
+TRACK_IRREGULARITY = ("low", "high", None)
+
+
+def _check_pair(owner: str, name: str, value, lo: float | None, hi: float | None, unit: str = "") -> Range:
+    try:
+        a, b = (float(value[0]), float(value[1]))
+        if len(value) != 2:
+            raise TypeError
+    except (TypeError, ValueError, IndexError):
+        raise ParameterError(f"{owner}.{name} must be a pair (low, high), got {value!r}") from None
+    check_range(owner, f"{name}[0]", a, lo, hi, unit=unit)
+    check_range(owner, f"{name}[1]", b, a, hi, unit=unit)
+    return (a, b)
+
+
+@dataclass(frozen=True)
+class PlatoonEnvConfig:
+    """Fields shared by the car and the train platoon environments (see the subclasses for
+    the vehicle-specific defaults). Units are SI; times in s, distances in m, speeds in m/s."""
+
+    #: number of followers (agents ``follower_1 .. follower_N``; the leader is not an agent)
+    n_followers: int = 5
+    #: information-flow topology: "PF", "PLF", "BD", "BDL", "TPF", "TPLF" or a Topology
+    topology: Any = "PF"
+    #: "constant" (constant spacing ``spacing_m``) or "cth" (gap ``standstill_m + headway_s v``)
+    spacing_policy: str = "constant"
+    #: desired spacing [m] (cars: centre to centre; trains: adjacent carriage centres)
+    spacing_m: float = 12.0
+    #: CTH standstill spacing [m] (same reference points as ``spacing_m``)
+    standstill_m: float = 7.0
+    #: CTH time headway [s]
+    headway_s: float = 0.6
+    #: route: None (the built-in route), a Route, or a JSON/CSV file path
+    route: Any = None
+    #: surface irregularity class: cars ISO 8608 "A".."E", trains "low"/"high"; None: smooth
+    irregularity: str | None = "B"
+    #: irregularity seed when it is not randomised (None: the route's own seed)
+    irregularity_seed: int | None = None
+    #: surface condition when not randomised: "dry" or "wet"
+    friction: str = "dry"
+    #: V2V transport delay [s] (when not randomised)
+    delay_s: float = 0.0
+    #: V2V packet-loss probability per link and packet, in [0, 1)
+    packet_loss: float = 0.0
+    #: V2V broadcast period [s]; 0 broadcasts every control period
+    beacon_period_s: float = 0.0
+    #: control period of the agents [s]; the RL default is 0.1 s (10 Hz, the rate of typical
+    #: CACC implementations and of PPO-friendly horizons); the simulation driver uses 0.01 s
+    control_period_s: float = 0.1
+    #: dynamics integration step [s] (0.1 ms: the stiff tyre/contact modes need it)
+    dt_s: float = 1e-4
+    #: episode length [s of simulated time]; the episode is truncated after it
+    episode_length_s: float = 60.0
+    #: drive mode of the followers (action scaling, jerk limit) and of the leader by default
+    drive_mode: str = "normal"
+    #: rate-limit every follower's acceleration demand at the drive mode's jerk limit. Off by
+    #: default, as in the simulation driver: the adaptive law (designed without an actuator
+    #: model) becomes oscillatory behind a 2 m/s^3 (cars) / 0.5 m/s^3 (trains) rate limit at a
+    #: 0.1 s period (measured, 6 random episodes of 20 s: max spacing errors 7-90 m and 5 of 6
+    #: car episodes with a collision, against 1-11 m and none without it). Comfort enters the
+    #: reward through the jerk term instead; switch it on to train jerk-limited policies
+    jerk_limit: bool = False
+    #: length of a vehicle for the bumper gap [m] (trains: one carriage, the gap is coupler face
+    #: to coupler face between the trains)
+    vehicle_length_m: float = 4.9
+    #: collision: a bumper gap below this terminates the episode with ``collision_penalty`` [m]
+    min_gap_m: float = 0.5
+    #: the safety penalty grows quadratically as the bumper gap falls below this [m]
+    safety_gap_m: float = 3.0
+    #: reward weights (each term is dimensionless after its scale, see the env docstring)
+    w_spacing: float = 1.0
+    w_relative_speed: float = 0.1
+    w_jerk: float = 0.02
+    w_energy: float = 0.01
+    w_safety: float = 1.0
+    #: reward given to a follower whose gap fell below ``min_gap_m`` (subtracted)
+    collision_penalty: float = 100.0
+    #: observation scales (an observation entry is the physical value divided by its scale)
+    position_scale_m: float = 10.0
+    speed_scale_mps: float = 30.0
+    relative_speed_scale_mps: float = 5.0
+    accel_scale_mps2: float = 3.0
+    distance_scale_m: float = 1000.0
+    age_scale_s: float = 0.5
+    jerk_scale_mps3: float = 2.0
+    power_scale_w: float = 50e3
+    #: observations are clipped to [-obs_clip, obs_clip]
+    obs_clip: float = 10.0
+    # ---- domain randomisation (per episode, from the reset seed); ``randomize`` is the master switch
+    randomize: bool = True
+    #: random start position on the route (else the last vehicle starts 5 m (cars) / 10 m (trains) in)
+    randomize_start: bool = True
+    #: random initial speed (fraction of the limit), leader drive mode and speed-limit scaling
+    randomize_speed_profile: bool = True
+    initial_speed_fraction: Range = (0.0, 0.9)
+    #: the leader's drive mode is drawn from these; each must be within the followers' ``drive_mode``
+    #: limits (acceleration, deceleration, jerk), else the followers could not keep up
+    leader_drive_modes: tuple = ("eco", "normal")
+    speed_limit_scale: Range = (0.8, 1.0)
+    #: initial spacing errors drawn uniformly from this range [m] (when ``randomize``; else zero)
+    initial_spacing_error_m: Range = (-1.0, 1.0)
+    #: random vehicle masses: factor on each vehicle's (carbody) mass
+    randomize_mass: bool = True
+    mass_factor: Range = (0.9, 1.2)
+    #: random surface: wet with probability ``wet_probability``
+    randomize_friction: bool = True
+    wet_probability: float = 0.3
+    #: a new irregularity realisation per episode, drawn from a pool of this many
+    randomize_irregularity: bool = True
+    irregularity_pool: int = 4
+    #: random V2V delay drawn from ``delay_range_s``
+    randomize_delay: bool = True
+    delay_range_s: Range = (0.0, 0.1)
+
+    # ---------------------------------------------------------------------------------
+    _ROAD = True
+
+    def __post_init__(self) -> None:
+        o = type(self).__name__
+        if isinstance(self.n_followers, bool) or not isinstance(self.n_followers, int) or not 1 <= self.n_followers <= 32:
+            raise ParameterError(f"{o}.n_followers = {self.n_followers!r} is outside the allowed range [1, 32] (integer)")
+        from ..control import Topology
+
+        if isinstance(self.topology, Topology):
+            if self.topology.n_followers != self.n_followers:
+                raise ParameterError(f"{o}.topology has {self.topology.n_followers} followers; n_followers = {self.n_followers}")
+        else:
+            name = self.topology.upper() if isinstance(self.topology, str) else self.topology
+            check_choice(o, "topology", name, TOPOLOGIES)
+            object.__setattr__(self, "topology", name)
+        check_choice(o, "spacing_policy", self.spacing_policy, SPACING_POLICIES)
+        check_positive(o, "spacing_m", self.spacing_m, "m")
+        check_positive(o, "standstill_m", self.standstill_m, "m")
+        check_range(o, "headway_s", self.headway_s, 0.0, 5.0, unit="s")
+        check_choice(o, "irregularity", self.irregularity, ROAD_IRREGULARITY if self._ROAD else TRACK_IRREGULARITY)
+        if self.irregularity_seed is not None and (not isinstance(self.irregularity_seed, int) or self.irregularity_seed < 0):
+            raise ParameterError(f"{o}.irregularity_seed = {self.irregularity_seed!r} must be None or an integer >= 0")
+        check_choice(o, "friction", self.friction, ("dry", "wet"))
+        check_range(o, "delay_s", self.delay_s, 0.0, 2.0, unit="s")
+        check_range(o, "packet_loss", self.packet_loss, 0.0, 1.0, hi_open=True)
+        check_range(o, "beacon_period_s", self.beacon_period_s, 0.0, 2.0, unit="s")
+        check_range(o, "dt_s", self.dt_s, 1e-6, 1e-3, unit="s")
+        check_range(o, "control_period_s", self.control_period_s, 1e-3, 1.0, unit="s")
+        n = round(self.control_period_s / self.dt_s)
+        if abs(n * self.dt_s - self.control_period_s) > 1e-9 * self.control_period_s:
+            raise ParameterError(f"{o}.control_period_s = {self.control_period_s:.6g} s must be a whole multiple of "
+                                 f"dt_s = {self.dt_s:.6g} s")
+        check_range(o, "episode_length_s", self.episode_length_s, self.control_period_s, 3600.0, unit="s")
+        from ..control.cruise import CAR_DRIVE_MODES, TRAIN_DRIVE_MODES
+
+        modes = tuple(CAR_DRIVE_MODES if self._ROAD else TRAIN_DRIVE_MODES)
+        check_choice(o, "drive_mode", self.drive_mode, modes)
+        lm = tuple(self.leader_drive_modes)
+        if not lm:
+            raise ParameterError(f"{o}.leader_drive_modes must name at least one of {modes}")
+        follower = (CAR_DRIVE_MODES if self._ROAD else TRAIN_DRIVE_MODES)[self.drive_mode]
+        within = tuple(name for name, m in (CAR_DRIVE_MODES if self._ROAD else TRAIN_DRIVE_MODES).items()
+                       if m.max_accel_mps2 <= follower.max_accel_mps2 and m.max_decel_mps2 <= follower.max_decel_mps2
+                       and m.max_jerk_mps3 <= follower.max_jerk_mps3)
+        for k, m in enumerate(lm):
+            # a leader more aggressive than the followers' limits would leave them behind
+            check_choice(o, f"leader_drive_modes[{k}]", m, within)
+        object.__setattr__(self, "leader_drive_modes", lm)
+        check_positive(o, "vehicle_length_m", self.vehicle_length_m, "m")
+        check_nonnegative(o, "min_gap_m", self.min_gap_m, "m")
+        check_range(o, "safety_gap_m", self.safety_gap_m, self.min_gap_m, None, lo_open=True, unit="m")
+        for name in ("w_spacing", "w_relative_speed", "w_jerk", "w_energy", "w_safety", "collision_penalty"):
+            check_nonnegative(o, name, getattr(self, name))
+        for name in ("position_scale_m", "speed_scale_mps", "relative_speed_scale_mps", "accel_scale_mps2",
+                     "distance_scale_m", "age_scale_s", "jerk_scale_mps3", "power_scale_w", "obs_clip"):
+            check_positive(o, name, getattr(self, name))
+        object.__setattr__(self, "initial_speed_fraction",
+                           _check_pair(o, "initial_speed_fraction", self.initial_speed_fraction, 0.0, 1.0))
+        object.__setattr__(self, "speed_limit_scale", _check_pair(o, "speed_limit_scale", self.speed_limit_scale, 0.3, 1.0))
+        object.__setattr__(self, "initial_spacing_error_m",
+                           _check_pair(o, "initial_spacing_error_m", self.initial_spacing_error_m, -0.4 * self.spacing_m,
+                                       0.4 * self.spacing_m, "m"))
+        object.__setattr__(self, "mass_factor", _check_pair(o, "mass_factor", self.mass_factor, 0.8, 1.5))
+        check_range(o, "wet_probability", self.wet_probability, 0.0, 1.0)
+        if isinstance(self.irregularity_pool, bool) or not isinstance(self.irregularity_pool, int) \
+                or not 1 <= self.irregularity_pool <= 64:
+            raise ParameterError(f"{o}.irregularity_pool = {self.irregularity_pool!r} is outside the allowed range "
+                                 "[1, 64] (integer)")
+        object.__setattr__(self, "delay_range_s", _check_pair(o, "delay_range_s", self.delay_range_s, 0.0, 2.0, "s"))
+        for name in ("randomize", "randomize_start", "randomize_speed_profile", "randomize_mass", "randomize_friction",
+                     "randomize_irregularity", "randomize_delay", "jerk_limit"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{o}.{name} = {getattr(self, name)!r} must be True or False")
+
+    def rand(self, name: str) -> bool:
+        """Is the randomisation ``randomize_<name>`` on (and the master switch too)?"""
+        return self.randomize and getattr(self, f"randomize_{name}")
+
+    @classmethod
+    def from_kwargs(cls, **kwargs):
+        """Build from keyword arguments; an unknown name is an error listing the allowed fields."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        for k in kwargs:
+            if k not in names:
+                raise ParameterError(f"{cls.__name__}: unknown argument {k!r}; allowed: {', '.join(sorted(names))}")
+        return cls(**kwargs)
+
+
+@dataclass(frozen=True)
+class CarPlatoonConfig(PlatoonEnvConfig):
+    """Car platoon (the paper's car case): identical cars (``car``, default
+    :class:`~platoon_env.dynamics.CarParams`: 2.2 t sedan) 12 m apart centre to centre on the
+    built-in 10 km road with ISO 8608 class B irregularity."""
+
+    #: the car (None: CarParams())
+    car: Any = None
+
+
+@dataclass(frozen=True)
+class TrainPlatoonConfig(PlatoonEnvConfig):
+    """Train platoon (virtual coupling, the paper's train case): metro trains of 6 carriages
+    (``train``, default :class:`~platoon_env.dynamics.rail_params.TrainParams`), 49 m between
+    the centres of the adjacent carriages of adjacent trains (a 30 m gap), on the built-in
+    9 km metro line."""
+
+    n_followers: int = 2
+    spacing_m: float = 49.0
+    standstill_m: float = 39.0
+    headway_s: float = 1.0
+    irregularity: str | None = "low"
+    drive_mode: str = "normal"
+    vehicle_length_m: float = 19.0
+    min_gap_m: float = 2.0
+    safety_gap_m: float = 15.0
+    position_scale_m: float = 20.0
+    speed_scale_mps: float = 25.0
+    accel_scale_mps2: float = 1.0
+    jerk_scale_mps3: float = 0.75
+    power_scale_w: float = 2e6
+    leader_drive_modes: tuple = ("normal",)
+    #: the train (None: TrainParams(), T-M-M-M-M-T)
+    train: Any = None
+    _ROAD = False
+
+
+__all__ = ["SPACING_POLICIES", "TOPOLOGIES", "CarPlatoonConfig", "PlatoonEnvConfig", "TrainPlatoonConfig"]

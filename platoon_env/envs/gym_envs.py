@@ -1,0 +1,215 @@
+"""Gymnasium environments: one policy drives every follower (flat Box spaces), or one learning
+follower among followers that run the adaptive law.
+
+Registered on ``import platoon_env`` as ``platoon_env/CarPlatoon-v0``, ``platoon_env/TrainPlatoon-v0``,
+``platoon_env/CarPlatoonSingleFollower-v0`` and ``platoon_env/TrainPlatoonSingleFollower-v0``, each
+with a batched ``vector_entry_point`` (:mod:`platoon_env.envs.vector`).
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .._validation import ParameterError, check_choice, check_range
+from ..control import follower_name
+from ._core import PlatoonCore, check_actions
+from .car_platoon import _COMMON_DOC
+from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
+
+RENDER_MODES = ("human", "rgb_array")
+
+
+def _config(cls, config, kwargs, owner):
+    if config is None:
+        return cls.from_kwargs(**kwargs)
+    if kwargs:
+        raise ParameterError(f"{owner}: pass either config or keyword arguments, not both (got {sorted(kwargs)})")
+    if not isinstance(config, cls):
+        raise ParameterError(f"{owner}.config must be a {cls.__name__}, got {type(config).__name__}")
+    return config
+
+
+def learner_index(owner: str, learning_follower, n_followers: int) -> int:
+    """Array index of the learning follower from its 1-based rank (a named error if outside)."""
+    if isinstance(learning_follower, bool) or not isinstance(learning_follower, (int, np.integer)):
+        raise ParameterError(f"{owner}.learning_follower must be an integer rank in [1, {n_followers}], "
+                             f"got {learning_follower!r}")
+    check_range(owner, "learning_follower", learning_follower, 1, n_followers)
+    return int(learning_follower) - 1
+
+
+class _PlatoonGymEnv(gym.Env):
+    config_class: type[PlatoonEnvConfig] = PlatoonEnvConfig
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
+
+    def __init__(self, render_mode: str | None = None, config: PlatoonEnvConfig | None = None,
+                 learning_follower: int | None = None, **kwargs) -> None:
+        owner = type(self).__name__
+        self.config = _config(self.config_class, config, kwargs, owner)
+        if render_mode is not None:
+            check_choice(owner, "render_mode", render_mode, RENDER_MODES)
+        self.render_mode = render_mode
+        self.core = PlatoonCore(self.config, 1)
+        n, d = self.core.N, self.core.obs_dim
+        clip = float(self.config.obs_clip)
+        self.agent_names = [follower_name(i) for i in range(n)]
+        self.learner = None if learning_follower is None else learner_index(owner, learning_follower, n)
+        if self.learner is None:
+            self.observation_space = spaces.Box(-clip, clip, (n * d,), np.float32)
+            self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
+        else:
+            self.observation_space = spaces.Box(-clip, clip, (d,), np.float32)
+            self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self._renderer = None
+        if render_mode is not None:
+            from .rendering import PlatoonRenderer
+
+            self._renderer = PlatoonRenderer(render_mode)
+
+    @property
+    def observation_names(self) -> list[str]:
+        names = self.core.observation_names()
+        if self.learner is not None:
+            return names
+        return [f"{a}.{k}" for a in self.agent_names for k in names]
+
+    def _obs(self) -> np.ndarray:
+        o = self.core.obs[0]
+        return o[self.learner].copy() if self.learner is not None else o.reshape(-1).copy()
+
+    def _info(self) -> dict:
+        info = self.core.platoon_info(0)
+        if self.learner is not None:
+            info.update(self.core.agent_info(0, self.learner))
+        info["episode_setup"] = dict(self.core.episode[0])
+        return info
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.core.reset_platoon(0, self.np_random)
+        if self._renderer is not None:
+            self._renderer.reset(self)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(), self._info()
+
+    def step(self, action):
+        core = self.core
+        if self.learner is None:
+            a = check_actions(np.asarray(action, dtype=float).reshape(core.N), self.agent_names)
+            a = np.clip(a, -1.0, 1.0)
+            demand = core.action_to_accel(a)
+            acts = a
+        else:
+            a = check_actions(np.asarray(action, dtype=float).reshape(1), [self.agent_names[self.learner]])
+            a = np.clip(a, -1.0, 1.0)
+            demand = core.law_accel([0])[0]
+            demand[self.learner] = core.action_to_accel(a)[0]
+            acts = core.accel_to_action(demand)
+            acts[self.learner] = a[0]
+        core.step(demand[None, :], actions=acts[None, :])
+        reward = float(core.rewards[0].sum() if self.learner is None else core.rewards[0, self.learner])
+        if self._renderer is not None:
+            self._renderer.record(self)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(), reward, bool(core.terminated[0]), bool(core.truncated[0]), self._info()
+
+    def state(self) -> np.ndarray:
+        return self.core.global_state(0)
+
+    def render(self):
+        if self._renderer is None:
+            return None
+        return self._renderer.render(self)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        if d.get("_renderer") is not None:
+            from .rendering import PlatoonRenderer
+
+            d["_renderer"] = PlatoonRenderer(self.render_mode)
+        return d
+
+
+_GYM_DOC = """
+    ## Gymnasium spaces
+
+    ``CarPlatoon-v0`` / ``TrainPlatoon-v0``: observation ``Box(-obs_clip, obs_clip, (N * D,), float32)``, the
+    N followers' observations (below) concatenated in rank order; action ``Box(-1, 1, (N,), float32)``, one
+    normalised demand per follower; reward: the sum of the followers' rewards. The single-follower
+    variants (``learning_follower``, rank 1..N, default 1): observation ``(D,)`` and action ``(1,)`` of that
+    follower, reward its own; every other follower runs the adaptive spacing law
+    (:class:`~platoon_env.control.AdaptiveSpacingLaw`, the simulation driver's controller) on what its
+    topology lets it receive. ``info`` carries the platoon's spacing errors and gaps (arrays) and, in the
+    single-follower variants, the learner's physical quantities. Arguments: ``render_mode`` plus the
+    config fields as keyword arguments (or ``config=``).
+"""
+
+
+class CarPlatoonEnv(_PlatoonGymEnv):
+    __doc__ = """Car platoon, one policy for all followers (``platoon_env/CarPlatoon-v0``).
+
+    ## Description
+
+    The car platoon of :class:`~platoon_env.envs.car_platoon.CarPlatoonParallelEnv` (leader under cruise
+    control on the built-in road, 5 multibody followers 12 m apart, 0.1 s control period, 60 s episodes)
+    as a single-agent Gymnasium environment.
+""" + _GYM_DOC + _COMMON_DOC
+    config_class = CarPlatoonConfig
+
+    def __init__(self, render_mode: str | None = None, config: CarPlatoonConfig | None = None, **kwargs) -> None:
+        super().__init__(render_mode=render_mode, config=config, **kwargs)
+
+
+class TrainPlatoonEnv(_PlatoonGymEnv):
+    __doc__ = """Train platoon (virtual coupling), one policy for all follower trains (``platoon_env/TrainPlatoon-v0``).
+
+    ## Description
+
+    The train platoon of :class:`~platoon_env.envs.train_platoon.TrainPlatoonParallelEnv` (leader metro
+    train under cruise control, 2 follower trains of 6 carriages, 49 m carriage-centre spacing) as a
+    single-agent Gymnasium environment.
+""" + _GYM_DOC + _COMMON_DOC
+    config_class = TrainPlatoonConfig
+
+    def __init__(self, render_mode: str | None = None, config: TrainPlatoonConfig | None = None, **kwargs) -> None:
+        super().__init__(render_mode=render_mode, config=config, **kwargs)
+
+
+class CarPlatoonSingleFollowerEnv(_PlatoonGymEnv):
+    __doc__ = """Car platoon with one learning follower (``platoon_env/CarPlatoonSingleFollower-v0``).
+
+    ## Description
+
+    As ``CarPlatoon-v0``, but only the follower of rank ``learning_follower`` (default 1) is controlled
+    by the policy; the others run the adaptive spacing law.
+""" + _GYM_DOC + _COMMON_DOC
+    config_class = CarPlatoonConfig
+
+    def __init__(self, render_mode: str | None = None, config: CarPlatoonConfig | None = None,
+                 learning_follower: int = 1, **kwargs) -> None:
+        super().__init__(render_mode=render_mode, config=config, learning_follower=learning_follower, **kwargs)
+
+
+class TrainPlatoonSingleFollowerEnv(_PlatoonGymEnv):
+    __doc__ = """Train platoon with one learning follower train (``platoon_env/TrainPlatoonSingleFollower-v0``).
+
+    ## Description
+
+    As ``TrainPlatoon-v0``, but only the follower of rank ``learning_follower`` (default 1) is controlled
+    by the policy; the others run the adaptive spacing law.
+""" + _GYM_DOC + _COMMON_DOC
+    config_class = TrainPlatoonConfig
+
+    def __init__(self, render_mode: str | None = None, config: TrainPlatoonConfig | None = None,
+                 learning_follower: int = 1, **kwargs) -> None:
+        super().__init__(render_mode=render_mode, config=config, learning_follower=learning_follower, **kwargs)
+
+
+__all__ = ["CarPlatoonEnv", "CarPlatoonSingleFollowerEnv", "TrainPlatoonEnv", "TrainPlatoonSingleFollowerEnv"]
