@@ -116,8 +116,12 @@ class PlatoonEnvConfig:
     #: limits (acceleration, deceleration, jerk), else the followers could not keep up
     leader_drive_modes: tuple = ("eco", "normal")
     speed_limit_scale: Range = (0.8, 1.0)
-    #: initial spacing errors drawn uniformly from this range [m] (when ``randomize``; else zero)
-    initial_spacing_error_m: Range = (-1.0, 1.0)
+    #: initial spacing errors drawn uniformly from this range [m] (when ``randomize``; else zero).
+    #: The adaptive-law baseline is a high-gain linear law (about 27 m/s^2 per metre at first):
+    #: errors of a metre saturate every follower at once, and with the same limits ahead of it
+    #: the last ones cannot catch up. Over three 60 s episodes (seeds 0-2) its worst |error| was
+    #: 0.4-0.9 m (cars) and 0.2-0.4 m (trains) with this default, 0.8-3.8 m and 0.9-7.9 m with +-1 m
+    initial_spacing_error_m: Range = (-0.25, 0.25)
     #: random vehicle masses: factor on each vehicle's (carbody) mass
     randomize_mass: bool = True
     mass_factor: Range = (0.9, 1.2)

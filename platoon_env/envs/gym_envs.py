@@ -116,6 +116,14 @@ class _PlatoonGymEnv(gym.Env):
             self.render()
         return self._obs(), reward, bool(core.terminated[0]), bool(core.truncated[0]), self._info()
 
+    def baseline_action(self) -> np.ndarray:
+        """The adaptive spacing law's action for what this env's policy drives (all followers,
+        or the learning one), normalised like the action space: the baseline to compare a learned
+        policy with. Call it once per step (it advances the law's adaptive gains)."""
+        core = self.core
+        acts = np.clip(core.accel_to_action(core.law_accel([0])[0]), -1.0, 1.0).astype(np.float32)
+        return acts if self.learner is None else acts[self.learner:self.learner + 1]
+
     def state(self) -> np.ndarray:
         return self.core.global_state(0)
 
