@@ -35,6 +35,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-irregularity", action="store_true", help="smooth road or track")
     sim.add_argument("--no-compare", action="store_true", help="skip the smooth comparison run")
     sim.add_argument("--no-figures", action="store_true", help="write records and summary only")
+    sim.add_argument("--headway", type=float, default=0.0,
+                     help="constant time headway [s] on top of the standstill spacing (0: constant spacing)")
     sim.add_argument("--delay", type=float, default=0.0, help="V2V communication delay [s]")
     sim.add_argument("--packet-loss", type=float, default=0.0, help="V2V packet-loss probability [0, 1)")
     sim.add_argument("--control-period", type=float, default=0.01, help="control period [s]")
@@ -64,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         run = simulate_car_platoon if args.case == "car" else simulate_train_platoon
         common = dict(topology=args.topology, controller=args.controller, route=route, duration_s=args.duration,
                       seed=args.seed, dt_s=args.dt, control_period_s=args.control_period, delay_s=args.delay,
-                      packet_loss=args.packet_loss, drive_mode=args.drive_mode)
+                      packet_loss=args.packet_loss, drive_mode=args.drive_mode, headway_s=args.headway)
         summary = run(out, irregularity=not args.no_irregularity, progress=not args.quiet, **common)
         smooth = None
         if not args.no_irregularity and not args.no_compare:

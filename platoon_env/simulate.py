@@ -184,6 +184,17 @@ def _progress(total: int, enabled: bool):
 # Platoon of cars: the paper's Fig. 4 master loop
 # ---------------------------------------------------------------------------------------------
 
+def _spacing_policy(spacing_m: float, headway_s: float):
+    """Constant spacing ``spacing_m``, or with ``headway_s > 0`` a constant time headway whose
+    standstill distance is ``spacing_m`` (desired distance ``spacing_m + headway_s v``)."""
+    from .control import ConstantSpacing, ConstantTimeHeadway
+
+    check_nonnegative("simulate", "headway_s", headway_s, "s")
+    if headway_s > 0.0:
+        return ConstantTimeHeadway(standstill_m=spacing_m, headway_s=headway_s)
+    return ConstantSpacing(spacing_m)
+
+
 def make_spacing_controller(name: str, topology, policy):
     """The follower controller by name: 'adaptive' (the paper's law), 'acc', 'path', 'ploeg'."""
     from .control import ACC, MULTIBODY_LAW_PARAMS, AdaptiveSpacingLaw, PathCACC, PloegCACC
@@ -212,6 +223,7 @@ def simulate_car_platoon(
     dt_s: float = 1e-4,
     control_period_s: float = 0.01,
     spacing_m: float = 12.0,
+    headway_s: float = 0.0,
     delay_s: float = 0.0,
     packet_loss: float = 0.0,
     drive_mode: str = "normal",
@@ -238,7 +250,7 @@ def simulate_car_platoon(
     (:meth:`AdaptiveSpacingLaw.insert_follower <platoon_env.control.AdaptiveSpacingLaw.insert_follower>`).
     The spacing error of a car outside the platoon is NaN.
     """
-    from .control import CommunicationChannel, ConstantSpacing, Received, Topology
+    from .control import CommunicationChannel, Received, Topology
 
     route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
                                              car_length_m)
@@ -248,7 +260,7 @@ def simulate_car_platoon(
     sim.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
     mode = cruise.mode
     topo = Topology.named(topology, len(members) - 1)
-    law = make_spacing_controller(controller, topo, ConstantSpacing(spacing_m))
+    law = make_spacing_controller(controller, topo, _spacing_policy(spacing_m, headway_s))
     channel = None
     if delay_s > 0.0 or packet_loss > 0.0:
         channel = CommunicationChannel(delay_s=delay_s, packet_loss=packet_loss, seed=seed)
@@ -323,7 +335,8 @@ def simulate_car_platoon(
     cols = np.arange(time_s.size)
     x_ahead = ch["x_m"][np.maximum(pred, 0), cols[None, :]]
     # positive: the gap is larger than desired; NaN while a car is outside the platoon
-    err = np.where(pred >= 0, x_ahead - ch["x_m"][1:] - spacing_m, np.nan)
+    desired = spacing_m + headway_s * ch["v_mps"][1:]  # constant spacing, or constant time headway
+    err = np.where(pred >= 0, x_ahead - ch["x_m"][1:] - desired, np.nan)
     return _platoon_summary(time_s, ch, err, ch["x_m"][0] + front, ch["v_mps"][0], sim, route, wall, out_dir,
                             case="car platoon", topology=topology, controller=controller, seed=seed,
                             irregularity=irregularity, vehicle_length_m=car_length_m,
@@ -331,6 +344,7 @@ def simulate_car_platoon(
                             extra={"model_natural_frequencies_hz": car.vertical_mode_frequencies_hz(),
                                    **({"events": [dataclasses.asdict(e) for e in events]} if events else {})},
                             metadata={"car": car, "dt_s": dt_s, "control_period_s": control_period_s,
+                                      "spacing_m": spacing_m, "headway_s": headway_s,
                                       "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode})
 
 
@@ -424,6 +438,7 @@ def simulate_train_platoon(
     dt_s: float = 1e-4,
     control_period_s: float = 0.01,
     spacing_m: float = 49.0,
+    headway_s: float = 0.0,
     drive_mode: str = "normal",
     delay_s: float = 0.0,
     packet_loss: float = 0.0,
@@ -433,7 +448,7 @@ def simulate_train_platoon(
     followers under the spacing controller; ``spacing_m`` between the centres of the adjacent
     carriages of adjacent trains (49 m: a 30 m gap). Whole-train T/B forces are split over the
     carriages by :func:`distribute_train_force`; each carriage is simulated."""
-    from .control import CommunicationChannel, ConstantSpacing, Received, Topology
+    from .control import CommunicationChannel, Received, Topology
     from .control.cruise import TRAIN_DRIVE_MODES
     from .dynamics.rail_params import TrainParams
     from .dynamics.train_platoon import TrainPlatoonDynamics
@@ -467,7 +482,7 @@ def simulate_train_platoon(
     # the controller's coordinate of a train is its front carriage's centre: front centres are
     # (n_per - 1) carriage lengths plus the carriage-centre spacing apart
     front_spacing = (n_per - 1) * c.length_m + spacing_m
-    law = make_spacing_controller(controller, topo, ConstantSpacing(front_spacing))
+    law = make_spacing_controller(controller, topo, _spacing_policy(front_spacing, headway_s))
     channel = None
     if delay_s > 0.0 or packet_loss > 0.0:
         channel = CommunicationChannel(delay_s=delay_s, packet_loss=packet_loss, seed=seed)
@@ -506,7 +521,8 @@ def simulate_train_platoon(
     wall = time.perf_counter() - t_wall
     time_s, ch = _stack_records(chunks)
     rear = fronts + n_per - 1
-    err = (ch["x_m"][rear[:-1]] - ch["x_m"][fronts[1:]]) - spacing_m
+    v_follow = ch["v_mps"][fronts[1:]]
+    err = (ch["x_m"][rear[:-1]] - ch["x_m"][fronts[1:]]) - (spacing_m + headway_s * v_follow)
     lead_v = ch["v_mps"][:n_per].mean(axis=0)
     from .metrics import psd_peaks, psd_welch
 
@@ -520,4 +536,5 @@ def simulate_train_platoon(
                                    "wheel_rail_fz_psd_peaks_hz": [float(f) for f in psd_peaks(f_wr, p_wr, n=3)],
                                    "wheel_rail_fz_psd_vehicle": int(k3)},
                             metadata={"train": train, "dt_s": dt_s, "control_period_s": control_period_s,
+                                      "spacing_m": spacing_m, "headway_s": headway_s,
                                       "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode})

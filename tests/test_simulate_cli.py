@@ -83,3 +83,18 @@ def test_full_default_road_without_speed_limit_violation(tmp_path):
     assert s["speed_limit_violation_time_s"] == 0.0
     assert s["max_speed_mps"] > 27.0  # it did reach the 100 km/h section
     assert s["min_tyre_fz_front_n"] > 0.0  # class B road: the front tyre never leaves the road
+
+
+def test_cli_constant_time_headway_option(tmp_path, capsys):
+    out = tmp_path / "cth"
+    rc = main(["simulate", "car", "--out", str(out), "--duration", "20", "--quiet", "--headway", "0.6",
+               "--no-compare", "--no-figures", "--no-irregularity"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    with h5py.File(out / "records.h5") as f:
+        gap = f["vehicle_0/x_m"][-1] - f["vehicle_1/x_m"][-1]
+        v1 = f["vehicle_1/v_mps"][-1]
+        meta = json.loads(f.attrs["metadata"])
+    assert meta["headway_s"] == 0.6 and v1 > 10.0
+    assert gap == pytest.approx(12.0 + 0.6 * v1, abs=0.5)  # the gap grew with the speed (constant spacing: 12 m)
+    assert max(summary["max_abs_spacing_error_m"]) < 1.0
