@@ -184,6 +184,17 @@ def _progress(total: int, enabled: bool):
 # Platoon of cars: the paper's Fig. 4 master loop
 # ---------------------------------------------------------------------------------------------
 
+#: Time headway [s] of the controllers that are defined only with one (ACC, Ploeg's CACC), used
+#: when the run asks for constant spacing: their published defaults (Plexe's ACC, Ploeg 2011).
+CONTROLLER_HEADWAY_S = {"acc": 1.2, "ploeg": 0.7}
+
+
+def _run_headway(controller: str, headway_s: float) -> float:
+    """The headway the run uses: the one asked for, or the controller's own if it needs one."""
+    check_nonnegative("simulate", "headway_s", headway_s, "s")
+    return headway_s if headway_s > 0.0 else CONTROLLER_HEADWAY_S.get(controller, 0.0)
+
+
 def _spacing_policy(spacing_m: float, headway_s: float):
     """Constant spacing ``spacing_m``, or with ``headway_s > 0`` a constant time headway whose
     standstill distance is ``spacing_m`` (desired distance ``spacing_m + headway_s v``)."""
@@ -203,10 +214,10 @@ def make_spacing_controller(name: str, topology, policy):
     if name == "adaptive":
         return AdaptiveSpacingLaw(topology, policy, MULTIBODY_LAW_PARAMS)
     if name == "acc":
-        return ACC(topology)
+        return ACC(topology, policy)
     if name == "path":
         return PathCACC(topology, policy)
-    return PloegCACC(topology)
+    return PloegCACC(topology, policy)
 
 
 def simulate_car_platoon(
@@ -260,6 +271,8 @@ def simulate_car_platoon(
     sim.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
     mode = cruise.mode
     topo = Topology.named(topology, len(members) - 1)
+    check_choice("simulate", "controller", controller, ("adaptive", "acc", "path", "ploeg"))
+    headway_s = _run_headway(controller, headway_s)  # the errors are measured against this policy
     law = make_spacing_controller(controller, topo, _spacing_policy(spacing_m, headway_s))
     channel = None
     if delay_s > 0.0 or packet_loss > 0.0:
@@ -341,7 +354,8 @@ def simulate_car_platoon(
                             case="car platoon", topology=topology, controller=controller, seed=seed,
                             irregularity=irregularity, vehicle_length_m=car_length_m,
                             comfort_vehicle=min(3, n_cars - 1),
-                            extra={"model_natural_frequencies_hz": car.vertical_mode_frequencies_hz(),
+                            extra={"spacing_m": spacing_m, "headway_s": headway_s,
+                                   "model_natural_frequencies_hz": car.vertical_mode_frequencies_hz(),
                                    **({"events": [dataclasses.asdict(e) for e in events]} if events else {})},
                             metadata={"car": car, "dt_s": dt_s, "control_period_s": control_period_s,
                                       "spacing_m": spacing_m, "headway_s": headway_s,
@@ -482,6 +496,8 @@ def simulate_train_platoon(
     # the controller's coordinate of a train is its front carriage's centre: front centres are
     # (n_per - 1) carriage lengths plus the carriage-centre spacing apart
     front_spacing = (n_per - 1) * c.length_m + spacing_m
+    check_choice("simulate", "controller", controller, ("adaptive", "acc", "path", "ploeg"))
+    headway_s = _run_headway(controller, headway_s)
     law = make_spacing_controller(controller, topo, _spacing_policy(front_spacing, headway_s))
     channel = None
     if delay_s > 0.0 or packet_loss > 0.0:
@@ -532,7 +548,8 @@ def simulate_train_platoon(
                             case="train platoon", topology=topology, controller=controller, seed=seed,
                             irregularity=irregularity, vehicle_length_m=length,
                             comfort_vehicle=k3,
-                            extra={"model_natural_frequencies_hz": c.vertical_mode_frequencies_hz(),
+                            extra={"spacing_m": spacing_m, "headway_s": headway_s,
+                                   "model_natural_frequencies_hz": c.vertical_mode_frequencies_hz(),
                                    "wheel_rail_fz_psd_peaks_hz": [float(f) for f in psd_peaks(f_wr, p_wr, n=3)],
                                    "wheel_rail_fz_psd_vehicle": int(k3)},
                             metadata={"train": train, "dt_s": dt_s, "control_period_s": control_period_s,

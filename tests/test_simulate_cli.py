@@ -98,3 +98,24 @@ def test_cli_constant_time_headway_option(tmp_path, capsys):
     assert meta["headway_s"] == 0.6 and v1 > 10.0
     assert gap == pytest.approx(12.0 + 0.6 * v1, abs=0.5)  # the gap grew with the speed (constant spacing: 12 m)
     assert max(summary["max_abs_spacing_error_m"]) < 1.0
+
+
+@pytest.mark.parametrize("controller, topology, headway", [("acc", "PF", 1.2), ("ploeg", "PF", 0.7),
+                                                           ("path", "PLF", 0.0)])
+def test_baseline_controllers_are_measured_against_their_own_spacing_policy(controller, topology, headway):
+    from platoon_env.simulate import simulate_car_platoon
+
+    s = simulate_car_platoon(None, duration_s=20.0, controller=controller, topology=topology, progress=False,
+                             irregularity=False)
+    assert s["controller"] == controller and s["headway_s"] == headway
+    # errors against the controller's own policy (12 m + h v), not against 12 m: at 10-16 m/s a
+    # 1.2 s headway is 12-19 m more than constant spacing
+    assert max(s["max_abs_spacing_error_m"]) < 0.1
+
+
+def test_path_cacc_needs_the_leader_link():
+    from platoon_env._validation import ParameterError
+    from platoon_env.simulate import simulate_car_platoon
+
+    with pytest.raises(ParameterError, match="must receive from the leader"):
+        simulate_car_platoon(None, duration_s=1.0, controller="path", topology="PF", progress=False)
