@@ -336,7 +336,9 @@ def simulate_car_platoon(
         pred = np.full(n_cars, -1)
         pred[m[1:]] = m[:-1]
         predecessors.append(np.broadcast_to(pred, (rec.time_s.size, n_cars)))
-        accel = rec.channel("ax_mps2")[0, :, -1].copy()
+        # what each car broadcasts as its acceleration: its centre of mass's mean over the last
+        # period (the carbody's instantaneous one carries the suspension vibrations)
+        accel = (sim.centre_of_mass_speed_mps()[0] - v) / control_period_s
         t += control_period_s
         bar.update(1)
         if sim.status[0] != 0:
@@ -528,7 +530,7 @@ def simulate_train_platoon(
         traction, brake, _ = sim.distribute(demand[None, :])
         rec = sim.advance(traction, brake, control_period_s)
         chunks.append(rec)
-        accel = rec.channel("ax_mps2")[0, :, -1].reshape(n_trains, n_per).mean(axis=1)
+        accel = (sim.train_centre_of_mass_speed_mps()[0] - v) / control_period_s  # mean over the period
         t += control_period_s
         bar.update(1)
         if sim.status[0] != 0:

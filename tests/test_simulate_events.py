@@ -57,8 +57,9 @@ def test_law_keeps_working_under_delay_and_packet_loss():
                                  packet_loss=0.1, seed=3)
     assert not lossy["numerical_failure"]
     worst_ideal, worst_lossy = max(ideal["max_abs_spacing_error_m"]), max(lossy["max_abs_spacing_error_m"])
-    # the channel costs something: in PF the start-up transient now grows by about 0.16 m per
-    # car (0.99 m at the tail against 0.15 m) ...
-    assert 2.0 * worst_ideal < worst_lossy < 1.5
+    # the channel costs something: the start-up transient grows faster along the PF platoon
+    # (0.27 m at the tail against 0.15 m; 0.99 m without the received accelerations in the
+    # prediction over the data's age) ...
+    assert 1.2 * worst_ideal < worst_lossy < 0.5
     # ... but once the leader runs at a steady speed the errors are back to the ideal ones
     assert max(lossy["steady_abs_spacing_error_m"]) < 0.01

@@ -297,9 +297,11 @@ class _CarPlant(_PlantBase):
         self.force = forces
         self.traction_power = traction * np.abs(v)
         # a platoon whose state blew up gets zero torques (it is frozen and flagged by the kernel)
-        rec = self.sim.advance(_finite(drive, nan=0.0, posinf=0.0, neginf=0.0),
-                               _finite(brake, nan=0.0, posinf=0.0, neginf=0.0), self.dt)
-        self.accel = _finite(rec.channel("ax_mps2")[:, :, -1])
+        self.sim.advance(_finite(drive, nan=0.0, posinf=0.0, neginf=0.0),
+                         _finite(brake, nan=0.0, posinf=0.0, neginf=0.0), self.dt)
+        # acceleration (observed, broadcast): the centre of mass's mean over the period, as in
+        # the simulation driver (the carbody's instantaneous one carries the suspension vibrations)
+        self.accel = _finite((self.speeds() - v) / self.dt)
 
 
 class _TrainPlant(_PlantBase):
@@ -454,9 +456,8 @@ class _TrainPlant(_PlantBase):
                 power[b, t] = sum(s.traction_n) * abs(v[b, t])
         self.force = demand
         self.traction_power = power
-        rec = self.sim.advance(trac, fric, self.dt)
-        ax = _finite(rec.channel("ax_mps2")[:, :, -1])
-        self.accel = ax.reshape(self.B, self.n_veh, n_per).mean(axis=2)
+        self.sim.advance(trac, fric, self.dt)
+        self.accel = _finite((self.speeds() - v) / self.dt)  # the centre of mass's mean over the period
 
 
 # ------------------------------------------------------------------------------------------

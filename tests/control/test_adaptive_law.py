@@ -351,15 +351,24 @@ def test_reads_only_the_allowed_entries(name, lag):
     u_masked = AdaptiveSpacingLaw(top, params=params).step(_masked(rx, top), 0.01)
     np.testing.assert_array_equal(u_full, u_masked)
     assert np.isfinite(u_masked).all()
-    if lag is None:  # the models.md observer uses position and speed only
+    if lag is None:
+        # the models.md observer uses position and speed only; a received acceleration serves
+        # only the prediction over the data's age, and where it is NaN that prediction is at
+        # constant speed
         own = rx.own.copy()
         own[:, 2] = np.nan
         m = _masked(rx, top)
         nb, ld = m.neighbours.copy(), m.leader.copy()
         nb[..., 2] = np.nan
         ld[..., 2] = np.nan
-        u_pv = AdaptiveSpacingLaw(top, params=params).step(Received(own, nb, ld, m.gap_m, m.gap_rate_mps, age_s=m.age_s), 0.01)
-        np.testing.assert_array_equal(u_pv, u_full)
+        fresh = AdaptiveSpacingLaw(top, params=params).step(Received(rx.own, m.neighbours, m.leader, m.gap_m,
+                                                                     m.gap_rate_mps, age_s=None), 0.01)
+        u_pv = AdaptiveSpacingLaw(top, params=params).step(Received(own, nb, ld, m.gap_m, m.gap_rate_mps, age_s=None), 0.01)
+        np.testing.assert_array_equal(u_pv, fresh)
+        aged = AdaptiveSpacingLaw(top, params=params).step(Received(own, nb, ld, m.gap_m, m.gap_rate_mps, age_s=m.age_s), 0.01)
+        assert np.isfinite(aged).all()
+        if np.nanmax(m.age_s) > 0.0 and np.any(np.asarray(m.neighbours)[..., 2][np.isfinite(m.neighbours[..., 2])]):
+            assert not np.array_equal(aged, u_full)  # with accelerations the prediction differs
 
 
 def test_nan_in_a_read_entry_names_the_follower():
