@@ -56,8 +56,12 @@ class Policy:
         self.slot_offsets = core.slot_offsets
         self.rng = np.random.default_rng()
 
+    #: mixed into the seed, so that a policy seeded like its env draws a stream of its own
+    #: (``default_rng(seed)`` is the very stream the env's ``np_random`` draws from)
+    SEED_TAG = 0x504F4C
+
     def reset(self, seed: int | None = None) -> None:
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(None if seed is None else [int(seed), self.SEED_TAG])
 
     def act(self, observations: dict) -> dict:
         raise NotImplementedError

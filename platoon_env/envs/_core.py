@@ -591,31 +591,35 @@ class PlatoonCore:
         # default start as the simulation driver: the last car's rear axle 5 m / the last train's
         # rear carriage centre 10 m + half a carriage into the route
         start_default = rear_margin + (0.5 * plant.L + self.span_m if self.train else self.plant.base.cg_to_rear_axle_m)
+        # Every factor is drawn, always in this order, and the switches only decide whether the
+        # draw is used: turning one randomisation off leaves every other draw of a seed unchanged
+        # (ablations compare like with like).
+        reserve = float(np.max(self.route.speed_limit_mps)) * cfg.episode_length_s + V * (self.policy.desired_gap(30.0)) + 50.0
+        hi = max(L - reserve, start_default)
+        u_start = float(rng.uniform(0.0, 1.0))
+        k_mode = int(rng.integers(len(cfg.leader_drive_modes)))
+        u_scale = float(rng.uniform(*cfg.speed_limit_scale))
+        u_frac = float(rng.uniform(*cfg.initial_speed_fraction))
+        u_err = rng.uniform(*cfg.initial_spacing_error_m, size=N)
+        u_mass = rng.uniform(*cfg.mass_factor, size=V)
+        u_wet = float(rng.random())
+        k_pool_draw = int(rng.integers(len(plant.pool_seeds)))
+        u_delay = float(rng.uniform(*cfg.delay_range_s))
+        channel_seed = int(rng.integers(2**31 - 1))
         # 1 start position of the last vehicle's reference point
-        if cfg.rand("start"):
-            reserve = float(np.max(self.route.speed_limit_mps)) * cfg.episode_length_s + V * (self.policy.desired_gap(30.0)) + 50.0
-            hi = max(L - reserve, start_default)
-            x_last = float(rng.uniform(start_default, hi))
-        else:
-            x_last = start_default
+        x_last = start_default + u_start * (hi - start_default) if cfg.rand("start") else start_default
         # 2 speed profile
         if cfg.rand("speed_profile"):
-            mode_name = cfg.leader_drive_modes[int(rng.integers(len(cfg.leader_drive_modes)))]
-            scale = float(rng.uniform(*cfg.speed_limit_scale))
-            frac = float(rng.uniform(*cfg.initial_speed_fraction))
+            mode_name, scale, frac = cfg.leader_drive_modes[k_mode], u_scale, u_frac
         else:
             mode_name, scale, frac = cfg.drive_mode, 1.0, 0.0
         # 3 initial spacing errors
-        if cfg.randomize:
-            err0 = rng.uniform(*cfg.initial_spacing_error_m, size=N)
-        else:
-            err0 = np.zeros(N)
+        err0 = u_err if cfg.randomize else np.zeros(N)
         # 4 masses, 5 friction, 6 irregularity realisation, 7 delay
-        mass_f = rng.uniform(*cfg.mass_factor, size=V) if cfg.rand("mass") else np.ones(V)
-        wet = bool(rng.random() < cfg.wet_probability) if cfg.rand("friction") else cfg.friction == "wet"
-        k_pool = int(rng.integers(len(plant.pool_seeds))) if len(plant.pool_seeds) > 1 else 0
-        delay = float(rng.uniform(*cfg.delay_range_s)) if cfg.rand("delay") else cfg.delay_s
-        channel_seed = int(rng.integers(2**31 - 1))
+        mass_f = u_mass if cfg.rand("mass") else np.ones(V)
+        wet = bool(u_wet < cfg.wet_probability) if cfg.rand("friction") else cfg.friction == "wet"
+        k_pool = k_pool_draw
+        delay = u_delay if cfg.rand("delay") else cfg.delay_s
         route_l = self.route
         if scale != 1.0:
             route_l = dataclasses.replace(self.route, speed_limit_mps=self.route.speed_limit_mps * scale)
@@ -823,13 +827,17 @@ class PlatoonCore:
             "spacing": cfg.w_spacing * np.minimum((err / cfg.position_scale_m) ** 2, 100.0),
             "relative_speed": cfg.w_relative_speed * np.minimum((rel / cfg.relative_speed_scale_mps) ** 2, 100.0),
             "jerk": cfg.w_jerk * np.minimum((jerk / cfg.jerk_scale_mps3) ** 2, 100.0),
-            "energy": cfg.w_energy * power / cfg.power_scale_w,
+            "energy": cfg.w_energy * np.minimum(power / cfg.power_scale_w, 100.0),
             "safety": cfg.w_safety * (np.clip((cfg.safety_gap_m - gap) / cfg.safety_gap_m, 0.0, 1.0) ** 2),
         }
         reward = -sum(terms.values())
-        collided = gap < cfg.min_gap_m
-        reward = reward - cfg.collision_penalty * collided
         failed = self.plant.status[which] != 0
+        # a failed platoon's gaps are not physical (NaN reads as -1): no collision there
+        collided = (gap < cfg.min_gap_m) & ~failed[:, None]
+        # a collision costs its penalty plus every remaining step at the largest per-step cost,
+        # so that ending an episode by crashing never pays more than driving it to its end
+        remaining = np.maximum(self.max_steps - self.steps[which], 0)[:, None]
+        reward = reward - (cfg.collision_penalty + remaining * cfg.max_step_cost) * collided
         reward = np.where(failed[:, None], 0.0, reward)
         for k, val in terms.items():
             self.terms[k][which] = val
@@ -837,9 +845,10 @@ class PlatoonCore:
         self.collided[which] = collided
         lead_front = self.plant.body_positions()[which, 0] + self.plant.front_offset_m
         at_end = lead_front >= self.route.length_m - 1.0
-        term = collided.any(axis=1) | failed
+        # a solver failure is not an end of the task: the episode is truncated (flagged in infos)
+        term = collided.any(axis=1)
         self.terminated[which] = term
-        self.truncated[which] = ~term & ((self.steps[which] >= self.max_steps) | at_end)
+        self.truncated[which] = ~term & ((self.steps[which] >= self.max_steps) | at_end | failed)
 
     # ------------------------------------------------------------------ global state / infos
     def global_state(self, b: int) -> np.ndarray:

@@ -91,6 +91,10 @@ class PlatoonParallelEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError(f"{type(self).__name__}.step called after the episode ended; call reset()")
         n = self.core.N
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"{type(self).__name__}.step: no action for {', '.join(missing)}; every live agent "
+                             f"needs one ({self.agents})")
         act = np.zeros(n)
         for a, val in actions.items():
             if a not in self._index:

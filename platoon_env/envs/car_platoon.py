@@ -13,7 +13,7 @@ _COMMON_DOC = """
 
     | entries | meaning | scale |
     |---|---|---|
-    | `speed`, `accel` | own speed, own carbody acceleration | `speed_scale_mps`, `accel_scale_mps2` |
+    | `speed`, `accel` | own speed, own acceleration (the centre of mass's mean over the last period) | `speed_scale_mps`, `accel_scale_mps2` |
     | `spacing_error` | gap to the vehicle ahead minus the desired gap (positive: too far) | `position_scale_m` |
     | `gap_rate` | speed of the vehicle ahead minus own (range sensor) | `relative_speed_scale_mps` |
     | `prev_action`, `rank` | previous (clipped) action, platoon rank / N | - |
@@ -39,15 +39,18 @@ _COMMON_DOC = """
     + w_jerk (j / jerk_scale)^2 + w_energy P / power_scale + w_safety max(0, (safety_gap - g) / safety_gap)^2)``
     with ``e`` the spacing error, ``dv`` the gap rate, ``j`` the jerk of the period-mean acceleration of the
     vehicle's centre of mass (suspension vibration filtered out), ``P`` the traction power and
-    ``g`` the bumper gap (quadratic terms capped at 100 each). A bumper gap below ``min_gap_m`` is a
-    collision: that agent gets ``-collision_penalty`` more and the episode terminates for all agents.
+    ``g`` the bumper gap (terms capped at 100 each after their scales). A bumper gap below ``min_gap_m``
+    is a collision: that agent loses ``collision_penalty`` plus every remaining step at the largest
+    per-step cost (``config.max_step_cost``), so that crashing never pays, and the episode terminates
+    for all agents.
     ``infos[agent]["reward_terms"]`` has the terms.
 
     ## Episode end
 
-    Terminated: a collision, or a numerical failure of the multibody solver (``info["numerical_failure"]``
-    True with ``info["failure_message"]``; observations stay finite, rewards 0). Truncated: after
-    ``episode_length_s`` (default 60 s) or when the leader reaches the route end.
+    Terminated: a collision. Truncated: after ``episode_length_s`` (default 60 s), when the leader
+    reaches the route end, or on a numerical failure of the multibody solver, which is no end of
+    the task (``info["numerical_failure"]`` True with ``info["failure_message"]``; observations stay
+    finite, rewards 0, no collision is flagged).
 
     ## Infos
 

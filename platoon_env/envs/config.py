@@ -45,8 +45,9 @@ class PlatoonEnvConfig:
     spacing_policy: str = "constant"
     #: desired spacing [m] (cars: centre to centre; trains: adjacent carriage centres)
     spacing_m: float = 12.0
-    #: CTH standstill spacing [m] (same reference points as ``spacing_m``)
-    standstill_m: float = 7.0
+    #: CTH standstill spacing [m] (same reference points as ``spacing_m``); 8.5 m between car
+    #: centres leaves a 3.6 m bumper gap, clear of the safety term's 3 m
+    standstill_m: float = 8.5
     #: CTH time headway [s]
     headway_s: float = 0.6
     #: route: None (the built-in route), a Route, or a JSON/CSV file path
@@ -92,7 +93,8 @@ class PlatoonEnvConfig:
     w_jerk: float = 0.02
     w_energy: float = 0.01
     w_safety: float = 1.0
-    #: reward given to a follower whose gap fell below ``min_gap_m`` (subtracted)
+    #: penalty of a follower whose gap fell below ``min_gap_m``; on top of it the collision costs
+    #: every remaining step of the episode at :attr:`max_step_cost`, so crashing never pays
     collision_penalty: float = 100.0
     #: observation scales (an observation entry is the physical value divided by its scale)
     position_scale_m: float = 10.0
@@ -187,6 +189,9 @@ class PlatoonEnvConfig:
         check_positive(o, "vehicle_length_m", self.vehicle_length_m, "m")
         check_nonnegative(o, "min_gap_m", self.min_gap_m, "m")
         check_range(o, "safety_gap_m", self.safety_gap_m, self.min_gap_m, None, lo_open=True, unit="m")
+        # the desired spacing itself must not be penalised (nor start the platoon collided)
+        for name in ("spacing_m", "standstill_m"):
+            check_range(o, name, getattr(self, name), self.vehicle_length_m + self.safety_gap_m, None, unit="m")
         for name in ("w_spacing", "w_relative_speed", "w_jerk", "w_energy", "w_safety", "collision_penalty"):
             check_nonnegative(o, name, getattr(self, name))
         for name in ("position_scale_m", "speed_scale_mps", "relative_speed_scale_mps", "accel_scale_mps2",
@@ -209,6 +214,12 @@ class PlatoonEnvConfig:
                      "randomize_irregularity", "randomize_delay", "jerk_limit"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{o}.{name} = {getattr(self, name)!r} must be True or False")
+
+    @property
+    def max_step_cost(self) -> float:
+        """The largest cost one follower can get in one step: every term at its cap (100 after
+        its scale; the safety term at 1)."""
+        return 100.0 * (self.w_spacing + self.w_relative_speed + self.w_jerk + self.w_energy) + self.w_safety
 
     def rand(self, name: str) -> bool:
         """Is the randomisation ``randomize_<name>`` on (and the master switch too)?"""

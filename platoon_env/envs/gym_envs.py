@@ -51,6 +51,7 @@ class _PlatoonGymEnv(gym.Env):
             check_choice(owner, "render_mode", render_mode, RENDER_MODES)
         self.render_mode = render_mode
         self.core = PlatoonCore(self.config, 1)
+        self._law_cache = None
         n, d = self.core.N, self.core.obs_dim
         clip = float(self.config.obs_clip)
         self.agent_names = [follower_name(i) for i in range(n)]
@@ -79,14 +80,15 @@ class _PlatoonGymEnv(gym.Env):
         return o[self.learner].copy() if self.learner is not None else o.reshape(-1).copy()
 
     def _info(self) -> dict:
-        info = self.core.platoon_info(0)
+        info = self.core.platoon_info(0)  # platoon-wide arrays, the same in every variant
         if self.learner is not None:
-            info.update(self.core.agent_info(0, self.learner))
+            info["learner"] = self.core.agent_info(0, self.learner)
         info["episode_setup"] = dict(self.core.episode[0])
         return info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        self._law_cache = None
         self.core.reset_platoon(0, self.np_random)
         if self._renderer is not None:
             self._renderer.reset(self)
@@ -104,7 +106,7 @@ class _PlatoonGymEnv(gym.Env):
         else:
             a = check_actions(np.asarray(action, dtype=float).reshape(1), [self.agent_names[self.learner]])
             a = np.clip(a, -1.0, 1.0)
-            demand = core.law_accel([0])[0]
+            demand = self._law_demand()
             demand[self.learner] = core.action_to_accel(a)[0]
             acts = core.accel_to_action(demand)
             acts[self.learner] = a[0]
@@ -116,12 +118,21 @@ class _PlatoonGymEnv(gym.Env):
             self.render()
         return self._obs(), reward, bool(core.terminated[0]), bool(core.truncated[0]), self._info()
 
+    def _law_demand(self) -> np.ndarray:
+        """The adaptive law's demands (N,) for the current step, computed once per step (the law
+        integrates its adaptive gains when it runs): :meth:`baseline_action` and :meth:`step`
+        share them."""
+        core = self.core
+        step = int(core.steps[0])
+        if self._law_cache is None or self._law_cache[0] != step:
+            self._law_cache = (step, core.law_accel([0])[0].copy())
+        return self._law_cache[1].copy()
+
     def baseline_action(self) -> np.ndarray:
         """The adaptive spacing law's action for what this env's policy drives (all followers,
         or the learning one), normalised like the action space: the baseline to compare a learned
-        policy with. Call it once per step (it advances the law's adaptive gains)."""
-        core = self.core
-        acts = np.clip(core.accel_to_action(core.law_accel([0])[0]), -1.0, 1.0).astype(np.float32)
+        policy with. Calling it any number of times per step changes nothing."""
+        acts = np.clip(self.core.accel_to_action(self._law_demand()), -1.0, 1.0).astype(np.float32)
         return acts if self.learner is None else acts[self.learner:self.learner + 1]
 
     def state(self) -> np.ndarray:
@@ -154,10 +165,17 @@ _GYM_DOC = """
     variants (``learning_follower``, rank 1..N, default 1): observation ``(D,)`` and action ``(1,)`` of that
     follower, reward its own; every other follower runs the adaptive spacing law
     (:class:`~platoon_env.control.AdaptiveSpacingLaw`, the simulation driver's controller) on what its
-    topology lets it receive. ``info`` carries the platoon's spacing errors and gaps (arrays) and, in the
-    single-follower variants, the learner's physical quantities. Arguments: ``render_mode`` plus the
+    topology lets it receive. ``info`` carries the platoon's spacing errors and gaps (arrays, every
+    variant) and, in the single-follower variants, the learner's physical quantities under ``"learner"``. Arguments: ``render_mode`` plus the
     config fields as keyword arguments (or ``config=``).
 """
+
+
+def _no_learner(owner: str, kwargs: dict) -> None:
+    if "learning_follower" in kwargs:
+        raise ParameterError(f"{owner}: learning_follower is an argument of the single-follower ids "
+                             f"(platoon_env/CarPlatoonSingleFollower-v0, platoon_env/TrainPlatoonSingleFollower-v0); "
+                             f"this one drives every follower")
 
 
 class CarPlatoonEnv(_PlatoonGymEnv):
@@ -172,6 +190,7 @@ class CarPlatoonEnv(_PlatoonGymEnv):
     config_class = CarPlatoonConfig
 
     def __init__(self, render_mode: str | None = None, config: CarPlatoonConfig | None = None, **kwargs) -> None:
+        _no_learner(type(self).__name__, kwargs)
         super().__init__(render_mode=render_mode, config=config, **kwargs)
 
 
@@ -187,6 +206,7 @@ class TrainPlatoonEnv(_PlatoonGymEnv):
     config_class = TrainPlatoonConfig
 
     def __init__(self, render_mode: str | None = None, config: TrainPlatoonConfig | None = None, **kwargs) -> None:
+        _no_learner(type(self).__name__, kwargs)
         super().__init__(render_mode=render_mode, config=config, **kwargs)
 
 

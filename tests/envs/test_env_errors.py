@@ -81,17 +81,41 @@ def test_collision_terminates_everyone_with_penalty():
     assert infos["follower_2"]["gap_m"] < env.config.min_gap_m
     assert rew["follower_2"] <= -env.config.collision_penalty
     assert rew["follower_1"] > -env.config.collision_penalty
+    # crashing never pays: the penalty covers every remaining step at the largest per-step cost
+    steps_left = env.core.max_steps - int(env.core.steps[0])
+    assert rew["follower_2"] <= -(env.config.collision_penalty + steps_left * env.config.max_step_cost)
+
+
+def test_ramming_the_leader_scores_worse_than_doing_nothing():
+    """A constant full-traction follower hits the leader within seconds; its return must be below
+    that of a follower that never acts (whose spacing cost saturates at the per-step cap)."""
+    def episode_return(action):
+        env = car_platoon_v0.parallel_env(n_followers=1, randomize=False, episode_length_s=30.0)
+        env.reset(seed=0)
+        total, collided = 0.0, False
+        while env.agents:
+            obs, rew, term, trunc, infos = env.step({"follower_1": np.array([action])})
+            total += rew["follower_1"]
+            collided |= infos["follower_1"]["collision"]
+        return total, collided
+
+    ram, ram_collided = episode_return(1.0)
+    idle, idle_collided = episode_return(0.0)
+    assert ram_collided and not idle_collided
+    assert ram < idle
 
 
 @pytest.mark.parametrize("mod", [car_platoon_v0, train_platoon_v0])
-def test_numerical_failure_terminates_with_finite_observations(mod):
+def test_numerical_failure_truncates_with_finite_observations(mod):
     env = mod.parallel_env(n_followers=2, episode_length_s=2.0)
     env.reset(seed=0)
     env.step({a: np.zeros(1) for a in env.agents})
     env.core.plant.sim.state[:, 0, -1] = np.nan  # a blown-up vehicle
     obs, rew, term, trunc, infos = env.step({a: np.zeros(1) for a in env.agents})
-    assert all(term.values())
+    # a solver failure is no end of the task: truncated, flagged, and not a collision
+    assert all(trunc.values()) and not any(term.values())
     assert all(i["numerical_failure"] for i in infos.values())
+    assert not any(i["collision"] for i in infos.values())
     assert "non-finite" in infos["follower_1"]["failure_message"]
     assert all(np.isfinite(o).all() for o in obs.values())
     assert all(np.isfinite(r) for r in rew.values())
