@@ -119,14 +119,17 @@ class PlatoonVectorEnv(VectorEnv):
             a = np.asarray(actions, dtype=float).reshape(self.num_envs, n)
         else:
             a = np.asarray(actions, dtype=float).reshape(self.num_envs, 1)
-        if not np.isfinite(a).all():
-            b = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
+        # the actions of sub-environments that autoreset this step are ignored (next-step
+        # autoreset), so only the others must be finite
+        bad = ~np.isfinite(a).all(axis=1) & ~self._autoreset
+        if bad.any():
+            b = int(np.flatnonzero(bad)[0])
             names = self.agent_names if self.learner is None else [self.agent_names[self.learner]]
             try:
                 check_actions(a[b], names)
             except ValueError as e:
                 raise ValueError(f"sub-environment {b}: {e}") from None
-        a = np.clip(a, -1.0, 1.0)
+        a = np.clip(np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0), -1.0, 1.0)
         restart = self._autoreset.copy()
         for b in np.flatnonzero(restart):
             core.reset_platoon(int(b), self._rngs[b])
