@@ -33,6 +33,8 @@ class PlatoonParallelEnv(ParallelEnv):
         self.config = config
         self.render_mode = render_mode
         self.core = PlatoonCore(config, 1)
+        # one rendered frame per control period, in simulated time
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.control_period_s}
         self.possible_agents = [follower_name(i) for i in range(config.n_followers)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}

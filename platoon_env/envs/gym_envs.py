@@ -51,6 +51,8 @@ class _PlatoonGymEnv(gym.Env):
             check_choice(owner, "render_mode", render_mode, RENDER_MODES)
         self.render_mode = render_mode
         self.core = PlatoonCore(self.config, 1)
+        # one rendered frame per control period, in simulated time
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.control_period_s}
         self._law_cache = None
         n, d = self.core.N, self.core.obs_dim
         clip = float(self.config.obs_clip)

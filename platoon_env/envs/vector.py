@@ -49,6 +49,8 @@ class PlatoonVectorEnv(VectorEnv):
         if render_mode not in (None, "rgb_array"):
             raise ParameterError(f"{owner}.render_mode = {render_mode!r} is not one of the allowed values (None, 'rgb_array')")
         self.render_mode = render_mode
+        # one rendered frame per control period, in simulated time
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.control_period_s}
         self.num_envs = int(num_envs)
         self.core = PlatoonCore(self.config, self.num_envs)
         if max_episode_steps is not None:
