@@ -41,11 +41,19 @@ instructions) and are never written back.
 
 The Magic Formula (about 200 cycles of dependent operations) bounds each block: stage 2
 evaluates the front and rear tyres of a block side by side, two chains at once. When the last
-block holds at most two cars, its four tyres share one vector (front tyres in the lower lanes,
-the rear tyres of the copies in the upper ones) and join the previous block's two tyre
-vectors in one three-chain call; for one platoon of six cars that saves a tenth of the time.
-Results are deterministic; the two code paths may round a tyre force differently in the last
-bit, so the same car in a batch of another shape can differ at that level.
+block holds at most two cars (a "packed tail"), its four tyres share one vector and join the
+previous block's two tyre vectors in one three-chain call. The packed rows ``W_KAPP``,
+``W_FZP`` and ``W_FXP`` hold the tail's slips, loads and forces with the front tyre of its
+cars in the lower half of the lanes and the rear tyre in the upper half, where the padding
+lanes keep copies of the cars' parameters (the coefficients of those rear tyres). Stages 1 and
+3 of a packed tail run for its real cars only, at half width: a lane and the lane half a block
+further on are both written, so the vectoriser uses vectors of ``LANES // 2`` (on Zen 1, whose
+256-bit operations are two 128-bit ones, that halves their loads, stores and arithmetic); the
+loop runs to the number of real cars, which the compiler cannot bound, so that it neither
+unrolls the loop nor masks it. The padding lanes' state is not advanced then. For one platoon
+of six cars the packed tyres save about a tenth of the time and the half-width stages another
+tenth. Results are deterministic; the two code paths may round a tyre force differently in the
+last bit, so the same car in a batch of another shape can differ at that level.
 
 What the SIMD loops must avoid, because any of it makes LLVM's loop vectoriser give up (the
 remarks of ``llvmlite.binding.set_option('', '-pass-remarks-analysis=loop-vectorize')`` say
@@ -221,15 +229,16 @@ LANES = 4
  # forces and accelerations, kept for the next stage, the records and the health checks
  W_FSZF, W_FSZR, W_FSXF, W_FSXR, W_FTZF, W_FTZR, W_MOMENT, W_KAPF, W_KAPR, W_FXF, W_FXR,
  W_SZF, W_SZR, W_AX, W_AZ, W_ALPHA, W_TBAPP,
- # the last block's four tyres in one vector (see the module docstring)
- W_FXP) = range(40)
-N_WORK = 40
+ # a packed tail's four tyres in one vector each, front tyres in the lower half of the lanes,
+ # rear tyres in the upper half (see the module docstring): slip, load, force
+ W_KAPP, W_FZP, W_FXP) = range(42)
+N_WORK = 42
 
-# Derived per-car constants of one call. C_ACTIVE is 1.0, or 0.0 for a car of a failed
-# platoon; C_STEP is dt times C_ACTIVE.
+# Derived per-car constants of one call. The step and the step-to-inertia ratios are zero for a
+# car of a failed platoon (see _set_active).
 (C_INV_MS, C_INV_IY, C_INV_MUF, C_INV_MUR, C_GRADE_F, C_GRADE_R, C_INV_NTY, C_INV_SIGMA,
  C_INV_VLOW, C_INV_DX, C_ROLL, C_TDF, C_TDR, C_TBF, C_TBR, C_H_IWF, C_H_IWR, C_IWF_H, C_IWR_H,
- C_ACTIVE, C_STEP) = range(21)
+ C_STEP, C_INV_FZ0) = range(21)
 N_CONST = 21
 
 # A block holds everything of LANES cars, row by row: state, parameters, constants, scratch.
@@ -263,7 +272,8 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
     n_blk = (m + LANES - 1) // LANES
     n_lane = n_blk * LANES
     n_points = road.shape[1]
-    ws = np.empty(n_blk * BLOCK)
+    # zeros: the packed rows of a one-car tail have lanes no stage writes (they give Fx = 0)
+    ws = np.zeros(n_blk * BLOCK)
     lane_road = np.empty(n_lane, dtype=np.int64)
     # the car each lane runs: itself, or for a padding lane a car of the same (last) block
     last_block = (n_blk - 1) * LANES
@@ -274,7 +284,8 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
     # blocks run one by one (max(., 0) lets the compiler see that the block offsets, loop
     # indices times BLOCK, are not negative: numba's wrap-around of a negative index would
     # turn the accesses into gathers)
-    packed_tail = n_blk >= 2 and m - last_block <= LANES // 2
+    n_tail = m - last_block
+    packed_tail = n_blk >= 2 and n_tail <= LANES // 2
     n_single = max(n_blk - 2 if packed_tail else n_blk, 0)
     for c in range(n_lane):
         j = lane_car[c]
@@ -303,6 +314,7 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
         ws[cst + LANES * C_GRADE_R] = params[P_A_S, b, i] * inv_wb
         ws[cst + LANES * C_INV_NTY] = 1.0 / params[P_N_TYRE, b, i]
         ws[cst + LANES * C_INV_SIGMA] = 1.0 / params[P_SIGMA, b, i]
+        ws[cst + LANES * C_INV_FZ0] = 1.0 / params[P_FZ0, b, i]
         ws[cst + LANES * C_INV_VLOW] = 1.0 / params[P_V_LOW, b, i]
         ws[cst + LANES * C_INV_DX] = 1.0 / road_dx[road_index[b]]
         ws[cst + LANES * C_ROLL] = params[P_F_R, b, i] * params[P_R_W, b, i]
@@ -310,8 +322,6 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
         ws[cst + LANES * C_TDR] = td - td * params[P_DRIVE_F, b, i]
         ws[cst + LANES * C_TBF] = tb * params[P_BRAKE_F, b, i]
         ws[cst + LANES * C_TBR] = tb - tb * params[P_BRAKE_F, b, i]
-        ws[cst + LANES * C_H_IWF] = dt / params[P_I_WF, b, i]
-        ws[cst + LANES * C_H_IWR] = dt / params[P_I_WR, b, i]
         ws[cst + LANES * C_IWF_H] = params[P_I_WF, b, i] / dt
         ws[cst + LANES * C_IWR_H] = params[P_I_WR, b, i] / dt
     for c in range(n_lane):
@@ -329,25 +339,25 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
         for blk in range(n_single):
             q = blk * BLOCK
             for lane in range(LANES):
-                _body_and_tyre_loads(ws, q + lane)
+                _body_and_tyre_loads(ws, q + lane, False)
             for lane in range(LANES):
                 _tyre_forces(ws, q + lane)
             for lane in range(LANES):
-                moved += _spin_and_integrate(ws, q + lane, n_points)
+                moved += _spin_and_integrate(ws, q + lane, n_points, False)
         for blk in range(n_single, n_blk - 1):
-            # runs once if packed_tail: the last two blocks together (see the module docstring)
+            # runs once if packed_tail: the last two blocks together, the tail's stages 1 and 3
+            # for its real cars only, at half width (see the module docstring)
             q = blk * BLOCK
             for lane in range(LANES):
-                _body_and_tyre_loads(ws, q + lane)
+                _body_and_tyre_loads(ws, q + lane, False)
+            for lane in range(n_tail):
+                _body_and_tyre_loads(ws, q + BLOCK + lane, True)
             for lane in range(LANES):
-                _body_and_tyre_loads(ws, q + BLOCK + lane)
+                _tyre_forces_with_packed_next(ws, q + lane)
             for lane in range(LANES):
-                _tyre_forces_with_packed_next(ws, q + lane, lane)
-            _unpack_tyre_forces(ws, q + BLOCK)
-            for lane in range(LANES):
-                moved += _spin_and_integrate(ws, q + lane, n_points)
-            for lane in range(LANES):
-                moved += _spin_and_integrate(ws, q + BLOCK + lane, n_points)
+                moved += _spin_and_integrate(ws, q + lane, n_points, False)
+            for lane in range(n_tail):
+                moved += _spin_and_integrate(ws, q + BLOCK + lane, n_points, True)
         # ---- the road segments the wheels moved onto (a gather, about once per grid spacing) ----
         if moved:
             for c in range(n_lane):
@@ -358,7 +368,7 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
             to_record = record_every
             _check_health(ws, lane_car, m, n_car, status, dt)
             if k_rec < n_rec_max:
-                _write_records(records, k_rec, ws, m, n_car)
+                _write_records(records, k_rec, ws, m, n_car, last_block if packed_tail else m)
             k_rec += 1
     _check_health(ws, lane_car, m, n_car, status, dt)
     for c in range(m):
@@ -372,9 +382,14 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
 
 @njit(cache=True, inline="always")
 def _set_active(ws, c, active, dt):
+    """Give car (lane) c the step ``dt``, or, frozen, a zero step: every state update, the
+    spin's included, then adds zero (branch-free, so the SIMD loops need no select on it)."""
+    par = _lane(c) + LANES * _ROW_PARAM
     cst = _lane(c) + LANES * _ROW_CONST
-    ws[cst + LANES * C_ACTIVE] = 1.0 if active else 0.0
-    ws[cst + LANES * C_STEP] = dt if active else 0.0
+    h = dt if active else 0.0
+    ws[cst + LANES * C_STEP] = h
+    ws[cst + LANES * C_H_IWF] = h / ws[par + LANES * P_I_WF]
+    ws[cst + LANES * C_H_IWR] = h / ws[par + LANES * P_I_WR]
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
@@ -421,10 +436,12 @@ def _refresh_road_segments(ws, c, table, always):
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
-def _body_and_tyre_loads(ws, q):
+def _body_and_tyre_loads(ws, q, packed):
     """Stage 1 for the car whose row 0 is ``ws[q]``: the road under the wheels, kinematics,
     suspension, vertical tyre forces. Every access is ``ws[q + constant]``, so the compiler
-    can prove the rows distinct and turn the loop over the lanes of a block into SIMD code."""
+    can prove the rows distinct and turn the loop over the lanes of a block into SIMD code.
+    ``packed`` (a constant at each call) is True for a packed tail, whose slips and loads go to
+    the packed rows (front in this lane, rear half a block further on)."""
     L = LANES
     par = q + L * _ROW_PARAM
     cst = q + L * _ROW_CONST
@@ -473,8 +490,14 @@ def _body_and_tyre_loads(ws, q):
     ws[wk + L * W_MOMENT] = -rzf * fsxf - rxf * fszf - rzr * fsxr - rxr * fszr
     ws[wk + L * W_SZF] = szf; ws[wk + L * W_SZR] = szr
     inv_sigma = ws[cst + L * C_INV_SIGMA]
-    ws[wk + L * W_KAPF] = ws[q + L * S_DEFL_F] * inv_sigma
-    ws[wk + L * W_KAPR] = ws[q + L * S_DEFL_R] * inv_sigma
+    kapf = ws[q + L * S_DEFL_F] * inv_sigma
+    kapr = ws[q + L * S_DEFL_R] * inv_sigma
+    if packed:
+        half = L // 2
+        ws[wk + L * W_KAPP] = kapf; ws[wk + L * W_KAPP + half] = kapr
+        ws[wk + L * W_FZP] = ftzf; ws[wk + L * W_FZP + half] = ftzr
+    else:
+        ws[wk + L * W_KAPF] = kapf; ws[wk + L * W_KAPR] = kapr
 
 
 @njit(cache=True, inline="always")
@@ -496,57 +519,46 @@ def _tyre_forces(ws, q):
     inv_nty = ws[q + L * (_ROW_CONST + C_INV_NTY)]
     fxf, fxr = magic_formula_fx_pair(ws[wk + L * W_KAPF], ws[wk + L * W_FTZF] * inv_nty,
                                      ws[wk + L * W_KAPR], ws[wk + L * W_FTZR] * inv_nty,
-                                     _tyre_coefficients(ws, q))
+                                     _tyre_coefficients(ws, q), ws[q + L * (_ROW_CONST + C_INV_FZ0)])
     n_tyre = ws[q + L * (_ROW_PARAM + P_N_TYRE)]
     ws[wk + L * W_FXF] = n_tyre * fxf
     ws[wk + L * W_FXR] = n_tyre * fxr
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
-def _tyre_forces_with_packed_next(ws, q, lane):
-    """Stage 2 (SIMD) for lane ``lane`` of a block and of the next, last block, whose four tyres
-    go in one vector: its front tyre in the lower half of the lanes, its rear tyre in the upper
-    half, where the padding lanes repeat the cars of the lower half. ``W_FXP`` gets the result."""
+def _tyre_forces_with_packed_next(ws, q):
+    """Stage 2 (SIMD) for a lane of a block and of the next block, a packed tail, whose four
+    tyres are one vector in the packed rows (the padding lanes of the upper half hold the
+    coefficients of the rear tyres). ``W_FXP`` gets the result."""
     L = LANES
     qn = q + BLOCK
     wk = q + L * _ROW_WORK
     wn = qn + L * _ROW_WORK
     inv_nty = ws[q + L * (_ROW_CONST + C_INV_NTY)]
     inv_nty_n = ws[qn + L * (_ROW_CONST + C_INV_NTY)]
-    # no load inside a conditional expression (see the module docstring)
-    kap_f = ws[wn + L * W_KAPF]; kap_r = ws[wn + L * W_KAPR]
-    fz_f = ws[wn + L * W_FTZF]; fz_r = ws[wn + L * W_FTZR]
-    front = lane < L // 2
     fxf, fxr, fx_packed = magic_formula_fx_triple(
         ws[wk + L * W_KAPF], ws[wk + L * W_FTZF] * inv_nty, ws[wk + L * W_KAPR], ws[wk + L * W_FTZR] * inv_nty,
-        _tyre_coefficients(ws, q),
-        kap_f if front else kap_r, (fz_f if front else fz_r) * inv_nty_n, _tyre_coefficients(ws, qn))
+        _tyre_coefficients(ws, q), ws[q + L * (_ROW_CONST + C_INV_FZ0)],
+        ws[wn + L * W_KAPP], ws[wn + L * W_FZP] * inv_nty_n, _tyre_coefficients(ws, qn),
+        ws[qn + L * (_ROW_CONST + C_INV_FZ0)])
     n_tyre = ws[q + L * (_ROW_PARAM + P_N_TYRE)]
     ws[wk + L * W_FXF] = n_tyre * fxf
     ws[wk + L * W_FXR] = n_tyre * fxr
     ws[wn + L * W_FXP] = ws[qn + L * (_ROW_PARAM + P_N_TYRE)] * fx_packed
 
 
-@njit(cache=True, inline="always")
-def _unpack_tyre_forces(ws, q):
-    """Front and rear tyre forces of every lane of the block at ``ws[q]`` from its packed vector
-    (scalar copies across lanes: the only data that moves between lanes)."""
-    L = LANES
-    wk = q + L * _ROW_WORK
-    half = L // 2
-    for lane in range(L):
-        ws[wk + L * W_FXF + lane] = ws[wk + L * W_FXP + lane % half]
-        ws[wk + L * W_FXR + lane] = ws[wk + L * W_FXP + half + lane % half]
-
-
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
-def _spin_and_integrate(ws, q, n_points):
+def _spin_and_integrate(ws, q, n_points, packed):
     """Stage 3 (SIMD): wheel spin, accelerations, one semi-implicit Euler step; then where the
-    wheels are on the road (returns :func:`_locate_on_road`'s count of wheels that moved)."""
+    wheels are on the road (returns :func:`_locate_on_road`'s count of wheels that moved).
+    ``packed`` (a constant at each call): the tyre forces are in ``W_FXP`` (front in this lane,
+    rear half a block further on), and their final values go back there."""
     L = LANES
     par = q + L * _ROW_PARAM
     cst = q + L * _ROW_CONST
     wk = q + L * _ROW_WORK
+    fx_at_f = wk + L * W_FXP if packed else wk + L * W_FXF
+    fx_at_r = wk + L * W_FXP + L // 2 if packed else wk + L * W_FXR
     r_w = ws[par + L * P_R_W]
     vxwf = ws[q + L * S_VXWF]; vxwr = ws[q + L * S_VXWR]
     wf = ws[q + L * S_OMEGA_F]; wr = ws[q + L * S_OMEGA_R]
@@ -557,8 +569,8 @@ def _spin_and_integrate(ws, q, n_points):
     qr = vxwr * inv_vlow
     gf = select_max(1.0 - qf * qf, 0.0)
     gr = select_max(1.0 - qr * qr, 0.0)
-    fxf = ws[wk + L * W_FXF] + c_low * gf * gf * (wf * r_w - vxwf)
-    fxr = ws[wk + L * W_FXR] + c_low * gr * gr * (wr * r_w - vxwr)
+    fxf = ws[fx_at_f] + c_low * gf * gf * (wf * r_w - vxwf)
+    fxr = ws[fx_at_r] + c_low * gr * gr * (wr * r_w - vxwr)
     # wheel spin: drive torque explicit; brake and rolling resistance as implicit Coulomb torques
     t_df = ws[cst + L * C_TDF]; t_dr = ws[cst + L * C_TDR]; t_bf = ws[cst + L * C_TBF]; t_br = ws[cst + L * C_TBR]
     roll = ws[cst + L * C_ROLL]
@@ -588,7 +600,6 @@ def _spin_and_integrate(ws, q, n_points):
     axwr = (fxr + fsxr) * inv_mur - g * sgr
     azwr = (ftzr - fszr) * inv_mur - g * cgr
     # a frozen (failed) car integrates with a zero step, branch-free so the loop stays SIMD
-    active = ws[cst + L * C_ACTIVE] != 0.0
     hj = ws[cst + L * C_STEP]
     # semi-implicit Euler: velocities first, positions with the new velocities
     vx += hj * ax
@@ -600,8 +611,7 @@ def _spin_and_integrate(ws, q, n_points):
     vzwr = ws[q + L * S_VZWR] + hj * azwr
     ws[q + L * S_VX] = vx; ws[q + L * S_VZ] = vz; ws[q + L * S_PITCH_RATE] = om
     ws[q + L * S_VXWF] = vxwf; ws[q + L * S_VZWF] = vzwf; ws[q + L * S_VXWR] = vxwr; ws[q + L * S_VZWR] = vzwr
-    ws[q + L * S_OMEGA_F] = wf_new if active else wf
-    ws[q + L * S_OMEGA_R] = wr_new if active else wr
+    ws[q + L * S_OMEGA_F] = wf_new; ws[q + L * S_OMEGA_R] = wr_new
     ws[q + L * S_X] += hj * vx; ws[q + L * S_Z] += hj * vz; ws[q + L * S_PITCH] += hj * om
     ws[q + L * S_XWF] += hj * vxwf; ws[q + L * S_ZWF] += hj * vzwf
     ws[q + L * S_XWR] += hj * vxwr; ws[q + L * S_ZWR] += hj * vzwr
@@ -610,7 +620,7 @@ def _spin_and_integrate(ws, q, n_points):
     ws[q + L * S_DEFL_F] = (ws[q + L * S_DEFL_F] + hj * (wf_new * r_w - vxwf)) / (1.0 + hj * abs(vxwf) * inv_sigma)
     ws[q + L * S_DEFL_R] = (ws[q + L * S_DEFL_R] + hj * (wr_new * r_w - vxwr)) / (1.0 + hj * abs(vxwr) * inv_sigma)
     # kept for the records
-    ws[wk + L * W_FXF] = fxf; ws[wk + L * W_FXR] = fxr
+    ws[fx_at_f] = fxf; ws[fx_at_r] = fxr
     ws[wk + L * W_AX] = ax; ws[wk + L * W_AZ] = az; ws[wk + L * W_ALPHA] = alpha; ws[wk + L * W_TBAPP] = tb_app
     return _locate_on_road(ws, q, n_points)
 
@@ -641,7 +651,8 @@ def _check_health(ws, lane_car, m, n_car, status, dt):
 
 
 @njit(cache=True)
-def _write_records(records, k_rec, ws, m, n_car):
+def _write_records(records, k_rec, ws, m, n_car, first_packed):
+    """Record every car; cars from ``first_packed`` on are a packed tail (forces in W_FXP)."""
     for c in range(m):
         b = c // n_car
         i = c - b * n_car
@@ -652,7 +663,10 @@ def _write_records(records, k_rec, ws, m, n_car):
         R[R_X] = ws[q + LANES * S_X]; R[R_V] = ws[q + LANES * S_VX]
         R[R_Z] = ws[q + LANES * S_Z]; R[R_PITCH] = ws[q + LANES * S_PITCH]
         R[R_AX] = ws[wk + LANES * W_AX]; R[R_AZ] = ws[wk + LANES * W_AZ]; R[R_PITCH_ACC] = ws[wk + LANES * W_ALPHA]
-        R[R_FX_F] = ws[wk + LANES * W_FXF]; R[R_FX_R] = ws[wk + LANES * W_FXR]
+        if c < first_packed:
+            R[R_FX_F] = ws[wk + LANES * W_FXF]; R[R_FX_R] = ws[wk + LANES * W_FXR]
+        else:
+            R[R_FX_F] = ws[wk + LANES * W_FXP]; R[R_FX_R] = ws[wk + LANES * W_FXP + LANES // 2]
         R[R_FZ_F] = ws[wk + LANES * W_FTZF]; R[R_FZ_R] = ws[wk + LANES * W_FTZR]
         R[R_FSZ_F] = ws[wk + LANES * W_FSZF]; R[R_FSZ_R] = ws[wk + LANES * W_FSZR]
         R[R_FSX_F] = ws[wk + LANES * W_FSXF]; R[R_FSX_R] = ws[wk + LANES * W_FSXR]

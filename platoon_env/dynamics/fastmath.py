@@ -118,7 +118,9 @@ def fast_atan_ratio(y: float, d: float) -> float:
     big = a > _TAN_3PI_8 * b
     num = -b if big else (a - b if mid else a)
     den = a if big else (a + b if mid else b)
-    offset = (0.25 * math.pi if mid else 0.0) + (0.25 * math.pi if big else 0.0)
+    # one select chain on the two tests (big implies mid); a sum of two selects compiles to
+    # shuffles of the compare masks between vector widths
+    offset = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
     t = num / den
     u = t * t
     u2 = u * u

@@ -124,12 +124,16 @@ MF_FIELDS = tuple(f.name for f in fields(MagicFormulaParams))
 
 
 @njit(cache=True, inline="always")
-def _mf_load_terms(kappa, fz, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu):
-    """The load-dependent terms: clamped load, ``dfz``, ``Dx/Fz``, ``kx``, ``Ex``, ``Cx Dx/Fz``."""
+def _mf_load_terms(kappa, fz, fz0, inv_fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu):
+    """The load-dependent terms: clamped load, ``dfz``, ``Dx/Fz``, ``kx``, ``Ex``, ``Cx Dx/Fz``.
+
+    ``inv_fz0`` is ``1 / fz0``, which the kernels compute once per call: a division would open
+    every tyre's chain of dependent steps (and queue on the divider with the ``atan`` ones).
+    """
     # clamp the load used by the load dependence to [0, 11 Fz0]: MF 5.2 is not fitted beyond,
     # and the clamp keeps exp() inside the domain of fast_exp_small
     fz_c = select_min(select_max(fz, 0.0), 11.0 * fz0)
-    dfz = (fz_c - fz0) / fz0
+    dfz = (fz_c - fz0) * inv_fz0
     mu_x = (pdx1 + pdx2 * dfz) * lam_mu
     kx = kappa + (phx1 + phx2 * dfz)
     e_x = select_min((pex1 + pex2 * dfz + pex3 * dfz * dfz) * (1.0 - (pex4 if kx > 0.0 else (-pex4 if kx < 0.0 else 0.0))), 1.0)
@@ -163,16 +167,16 @@ def magic_formula_fx(kappa, fz, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4,
     ``fz <= 0`` (tyre off the road) gives 0. Uses :func:`fast_atan_ratio`/:func:`fast_sin`.
     """
     fz_c, dfz, mu_x, kx, e_x, cd = _mf_load_terms(
-        kappa, fz, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
+        kappa, fz, fz0, 1.0 / fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
     n = _mf_stiffness_slip(dfz, kx, pkx1, pkx2, fast_exp_small(pkx3 * dfz))
     sine = fast_sin(pcx1 * fast_atan_ratio(_mf_combined_slip(n, cd, e_x, fast_atan_ratio(n, cd)), cd))
     return _mf_force(fz, fz_c, dfz, mu_x, sine, pvx1, pvx2, lam_mu)
 
 
 @njit(cache=True, inline="always")
-def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, coeffs):
+def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, coeffs, inv_fz0):
     """:func:`magic_formula_fx` of two tyres with the same coefficients ``coeffs`` (a tuple in
-    :data:`MF_FIELDS` order), in the same steps.
+    :data:`MF_FIELDS` order; ``inv_fz0`` is ``1 / fz0``), in the same steps.
 
     The formula is one long chain of dependent steps; here the two tyres' chains advance
     step by step side by side, so that both are inside the processor's reordering window and
@@ -180,9 +184,9 @@ def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, coeffs):
     """
     fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, lam_mu = coeffs
     fzc_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(
-        kappa_a, fz_a, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
+        kappa_a, fz_a, fz0, inv_fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
     fzc_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(
-        kappa_b, fz_b, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
+        kappa_b, fz_b, fz0, inv_fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
     n_a = _mf_stiffness_slip(dfz_a, kx_a, pkx1, pkx2, fast_exp_small(pkx3 * dfz_a))
     n_b = _mf_stiffness_slip(dfz_b, kx_b, pkx1, pkx2, fast_exp_small(pkx3 * dfz_b))
     a_a = fast_atan_ratio(n_a, cd_a)
@@ -196,7 +200,8 @@ def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, coeffs):
 
 
 @njit(cache=True, inline="always")
-def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, coeffs_ab, kappa_c, fz_c, coeffs_c):
+def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, coeffs_ab, inv_fz0_ab, kappa_c, fz_c, coeffs_c,
+                            inv_fz0_c):
     """:func:`magic_formula_fx_pair` of tyres a and b and :func:`magic_formula_fx` of a third
     tyre c with its own coefficients, the three chains side by side (three still fit the
     processor's window; LLVM's scheduler spills and serialises four)."""
@@ -204,11 +209,12 @@ def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, coeffs_ab, kappa_c, fz
     (fz0_c, pcx1_c, pdx1_c, pdx2_c, pex1_c, pex2_c, pex3_c, pex4_c, pkx1_c, pkx2_c, pkx3_c,
      phx1_c, phx2_c, pvx1_c, pvx2_c, lam_mu_c) = coeffs_c
     fzc_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(
-        kappa_a, fz_a, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
+        kappa_a, fz_a, fz0, inv_fz0_ab, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
     fzc_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(
-        kappa_b, fz_b, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
+        kappa_b, fz_b, fz0, inv_fz0_ab, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
     fzc_c, dfz_c, mu_c, kx_c, e_c, cd_c = _mf_load_terms(
-        kappa_c, fz_c, fz0_c, pcx1_c, pdx1_c, pdx2_c, pex1_c, pex2_c, pex3_c, pex4_c, phx1_c, phx2_c, lam_mu_c)
+        kappa_c, fz_c, fz0_c, inv_fz0_c, pcx1_c, pdx1_c, pdx2_c, pex1_c, pex2_c, pex3_c, pex4_c, phx1_c, phx2_c,
+        lam_mu_c)
     n_a = _mf_stiffness_slip(dfz_a, kx_a, pkx1, pkx2, fast_exp_small(pkx3 * dfz_a))
     n_b = _mf_stiffness_slip(dfz_b, kx_b, pkx1, pkx2, fast_exp_small(pkx3 * dfz_b))
     n_c = _mf_stiffness_slip(dfz_c, kx_c, pkx1_c, pkx2_c, fast_exp_small(pkx3_c * dfz_c))
