@@ -3,22 +3,13 @@
 Every policy is built from a PettingZoo parallel env (``Policy(env)``), then ``reset(seed)`` and
 ``act(observations) -> actions``; see :mod:`agents.policies`.
 """
-from .policies import (
+from .policies import (  # noqa: F401  (the names of policies.__all__)
     ACCPolicy,
     AdaptiveLawPolicy,
     PathCACCPolicy,
     PloegCACCPolicy,
     Policy,
     RandomPolicy,
+    __all__,
     received_from_observations,
 )
-
-__all__ = [
-    "ACCPolicy",
-    "AdaptiveLawPolicy",
-    "PathCACCPolicy",
-    "PloegCACCPolicy",
-    "Policy",
-    "RandomPolicy",
-    "received_from_observations",
-]

@@ -162,9 +162,9 @@ class AdaptiveLawPolicy(_ControllerPolicy):
 
     def __init__(self, env, params: AdaptiveLawParams | None = None) -> None:
         if params is None:
-            from platoon_env.envs._core import multibody_law_params
+            from platoon_env.control import MULTIBODY_LAW_PARAMS
 
-            params = multibody_law_params()
+            params = MULTIBODY_LAW_PARAMS
         if not isinstance(params, AdaptiveLawParams):
             raise TypeError(f"AdaptiveLawPolicy.params must be an AdaptiveLawParams, got {type(params).__name__}")
         self.params = params

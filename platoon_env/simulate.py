@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ._validation import ParameterError, check_choice, check_nonnegative
-from .control.actuators import car_actuation
+from .control.actuators import car_actuation, car_actuation_arrays
 from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
 from .dynamics.car_params import CarParams
 from .dynamics.car_platoon import CarPlatoonDynamics
@@ -45,8 +45,7 @@ def simulate_single_car(
     route, car, sim, cruise = _car_run_setup(route, car, 1, irregularity, seed, dt_s, drive_mode, car_length_m)
     sim.reset()
     front_offset = car_length_m / 2.0  # the records' x is the CG: the front bumper is ahead of it
-    max_time = duration_s if duration_s is not None else 3600.0
-    n_steps = int(round(max_time / control_period_s))
+    n_steps = _n_control_steps(duration_s, control_period_s)
     chunks = []
     t_wall = time.perf_counter()
     bar = _progress(n_steps, progress)
@@ -109,8 +108,7 @@ def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car
     check_choice("simulate", "drive_mode", drive_mode, tuple(CAR_DRIVE_MODES))
     cruise = LeaderCruiseControl(route, CAR_DRIVE_MODES[drive_mode], car.equivalent_mass_kg, car_length_m,
                                  car.running_resistance_n, mass_kg=car.mass_kg, gravity_mps2=car.gravity_mps2,
-                                 traction_force_n=lambda v: min(car.max_drive_force_n,
-                                                                car.max_drive_power_w / max(abs(v), 1e-3)))
+                                 traction_force_n=car.traction_limit_n)
     return route, car, sim, cruise
 
 
@@ -206,6 +204,25 @@ def _spacing_policy(spacing_m: float, headway_s: float):
     return ConstantSpacing(spacing_m)
 
 
+def _follower_control(controller: str, topology, spacing_m: float, headway_s: float, delay_s: float,
+                      packet_loss: float, seed: int):
+    """The followers' side of a run: the headway it uses (errors are measured against it), the
+    spacing controller and the V2V channel (None: ideal)."""
+    from .control import CommunicationChannel
+
+    headway_s = _run_headway(controller, headway_s)
+    law = make_spacing_controller(controller, topology, _spacing_policy(spacing_m, headway_s))
+    channel = None
+    if delay_s > 0.0 or packet_loss > 0.0:
+        channel = CommunicationChannel(delay_s=delay_s, packet_loss=packet_loss, seed=seed)
+    return headway_s, law, channel
+
+
+def _n_control_steps(duration_s: float | None, control_period_s: float) -> int:
+    """Control steps of a run: ``duration_s``, or at most an hour when it runs to the route end."""
+    return int(round((duration_s if duration_s is not None else 3600.0) / control_period_s))
+
+
 def make_spacing_controller(name: str, topology, policy):
     """The follower controller by name: 'adaptive' (the paper's law), 'acc', 'path', 'ploeg'."""
     from .control import ACC, MULTIBODY_LAW_PARAMS, AdaptiveSpacingLaw, PathCACC, PloegCACC
@@ -261,7 +278,7 @@ def simulate_car_platoon(
     (:meth:`AdaptiveSpacingLaw.insert_follower <platoon_env.control.AdaptiveSpacingLaw.insert_follower>`).
     The spacing error of a car outside the platoon is NaN.
     """
-    from .control import CommunicationChannel, Received, Topology
+    from .control import Received, Topology
 
     route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
                                              car_length_m)
@@ -271,15 +288,9 @@ def simulate_car_platoon(
     sim.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
     mode = cruise.mode
     topo = Topology.named(topology, len(members) - 1)
-    check_choice("simulate", "controller", controller, ("adaptive", "acc", "path", "ploeg"))
-    headway_s = _run_headway(controller, headway_s)  # the errors are measured against this policy
-    law = make_spacing_controller(controller, topo, _spacing_policy(spacing_m, headway_s))
-    channel = None
-    if delay_s > 0.0 or packet_loss > 0.0:
-        channel = CommunicationChannel(delay_s=delay_s, packet_loss=packet_loss, seed=seed)
+    headway_s, law, channel = _follower_control(controller, topo, spacing_m, headway_s, delay_s, packet_loss, seed)
     front = car_length_m / 2.0
-    max_time = duration_s if duration_s is not None else 3600.0
-    n_steps = int(round(max_time / control_period_s))
+    n_steps = _n_control_steps(duration_s, control_period_s)
     chunks, predecessors = [], []
     accel = np.zeros(n_cars)
     free_speed = {}  # cars outside the platoon (adjacent lane): target speed [m/s], None = the leader's
@@ -326,11 +337,7 @@ def simulate_car_platoon(
         grade = np.asarray(route.grade_at(x[1:]))
         gravity = car.mass_kg * car.gravity_mps2 * grade / np.sqrt(1.0 + grade * grade)
         forces[1:] = car.equivalent_mass_kg * a_demand + car.running_resistance_n(v[1:]) + gravity
-        drive = np.empty(n_cars)
-        brake = np.empty(n_cars)
-        for i in range(n_cars):
-            act = car_actuation(car, float(forces[i]), float(v[i]))
-            drive[i], brake[i] = act.drive_torque_nm, act.brake_torque_nm
+        drive, brake, _, _, _ = car_actuation_arrays(car, forces, v)
         rec = sim.advance(drive, brake, control_period_s)
         chunks.append(rec)
         pred = np.full(n_cars, -1)
@@ -464,7 +471,7 @@ def simulate_train_platoon(
     followers under the spacing controller; ``spacing_m`` between the centres of the adjacent
     carriages of adjacent trains (49 m: a 30 m gap). Whole-train T/B forces are split over the
     carriages by :func:`distribute_train_force`; each carriage is simulated."""
-    from .control import CommunicationChannel, Received, Topology
+    from .control import Received, Topology
     from .control.cruise import TRAIN_DRIVE_MODES
     from .dynamics.rail_params import TrainParams
     from .dynamics.train_platoon import TrainPlatoonDynamics
@@ -481,31 +488,19 @@ def simulate_train_platoon(
     c = train.carriage
     m_eq = n_per * c.equivalent_mass_kg
     mass = train.mass_kg
-    lead_abc = c.davis.coefficients(lead_car=True)
-    trail_abc = c.davis.coefficients(lead_car=False)
-
-    def davis(v):
-        v_kmh = 3.6 * abs(v)
-        return sum(a + v_kmh * (b + cc * v_kmh) for (a, b, cc) in [lead_abc] + [trail_abc] * (n_per - 1))
-
+    davis = train.running_resistance_n
     check_choice("simulate", "drive_mode", drive_mode, tuple(TRAIN_DRIVE_MODES))
     mode = TRAIN_DRIVE_MODES[drive_mode]
     length = n_per * c.length_m
-    n_motors = train.layout.count("M")
     cruise = LeaderCruiseControl(route, mode, m_eq, length, davis, mass_kg=mass, gravity_mps2=c.gravity_mps2,
-                                 traction_force_n=lambda v: n_motors * train.traction.force_n(v))
+                                 traction_force_n=train.traction_limit_n)
     topo = Topology.named(topology, n_trains - 1)
     # the controller's coordinate of a train is its front carriage's centre: front centres are
     # (n_per - 1) carriage lengths plus the carriage-centre spacing apart
     front_spacing = (n_per - 1) * c.length_m + spacing_m
-    check_choice("simulate", "controller", controller, ("adaptive", "acc", "path", "ploeg"))
-    headway_s = _run_headway(controller, headway_s)
-    law = make_spacing_controller(controller, topo, _spacing_policy(front_spacing, headway_s))
-    channel = None
-    if delay_s > 0.0 or packet_loss > 0.0:
-        channel = CommunicationChannel(delay_s=delay_s, packet_loss=packet_loss, seed=seed)
-    max_time = duration_s if duration_s is not None else 3600.0
-    n_steps = int(round(max_time / control_period_s))
+    headway_s, law, channel = _follower_control(controller, topo, front_spacing, headway_s, delay_s, packet_loss,
+                                                seed)
+    n_steps = _n_control_steps(duration_s, control_period_s)
     fronts = np.arange(n_trains) * n_per
     accel = np.zeros(n_trains)
     chunks = []

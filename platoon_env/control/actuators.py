@@ -76,3 +76,12 @@ def car_actuation_batch(force_n, speed_mps, *, wheel_radius_m, max_drive_force_n
     drive_torque = np.where(drive_pos, traction * r, -regen * r)
     brake_torque = friction * r
     return drive_torque, brake_torque + 0.0, traction, regen, friction
+
+
+def car_actuation_arrays(p: CarParams, force_n, speed_mps):
+    """:func:`car_actuation_batch` with the envelope of ``p``, for arrays of cars of that type."""
+    return car_actuation_batch(force_n, speed_mps, wheel_radius_m=p.wheel_radius_m,
+                               max_drive_force_n=p.max_drive_force_n, max_drive_power_w=p.max_drive_power_w,
+                               max_friction_brake_force_n=p.max_friction_brake_force_n,
+                               max_regen_brake_force_n=p.max_regen_brake_force_n,
+                               max_regen_brake_power_w=p.max_regen_brake_power_w)

@@ -41,6 +41,16 @@ def _check_dt(owner: str, dt: float) -> float:
     return check_positive(f"{owner}.step", "dt", dt, "s")
 
 
+def _time_headway_policy(owner: str, policy, default_headway_s: float) -> ConstantTimeHeadway:
+    """The policy of a controller defined only with a time headway: the given one (which must be
+    a ConstantTimeHeadway with h > 0) or 7 m + ``default_headway_s`` v between car centres."""
+    policy = policy if policy is not None else ConstantTimeHeadway(standstill_m=7.0, headway_s=default_headway_s)
+    if not isinstance(policy, ConstantTimeHeadway):
+        raise ParameterError(f"{owner}.policy must be a ConstantTimeHeadway, got {type(policy).__name__}")
+    check_positive("ConstantTimeHeadway", f"headway_s (for {owner})", policy.headway_s, "s")
+    return policy
+
+
 class _Follower:
     """Shared bookkeeping: topology, N, joining / leaving."""
 
@@ -151,10 +161,7 @@ class ACC(_Follower):
         policy: ConstantTimeHeadway | None = None,
         lambda_per_s: float = 0.4,
     ) -> None:
-        self.policy = policy if policy is not None else ConstantTimeHeadway(standstill_m=7.0, headway_s=1.2)
-        if not isinstance(self.policy, ConstantTimeHeadway):
-            raise ParameterError(f"ACC.policy must be a ConstantTimeHeadway, got {type(self.policy).__name__}")
-        check_positive("ConstantTimeHeadway", "headway_s (for ACC)", self.policy.headway_s, "s")
+        self.policy = _time_headway_policy("ACC", policy, default_headway_s=1.2)
         self.lambda_per_s = check_positive("ACC", "lambda_per_s", lambda_per_s, "1/s")
         super().__init__(topology)
 
@@ -289,10 +296,7 @@ class PloegCACC(_Follower):
         kp_per_s2: float = 0.2,
         kd_per_s: float = 0.7,
     ) -> None:
-        self.policy = policy if policy is not None else ConstantTimeHeadway(standstill_m=7.0, headway_s=0.7)
-        if not isinstance(self.policy, ConstantTimeHeadway):
-            raise ParameterError(f"PloegCACC.policy must be a ConstantTimeHeadway, got {type(self.policy).__name__}")
-        check_positive("ConstantTimeHeadway", "headway_s (for PloegCACC)", self.policy.headway_s, "s")
+        self.policy = _time_headway_policy("PloegCACC", policy, default_headway_s=0.7)
         self.kp_per_s2 = check_nonnegative("PloegCACC", "kp_per_s2", kp_per_s2, "1/s^2")
         self.kd_per_s = check_nonnegative("PloegCACC", "kd_per_s", kd_per_s, "1/s")
         super().__init__(topology)

@@ -159,6 +159,10 @@ class CarParams:
             out[f"wheel_hop_{axle}"] = math.sqrt((-b + disc) / (2.0 * a)) / (2.0 * math.pi)
         return out
 
+    def traction_limit_n(self, speed_mps: float) -> float:
+        """Largest traction force at the road at ``speed_mps`` [N]: ``min(F_max, P_max / v)``."""
+        return min(self.max_drive_force_n, self.max_drive_power_w / max(abs(speed_mps), 1e-3))
+
     def running_resistance_n(self, speed_mps):
         """Rolling plus aerodynamic resistance on a level road [N] (magnitude; array-friendly)."""
         aero = 0.5 * self.air_density_kgpm3 * self.drag_coefficient * self.frontal_area_m2

@@ -200,6 +200,18 @@ class TrainParams:
     def mass_kg(self) -> float:
         return self.n_carriages * self.carriage.mass_kg
 
+    def running_resistance_n(self, speed_mps: float) -> float:
+        """Davis resistance of the whole train [N] (magnitude): the lead carriage with its C
+        multiplier, the others plain (curving resistance and grade are not included)."""
+        v_kmh = 3.6 * abs(speed_mps)
+        c = self.carriage.davis
+        lead, trail = c.coefficients(lead_car=True), c.coefficients(lead_car=False)
+        return sum(a + v_kmh * (b + cc * v_kmh) for (a, b, cc) in [lead] + [trail] * (self.n_carriages - 1))
+
+    def traction_limit_n(self, speed_mps: float) -> float:
+        """Largest traction force of the whole train at ``speed_mps`` [N]: motors x their envelope."""
+        return self.n_motor * self.traction.force_n(speed_mps)
+
     @property
     def polach(self) -> PolachParams:
         return POLACH_DRY if self.rail == "dry" else POLACH_WET

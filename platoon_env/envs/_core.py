@@ -9,7 +9,7 @@ per control period. The physics pipeline per period is the one of
 2. each follower's acceleration demand (from its action, or from the adaptive law for the
    non-learning followers) is clipped to the drive mode's limits and, if ``jerk_limit``, rate
    limited at the mode's jerk; it becomes a force ``m_eq a + resistance(v) + m g sin(grade)``;
-3. forces become wheel torques (cars: :func:`~platoon_env.control.actuators.car_actuation_batch`,
+3. forces become wheel torques (cars: :func:`~platoon_env.control.actuators.car_actuation_arrays`,
    regenerative first, friction rest) or per-carriage traction and brake forces (trains:
    :func:`~platoon_env.dynamics.rail_params.distribute_train_force`);
 4. the multibody dynamics of all ``B`` platoons advance by one control period in one call.
@@ -35,8 +35,8 @@ import dataclasses
 import numpy as np
 
 from .._validation import ParameterError
-from ..control import Received
-from ..control.actuators import car_actuation_batch
+from ..control import MULTIBODY_LAW_PARAMS, Received
+from ..control.actuators import car_actuation_arrays
 from ..dynamics import car_kernel as ck
 from ..dynamics.rail_params import distribute_train_force
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
@@ -83,17 +83,6 @@ def _resolve_route(cfg: PlatoonEnvConfig, road: bool):
     return route.with_friction("dry")  # friction is set per platoon (tyre / Polach parameters)
 
 
-class _Davis:
-    """Picklable whole-train Davis resistance [N] at speed v [m/s] (as simulate_train_platoon)."""
-
-    def __init__(self, carriage, n_per: int) -> None:
-        self.abc = [carriage.davis.coefficients(lead_car=True)] + [carriage.davis.coefficients(lead_car=False)] * (n_per - 1)
-
-    def __call__(self, v):
-        v_kmh = 3.6 * abs(v)
-        return sum(a + v_kmh * (b + cc * v_kmh) for (a, b, cc) in self.abc)
-
-
 def _reset_one(sim, b: int, x_m, v_mps: float) -> None:
     """Reset platoon ``b`` of a dynamics front with the front's own ``reset`` (static equilibrium
     settled on the road or track profile), leaving the other platoons untouched.
@@ -117,39 +106,6 @@ def _reset_one(sim, b: int, x_m, v_mps: float) -> None:
         for k, val in saved.items():
             setattr(sim, k, val)
         sim.time_s, sim._substeps = saved_time
-
-
-def multibody_law_params():
-    """The adaptive-law gains the simulation driver uses on the multibody vehicles."""
-    from .. import control
-
-    params = getattr(control, "MULTIBODY_LAW_PARAMS", None)
-    return params if params is not None else control.AdaptiveLawParams(actuator_lag_s=None)
-
-
-class _CarTractionLimit:
-    """Picklable traction envelope of a car [N] at speed v: min(F_max, P_max / v)."""
-
-    def __init__(self, p) -> None:
-        self.f, self.p = p.max_drive_force_n, p.max_drive_power_w
-
-    def __call__(self, v):
-        return min(self.f, self.p / max(abs(v), 1e-3))
-
-
-class _TrainTractionLimit:
-    """Picklable whole-train traction envelope [N]: motors x the motor envelope."""
-
-    def __init__(self, train) -> None:
-        self.n, self.env = train.layout.count("M"), train.traction
-
-    def __call__(self, v):
-        return self.n * self.env.force_n(v)
-
-
-def _traction_kw(limit) -> dict:
-    """The leader cruise control's traction envelope keyword (it keeps a reserve of it)."""
-    return {"traction_force_n": limit}
 
 
 # ------------------------------------------------------------------------------------------
@@ -213,7 +169,6 @@ class _CarPlant(_PlantBase):
         self.cars = [[p] * self.n_veh for _ in range(n_platoons)]
         self.w = np.zeros((3,) + shape)  # mass fractions carbody, front axle, rear axle (centre of mass)
         self.w[:, :, :] = np.array(self._fractions(p))[:, None, None]
-        self.traction_limit = _CarTractionLimit(p)
         self.accel = np.zeros(shape)
         self.traction_power = np.zeros(shape)
         self.force = np.zeros(shape)
@@ -261,7 +216,7 @@ class _CarPlant(_PlantBase):
         p = self.cars[b][0]
         return LeaderCruiseControl(route, mode, p.equivalent_mass_kg, self.length_m, p.running_resistance_n,
                                    mass_kg=p.mass_kg, gravity_mps2=p.gravity_mps2,
-                                   **_traction_kw(_CarTractionLimit(p)))
+                                   traction_force_n=p.traction_limit_n)
 
     def ref_positions(self) -> np.ndarray:
         """(B, V) controller coordinate: each car's centre of mass (carbody and axles), as the
@@ -289,11 +244,7 @@ class _CarPlant(_PlantBase):
         forces = np.empty_like(v)
         forces[:, 0] = leader_force
         forces[:, 1:] = self.m_eq[:, 1:] * follower_accel + (self.roll[:, 1:] + self.aero * vf * np.abs(vf)) + gravity
-        p = self.base
-        drive, brake, traction, _, _ = car_actuation_batch(
-            forces, v, wheel_radius_m=p.wheel_radius_m, max_drive_force_n=p.max_drive_force_n,
-            max_drive_power_w=p.max_drive_power_w, max_friction_brake_force_n=p.max_friction_brake_force_n,
-            max_regen_brake_force_n=p.max_regen_brake_force_n, max_regen_brake_power_w=p.max_regen_brake_power_w)
+        drive, brake, traction, _, _ = car_actuation_arrays(self.base, forces, v)
         self.force = forces
         self.traction_power = traction * np.abs(v)
         # a platoon whose state blew up gets zero torques (it is frozen and flagged by the kernel)
@@ -339,7 +290,7 @@ class _TrainPlant(_PlantBase):
         self.rears = self.fronts + self.n_per - 1
         self.dt = cfg.control_period_s
         self.trains = [[self.base] * self.n_veh for _ in range(n_platoons)]
-        self.davis = _Davis(self.base.carriage, self.n_per)
+        self.davis = self.base.running_resistance_n  # the whole train's Davis resistance
         shape = (n_platoons, self.n_veh)
         c = self.base.carriage
         self.m_eq = np.full(shape, self.n_per * c.equivalent_mass_kg)
@@ -402,7 +353,7 @@ class _TrainPlant(_PlantBase):
         c = train.carriage
         return LeaderCruiseControl(route, mode, self.n_per * c.equivalent_mass_kg, self.length_m, self.davis,
                                    mass_kg=train.mass_kg, gravity_mps2=c.gravity_mps2,
-                                   **_traction_kw(_TrainTractionLimit(train)))
+                                   traction_force_n=train.traction_limit_n)
 
     def _train_mean(self, carbody: int, bogie: int, wheelset: int) -> np.ndarray:
         from ..dynamics import rail_kernel as rk
@@ -641,7 +592,7 @@ class PlatoonCore:
         else:
             self.channels[b] = None
         if self.laws[b] is None:
-            self.laws[b] = AdaptiveSpacingLaw(self.topology, self.policy, multibody_law_params())
+            self.laws[b] = AdaptiveSpacingLaw(self.topology, self.policy, MULTIBODY_LAW_PARAMS)
         else:
             self.laws[b].reset()
         self.episode[b] = {"start_m": x_last, "leader_drive_mode": mode_name, "speed_limit_scale": scale,
