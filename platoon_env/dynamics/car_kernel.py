@@ -39,8 +39,11 @@ between calls), so the blocks are independent. A last block that is not full is 
 copies of its own cars, which run along bit for bit (every lane executes the same
 instructions) and are never written back.
 
-The Magic Formula (about 200 cycles of dependent operations) bounds each block: stage 2
-evaluates the front and rear tyres of a block side by side, two chains at once. When the last
+The Magic Formula (the longest chain of dependent operations, and most of the arithmetic)
+bounds each block: stage 2 evaluates the front and rear tyres of a block side by side, two
+chains at once. Its coefficients enter in the kernel form of :data:`.tyre.MF_KERNEL_FIELDS`
+(products such as ``pCx1 pDx1 lambda_mu`` formed once per call, in the constant rows), and the
+chain runs on the magnitude of the slip (see :mod:`.tyre`). When the last
 block holds at most two cars (a "packed tail"), its four tyres share one vector and join the
 previous block's two tyre vectors in one three-chain call. The packed rows ``W_KAPP``,
 ``W_FZP`` and ``W_FXP`` hold the tail's slips, loads and forces with the front tyre of its
@@ -73,7 +76,7 @@ from numba import njit
 
 from .car_params import CarParams
 from .fastmath import select_max, select_min, small_angle_sin_cos
-from .tyre import magic_formula_fx_pair, magic_formula_fx_triple
+from .tyre import MF_KERNEL_FIELDS, magic_formula_fx_pair, magic_formula_fx_triple, mf_kernel_coefficients
 
 # ---- state ----
 S_X, S_Z, S_PITCH, S_XWF, S_ZWF, S_XWR, S_ZWR = 0, 1, 2, 3, 4, 5, 6
@@ -238,8 +241,11 @@ N_WORK = 42
 # car of a failed platoon (see _set_active).
 (C_INV_MS, C_INV_IY, C_INV_MUF, C_INV_MUR, C_GRADE_F, C_GRADE_R, C_INV_NTY, C_INV_SIGMA,
  C_INV_VLOW, C_INV_DX, C_ROLL, C_TDF, C_TDR, C_TBF, C_TBR, C_H_IWF, C_H_IWR, C_IWF_H, C_IWR_H,
- C_STEP, C_INV_FZ0) = range(21)
-N_CONST = 21
+ C_STEP) = range(20)
+#: then the Magic Formula's coefficients in the kernel form (tyre.MF_KERNEL_FIELDS), row by row
+C_MF = 20
+_N_MF = len(MF_KERNEL_FIELDS)
+N_CONST = C_MF + _N_MF
 
 # A block holds everything of LANES cars, row by row: state, parameters, constants, scratch.
 _ROW_PARAM = N_STATE
@@ -314,7 +320,13 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
         ws[cst + LANES * C_GRADE_R] = params[P_A_S, b, i] * inv_wb
         ws[cst + LANES * C_INV_NTY] = 1.0 / params[P_N_TYRE, b, i]
         ws[cst + LANES * C_INV_SIGMA] = 1.0 / params[P_SIGMA, b, i]
-        ws[cst + LANES * C_INV_FZ0] = 1.0 / params[P_FZ0, b, i]
+        mf = mf_kernel_coefficients(
+            params[P_FZ0, b, i], params[P_PCX1, b, i], params[P_PDX1, b, i], params[P_PDX2, b, i],
+            params[P_PEX1, b, i], params[P_PEX2, b, i], params[P_PEX3, b, i], params[P_PEX4, b, i],
+            params[P_PKX1, b, i], params[P_PKX2, b, i], params[P_PKX3, b, i], params[P_PHX1, b, i],
+            params[P_PHX2, b, i], params[P_PVX1, b, i], params[P_PVX2, b, i], params[P_LAM_MU, b, i])
+        for v in range(_N_MF):
+            ws[cst + LANES * (C_MF + v)] = mf[v]
         ws[cst + LANES * C_INV_VLOW] = 1.0 / params[P_V_LOW, b, i]
         ws[cst + LANES * C_INV_DX] = 1.0 / road_dx[road_index[b]]
         ws[cst + LANES * C_ROLL] = params[P_F_R, b, i] * params[P_R_W, b, i]
@@ -502,13 +514,12 @@ def _body_and_tyre_loads(ws, q, packed):
 
 @njit(cache=True, inline="always")
 def _tyre_coefficients(ws, q):
-    """The Magic Formula coefficients of the car whose row 0 is ``ws[q]`` (MF_FIELDS order)."""
+    """The Magic Formula coefficients of the car whose row 0 is ``ws[q]`` (MF_KERNEL_FIELDS)."""
+    k = q + LANES * (_ROW_CONST + C_MF)
     L = LANES
-    par = q + L * _ROW_PARAM
-    return (ws[par + L * P_FZ0], ws[par + L * P_PCX1], ws[par + L * P_PDX1], ws[par + L * P_PDX2],
-            ws[par + L * P_PEX1], ws[par + L * P_PEX2], ws[par + L * P_PEX3], ws[par + L * P_PEX4],
-            ws[par + L * P_PKX1], ws[par + L * P_PKX2], ws[par + L * P_PKX3], ws[par + L * P_PHX1],
-            ws[par + L * P_PHX2], ws[par + L * P_PVX1], ws[par + L * P_PVX2], ws[par + L * P_LAM_MU])
+    return (ws[k], ws[k + L], ws[k + 2 * L], ws[k + 3 * L], ws[k + 4 * L], ws[k + 5 * L], ws[k + 6 * L],
+            ws[k + 7 * L], ws[k + 8 * L], ws[k + 9 * L], ws[k + 10 * L], ws[k + 11 * L], ws[k + 12 * L],
+            ws[k + 13 * L], ws[k + 14 * L], ws[k + 15 * L], ws[k + 16 * L], ws[k + 17 * L], ws[k + 18 * L])
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
@@ -519,7 +530,7 @@ def _tyre_forces(ws, q):
     inv_nty = ws[q + L * (_ROW_CONST + C_INV_NTY)]
     fxf, fxr = magic_formula_fx_pair(ws[wk + L * W_KAPF], ws[wk + L * W_FTZF] * inv_nty,
                                      ws[wk + L * W_KAPR], ws[wk + L * W_FTZR] * inv_nty,
-                                     _tyre_coefficients(ws, q), ws[q + L * (_ROW_CONST + C_INV_FZ0)])
+                                     _tyre_coefficients(ws, q))
     n_tyre = ws[q + L * (_ROW_PARAM + P_N_TYRE)]
     ws[wk + L * W_FXF] = n_tyre * fxf
     ws[wk + L * W_FXR] = n_tyre * fxr
@@ -538,9 +549,7 @@ def _tyre_forces_with_packed_next(ws, q):
     inv_nty_n = ws[qn + L * (_ROW_CONST + C_INV_NTY)]
     fxf, fxr, fx_packed = magic_formula_fx_triple(
         ws[wk + L * W_KAPF], ws[wk + L * W_FTZF] * inv_nty, ws[wk + L * W_KAPR], ws[wk + L * W_FTZR] * inv_nty,
-        _tyre_coefficients(ws, q), ws[q + L * (_ROW_CONST + C_INV_FZ0)],
-        ws[wn + L * W_KAPP], ws[wn + L * W_FZP] * inv_nty_n, _tyre_coefficients(ws, qn),
-        ws[qn + L * (_ROW_CONST + C_INV_FZ0)])
+        _tyre_coefficients(ws, q), ws[wn + L * W_KAPP], ws[wn + L * W_FZP] * inv_nty_n, _tyre_coefficients(ws, qn))
     n_tyre = ws[q + L * (_ROW_PARAM + P_N_TYRE)]
     ws[wk + L * W_FXF] = n_tyre * fxf
     ws[wk + L * W_FXR] = n_tyre * fxr

@@ -1,29 +1,39 @@
 """Plain NumPy reference of the car right-hand side and integrator (tests and benchmarks only).
 
 It evaluates the same model as :func:`platoon_env.dynamics.car_kernel.advance_car_platoons`,
-written independently in vectorised NumPy over all cars, with NumPy's exact elementary
-functions (``np.arctan``, ``np.sin``, ``np.exp``, ``np.sin``/``np.cos`` of the pitch) in place
-of the kernel's polynomials. The tests require the two to agree within 1e-9 relative over
-1,000 substeps; the benchmark reports the speed ratio. It is deliberately simple and slow.
+written independently in vectorised NumPy over all cars. The Magic Formula's ``atan``, ``sin``
+and ``exp`` are, by default, the NumPy twins of the kernel's polynomials
+(:mod:`.fastmath`, within 4e-9 of libm), because those polynomials are part of the model: the
+tyre law is allowed 1e-6 of the exact formula (it stays within 2e-8), while kernel and reference
+must agree within 1e-9 over 1,000 substeps, which only the same functions allow.
+``elementary="exact"`` uses ``np.arctan``, ``np.sin`` and ``np.exp`` instead; the tests bound the
+difference that makes to a trajectory. The pitch's sin and cos are NumPy's in both (the
+kernel's Taylor polynomials are exact to 3e-13 over the allowed pitch range). The tests require
+kernel and reference to agree within 1e-9 relative over 1,000 substeps; the benchmark reports
+the speed ratio. It is deliberately simple and slow.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from . import car_kernel as ck
+from .fastmath import fast_atan_np, fast_exp_small_np, fast_sin_np
+
+_ELEMENTARY = {"polynomial": (fast_atan_np, fast_sin_np, fast_exp_small_np), "exact": (np.arctan, np.sin, np.exp)}
 
 
-def _mf(kappa, fz, P):
-    """Magic Formula per tyre, exact functions; P is the (N_PARAM, m) parameter block."""
+def _mf(kappa, fz, P, elementary):
+    """Magic Formula per tyre; P is the (N_PARAM, m) parameter block."""
+    atan, sin, exp = _ELEMENTARY[elementary]
     fz0 = P[ck.P_FZ0]
     fz_c = np.clip(fz, 0.0, 11.0 * fz0)
     dfz = (fz_c - fz0) / fz0
     mu = (P[ck.P_PDX1] + P[ck.P_PDX2] * dfz) * P[ck.P_LAM_MU]
     kx = kappa + P[ck.P_PHX1] + P[ck.P_PHX2] * dfz
     e = np.minimum((P[ck.P_PEX1] + P[ck.P_PEX2] * dfz + P[ck.P_PEX3] * dfz**2) * (1.0 - P[ck.P_PEX4] * np.sign(kx)), 1.0)
-    b = (P[ck.P_PKX1] + P[ck.P_PKX2] * dfz) * np.exp(P[ck.P_PKX3] * dfz) / (P[ck.P_PCX1] * mu)
+    b = (P[ck.P_PKX1] + P[ck.P_PKX2] * dfz) * exp(P[ck.P_PKX3] * dfz) / (P[ck.P_PCX1] * mu)
     bk = b * kx
-    fx = mu * fz_c * np.sin(P[ck.P_PCX1] * np.arctan(bk - e * (bk - np.arctan(bk))))
+    fx = mu * fz_c * sin(P[ck.P_PCX1] * atan(bk - e * (bk - atan(bk))))
     fx = fx + fz_c * (P[ck.P_PVX1] + P[ck.P_PVX2] * dfz) * P[ck.P_LAM_MU]
     return np.where(fz > 0.0, fx, 0.0)
 
@@ -49,11 +59,15 @@ def _coulomb(omega, free_torque, coulomb_torque, inertia, h):
 
 
 def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm, brake_torque_nm,
-                      n_substeps, dt, record_every=1):
+                      n_substeps, dt, record_every=1, elementary="polynomial"):
     """Advance ``state`` (N_STATE, B, N) in place; returns records (B, N, n_rec, N_REC).
 
-    Same arguments and meaning as the compiled kernel (without health checks and phase).
+    Same arguments and meaning as the compiled kernel (without health checks and phase);
+    ``elementary``: ``"polynomial"`` (the kernel's functions) or ``"exact"`` (NumPy's), for the
+    Magic Formula.
     """
+    if elementary not in _ELEMENTARY:
+        raise ValueError(f"elementary = {elementary!r}; allowed: {sorted(_ELEMENTARY)}")
     n_state, n_plat, n_car = state.shape
     m = n_plat * n_car
     S = state.reshape(n_state, m)
@@ -98,7 +112,7 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
         comp = dt0 + zr - zw
         ftz = np.where(comp > 0.0, np.maximum(P[ck.P_KT] * comp + P[ck.P_CT] * (sl * vxw - vzw), 0.0), 0.0)
         kappa = u / P[ck.P_SIGMA]
-        fx = np.stack([P[ck.P_N_TYRE] * _mf(kappa[a], ftz[a] / P[ck.P_N_TYRE], P) for a in range(2)])
+        fx = np.stack([P[ck.P_N_TYRE] * _mf(kappa[a], ftz[a] / P[ck.P_N_TYRE], P, elementary) for a in range(2)])
         weight = np.maximum(1.0 - (vxw / P[ck.P_V_LOW]) ** 2, 0.0) ** 2
         fx = fx + P[ck.P_C_LOW] * weight * (w * r_w - vxw)
         rr = P[ck.P_F_R] * ftz * r_w

@@ -6,21 +6,29 @@ replacements are short polynomials after a branch-free range reduction, so the c
 them into straight-line (and SIMD) code. The polynomials are evaluated by Estrin's scheme, which
 halves the dependency chain of Horner's rule: the kernels are bound by that latency.
 
-================================  =====================  =================================
-function                          domain                 accuracy (tested)
-================================  =====================  =================================
-:func:`fast_atan`                 all reals, +-inf       <= 3e-13 rad absolute
-:func:`fast_atan_ratio`           ``atan(y/d)``          <= 3e-13 rad absolute
-:func:`fast_sin`                  ``|x| <= 3 pi/2``      <= 1e-15 absolute
-:func:`fast_exp_small`            ``|x| <= 2.5``         <= 1e-13 relative, ``exp(0) = 1``
-:func:`small_angle_sin_cos`       ``|x| <= 0.35`` rad    <= 3e-13 absolute
-================================  =====================  =================================
+=================================  =====================  ================================
+function                           domain                 accuracy (tested)
+=================================  =====================  ================================
+:func:`fast_atan`                  all reals, +-inf       <= 3.6e-9 rad absolute
+:func:`fast_atan_ratio`            ``atan(y/d)``          <= 3.6e-9 rad absolute
+:func:`atan_ratio_nonnegative`     ``y >= 0, d > 0``      <= 3.6e-9 rad absolute
+:func:`fast_sin`                   ``|x| <= 3 pi/2``      <= 3.4e-9 absolute
+:func:`sin_nonnegative`            ``0 <= x <= 3 pi/2``   <= 3.4e-9 absolute
+:func:`fast_exp_small`             ``|x| <= 2.5``         <= 2.1e-8 relative, ``exp(0) = 1``
+:func:`small_angle_sin_cos`        ``|x| <= 0.35`` rad    <= 3e-13 absolute
+=================================  =====================  ================================
 
-With these the tyre law stays within 2e-10 of the exact formula (``np.arctan``/``np.sin``,
-relative to the peak force), far inside the 1e-6 the project allows. The ``*_np`` twins
-evaluate the same polynomials on NumPy arrays for the reference implementation, so kernel and
-reference agree to rounding. :func:`select_min` and :func:`select_max` are Python's ``min`` and
-``max`` as plain selects, for the SIMD loops.
+Their accuracy is chosen for the tyre law, which the project allows 1e-6 of the exact formula
+(relative to the peak force): with these it stays within 2e-8 (``tests/dynamics/test_tyre.py``),
+and each shorter polynomial is a few steps fewer on every tyre's chain, every substep (degree 4
+instead of 7 for ``atan`` and ``sin``, 7 instead of 11 for ``exp``: the 6-car kernel went from
+58.5 to 54.5 ns per car-substep). One degree less would cost ``atan`` 5e-7 and ``exp`` 5e-7, too
+close to the allowance. The ``*_np`` twins evaluate the same polynomials on NumPy arrays for the
+reference implementation, so kernel and reference agree to rounding; the reference can also
+run with NumPy's exact functions, which changes a 1,000-substep trajectory by 3e-7 (tested).
+Polach's creep law keeps its own degree-7 ``atan`` (:data:`ATAN_REDUCED_COEFFS`, 3e-13).
+:func:`select_min` and :func:`select_max` are Python's ``min`` and ``max`` as plain selects,
+for the SIMD loops.
 
 Domains: the Magic Formula argument ``C atan(.)`` stays within ``3 pi/2`` for ``C <= 3``;
 ``exp`` is called with ``pKx3 * dfz`` and ``dfz`` is clamped (see :mod:`.tyre`); carbody and
@@ -54,28 +62,31 @@ def select_max(a: float, b: float) -> float:
 
 #: atan(t) = t P(t^2) for |t| <= tan(pi/8): P of degree 7, lowest power first, fitted to
 #: atan(t)/t in relative error (Lawson-weighted least squares; max error 3e-13 rad absolute,
-#: 8e-13 relative, over the whole reduced range).
+#: 8e-13 relative, over the whole reduced range). Polach's creep law (:mod:`.polach`) uses it.
 ATAN_REDUCED_COEFFS = (
     0.9999999999992911, -0.3333333327970349, 0.1999999331591743, -0.14285395771466974,
     0.11103610801586249, -0.08993870715398718, 0.0697979123451571, -0.03774836161487388,
 )
+#: The tyre law's fits (see the module docstring for why they are shorter). Each is a
+#: Lawson-weighted least-squares (near-minimax) fit, lowest power first:
+#: atan(t) = t P(t^2) on |t| <= tan(pi/8), P of degree 4, max error 3.6e-9 rad absolute;
+ATAN_REDUCED_DEG4_COEFFS = (
+    0.9999999056572791, -0.33332204731981885, 0.19961980687149616, -0.13754940789494713,
+    0.07734923492065482,
+)
+#: sin(x) = x S(x^2) on |x| <= pi/2, S of degree 4, max error 3.4e-9 absolute;
+SIN_DEG4_COEFFS = (
+    0.9999999766078373, -0.1666664764582353, 0.00833290000730997, -0.00019800908791248184,
+    2.5905102720436e-06,
+)
+#: exp(x) = E(x)^4 on |x| <= 2.5, E(x) ~ exp(x/4) = 1 + x Q(x) of degree 7 (E(0) = 1 exactly),
+#: max relative error of E 5.2e-9, of exp 2.1e-8.
+EXP_DEG7_COEFFS = (
+    1.0, 0.25000000571296055, 0.03125001576247263, 0.002604158718834005, 0.00016274453489081918,
+    8.140424507153618e-06, 3.435720314325097e-07, 1.1965948069209142e-08,
+)
 _TAN_PI_8 = math.tan(math.pi / 8.0)
 _TAN_3PI_8 = math.tan(3.0 * math.pi / 8.0)
-#: sin(x) = x * S(x^2) on [-pi/2, pi/2]: Chebyshev interpolant of degree 7 in x^2, lowest power
-#: first (max error 6e-16)
-SIN_COEFFS = (
-    0.9999999999999999, -0.16666666666666072, 0.008333333333282756, -0.00019841269824861897,
-    2.7557316609073673e-06, -2.505188194671259e-08, 1.6048168318165643e-10, -7.374387503862757e-13,
-)
-_S0, _S1, _S2, _S3, _S4, _S5, _S6, _S7 = SIN_COEFFS
-#: exp(x) = E(x)^4 on [-2.5, 2.5], E(x) ~ exp(x/4): 1 + x times the Chebyshev interpolant of degree
-#: 10 of (exp(x/4) - 1)/x, lowest power first (exp(0) = 1 exactly; max relative error 6e-14)
-EXP_COEFFS = (
-    1.0, 0.25, 0.03125000000001282, 0.0026041666666669133, 0.00016276041662563657,
-    8.138020832544903e-06, 3.390842381417188e-07, 1.2110150755868616e-08, 3.7842875547380067e-10,
-    1.0512024862059247e-11, 2.64953856983638e-13, 6.014151657283829e-15,
-)
-_E0, _E1, _E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10, _E11 = EXP_COEFFS
 
 
 @njit(cache=True, inline="always")
@@ -89,31 +100,18 @@ def _poly7(u, c0, c1, c2, c3, c4, c5, c6, c7):
 
 
 @njit(cache=True, inline="always")
-def _poly11(u, c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11):
-    """``c0 + c1 u + ... + c11 u^11`` by Estrin's scheme (see :func:`_poly7`)."""
-    u2 = u * u
-    u4 = u2 * u2
-    lo = (c0 + c1 * u) + (c2 + c3 * u) * u2
-    mid = (c4 + c5 * u) + (c6 + c7 * u) * u2
-    hi = (c8 + c9 * u) + (c10 + c11 * u) * u2
-    return (lo + mid * u4) + hi * (u4 * u4)
+def atan_ratio_nonnegative(a: float, b: float) -> float:
+    """``atan(a / b)`` for ``a >= 0`` (``+inf`` included) and ``b > 0``, without forming
+    ``a / b``, by the classic three-range reduction: ``t = a/b``, ``(a - b)/(a + b)`` or
+    ``-b/a`` (one division in all) lies in ``[-tan(pi/8), tan(pi/8)]``, where
+    :data:`ATAN_REDUCED_DEG4_COEFFS` needs only degree 4 in ``t^2``, plus 0, pi/4 or pi/2.
 
-
-@njit(cache=True, inline="always")
-def fast_atan_ratio(y: float, d: float) -> float:
-    """``atan(y / d)`` without forming ``y / d``, by the classic three-range reduction: with
-    ``a = |y|``, ``b = |d|``, ``t = a/b``, ``(a - b)/(a + b)`` or ``-b/a`` (one division in all)
-    lies in ``[-tan(pi/8), tan(pi/8)]``, where :data:`ATAN_REDUCED_COEFFS` needs only degree 7
-    in ``t^2``, plus 0, pi/4 or pi/2.
-
-    The range tests and the sign need only the inputs, so they run beside the division; the
-    sign and the offset enter as ``offset + (+-t) P(t^2)``, prepared while the polynomial runs,
-    so that a single multiply-add follows it on the dependency chain.
+    The range tests need only the inputs, so they run beside the division. Callers whose
+    argument has a sign (the Magic Formula) carry its magnitude through the chain and apply the
+    sign once at the end, off the chain of dependent steps. A slightly negative ``a`` (rounding)
+    gives a slightly negative result, continuously.
     """
-    c0, c1, c2, c3, c4, c5, c6, c7 = ATAN_REDUCED_COEFFS
-    a = abs(y)
-    b = abs(d)
-    negative = (y < 0.0) != (d < 0.0)
+    c0, c1, c2, c3, c4 = ATAN_REDUCED_DEG4_COEFFS
     mid = a > _TAN_PI_8 * b
     big = a > _TAN_3PI_8 * b
     num = -b if big else (a - b if mid else a)
@@ -124,10 +122,14 @@ def fast_atan_ratio(y: float, d: float) -> float:
     t = num / den
     u = t * t
     u2 = u * u
-    lo = (c0 + c1 * u) + (c2 + c3 * u) * u2
-    hi = (c4 + c5 * u) + (c6 + c7 * u) * u2
-    signed_t = -t if negative else t
-    return (-offset if negative else offset) + signed_t * (lo + hi * (u2 * u2))
+    return offset + t * (((c0 + c1 * u) + (c2 + c3 * u) * u2) + c4 * (u2 * u2))
+
+
+@njit(cache=True, inline="always")
+def fast_atan_ratio(y: float, d: float) -> float:
+    """``atan(y / d)`` for any signs: :func:`atan_ratio_nonnegative` of the magnitudes, signed."""
+    r = atan_ratio_nonnegative(abs(y), abs(d))
+    return -r if (y < 0.0) != (d < 0.0) else r
 
 
 @njit(cache=True, inline="always")
@@ -137,22 +139,38 @@ def fast_atan(x: float) -> float:
 
 
 @njit(cache=True, inline="always")
+def _sin_folded(x):
+    """``sin(x)`` for ``|x| <= pi/2``: :data:`SIN_DEG4_COEFFS` by Estrin's scheme."""
+    s0, s1, s2, s3, s4 = SIN_DEG4_COEFFS
+    u = x * x
+    u2 = u * u
+    return x * (((s0 + s1 * u) + (s2 + s3 * u) * u2) + s4 * (u2 * u2))
+
+
+@njit(cache=True, inline="always")
+def sin_nonnegative(x: float) -> float:
+    """``sin(x)`` for ``0 <= x <= 3 pi/2``: folds into [-pi/2, pi/2] by ``sin(x) = sin(pi - x)``,
+    one test (a slightly negative ``x`` from rounding is served too)."""
+    return _sin_folded(math.pi - x if x > _PI_2 else x)
+
+
+@njit(cache=True, inline="always")
 def fast_sin(x: float) -> float:
     """``sin(x)`` for ``|x| <= 3 pi/2``: folds into [-pi/2, pi/2] by ``sin(x) = sin(+-pi - x)``
-    (both tests on the argument itself, so they run side by side), then :data:`SIN_COEFFS`."""
-    x = math.pi - x if x > _PI_2 else (-math.pi - x if x < -_PI_2 else x)
-    return x * _poly7(x * x, _S0, _S1, _S2, _S3, _S4, _S5, _S6, _S7)
+    (both tests on the argument itself, so they run side by side)."""
+    return _sin_folded(math.pi - x if x > _PI_2 else (-math.pi - x if x < -_PI_2 else x))
 
 
 @njit(cache=True, inline="always")
 def fast_exp_small(x: float) -> float:
-    """``exp(x)`` for ``|x| <= 2.5``: ``E(x)^4`` with ``E`` of :data:`EXP_COEFFS` (the argument
-    scaling ``x/4`` is folded into the coefficients, two squarings).
+    """``exp(x)`` for ``|x| <= 2.5``: ``E(x)^4`` with ``E`` of :data:`EXP_DEG7_COEFFS` (the
+    argument scaling ``x/4`` is folded into the coefficients, two squarings).
 
     A libm call inside the inner loop would also force every live floating-point register to
     the stack (they are all caller-saved).
     """
-    p = _poly11(x, _E0, _E1, _E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10, _E11)
+    e0, e1, e2, e3, e4, e5, e6, e7 = EXP_DEG7_COEFFS
+    p = _poly7(x, e0, e1, e2, e3, e4, e5, e6, e7)
     p = p * p
     return p * p
 
@@ -178,7 +196,7 @@ def small_angle_sin_cos(x: float):
 
 # ---- NumPy twins for the reference implementation (same polynomials, array arguments) ----
 
-_ATAN_REDUCED_HIGH_FIRST = ATAN_REDUCED_COEFFS[::-1]
+_ATAN_REDUCED_HIGH_FIRST = ATAN_REDUCED_DEG4_COEFFS[::-1]
 
 
 def fast_atan_np(x):
@@ -192,8 +210,8 @@ def fast_atan_np(x):
     return np.where(x < 0.0, -r, r)
 
 
-_SIN_COEFFS_HIGH_FIRST = SIN_COEFFS[::-1]
-_EXP_COEFFS_HIGH_FIRST = EXP_COEFFS[::-1]
+_SIN_COEFFS_HIGH_FIRST = SIN_DEG4_COEFFS[::-1]
+_EXP_COEFFS_HIGH_FIRST = EXP_DEG7_COEFFS[::-1]
 
 
 def fast_sin_np(x):

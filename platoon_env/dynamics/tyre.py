@@ -27,8 +27,13 @@ lambda_mux is exactly the knob for a change of road friction, and leaves the sli
 ``Bx kx`` is carried as the ratio ``n / cd`` with ``n = (pKx1 + pKx2 dfz) exp(pKx3 dfz) kx`` and
 ``cd = Cx (pDx1 + pDx2 dfz) lambda_mu``, in which ``Fz`` cancels, so a tyre that leaves the road
 (``Fz -> 0``) gives ``Fx -> 0`` with no division by zero. Each ``atan`` takes its ratio directly
-(:func:`.fastmath.fast_atan_ratio`): ``atan(Bx kx) = atan(n / cd)`` and
+(:func:`.fastmath.atan_ratio_nonnegative`): ``atan(Bx kx) = atan(n / cd)`` and
 ``Bx kx - Ex (Bx kx - a) = (n - Ex (n - cd a)) / cd``, so ``Bx`` itself is never divided out.
+
+The formula is odd in ``n`` (``cd > 0``; for ``Ex <= 1`` the argument of the outer ``atan``
+has the sign of ``n``), so the chain runs on ``|n|`` and the sign multiplies ``Dx`` instead,
+which is known long before the chain ends: no sign handling inside the two ``atan`` and no
+second fold in the ``sin``.
 """
 from __future__ import annotations
 
@@ -39,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from .._validation import ParameterError, check_choice, check_positive, check_range
-from .fastmath import fast_atan_ratio, fast_exp_small, fast_sin, select_max, select_min
+from .fastmath import atan_ratio_nonnegative, fast_exp_small, select_max, select_min, sin_nonnegative
 
 SURFACES = ("dry", "wet", "snow", "ice")
 
@@ -123,39 +128,67 @@ class MagicFormulaParams:
 MF_FIELDS = tuple(f.name for f in fields(MagicFormulaParams))
 
 
-@njit(cache=True, inline="always")
-def _mf_load_terms(kappa, fz, fz0, inv_fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu):
-    """The load-dependent terms: clamped load, ``dfz``, ``Dx/Fz``, ``kx``, ``Ex``, ``Cx Dx/Fz``.
+#: The kernels' form of the coefficients: products and shifts that depend only on the
+#: coefficients are formed once per call (:func:`mf_kernel_coefficients`), so that every
+#: substep's chains start with fewer steps.
+MF_KERNEL_FIELDS = (
+    "fz_max",  # 11 Fz0: the load dependence is clamped to [0, 11 Fz0] [N]
+    "inv_fz0",  # 1 / Fz0 [1/N]
+    "pcx1",
+    "mu1", "mu2",  # pDx1 lambda_mu, pDx2 lambda_mu: Dx/Fz = mu1 + mu2 dfz
+    "cd1", "cd2",  # pCx1 mu1, pCx1 mu2: Cx Dx/Fz = cd1 + cd2 dfz
+    "pex1", "pex2", "pex3",
+    "e_drive", "e_brake",  # 1 - pEx4, 1 + pEx4
+    "pkx1", "pkx2", "pkx3", "phx1", "phx2",
+    "sv1", "sv2",  # pVx1 lambda_mu, pVx2 lambda_mu: SVx/Fz = sv1 + sv2 dfz
+)
 
-    ``inv_fz0`` is ``1 / fz0``, which the kernels compute once per call: a division would open
-    every tyre's chain of dependent steps (and queue on the divider with the ``atan`` ones).
-    """
+
+@njit(cache=True, inline="always")
+def mf_kernel_coefficients(fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2,
+                           pvx1, pvx2, lam_mu):
+    """The coefficients in :data:`MF_FIELDS` order turned into :data:`MF_KERNEL_FIELDS`."""
+    mu1 = pdx1 * lam_mu
+    mu2 = pdx2 * lam_mu
+    return (11.0 * fz0, 1.0 / fz0, pcx1, mu1, mu2, pcx1 * mu1, pcx1 * mu2, pex1, pex2, pex3,
+            1.0 - pex4, 1.0 + pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1 * lam_mu, pvx2 * lam_mu)
+
+
+@njit(cache=True, inline="always")
+def _mf_load_terms(kappa, fz, k):
+    """The load-dependent terms: clamped load, ``dfz``, ``Dx/Fz``, ``kx``, ``Ex``, ``Cx Dx/Fz``
+    (``k``: :data:`MF_KERNEL_FIELDS`)."""
+    (fz_max, inv_fz0, _pcx1, mu1, mu2, cd1, cd2, pex1, pex2, pex3, e_drive, e_brake,
+     _pkx1, _pkx2, _pkx3, phx1, phx2, _sv1, _sv2) = k
     # clamp the load used by the load dependence to [0, 11 Fz0]: MF 5.2 is not fitted beyond,
     # and the clamp keeps exp() inside the domain of fast_exp_small
-    fz_c = select_min(select_max(fz, 0.0), 11.0 * fz0)
-    dfz = (fz_c - fz0) * inv_fz0
-    mu_x = (pdx1 + pdx2 * dfz) * lam_mu
+    fz_c = select_min(select_max(fz, 0.0), fz_max)
+    dfz = fz_c * inv_fz0 - 1.0
     kx = kappa + (phx1 + phx2 * dfz)
-    e_x = select_min((pex1 + pex2 * dfz + pex3 * dfz * dfz) * (1.0 - (pex4 if kx > 0.0 else (-pex4 if kx < 0.0 else 0.0))), 1.0)
-    return fz_c, dfz, mu_x, kx, e_x, pcx1 * mu_x
+    # E's drive/brake asymmetry 1 - pEx4 sgn(kx): at kx = 0 the force does not depend on E
+    # (n = 0), so one test serves
+    e_x = select_min((pex1 + pex2 * dfz + pex3 * dfz * dfz) * (e_drive if kx > 0.0 else e_brake), 1.0)
+    return fz_c, dfz, mu1 + mu2 * dfz, kx, e_x, cd1 + cd2 * dfz
 
 
 @njit(cache=True, inline="always")
-def _mf_stiffness_slip(dfz, kx, pkx1, pkx2, exp_pkx3_dfz):
+def _mf_stiffness_slip(dfz, kx, k):
     """``Bx kx`` times ``Cx Dx / Fz``, i.e. ``Kx kx / Fz`` (the numerator of ``Bx kx``)."""
-    return (pkx1 + pkx2 * dfz) * exp_pkx3_dfz * kx
+    pkx1, pkx2, pkx3 = k[12], k[13], k[14]
+    return (pkx1 + pkx2 * dfz) * fast_exp_small(pkx3 * dfz) * kx
 
 
 @njit(cache=True, inline="always")
-def _mf_combined_slip(n, cd, e_x, atan_bk):
-    """The numerator of ``Bx kx - Ex (Bx kx - atan(Bx kx))`` over ``cd``."""
-    return n - e_x * (n - cd * atan_bk)
+def _mf_combined_slip(n_abs, cd, e_x, atan_bk):
+    """The numerator of ``|Bx kx - Ex (Bx kx - atan(Bx kx))|`` over ``cd``."""
+    return n_abs - e_x * (n_abs - cd * atan_bk)
 
 
 @njit(cache=True, inline="always")
-def _mf_force(fz, fz_c, dfz, mu_x, sine, pvx1, pvx2, lam_mu):
-    """``Dx sin(.) + SVx``, or 0 for a tyre off the road."""
-    fx = mu_x * fz_c * sine + fz_c * (pvx1 + pvx2 * dfz) * lam_mu
+def _mf_force(fz, fz_c, dfz, mu_x, n, sine, k):
+    """``Dx sin(.) sgn(n) + SVx``, or 0 for a tyre off the road."""
+    peak = mu_x * fz_c
+    fx = (peak if n >= 0.0 else -peak) * sine + fz_c * (k[17] + k[18] * dfz)
     return fx if fz > 0.0 else 0.0
 
 
@@ -164,79 +197,77 @@ def magic_formula_fx(kappa, fz, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4,
                      pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, lam_mu):
     """Longitudinal force [N] of one tyre at longitudinal slip ``kappa`` [-] and load ``fz`` [N].
 
-    ``fz <= 0`` (tyre off the road) gives 0. Uses :func:`fast_atan_ratio`/:func:`fast_sin`.
+    ``fz <= 0`` (tyre off the road) gives 0. Uses the polynomial ``atan``, ``sin`` and ``exp``
+    of :mod:`.fastmath`, in the same steps as the kernels' :func:`magic_formula_fx_pair`.
     """
-    fz_c, dfz, mu_x, kx, e_x, cd = _mf_load_terms(
-        kappa, fz, fz0, 1.0 / fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
-    n = _mf_stiffness_slip(dfz, kx, pkx1, pkx2, fast_exp_small(pkx3 * dfz))
-    sine = fast_sin(pcx1 * fast_atan_ratio(_mf_combined_slip(n, cd, e_x, fast_atan_ratio(n, cd)), cd))
-    return _mf_force(fz, fz_c, dfz, mu_x, sine, pvx1, pvx2, lam_mu)
+    k = mf_kernel_coefficients(fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2,
+                               pvx1, pvx2, lam_mu)
+    fz_c, dfz, mu_x, kx, e_x, cd = _mf_load_terms(kappa, fz, k)
+    n = _mf_stiffness_slip(dfz, kx, k)
+    n_abs = abs(n)
+    a = atan_ratio_nonnegative(_mf_combined_slip(n_abs, cd, e_x, atan_ratio_nonnegative(n_abs, cd)), cd)
+    return _mf_force(fz, fz_c, dfz, mu_x, n, sin_nonnegative(pcx1 * a), k)
 
 
 @njit(cache=True, inline="always")
-def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, coeffs, inv_fz0):
-    """:func:`magic_formula_fx` of two tyres with the same coefficients ``coeffs`` (a tuple in
-    :data:`MF_FIELDS` order; ``inv_fz0`` is ``1 / fz0``), in the same steps.
+def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, k):
+    """:func:`magic_formula_fx` of two tyres with the same coefficients ``k`` (a tuple in
+    :data:`MF_KERNEL_FIELDS` order), in the same steps.
 
     The formula is one long chain of dependent steps; here the two tyres' chains advance
     step by step side by side, so that both are inside the processor's reordering window and
     it overlaps them (two calls in a row would run one chain after the other).
     """
-    fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, lam_mu = coeffs
-    fzc_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(
-        kappa_a, fz_a, fz0, inv_fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
-    fzc_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(
-        kappa_b, fz_b, fz0, inv_fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
-    n_a = _mf_stiffness_slip(dfz_a, kx_a, pkx1, pkx2, fast_exp_small(pkx3 * dfz_a))
-    n_b = _mf_stiffness_slip(dfz_b, kx_b, pkx1, pkx2, fast_exp_small(pkx3 * dfz_b))
-    a_a = fast_atan_ratio(n_a, cd_a)
-    a_b = fast_atan_ratio(n_b, cd_b)
-    a_a = fast_atan_ratio(_mf_combined_slip(n_a, cd_a, e_a, a_a), cd_a)
-    a_b = fast_atan_ratio(_mf_combined_slip(n_b, cd_b, e_b, a_b), cd_b)
-    sin_a = fast_sin(pcx1 * a_a)
-    sin_b = fast_sin(pcx1 * a_b)
-    return (_mf_force(fz_a, fzc_a, dfz_a, mu_a, sin_a, pvx1, pvx2, lam_mu),
-            _mf_force(fz_b, fzc_b, dfz_b, mu_b, sin_b, pvx1, pvx2, lam_mu))
+    fzc_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(kappa_a, fz_a, k)
+    fzc_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(kappa_b, fz_b, k)
+    n_a = _mf_stiffness_slip(dfz_a, kx_a, k)
+    n_b = _mf_stiffness_slip(dfz_b, kx_b, k)
+    na_a = abs(n_a)
+    na_b = abs(n_b)
+    a_a = atan_ratio_nonnegative(na_a, cd_a)
+    a_b = atan_ratio_nonnegative(na_b, cd_b)
+    a_a = atan_ratio_nonnegative(_mf_combined_slip(na_a, cd_a, e_a, a_a), cd_a)
+    a_b = atan_ratio_nonnegative(_mf_combined_slip(na_b, cd_b, e_b, a_b), cd_b)
+    sin_a = sin_nonnegative(k[2] * a_a)
+    sin_b = sin_nonnegative(k[2] * a_b)
+    return (_mf_force(fz_a, fzc_a, dfz_a, mu_a, n_a, sin_a, k),
+            _mf_force(fz_b, fzc_b, dfz_b, mu_b, n_b, sin_b, k))
 
 
 @njit(cache=True, inline="always")
-def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, coeffs_ab, inv_fz0_ab, kappa_c, fz_c, coeffs_c,
-                            inv_fz0_c):
+def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, k_ab, kappa_c, fz_c, k_c):
     """:func:`magic_formula_fx_pair` of tyres a and b and :func:`magic_formula_fx` of a third
     tyre c with its own coefficients, the three chains side by side (three still fit the
     processor's window; LLVM's scheduler spills and serialises four)."""
-    fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, lam_mu = coeffs_ab
-    (fz0_c, pcx1_c, pdx1_c, pdx2_c, pex1_c, pex2_c, pex3_c, pex4_c, pkx1_c, pkx2_c, pkx3_c,
-     phx1_c, phx2_c, pvx1_c, pvx2_c, lam_mu_c) = coeffs_c
-    fzc_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(
-        kappa_a, fz_a, fz0, inv_fz0_ab, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
-    fzc_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(
-        kappa_b, fz_b, fz0, inv_fz0_ab, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, phx1, phx2, lam_mu)
-    fzc_c, dfz_c, mu_c, kx_c, e_c, cd_c = _mf_load_terms(
-        kappa_c, fz_c, fz0_c, inv_fz0_c, pcx1_c, pdx1_c, pdx2_c, pex1_c, pex2_c, pex3_c, pex4_c, phx1_c, phx2_c,
-        lam_mu_c)
-    n_a = _mf_stiffness_slip(dfz_a, kx_a, pkx1, pkx2, fast_exp_small(pkx3 * dfz_a))
-    n_b = _mf_stiffness_slip(dfz_b, kx_b, pkx1, pkx2, fast_exp_small(pkx3 * dfz_b))
-    n_c = _mf_stiffness_slip(dfz_c, kx_c, pkx1_c, pkx2_c, fast_exp_small(pkx3_c * dfz_c))
-    a_a = fast_atan_ratio(n_a, cd_a)
-    a_b = fast_atan_ratio(n_b, cd_b)
-    a_c = fast_atan_ratio(n_c, cd_c)
-    a_a = fast_atan_ratio(_mf_combined_slip(n_a, cd_a, e_a, a_a), cd_a)
-    a_b = fast_atan_ratio(_mf_combined_slip(n_b, cd_b, e_b, a_b), cd_b)
-    a_c = fast_atan_ratio(_mf_combined_slip(n_c, cd_c, e_c, a_c), cd_c)
-    sin_a = fast_sin(pcx1 * a_a)
-    sin_b = fast_sin(pcx1 * a_b)
-    sin_c = fast_sin(pcx1_c * a_c)
-    return (_mf_force(fz_a, fzc_a, dfz_a, mu_a, sin_a, pvx1, pvx2, lam_mu),
-            _mf_force(fz_b, fzc_b, dfz_b, mu_b, sin_b, pvx1, pvx2, lam_mu),
-            _mf_force(fz_c, fzc_c, dfz_c, mu_c, sin_c, pvx1_c, pvx2_c, lam_mu_c))
+    fzc_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(kappa_a, fz_a, k_ab)
+    fzc_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(kappa_b, fz_b, k_ab)
+    fzc_c, dfz_c, mu_c, kx_c, e_c, cd_c = _mf_load_terms(kappa_c, fz_c, k_c)
+    n_a = _mf_stiffness_slip(dfz_a, kx_a, k_ab)
+    n_b = _mf_stiffness_slip(dfz_b, kx_b, k_ab)
+    n_c = _mf_stiffness_slip(dfz_c, kx_c, k_c)
+    na_a = abs(n_a)
+    na_b = abs(n_b)
+    na_c = abs(n_c)
+    a_a = atan_ratio_nonnegative(na_a, cd_a)
+    a_b = atan_ratio_nonnegative(na_b, cd_b)
+    a_c = atan_ratio_nonnegative(na_c, cd_c)
+    a_a = atan_ratio_nonnegative(_mf_combined_slip(na_a, cd_a, e_a, a_a), cd_a)
+    a_b = atan_ratio_nonnegative(_mf_combined_slip(na_b, cd_b, e_b, a_b), cd_b)
+    a_c = atan_ratio_nonnegative(_mf_combined_slip(na_c, cd_c, e_c, a_c), cd_c)
+    sin_a = sin_nonnegative(k_ab[2] * a_a)
+    sin_b = sin_nonnegative(k_ab[2] * a_b)
+    sin_c = sin_nonnegative(k_c[2] * a_c)
+    return (_mf_force(fz_a, fzc_a, dfz_a, mu_a, n_a, sin_a, k_ab),
+            _mf_force(fz_b, fzc_b, dfz_b, mu_b, n_b, sin_b, k_ab),
+            _mf_force(fz_c, fzc_c, dfz_c, mu_c, n_c, sin_c, k_c))
 
 
 def magic_formula_fx_reference(kappa, fz, p: MagicFormulaParams):
     """Plain NumPy Magic Formula (``np.arctan``, ``np.sin``), for tests and the reference kernel."""
     kappa = np.asarray(kappa, dtype=float)
     fz = np.asarray(fz, dtype=float)
-    fz_pos = np.maximum(fz, 1e-12)
+    # the kernels' clamp of the load to 11 Fz0 (see _mf_load_terms)
+    fz_pos = np.clip(fz, 1e-12, 11.0 * p.fz0_n)
     dfz = (fz_pos - p.fz0_n) / p.fz0_n
     mu_x = (p.pdx1 + p.pdx2 * dfz) * p.friction_scale
     kx = kappa + p.phx1 + p.phx2 * dfz

@@ -1,4 +1,10 @@
-"""The compiled car kernel against the plain NumPy reference (exact elementary functions)."""
+"""The compiled car kernel against the plain NumPy reference.
+
+The reference evaluates the Magic Formula with the NumPy twins of the kernel's polynomial
+``atan``/``sin``/``exp`` (part of the model, within 2e-8 of the exact tyre law), so the two must
+agree to 1e-9; a second test bounds what the polynomials change in a trajectory against
+NumPy's exact functions.
+"""
 import numpy as np
 import pytest
 
@@ -42,16 +48,43 @@ def test_kernel_matches_reference_over_1000_substeps():
     recs_ref = reference_advance(s_ref, params, road, dx, ri, drive, brake, n, 1e-4, 1)
     assert written == n
     assert np.all(status == 0)
-    # states: relative to their own magnitude (floor 1 mm, 1 mm/s, 1 mrad)
-    rel_state = np.abs(s_kernel - s_ref) / np.maximum(np.abs(s_ref), 1e-3)
-    assert rel_state.max() < 1e-9, ck.STATE_NAMES[np.unravel_index(rel_state.argmax(), rel_state.shape)[0]]
-    # records: relative to each channel's peak over the run
-    peak = np.maximum(np.abs(recs_ref).max(axis=2, keepdims=True), 1e-6)
-    rel_rec = np.abs(recs - recs_ref) / peak
-    assert rel_rec.max() < 1e-9, ck.RECORD_NAMES[np.unravel_index(rel_rec.argmax(), rel_rec.shape)[3]]
+    d_state, state_name, d_rec, rec_name = _relative_differences(s_kernel, s_ref, recs, recs_ref)
+    assert d_state < 1e-9, state_name
+    assert d_rec < 1e-9, rec_name
     # the scenario really exercised what it claims: a launch, a braking car, a car on the grade
     assert s_ref[ck.S_VX, 0, 0] > 0.1 and s_ref[ck.S_VX, 0, 1] < 5.0
     assert np.abs(recs_ref[..., ck.R_FX_F]).max() > 1000.0
+
+
+def _relative_differences(s_a, s_b, recs_a, recs_b):
+    """Largest state difference relative to the state (floor 1 mm, 1 mm/s, 1 mrad) and largest
+    record difference relative to the channel's peak over the run, with their names."""
+    rel_state = np.abs(s_a - s_b) / np.maximum(np.abs(s_b), 1e-3)
+    peak = np.maximum(np.abs(recs_b).max(axis=2, keepdims=True), 1e-6)
+    rel_rec = np.abs(recs_a - recs_b) / peak
+    return (rel_state.max(), ck.STATE_NAMES[np.unravel_index(rel_state.argmax(), rel_state.shape)[0]],
+            rel_rec.max(), ck.RECORD_NAMES[np.unravel_index(rel_rec.argmax(), rel_rec.shape)[3]])
+
+
+def test_polynomial_functions_change_a_trajectory_by_less_than_1e_minus_6():
+    """The tyre law's polynomials against NumPy's exact functions, over the same 1,000 substeps:
+    the difference a user of the kernel sees (measured 2.3e-7 in the states, 3.2e-7 in the
+    records, the rear slip)."""
+    state, params, road, dx, ri, drive, brake = _scenario()
+    s_poly, s_exact = state.copy(), state.copy()
+    r_poly = reference_advance(s_poly, params, road, dx, ri, drive, brake, 1000, 1e-4, 1)
+    r_exact = reference_advance(s_exact, params, road, dx, ri, drive, brake, 1000, 1e-4, 1, elementary="exact")
+    d_state, state_name, d_rec, rec_name = _relative_differences(s_poly, s_exact, r_poly, r_exact)
+    assert d_state < 1e-6, state_name
+    assert d_rec < 1e-6, rec_name
+    # and they do differ: the reference really switched functions
+    assert d_rec > 1e-9
+
+
+def test_reference_rejects_unknown_elementary_functions():
+    state, params, road, dx, ri, drive, brake = _scenario()
+    with pytest.raises(ValueError, match="elementary"):
+        reference_advance(state, params, road, dx, ri, drive, brake, 1, 1e-4, elementary="libm")
 
 
 def test_record_phase_spans_calls():

@@ -28,7 +28,8 @@ def test_peak_of_simple_sets_with_e_equal_one_is_closed_form(surface):
     k_num = KAPPA[KAPPA > 0][::10][np.argmax(fx)]
     assert abs(k_num - k_peak) < 2e-4
     assert abs(fx.max() / (d * fz) - 1.0) < 1e-7
-    assert abs(magic_formula_fx_scalar(k_peak, fz, p) / (d * fz) - 1.0) < 1e-9
+    # the kernel's sin is within 3.4e-9 of libm's, so the peak is D Fz to 1e-8
+    assert abs(magic_formula_fx_scalar(k_peak, fz, p) / (d * fz) - 1.0) < 1e-8
 
 
 def test_peak_of_dry_set_solves_the_peak_condition():
@@ -38,7 +39,7 @@ def test_peak_of_dry_set_solves_the_peak_condition():
     target = math.tan(math.pi / (2 * c))
     bk = brentq(lambda y: y * (1 - e) + e * math.atan(y) - target, 1e-6, 50.0)
     k_peak = bk / b
-    assert abs(magic_formula_fx_scalar(k_peak, 5000.0, p) / (d * 5000.0) - 1.0) < 1e-9
+    assert abs(magic_formula_fx_scalar(k_peak, 5000.0, p) / (d * 5000.0) - 1.0) < 1e-8
     for dk in (-0.01, 0.01):
         assert magic_formula_fx_scalar(k_peak + dk, 5000.0, p) < d * 5000.0
 
@@ -75,9 +76,11 @@ def test_mf52_against_independent_evaluation_at_tabulated_points():
 
 def test_fast_kernel_formula_within_1e_minus_6_of_exact_everywhere():
     rng = np.random.default_rng(3)
-    for p in [MagicFormulaParams()] + [MagicFormulaParams.simple(s) for s in SIMPLE_SURFACE_BCDE]:
+    # the shipped sets, plus E's drive/brake asymmetry, a vertical shift, and loads past the clamp
+    sets = [MagicFormulaParams(), MagicFormulaParams(pex4=0.3, pvx1=0.02, pvx2=-0.01, friction_scale=0.6)]
+    for p in sets + [MagicFormulaParams.simple(s) for s in SIMPLE_SURFACE_BCDE]:
         kappa = np.concatenate([rng.uniform(-1, 1, 3000), rng.normal(0, 0.02, 3000)])
-        fz = rng.uniform(50.0, 12000.0, kappa.size)
+        fz = rng.uniform(50.0, 50000.0, kappa.size)
         fast = np.array([magic_formula_fx_scalar(k, f, p) for k, f in zip(kappa, fz)])
         exact = magic_formula_fx_reference(kappa, fz, p)
         peak = p.pdx1 * fz * p.friction_scale * 1.2
