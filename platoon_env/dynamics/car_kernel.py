@@ -239,11 +239,12 @@ N_WORK = 42
 
 # Derived per-car constants of one call. The step and the step-to-inertia ratios are zero for a
 # car of a failed platoon (see _set_active).
-(C_INV_MS, C_INV_IY, C_INV_MUF, C_INV_MUR, C_GRADE_F, C_GRADE_R, C_INV_NTY, C_INV_SIGMA,
+(C_INV_MS, C_INV_IY, C_INV_MUF, C_INV_MUR, C_GRADE_F, C_GRADE_R, C_INV_SIGMA,
  C_INV_VLOW, C_INV_DX, C_ROLL, C_TDF, C_TDR, C_TBF, C_TBR, C_H_IWF, C_H_IWR, C_IWF_H, C_IWR_H,
- C_STEP) = range(20)
-#: then the Magic Formula's coefficients in the kernel form (tyre.MF_KERNEL_FIELDS), row by row
-C_MF = 20
+ C_STEP) = range(19)
+#: then the Magic Formula's coefficients in the kernel form (tyre.MF_KERNEL_FIELDS) of each
+#: axle's tyres together, row by row
+C_MF = 19
 _N_MF = len(MF_KERNEL_FIELDS)
 N_CONST = C_MF + _N_MF
 
@@ -318,13 +319,13 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
         ws[cst + LANES * C_INV_MUR] = 1.0 / params[P_M_UR, b, i]
         ws[cst + LANES * C_GRADE_F] = params[P_B_S, b, i] * inv_wb
         ws[cst + LANES * C_GRADE_R] = params[P_A_S, b, i] * inv_wb
-        ws[cst + LANES * C_INV_NTY] = 1.0 / params[P_N_TYRE, b, i]
         ws[cst + LANES * C_INV_SIGMA] = 1.0 / params[P_SIGMA, b, i]
         mf = mf_kernel_coefficients(
             params[P_FZ0, b, i], params[P_PCX1, b, i], params[P_PDX1, b, i], params[P_PDX2, b, i],
             params[P_PEX1, b, i], params[P_PEX2, b, i], params[P_PEX3, b, i], params[P_PEX4, b, i],
             params[P_PKX1, b, i], params[P_PKX2, b, i], params[P_PKX3, b, i], params[P_PHX1, b, i],
-            params[P_PHX2, b, i], params[P_PVX1, b, i], params[P_PVX2, b, i], params[P_LAM_MU, b, i])
+            params[P_PHX2, b, i], params[P_PVX1, b, i], params[P_PVX2, b, i], params[P_LAM_MU, b, i],
+            params[P_N_TYRE, b, i])
         for v in range(_N_MF):
             ws[cst + LANES * (C_MF + v)] = mf[v]
         ws[cst + LANES * C_INV_VLOW] = 1.0 / params[P_V_LOW, b, i]
@@ -527,13 +528,11 @@ def _tyre_forces(ws, q):
     """Stage 2 (SIMD): the Magic Formula for the front and rear tyres of one car."""
     L = LANES
     wk = q + L * _ROW_WORK
-    inv_nty = ws[q + L * (_ROW_CONST + C_INV_NTY)]
-    fxf, fxr = magic_formula_fx_pair(ws[wk + L * W_KAPF], ws[wk + L * W_FTZF] * inv_nty,
-                                     ws[wk + L * W_KAPR], ws[wk + L * W_FTZR] * inv_nty,
-                                     _tyre_coefficients(ws, q))
-    n_tyre = ws[q + L * (_ROW_PARAM + P_N_TYRE)]
-    ws[wk + L * W_FXF] = n_tyre * fxf
-    ws[wk + L * W_FXR] = n_tyre * fxr
+    # axle loads in, axle forces out (the coefficients are the axle's, see mf_kernel_coefficients)
+    fxf, fxr = magic_formula_fx_pair(ws[wk + L * W_KAPF], ws[wk + L * W_FTZF], ws[wk + L * W_KAPR],
+                                     ws[wk + L * W_FTZR], _tyre_coefficients(ws, q))
+    ws[wk + L * W_FXF] = fxf
+    ws[wk + L * W_FXR] = fxr
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
@@ -545,15 +544,12 @@ def _tyre_forces_with_packed_next(ws, q):
     qn = q + BLOCK
     wk = q + L * _ROW_WORK
     wn = qn + L * _ROW_WORK
-    inv_nty = ws[q + L * (_ROW_CONST + C_INV_NTY)]
-    inv_nty_n = ws[qn + L * (_ROW_CONST + C_INV_NTY)]
     fxf, fxr, fx_packed = magic_formula_fx_triple(
-        ws[wk + L * W_KAPF], ws[wk + L * W_FTZF] * inv_nty, ws[wk + L * W_KAPR], ws[wk + L * W_FTZR] * inv_nty,
-        _tyre_coefficients(ws, q), ws[wn + L * W_KAPP], ws[wn + L * W_FZP] * inv_nty_n, _tyre_coefficients(ws, qn))
-    n_tyre = ws[q + L * (_ROW_PARAM + P_N_TYRE)]
-    ws[wk + L * W_FXF] = n_tyre * fxf
-    ws[wk + L * W_FXR] = n_tyre * fxr
-    ws[wn + L * W_FXP] = ws[qn + L * (_ROW_PARAM + P_N_TYRE)] * fx_packed
+        ws[wk + L * W_KAPF], ws[wk + L * W_FTZF], ws[wk + L * W_KAPR], ws[wk + L * W_FTZR],
+        _tyre_coefficients(ws, q), ws[wn + L * W_KAPP], ws[wn + L * W_FZP], _tyre_coefficients(ws, qn))
+    ws[wk + L * W_FXF] = fxf
+    ws[wk + L * W_FXR] = fxr
+    ws[wn + L * W_FXP] = fx_packed
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)

@@ -132,8 +132,8 @@ MF_FIELDS = tuple(f.name for f in fields(MagicFormulaParams))
 #: coefficients are formed once per call (:func:`mf_kernel_coefficients`), so that every
 #: substep's chains start with fewer steps.
 MF_KERNEL_FIELDS = (
-    "fz_max",  # 11 Fz0: the load dependence is clamped to [0, 11 Fz0] [N]
-    "inv_fz0",  # 1 / Fz0 [1/N]
+    "fz_max",  # 11 Fz0 n_tyres: the load dependence is clamped to [0, 11 Fz0] per tyre [N]
+    "inv_fz0",  # 1 / (Fz0 n_tyres) [1/N]
     "pcx1",
     "mu1", "mu2",  # pDx1 lambda_mu, pDx2 lambda_mu: Dx/Fz = mu1 + mu2 dfz
     "cd1", "cd2",  # pCx1 mu1, pCx1 mu2: Cx Dx/Fz = cd1 + cd2 dfz
@@ -146,11 +146,16 @@ MF_KERNEL_FIELDS = (
 
 @njit(cache=True, inline="always")
 def mf_kernel_coefficients(fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2,
-                           pvx1, pvx2, lam_mu):
-    """The coefficients in :data:`MF_FIELDS` order turned into :data:`MF_KERNEL_FIELDS`."""
+                           pvx1, pvx2, lam_mu, n_tyres=1.0):
+    """The coefficients in :data:`MF_FIELDS` order turned into :data:`MF_KERNEL_FIELDS`, for an
+    axle of ``n_tyres`` identical tyres at the same slip: with ``Fz0`` scaled by ``n_tyres`` the
+    formula takes the axle's load and gives the axle's force (``Fz`` enters only through
+    ``dfz`` and the factors ``Fz`` of ``Dx`` and ``SVx``), which saves the kernels a division of
+    the load and a multiplication of the force on every chain."""
+    fz0_axle = fz0 * n_tyres
     mu1 = pdx1 * lam_mu
     mu2 = pdx2 * lam_mu
-    return (11.0 * fz0, 1.0 / fz0, pcx1, mu1, mu2, pcx1 * mu1, pcx1 * mu2, pex1, pex2, pex3,
+    return (11.0 * fz0_axle, 1.0 / fz0_axle, pcx1, mu1, mu2, pcx1 * mu1, pcx1 * mu2, pex1, pex2, pex3,
             1.0 - pex4, 1.0 + pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1 * lam_mu, pvx2 * lam_mu)
 
 
@@ -185,11 +190,11 @@ def _mf_combined_slip(n_abs, cd, e_x, atan_bk):
 
 
 @njit(cache=True, inline="always")
-def _mf_force(fz, fz_c, dfz, mu_x, n, sine, k):
-    """``Dx sin(.) sgn(n) + SVx``, or 0 for a tyre off the road."""
+def _mf_force(fz_c, dfz, mu_x, n, sine, k):
+    """``Dx sin(.) sgn(n) + SVx``; a tyre off the road (``fz <= 0``, so ``fz_c = 0``) gives 0
+    (or -0.0) without a test, and a NaN load stays NaN for the health checks."""
     peak = mu_x * fz_c
-    fx = (peak if n >= 0.0 else -peak) * sine + fz_c * (k[17] + k[18] * dfz)
-    return fx if fz > 0.0 else 0.0
+    return (peak if n >= 0.0 else -peak) * sine + fz_c * (k[17] + k[18] * dfz)
 
 
 @njit(cache=True, inline="always")
@@ -206,7 +211,7 @@ def magic_formula_fx(kappa, fz, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4,
     n = _mf_stiffness_slip(dfz, kx, k)
     n_abs = abs(n)
     a = atan_ratio_nonnegative(_mf_combined_slip(n_abs, cd, e_x, atan_ratio_nonnegative(n_abs, cd)), cd)
-    return _mf_force(fz, fz_c, dfz, mu_x, n, sin_nonnegative(pcx1 * a), k)
+    return _mf_force(fz_c, dfz, mu_x, n, sin_nonnegative(pcx1 * a), k)
 
 
 @njit(cache=True, inline="always")
@@ -230,8 +235,8 @@ def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, k):
     a_b = atan_ratio_nonnegative(_mf_combined_slip(na_b, cd_b, e_b, a_b), cd_b)
     sin_a = sin_nonnegative(k[2] * a_a)
     sin_b = sin_nonnegative(k[2] * a_b)
-    return (_mf_force(fz_a, fzc_a, dfz_a, mu_a, n_a, sin_a, k),
-            _mf_force(fz_b, fzc_b, dfz_b, mu_b, n_b, sin_b, k))
+    return (_mf_force(fzc_a, dfz_a, mu_a, n_a, sin_a, k),
+            _mf_force(fzc_b, dfz_b, mu_b, n_b, sin_b, k))
 
 
 @njit(cache=True, inline="always")
@@ -257,9 +262,9 @@ def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, k_ab, kappa_c, fz_c, k
     sin_a = sin_nonnegative(k_ab[2] * a_a)
     sin_b = sin_nonnegative(k_ab[2] * a_b)
     sin_c = sin_nonnegative(k_c[2] * a_c)
-    return (_mf_force(fz_a, fzc_a, dfz_a, mu_a, n_a, sin_a, k_ab),
-            _mf_force(fz_b, fzc_b, dfz_b, mu_b, n_b, sin_b, k_ab),
-            _mf_force(fz_c, fzc_c, dfz_c, mu_c, n_c, sin_c, k_c))
+    return (_mf_force(fzc_a, dfz_a, mu_a, n_a, sin_a, k_ab),
+            _mf_force(fzc_b, dfz_b, mu_b, n_b, sin_b, k_ab),
+            _mf_force(fzc_c, dfz_c, mu_c, n_c, sin_c, k_c))
 
 
 def magic_formula_fx_reference(kappa, fz, p: MagicFormulaParams):
