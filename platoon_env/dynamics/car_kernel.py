@@ -246,6 +246,7 @@ N_WORK = 42
 #: axle's tyres together, row by row
 C_MF = 19
 _N_MF = len(MF_KERNEL_FIELDS)
+assert _N_MF == 19, "_tyre_coefficients spells out 19 coefficient rows"
 N_CONST = C_MF + _N_MF
 
 # A block holds everything of LANES cars, row by row: state, parameters, constants, scratch.
@@ -515,7 +516,8 @@ def _body_and_tyre_loads(ws, q, packed):
 
 @njit(cache=True, inline="always")
 def _tyre_coefficients(ws, q):
-    """The Magic Formula coefficients of the car whose row 0 is ``ws[q]`` (MF_KERNEL_FIELDS)."""
+    """The Magic Formula coefficients of the car whose row 0 is ``ws[q]`` (MF_KERNEL_FIELDS;
+    spelled out, because numba builds a tuple only from a fixed number of elements)."""
     k = q + LANES * (_ROW_CONST + C_MF)
     L = LANES
     return (ws[k], ws[k + L], ws[k + 2 * L], ws[k + 3 * L], ws[k + 4 * L], ws[k + 5 * L], ws[k + 6 * L],

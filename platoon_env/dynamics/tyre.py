@@ -142,6 +142,8 @@ MF_KERNEL_FIELDS = (
     "pkx1", "pkx2", "pkx3", "phx1", "phx2",
     "sv1", "sv2",  # pVx1 lambda_mu, pVx2 lambda_mu: SVx/Fz = sv1 + sv2 dfz
 )
+_K_PCX1, _K_PKX1, _K_PKX2, _K_PKX3, _K_SV1, _K_SV2 = (MF_KERNEL_FIELDS.index(f) for f in
+                                                       ("pcx1", "pkx1", "pkx2", "pkx3", "sv1", "sv2"))
 
 
 @njit(cache=True, inline="always")
@@ -179,7 +181,7 @@ def _mf_load_terms(kappa, fz, k):
 @njit(cache=True, inline="always")
 def _mf_stiffness_slip(dfz, kx, k):
     """``Bx kx`` times ``Cx Dx / Fz``, i.e. ``Kx kx / Fz`` (the numerator of ``Bx kx``)."""
-    pkx1, pkx2, pkx3 = k[12], k[13], k[14]
+    pkx1, pkx2, pkx3 = k[_K_PKX1], k[_K_PKX2], k[_K_PKX3]
     return (pkx1 + pkx2 * dfz) * fast_exp_small(pkx3 * dfz) * kx
 
 
@@ -194,7 +196,7 @@ def _mf_force(fz_c, dfz, mu_x, n, sine, k):
     """``Dx sin(.) sgn(n) + SVx``; a tyre off the road (``fz <= 0``, so ``fz_c = 0``) gives 0
     (or -0.0) without a test, and a NaN load stays NaN for the health checks."""
     peak = mu_x * fz_c
-    return (peak if n >= 0.0 else -peak) * sine + fz_c * (k[17] + k[18] * dfz)
+    return (peak if n >= 0.0 else -peak) * sine + fz_c * (k[_K_SV1] + k[_K_SV2] * dfz)
 
 
 @njit(cache=True, inline="always")
@@ -233,8 +235,8 @@ def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, k):
     a_b = atan_ratio_nonnegative(na_b, cd_b)
     a_a = atan_ratio_nonnegative(_mf_combined_slip(na_a, cd_a, e_a, a_a), cd_a)
     a_b = atan_ratio_nonnegative(_mf_combined_slip(na_b, cd_b, e_b, a_b), cd_b)
-    sin_a = sin_nonnegative(k[2] * a_a)
-    sin_b = sin_nonnegative(k[2] * a_b)
+    sin_a = sin_nonnegative(k[_K_PCX1] * a_a)
+    sin_b = sin_nonnegative(k[_K_PCX1] * a_b)
     return (_mf_force(fzc_a, dfz_a, mu_a, n_a, sin_a, k),
             _mf_force(fzc_b, dfz_b, mu_b, n_b, sin_b, k))
 
@@ -259,9 +261,9 @@ def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, k_ab, kappa_c, fz_c, k
     a_a = atan_ratio_nonnegative(_mf_combined_slip(na_a, cd_a, e_a, a_a), cd_a)
     a_b = atan_ratio_nonnegative(_mf_combined_slip(na_b, cd_b, e_b, a_b), cd_b)
     a_c = atan_ratio_nonnegative(_mf_combined_slip(na_c, cd_c, e_c, a_c), cd_c)
-    sin_a = sin_nonnegative(k_ab[2] * a_a)
-    sin_b = sin_nonnegative(k_ab[2] * a_b)
-    sin_c = sin_nonnegative(k_c[2] * a_c)
+    sin_a = sin_nonnegative(k_ab[_K_PCX1] * a_a)
+    sin_b = sin_nonnegative(k_ab[_K_PCX1] * a_b)
+    sin_c = sin_nonnegative(k_c[_K_PCX1] * a_c)
     return (_mf_force(fzc_a, dfz_a, mu_a, n_a, sin_a, k_ab),
             _mf_force(fzc_b, dfz_b, mu_b, n_b, sin_b, k_ab),
             _mf_force(fzc_c, dfz_c, mu_c, n_c, sin_c, k_c))
