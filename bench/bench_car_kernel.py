@@ -3,9 +3,11 @@
 Prints, from one run on one core: ns per car-substep and the real-time factor of a 6-car
 platoon at dt = 0.1 ms; the same batched over B = 1, 8, 64 platoons; the compiled kernel
 against the plain NumPy reference as a ratio; and one call's fixed overhead. Every figure is
-the median of several repeats (machines here are shared and noisy).
+the median of several repeats (machines here are shared and noisy). The batched figures take
+their repeats in ``--rounds`` rounds over B = 1, 8, 64 in turn, so that a neighbour's burst of
+load, which lasts seconds, falls on a minority of each median's samples.
 
-    python bench/bench_car_kernel.py [--repeats 7]
+    python bench/bench_car_kernel.py [--repeats 7] [--rounds 3]
 """
 from __future__ import annotations
 
@@ -42,7 +44,8 @@ def build(n_platoons: int):
     return state, params, road, np.array([0.05]), np.zeros(n_platoons, dtype=np.int64), drive, brake
 
 
-def time_kernel(n_platoons: int, n_substeps: int, repeats: int, record_every: int = 100) -> float:
+def kernel_samples(n_platoons: int, n_substeps: int, repeats: int, record_every: int = 100) -> list[float]:
+    """Wall times [s] of ``repeats`` calls of ``n_substeps`` substeps (after one warm-up call)."""
     state, params, road, dx, ri, drive, brake = build(n_platoons)
     records = np.zeros((n_platoons, N_CARS, n_substeps // record_every + 1, ck.N_REC))
     status = np.zeros(n_platoons, dtype=np.int64)
@@ -54,7 +57,12 @@ def time_kernel(n_platoons: int, n_substeps: int, repeats: int, record_every: in
                                 records, status)
         samples.append(time.perf_counter() - t0)
     assert np.all(status == 0)
-    return statistics.median(samples)
+    return samples
+
+
+def time_kernel(n_platoons: int, n_substeps: int, repeats: int, record_every: int = 100) -> float:
+    """Median wall time [s] of one call (see :func:`kernel_samples`)."""
+    return statistics.median(kernel_samples(n_platoons, n_substeps, repeats, record_every))
 
 
 def time_reference(n_substeps: int, repeats: int) -> float:
@@ -69,15 +77,23 @@ def time_reference(n_substeps: int, repeats: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--repeats", type=int, default=7, help="timed calls per B and round")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds over B = 1, 8, 64")
     args = ap.parse_args()
     r = args.repeats
-    print(f"car kernel, {N_CARS}-car platoons, dt = {DT * 1e3:.1f} ms, one core, median of {r}")
+    batches = (1, 8, 64)
+    substeps = {b: 10000 if b <= 8 else 2000 for b in batches}
+    samples = {b: [] for b in batches}
+    for _ in range(args.rounds):
+        for b in batches:
+            samples[b] += kernel_samples(b, substeps[b], r)
+    print(f"car kernel, {N_CARS}-car platoons, dt = {DT * 1e3:.1f} ms, one core, "
+          f"median of {args.rounds} x {r} calls")
     print(f"{'B':>4} {'cars':>5} {'ns/car-substep':>15} {'real-time factor (per platoon x B)':>36}")
     per_substep = {}
-    for b in (1, 8, 64):
-        n = 10000 if b <= 8 else 2000
-        t = time_kernel(b, n, r)
+    for b in batches:
+        n = substeps[b]
+        t = statistics.median(samples[b])
         ns = t / (n * b * N_CARS) * 1e9
         per_substep[b] = ns
         rtf = n * DT / t
