@@ -18,6 +18,7 @@ import numpy as np
 
 from . import car_kernel as ck
 from .fastmath import fast_atan_np, fast_exp_small_np, fast_sin_np
+from .tyre import load_dependence_limit
 
 _ELEMENTARY = {"polynomial": (fast_atan_np, fast_sin_np, fast_exp_small_np), "exact": (np.arctan, np.sin, np.exp)}
 
@@ -26,15 +27,16 @@ def _mf(kappa, fz, P, elementary):
     """Magic Formula per tyre; P is the (N_PARAM, m) parameter block."""
     atan, sin, exp = _ELEMENTARY[elementary]
     fz0 = P[ck.P_FZ0]
-    fz_c = np.clip(fz, 0.0, 11.0 * fz0)
-    dfz = (fz_c - fz0) / fz0
+    limit = np.array([load_dependence_limit(a, b, c) for a, b, c in zip(P[ck.P_PDX1], P[ck.P_PDX2], P[ck.P_PKX3])])
+    fz_pos = np.maximum(fz, 0.0)
+    dfz = (np.minimum(fz_pos, (1.0 + limit) * fz0) - fz0) / fz0
     mu = (P[ck.P_PDX1] + P[ck.P_PDX2] * dfz) * P[ck.P_LAM_MU]
     kx = kappa + P[ck.P_PHX1] + P[ck.P_PHX2] * dfz
     e = np.minimum((P[ck.P_PEX1] + P[ck.P_PEX2] * dfz + P[ck.P_PEX3] * dfz**2) * (1.0 - P[ck.P_PEX4] * np.sign(kx)), 1.0)
     b = (P[ck.P_PKX1] + P[ck.P_PKX2] * dfz) * exp(P[ck.P_PKX3] * dfz) / (P[ck.P_PCX1] * mu)
     bk = b * kx
-    fx = mu * fz_c * sin(P[ck.P_PCX1] * atan(bk - e * (bk - atan(bk))))
-    fx = fx + fz_c * (P[ck.P_PVX1] + P[ck.P_PVX2] * dfz) * P[ck.P_LAM_MU]
+    fx = mu * fz_pos * sin(P[ck.P_PCX1] * atan(bk - e * (bk - atan(bk))))
+    fx = fx + fz_pos * (P[ck.P_PVX1] + P[ck.P_PVX2] * dfz) * P[ck.P_LAM_MU]
     return np.where(fz > 0.0, fx, 0.0)
 
 

@@ -42,6 +42,8 @@ import numpy as np
 from numba import njit
 
 _PI_2 = 0.5 * math.pi
+#: :func:`fast_exp_small` is accurate for ``|x| <=`` this
+EXP_SMALL_DOMAIN = 2.5
 
 
 @njit(cache=True, inline="always")

@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from .._validation import ParameterError, check_choice, check_positive, check_range
-from .fastmath import atan_ratio_nonnegative, fast_exp_small, select_max, select_min, sin_nonnegative
+from .fastmath import EXP_SMALL_DOMAIN, atan_ratio_nonnegative, fast_exp_small, select_max, select_min, sin_nonnegative
 
 SURFACES = ("dry", "wet", "snow", "ice")
 
@@ -92,6 +92,8 @@ class MagicFormulaParams:
         check_range(owner, "pkx1", self.pkx1, 0.0, 200.0, lo_open=True)
         check_range(owner, "friction_scale", self.friction_scale, 0.0, 2.0, lo_open=True)
         check_range(owner, "pex4", self.pex4, -1.0, 1.0)
+        # exp(pKx3 dfz) must stay in the kernels' exp domain down to dfz = -1 (no load)
+        check_range(owner, "pkx3", self.pkx3, -EXP_SMALL_DOMAIN, EXP_SMALL_DOMAIN)
         for f in fields(self):
             check_range(owner, f.name, getattr(self, f.name))
         # The peak coefficient must stay positive over the loads a car sees (0 to 3 Fz0).
@@ -132,7 +134,7 @@ MF_FIELDS = tuple(f.name for f in fields(MagicFormulaParams))
 #: coefficients are formed once per call (:func:`mf_kernel_coefficients`), so that every
 #: substep's chains start with fewer steps.
 MF_KERNEL_FIELDS = (
-    "fz_max",  # 11 Fz0 n_tyres: the load dependence is clamped to [0, 11 Fz0] per tyre [N]
+    "fz_max",  # (1 + load_dependence_limit) Fz0 n_tyres: the load dependence is frozen beyond [N]
     "inv_fz0",  # 1 / (Fz0 n_tyres) [1/N]
     "pcx1",
     "mu1", "mu2",  # pDx1 lambda_mu, pDx2 lambda_mu: Dx/Fz = mu1 + mu2 dfz
@@ -146,6 +148,26 @@ _K_PCX1, _K_PKX1, _K_PKX2, _K_PKX3, _K_SV1, _K_SV2 = (MF_KERNEL_FIELDS.index(f) 
                                                        ("pcx1", "pkx1", "pkx2", "pkx3", "sv1", "sv2"))
 
 
+#: The load dependence is evaluated up to dfz = 10 (11 Fz0) at most, far beyond any fitted range.
+MAX_LOAD_INCREMENT = 10.0
+
+
+@njit(cache=True)
+def load_dependence_limit(pdx1, pdx2, pkx3):
+    """Largest ``dfz = (Fz - Fz0)/Fz0`` at which the load dependence is evaluated: the load is
+    clamped to ``Fz0 (1 + limit)``. It is :data:`MAX_LOAD_INCREMENT`, less where a coefficient
+    set needs it to keep ``exp(pKx3 dfz)`` inside the polynomial's domain
+    (``|pKx3 dfz| <= 2.5``) and the peak coefficient ``pDx1 + pDx2 dfz`` above half of ``pDx1``
+    (a set with a steeply falling peak would otherwise turn ``Dx`` negative at a high load). The
+    shipped sets keep 10."""
+    limit = MAX_LOAD_INCREMENT
+    if abs(pkx3) * limit > EXP_SMALL_DOMAIN:
+        limit = EXP_SMALL_DOMAIN / abs(pkx3)
+    if pdx2 < 0.0 and pdx1 + pdx2 * limit < 0.5 * pdx1:
+        limit = 0.5 * pdx1 / -pdx2
+    return limit
+
+
 @njit(cache=True, inline="always")
 def mf_kernel_coefficients(fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2,
                            pvx1, pvx2, lam_mu, n_tyres=1.0):
@@ -157,25 +179,26 @@ def mf_kernel_coefficients(fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, 
     fz0_axle = fz0 * n_tyres
     mu1 = pdx1 * lam_mu
     mu2 = pdx2 * lam_mu
-    return (11.0 * fz0_axle, 1.0 / fz0_axle, pcx1, mu1, mu2, pcx1 * mu1, pcx1 * mu2, pex1, pex2, pex3,
+    return ((1.0 + load_dependence_limit(pdx1, pdx2, pkx3)) * fz0_axle, 1.0 / fz0_axle, pcx1, mu1, mu2, pcx1 * mu1, pcx1 * mu2, pex1, pex2, pex3,
             1.0 - pex4, 1.0 + pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1 * lam_mu, pvx2 * lam_mu)
 
 
 @njit(cache=True, inline="always")
 def _mf_load_terms(kappa, fz, k):
-    """The load-dependent terms: clamped load, ``dfz``, ``Dx/Fz``, ``kx``, ``Ex``, ``Cx Dx/Fz``
-    (``k``: :data:`MF_KERNEL_FIELDS`)."""
+    """The load-dependent terms: load (at least 0), ``dfz``, ``Dx/Fz``, ``kx``, ``Ex``,
+    ``Cx Dx/Fz`` (``k``: :data:`MF_KERNEL_FIELDS`)."""
     (fz_max, inv_fz0, _pcx1, mu1, mu2, cd1, cd2, pex1, pex2, pex3, e_drive, e_brake,
      _pkx1, _pkx2, _pkx3, phx1, phx2, _sv1, _sv2) = k
-    # clamp the load used by the load dependence to [0, 11 Fz0]: MF 5.2 is not fitted beyond,
-    # and the clamp keeps exp() inside the domain of fast_exp_small
-    fz_c = select_min(select_max(fz, 0.0), fz_max)
-    dfz = fz_c * inv_fz0 - 1.0
+    # the load dependence is frozen beyond (1 + load_dependence_limit) Fz0 (11 Fz0 for the
+    # shipped sets): MF 5.2 is not fitted there, and the clamp keeps exp() inside the domain of
+    # fast_exp_small; Dx and SVx still grow with the load itself
+    fz_pos = select_max(fz, 0.0)
+    dfz = select_min(fz_pos, fz_max) * inv_fz0 - 1.0
     kx = kappa + (phx1 + phx2 * dfz)
     # E's drive/brake asymmetry 1 - pEx4 sgn(kx): at kx = 0 the force does not depend on E
     # (n = 0), so one test serves
     e_x = select_min((pex1 + pex2 * dfz + pex3 * dfz * dfz) * (e_drive if kx > 0.0 else e_brake), 1.0)
-    return fz_c, dfz, mu1 + mu2 * dfz, kx, e_x, cd1 + cd2 * dfz
+    return fz_pos, dfz, mu1 + mu2 * dfz, kx, e_x, cd1 + cd2 * dfz
 
 
 @njit(cache=True, inline="always")
@@ -192,11 +215,11 @@ def _mf_combined_slip(n_abs, cd, e_x, atan_bk):
 
 
 @njit(cache=True, inline="always")
-def _mf_force(fz_c, dfz, mu_x, n, sine, k):
-    """``Dx sin(.) sgn(n) + SVx``; a tyre off the road (``fz <= 0``, so ``fz_c = 0``) gives 0
-    (or -0.0) without a test, and a NaN load stays NaN for the health checks."""
-    peak = mu_x * fz_c
-    return (peak if n >= 0.0 else -peak) * sine + fz_c * (k[_K_SV1] + k[_K_SV2] * dfz)
+def _mf_force(fz_pos, dfz, mu_x, n, sine, k):
+    """``Dx sin(.) sgn(n) + SVx``; a tyre off the road (``fz <= 0``, so ``fz_pos = 0``) gives 0
+    without a test, and a NaN load stays NaN for the health checks."""
+    peak = mu_x * fz_pos
+    return (peak if n >= 0.0 else -peak) * sine + fz_pos * (k[_K_SV1] + k[_K_SV2] * dfz)
 
 
 @njit(cache=True, inline="always")
@@ -209,11 +232,11 @@ def magic_formula_fx(kappa, fz, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4,
     """
     k = mf_kernel_coefficients(fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2,
                                pvx1, pvx2, lam_mu)
-    fz_c, dfz, mu_x, kx, e_x, cd = _mf_load_terms(kappa, fz, k)
+    fz_pos, dfz, mu_x, kx, e_x, cd = _mf_load_terms(kappa, fz, k)
     n = _mf_stiffness_slip(dfz, kx, k)
     n_abs = abs(n)
     a = atan_ratio_nonnegative(_mf_combined_slip(n_abs, cd, e_x, atan_ratio_nonnegative(n_abs, cd)), cd)
-    return _mf_force(fz_c, dfz, mu_x, n, sin_nonnegative(pcx1 * a), k)
+    return _mf_force(fz_pos, dfz, mu_x, n, sin_nonnegative(pcx1 * a), k)
 
 
 @njit(cache=True, inline="always")
@@ -225,8 +248,8 @@ def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, k):
     step by step side by side, so that both are inside the processor's reordering window and
     it overlaps them (two calls in a row would run one chain after the other).
     """
-    fzc_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(kappa_a, fz_a, k)
-    fzc_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(kappa_b, fz_b, k)
+    fzp_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(kappa_a, fz_a, k)
+    fzp_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(kappa_b, fz_b, k)
     n_a = _mf_stiffness_slip(dfz_a, kx_a, k)
     n_b = _mf_stiffness_slip(dfz_b, kx_b, k)
     na_a = abs(n_a)
@@ -237,8 +260,8 @@ def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, k):
     a_b = atan_ratio_nonnegative(_mf_combined_slip(na_b, cd_b, e_b, a_b), cd_b)
     sin_a = sin_nonnegative(k[_K_PCX1] * a_a)
     sin_b = sin_nonnegative(k[_K_PCX1] * a_b)
-    return (_mf_force(fzc_a, dfz_a, mu_a, n_a, sin_a, k),
-            _mf_force(fzc_b, dfz_b, mu_b, n_b, sin_b, k))
+    return (_mf_force(fzp_a, dfz_a, mu_a, n_a, sin_a, k),
+            _mf_force(fzp_b, dfz_b, mu_b, n_b, sin_b, k))
 
 
 @njit(cache=True, inline="always")
@@ -246,9 +269,9 @@ def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, k_ab, kappa_c, fz_c, k
     """:func:`magic_formula_fx_pair` of tyres a and b and :func:`magic_formula_fx` of a third
     tyre c with its own coefficients, the three chains side by side (three still fit the
     processor's window; LLVM's scheduler spills and serialises four)."""
-    fzc_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(kappa_a, fz_a, k_ab)
-    fzc_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(kappa_b, fz_b, k_ab)
-    fzc_c, dfz_c, mu_c, kx_c, e_c, cd_c = _mf_load_terms(kappa_c, fz_c, k_c)
+    fzp_a, dfz_a, mu_a, kx_a, e_a, cd_a = _mf_load_terms(kappa_a, fz_a, k_ab)
+    fzp_b, dfz_b, mu_b, kx_b, e_b, cd_b = _mf_load_terms(kappa_b, fz_b, k_ab)
+    fzp_c, dfz_c, mu_c, kx_c, e_c, cd_c = _mf_load_terms(kappa_c, fz_c, k_c)
     n_a = _mf_stiffness_slip(dfz_a, kx_a, k_ab)
     n_b = _mf_stiffness_slip(dfz_b, kx_b, k_ab)
     n_c = _mf_stiffness_slip(dfz_c, kx_c, k_c)
@@ -264,18 +287,19 @@ def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, k_ab, kappa_c, fz_c, k
     sin_a = sin_nonnegative(k_ab[_K_PCX1] * a_a)
     sin_b = sin_nonnegative(k_ab[_K_PCX1] * a_b)
     sin_c = sin_nonnegative(k_c[_K_PCX1] * a_c)
-    return (_mf_force(fzc_a, dfz_a, mu_a, n_a, sin_a, k_ab),
-            _mf_force(fzc_b, dfz_b, mu_b, n_b, sin_b, k_ab),
-            _mf_force(fzc_c, dfz_c, mu_c, n_c, sin_c, k_c))
+    return (_mf_force(fzp_a, dfz_a, mu_a, n_a, sin_a, k_ab),
+            _mf_force(fzp_b, dfz_b, mu_b, n_b, sin_b, k_ab),
+            _mf_force(fzp_c, dfz_c, mu_c, n_c, sin_c, k_c))
 
 
 def magic_formula_fx_reference(kappa, fz, p: MagicFormulaParams):
     """Plain NumPy Magic Formula (``np.arctan``, ``np.sin``), for tests and the reference kernel."""
     kappa = np.asarray(kappa, dtype=float)
     fz = np.asarray(fz, dtype=float)
-    # the kernels' clamp of the load to 11 Fz0 (see _mf_load_terms)
-    fz_pos = np.clip(fz, 1e-12, 11.0 * p.fz0_n)
-    dfz = (fz_pos - p.fz0_n) / p.fz0_n
+    fz_pos = np.maximum(fz, 1e-12)
+    # the kernels' clamp of the load dependence (see load_dependence_limit)
+    fz_dep = np.minimum(fz_pos, (1.0 + load_dependence_limit(p.pdx1, p.pdx2, p.pkx3)) * p.fz0_n)
+    dfz = (fz_dep - p.fz0_n) / p.fz0_n
     mu_x = (p.pdx1 + p.pdx2 * dfz) * p.friction_scale
     kx = kappa + p.phx1 + p.phx2 * dfz
     e_x = np.minimum(1.0, (p.pex1 + p.pex2 * dfz + p.pex3 * dfz**2) * (1.0 - p.pex4 * np.sign(kx)))

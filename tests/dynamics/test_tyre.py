@@ -6,8 +6,8 @@ import pytest
 from scipy.optimize import brentq
 
 from platoon_env._validation import ParameterError
-from platoon_env.dynamics.tyre import (SIMPLE_SURFACE_BCDE, MagicFormulaParams, magic_formula_fx_reference,
-                                       magic_formula_fx_scalar, slip_stiffness_n)
+from platoon_env.dynamics.tyre import (SIMPLE_SURFACE_BCDE, MagicFormulaParams, load_dependence_limit,
+                                       magic_formula_fx_reference, magic_formula_fx_scalar, slip_stiffness_n)
 
 KAPPA = np.linspace(-1.0, 1.0, 200001)
 
@@ -77,7 +77,9 @@ def test_mf52_against_independent_evaluation_at_tabulated_points():
 def test_fast_kernel_formula_within_1e_minus_6_of_exact_everywhere():
     rng = np.random.default_rng(3)
     # the shipped sets, plus E's drive/brake asymmetry, a vertical shift, and loads past the clamp
-    sets = [MagicFormulaParams(), MagicFormulaParams(pex4=0.3, pvx1=0.02, pvx2=-0.01, friction_scale=0.6)]
+    # and sets whose load clamp is tighter than 11 Fz0 (steep stiffness or peak load dependence)
+    sets = [MagicFormulaParams(), MagicFormulaParams(pex4=0.3, pvx1=0.02, pvx2=-0.01, friction_scale=0.6),
+            MagicFormulaParams(pkx3=1.0), MagicFormulaParams(pkx3=-0.8), MagicFormulaParams(pdx2=-0.3)]
     for p in sets + [MagicFormulaParams.simple(s) for s in SIMPLE_SURFACE_BCDE]:
         kappa = np.concatenate([rng.uniform(-1, 1, 3000), rng.normal(0, 0.02, 3000)])
         fz = rng.uniform(50.0, 50000.0, kappa.size)
@@ -109,3 +111,20 @@ def test_invalid_coefficients_are_named():
         MagicFormulaParams(pcx1=3.5)
     with pytest.raises(ParameterError, match=r"surface = 'mud' is not one of the allowed values"):
         MagicFormulaParams.simple("mud")
+
+
+def test_load_clamp_keeps_exp_in_its_domain_and_the_peak_positive():
+    p = MagicFormulaParams()
+    assert load_dependence_limit(p.pdx1, p.pdx2, p.pkx3) == 10.0  # the shipped set: 11 Fz0
+    assert load_dependence_limit(1.21, -0.037, 1.0) == pytest.approx(2.5)  # |pKx3 dfz| <= 2.5
+    assert load_dependence_limit(1.21, -0.037, -0.5) == pytest.approx(5.0)
+    assert load_dependence_limit(1.21, -0.3, 0.0) == pytest.approx(0.5 * 1.21 / 0.3)  # Dx >= pDx1 / 2
+    # beyond the clamp the load dependence is frozen: the force grows in proportion to the load
+    q = MagicFormulaParams(pkx3=1.0)
+    f1, f2 = (magic_formula_fx_scalar(0.05, fz, q) for fz in (3.5 * q.fz0_n, 7.0 * q.fz0_n))
+    assert f2 / f1 == pytest.approx(2.0, rel=1e-12)
+
+
+def test_slip_stiffness_exponent_beyond_the_exp_domain_is_refused():
+    with pytest.raises(ParameterError, match=r"pkx3.*\[-2\.5, 2\.5\]"):
+        MagicFormulaParams(pkx3=3.0)
