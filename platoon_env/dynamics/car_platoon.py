@@ -89,17 +89,12 @@ class CarPlatoonDynamics:
         self.record_interval_s = check_positive("CarPlatoonDynamics", "record_interval_s", record_interval_s, "s")
         self.record_every = whole_multiple("CarPlatoonDynamics", "record_interval_s", record_interval_s, dt_s)
         self.cars = self._car_grid(cars)
-        for row in self.cars:
-            for p in row:
-                p.check_step(self.dt_s)
         self.params = np.zeros((ck.N_PARAM, self.n_platoons, self.n_cars))
+        # mass fractions (carbody, front axle, rear axle) of each car, for its centre of mass
+        self._mass_fraction = np.zeros((3, self.n_platoons, self.n_cars))
         for b, row in enumerate(self.cars):
             for i, p in enumerate(row):
-                self.params[:, b, i] = ck.car_param_vector(p)
-        # mass fractions (carbody, front axle, rear axle) of each car, for its centre of mass
-        self._mass_fraction = np.array([[[(q.mass_kg - q.unsprung_mass_front_kg - q.unsprung_mass_rear_kg) / q.mass_kg,
-                                          q.unsprung_mass_front_kg / q.mass_kg, q.unsprung_mass_rear_kg / q.mass_kg]
-                                         for q in row] for row in self.cars]).transpose(2, 0, 1)
+                self.set_car(b, i, p)
         self.routes = self._route_list(routes)
         self.road_grid_m = check_range("CarPlatoonDynamics", "road_grid_m", road_grid_m, 0.001, 1.0, unit="m")
         self.set_irregularity_seeds(irregularity_seeds)
@@ -108,6 +103,15 @@ class CarPlatoonDynamics:
         self.time_s = 0.0
         self._substeps = 0
         self.reset()
+
+    def set_car(self, b: int, i: int, p: CarParams) -> None:
+        """Give car ``i`` of platoon ``b`` the parameters ``p`` (checked against the step); the
+        kernel uses them from the next :meth:`advance`, the centre of mass at once."""
+        p.check_step(self.dt_s)
+        self.cars[b][i] = p
+        self.params[:, b, i] = ck.car_param_vector(p)
+        self._mass_fraction[:, b, i] = (p.sprung_mass_kg / p.mass_kg, p.unsprung_mass_front_kg / p.mass_kg,
+                                        p.unsprung_mass_rear_kg / p.mass_kg)
 
     # ---- construction helpers ----
     def _car_grid(self, cars) -> list[list[CarParams]]:

@@ -23,11 +23,11 @@ from .tyre import load_dependence_limit
 _ELEMENTARY = {"polynomial": (fast_atan_np, fast_sin_np, fast_exp_small_np), "exact": (np.arctan, np.sin, np.exp)}
 
 
-def _mf(kappa, fz, P, elementary):
-    """Magic Formula per tyre; P is the (N_PARAM, m) parameter block."""
+def _mf(kappa, fz, P, elementary, limit):
+    """Magic Formula per tyre; P is the (N_PARAM, m) parameter block, ``limit`` each car's
+    :func:`.tyre.load_dependence_limit`."""
     atan, sin, exp = _ELEMENTARY[elementary]
     fz0 = P[ck.P_FZ0]
-    limit = np.array([load_dependence_limit(a, b, c) for a, b, c in zip(P[ck.P_PDX1], P[ck.P_PDX2], P[ck.P_PKX3])])
     fz_pos = np.maximum(fz, 0.0)
     dfz = (np.minimum(fz_pos, (1.0 + limit) * fz0) - fz0) / fz0
     mu = (P[ck.P_PDX1] + P[ck.P_PDX2] * dfz) * P[ck.P_LAM_MU]
@@ -76,6 +76,7 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
     P = params.reshape(params.shape[0], m)
     plat = np.repeat(np.arange(n_plat), n_car)
     tables = [road[road_index[b]] for b in range(n_plat)]
+    limit = np.array([load_dependence_limit(a, b, c) for a, b, c in zip(P[ck.P_PDX1], P[ck.P_PDX2], P[ck.P_PKX3])])
     dxs = road_dx[road_index[plat]]
     td = drive_torque_nm.reshape(m)
     tb = brake_torque_nm.reshape(m)
@@ -114,7 +115,7 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
         comp = dt0 + zr - zw
         ftz = np.where(comp > 0.0, np.maximum(P[ck.P_KT] * comp + P[ck.P_CT] * (sl * vxw - vzw), 0.0), 0.0)
         kappa = u / P[ck.P_SIGMA]
-        fx = np.stack([P[ck.P_N_TYRE] * _mf(kappa[a], ftz[a] / P[ck.P_N_TYRE], P, elementary) for a in range(2)])
+        fx = np.stack([P[ck.P_N_TYRE] * _mf(kappa[a], ftz[a] / P[ck.P_N_TYRE], P, elementary, limit) for a in range(2)])
         weight = np.maximum(1.0 - (vxw / P[ck.P_V_LOW]) ** 2, 0.0) ** 2
         fx = fx + P[ck.P_C_LOW] * weight * (w * r_w - vxw)
         rr = P[ck.P_F_R] * ftz * r_w

@@ -9,10 +9,8 @@ halves the dependency chain of Horner's rule: the kernels are bound by that late
 =================================  =====================  ================================
 function                           domain                 accuracy (tested)
 =================================  =====================  ================================
-:func:`fast_atan`                  all reals, +-inf       <= 3.6e-9 rad absolute
-:func:`fast_atan_ratio`            ``atan(y/d)``          <= 3.6e-9 rad absolute
-:func:`atan_ratio_nonnegative`     ``y >= 0, d > 0``      <= 3.6e-9 rad absolute
-:func:`fast_sin`                   ``|x| <= 3 pi/2``      <= 3.4e-9 absolute
+:func:`atan_ratio_nonnegative`     ``atan(y/d)``,          <= 3.6e-9 rad absolute
+                                   ``y >= 0, d > 0``
 :func:`sin_nonnegative`            ``0 <= x <= 3 pi/2``   <= 3.4e-9 absolute
 :func:`fast_exp_small`             ``|x| <= 2.5``         <= 2.1e-8 relative, ``exp(0) = 1``
 :func:`small_angle_sin_cos`        ``|x| <= 0.35`` rad    <= 3e-13 absolute
@@ -128,19 +126,6 @@ def atan_ratio_nonnegative(a: float, b: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def fast_atan_ratio(y: float, d: float) -> float:
-    """``atan(y / d)`` for any signs: :func:`atan_ratio_nonnegative` of the magnitudes, signed."""
-    r = atan_ratio_nonnegative(abs(y), abs(d))
-    return -r if (y < 0.0) != (d < 0.0) else r
-
-
-@njit(cache=True, inline="always")
-def fast_atan(x: float) -> float:
-    """``atan(x)``: :func:`fast_atan_ratio` of ``x / 1``, one division."""
-    return fast_atan_ratio(x, 1.0)
-
-
-@njit(cache=True, inline="always")
 def _sin_folded(x):
     """``sin(x)`` for ``|x| <= pi/2``: :data:`SIN_DEG4_COEFFS` by Estrin's scheme."""
     s0, s1, s2, s3, s4 = SIN_DEG4_COEFFS
@@ -154,13 +139,6 @@ def sin_nonnegative(x: float) -> float:
     """``sin(x)`` for ``0 <= x <= 3 pi/2``: folds into [-pi/2, pi/2] by ``sin(x) = sin(pi - x)``,
     one test (a slightly negative ``x`` from rounding is served too)."""
     return _sin_folded(math.pi - x if x > _PI_2 else x)
-
-
-@njit(cache=True, inline="always")
-def fast_sin(x: float) -> float:
-    """``sin(x)`` for ``|x| <= 3 pi/2``: folds into [-pi/2, pi/2] by ``sin(x) = sin(+-pi - x)``
-    (both tests on the argument itself, so they run side by side)."""
-    return _sin_folded(math.pi - x if x > _PI_2 else (-math.pi - x if x < -_PI_2 else x))
 
 
 @njit(cache=True, inline="always")
@@ -196,7 +174,8 @@ def small_angle_sin_cos(x: float):
     return s, c
 
 
-# ---- NumPy twins for the reference implementation (same polynomials, array arguments) ----
+# ---- NumPy twins for the reference implementation (same polynomials, array arguments, any
+# sign: the reference evaluates the Magic Formula as written) ----
 
 _ATAN_REDUCED_HIGH_FIRST = ATAN_REDUCED_DEG4_COEFFS[::-1]
 

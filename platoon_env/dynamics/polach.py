@@ -32,7 +32,7 @@ to ``inline="always"`` functions; from Python ``*params.kernel_args()`` is fine)
 
 Numerical cost per call: one ``exp`` and one ``atan`` (libm) and three divisions, about 30 ns for
 the force and 40 ns for force and slope on the development machine. libm's ``atan`` is kept on
-purpose: measured there, it took 12.7 ns against 15.3 ns for ``fastmath.fast_atan``. The kernels
+purpose: measured there, it took 12.7 ns against 15.3 ns for a scalar polynomial ``atan``. The kernels
 use :func:`polach_creep_force_and_slope_fast` (or its two-wheel form
 :func:`polach_creep_force_and_slope_pair`) instead: polynomial ``exp`` and ``atan``, two shared
 divisions, no branch, about 11 ns per wheel in the rail kernel's SIMD loop.

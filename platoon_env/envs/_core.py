@@ -166,17 +166,9 @@ class _CarPlant(_PlantBase):
         self.roll = np.full(shape, p.rolling_resistance_coeff * p.mass_kg * p.gravity_mps2)
         self.aero = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2
         self.g = p.gravity_mps2
-        self.cars = [[p] * self.n_veh for _ in range(n_platoons)]
-        self.w = np.zeros((3,) + shape)  # mass fractions carbody, front axle, rear axle (centre of mass)
-        self.w[:, :, :] = np.array(self._fractions(p))[:, None, None]
         self.accel = np.zeros(shape)
         self.traction_power = np.zeros(shape)
         self.force = np.zeros(shape)
-
-    @staticmethod
-    def _fractions(q):
-        return ((q.mass_kg - q.unsprung_mass_front_kg - q.unsprung_mass_rear_kg) / q.mass_kg,
-                q.unsprung_mass_front_kg / q.mass_kg, q.unsprung_mass_rear_kg / q.mass_kg)
 
     def _table(self, k: int) -> None:
         if not self.filled[k]:
@@ -197,14 +189,10 @@ class _CarPlant(_PlantBase):
             p = self.base
             if mass_factor[i] != 1.0 or wet:
                 p = dataclasses.replace(p, mass_kg=p.mass_kg * float(mass_factor[i]), tyre=tyre if wet else p.tyre)
-                p.check_step(self.sim.dt_s)
-            self.cars[b][i] = p
-            self.sim.cars[b][i] = p
-            self.sim.params[:, b, i] = ck.car_param_vector(p)
+            self.sim.set_car(b, i, p)
             self.m_eq[b, i] = p.equivalent_mass_kg
             self.mass[b, i] = p.mass_kg
             self.roll[b, i] = p.rolling_resistance_coeff * p.mass_kg * p.gravity_mps2
-            self.w[:, b, i] = self._fractions(p)
         _reset_one(self.sim, b, x_ref, v0)
         self.accel[b] = 0.0
         self.traction_power[b] = 0.0
@@ -213,7 +201,7 @@ class _CarPlant(_PlantBase):
     def leader_cruise(self, b: int, route, mode):
         from ..control.cruise import LeaderCruiseControl
 
-        p = self.cars[b][0]
+        p = self.sim.cars[b][0]
         return LeaderCruiseControl(route, mode, p.equivalent_mass_kg, self.length_m, p.running_resistance_n,
                                    mass_kg=p.mass_kg, gravity_mps2=p.gravity_mps2,
                                    traction_force_n=p.traction_limit_n)
@@ -221,13 +209,11 @@ class _CarPlant(_PlantBase):
     def ref_positions(self) -> np.ndarray:
         """(B, V) controller coordinate: each car's centre of mass (carbody and axles), as the
         simulation driver feeds back (the carbody alone carries the ~20 Hz fore-aft suspension mode)."""
-        st, w = self.sim.state, self.w
-        return w[0] * st[ck.S_X] + w[1] * st[ck.S_XWF] + w[2] * st[ck.S_XWR]
+        return self.sim.centre_of_mass_m()
 
     def speeds(self) -> np.ndarray:
         """(B, V) speed of each car's centre of mass."""
-        st, w = self.sim.state, self.w
-        return w[0] * st[ck.S_VX] + w[1] * st[ck.S_VXWF] + w[2] * st[ck.S_VXWR]
+        return self.sim.centre_of_mass_speed_mps()
 
     def body_positions(self) -> np.ndarray:
         """(B, V) carbody CG positions (the records' x; the front bumper is ``front_offset_m`` ahead)."""

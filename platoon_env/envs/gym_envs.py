@@ -39,6 +39,14 @@ def learner_index(owner: str, learning_follower, n_followers: int) -> int:
     return int(learning_follower) - 1
 
 
+def single_platoon_spaces(core: PlatoonCore, obs_clip: float, learner: int | None):
+    """Observation and action space of one platoon: all followers' observations concatenated
+    and one action each, or (``learner`` set) that follower's alone."""
+    n = core.N if learner is None else 1
+    return (spaces.Box(-obs_clip, obs_clip, (n * core.obs_dim,), np.float32),
+            spaces.Box(-1.0, 1.0, (n,), np.float32))
+
+
 class _PlatoonGymEnv(gym.Env):
     config_class: type[PlatoonEnvConfig] = PlatoonEnvConfig
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
@@ -54,16 +62,11 @@ class _PlatoonGymEnv(gym.Env):
         # one rendered frame per control period, in simulated time
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.control_period_s}
         self._law_cache = None
-        n, d = self.core.N, self.core.obs_dim
-        clip = float(self.config.obs_clip)
+        n = self.core.N
         self.agent_names = [follower_name(i) for i in range(n)]
         self.learner = None if learning_follower is None else learner_index(owner, learning_follower, n)
-        if self.learner is None:
-            self.observation_space = spaces.Box(-clip, clip, (n * d,), np.float32)
-            self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
-        else:
-            self.observation_space = spaces.Box(-clip, clip, (d,), np.float32)
-            self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.observation_space, self.action_space = single_platoon_spaces(
+            self.core, float(self.config.obs_clip), self.learner)
         self._renderer = None
         if render_mode is not None:
             from .rendering import PlatoonRenderer

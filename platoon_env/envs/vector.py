@@ -10,7 +10,6 @@ observation with reward 0 and ``terminated = truncated = False``.
 from __future__ import annotations
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -19,7 +18,7 @@ from .._validation import ParameterError
 from ..control import follower_name
 from ._core import PlatoonCore, check_actions
 from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
-from .gym_envs import _config, learner_index
+from .gym_envs import _config, learner_index, single_platoon_spaces
 
 #: per-platoon infos of a vector step (arrays with a leading num_envs axis)
 INFO_KEYS = ("spacing_error_m", "gap_m")
@@ -55,16 +54,11 @@ class PlatoonVectorEnv(VectorEnv):
         self.core = PlatoonCore(self.config, self.num_envs)
         if max_episode_steps is not None:
             self.core.max_steps = min(self.core.max_steps, int(max_episode_steps))
-        n, d = self.core.N, self.core.obs_dim
-        clip = float(self.config.obs_clip)
+        n = self.core.N
         self.agent_names = [follower_name(i) for i in range(n)]
         self.learner = None if learning_follower is None else learner_index(owner, learning_follower, n)
-        if self.learner is None:
-            self.single_observation_space = spaces.Box(-clip, clip, (n * d,), np.float32)
-            self.single_action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
-        else:
-            self.single_observation_space = spaces.Box(-clip, clip, (d,), np.float32)
-            self.single_action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.single_observation_space, self.single_action_space = single_platoon_spaces(
+            self.core, float(self.config.obs_clip), self.learner)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list = [None] * self.num_envs
