@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from .._validation import ParameterError, check_nonnegative, check_positive, check_range
-from .tyre import MagicFormulaParams, slip_stiffness_n
+from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
+from .tyre import SURFACES, SIMPLE_SURFACE_BCDE, MagicFormulaParams, slip_stiffness_n
 
 
 @dataclass(frozen=True)
@@ -162,6 +162,46 @@ class CarParams:
     def traction_limit_n(self, speed_mps: float) -> float:
         """Largest traction force at the road at ``speed_mps`` [N]: ``min(F_max, P_max / v)``."""
         return min(self.max_drive_force_n, self.max_drive_power_w / max(abs(speed_mps), 1e-3))
+
+    def peak_friction_coefficients(self, friction: str | None = None) -> tuple[float, float]:
+        """Peak of the tyre law's ``Fx / Fz`` at each axle's static load (front, rear) [-].
+
+        ``friction``: None for the tyre as given; a surface ("dry", "wet", "snow", "ice") for
+        this tyre on that surface, i.e. with Pacejka's ``lambda_mu`` set to the surface's ratio
+        of peak coefficients, as :meth:`.MagicFormulaParams.mf52` does (it replaces the tyre's
+        ``friction_scale``, so a tyre already scaled to "wet" stays wet with "wet"). The peak
+        of ``Dx sin(Cx atan(...))`` is ``Dx`` for ``Cx >= 1`` (reached at a finite slip) and
+        ``Dx sin(Cx pi / 2)`` otherwise (approached as the slip grows), plus ``SVx``.
+        """
+        t = self.tyre
+        if friction is None:
+            scale = t.friction_scale
+        else:
+            check_choice(type(self).__name__ + ".peak_friction_coefficients", "friction", friction, SURFACES)
+            scale = SIMPLE_SURFACE_BCDE[friction][2] / SIMPLE_SURFACE_BCDE["dry"][2]
+        out = []
+        for load in self.static_axle_loads_n:
+            dfz = (load / self.tyres_per_axle - t.fz0_n) / t.fz0_n
+            shape = 1.0 if t.pcx1 >= 1.0 else math.sin(0.5 * math.pi * t.pcx1)
+            out.append(((t.pdx1 + t.pdx2 * dfz) * shape + t.pvx1 + t.pvx2 * dfz) * scale)
+        return out[0], out[1]
+
+    def adhesion_force_limit_n(self, friction: str | None = None, braking: bool = False) -> float:
+        """Largest longitudinal force the road lets the car transmit [N] (magnitude).
+
+        The peak friction coefficient of each axle (:meth:`peak_friction_coefficients`, on
+        ``friction``) times its static load, summed over the driven axles (a drive share
+        above 0) for traction and over both axles for braking: anti-lock and traction control
+        hold each axle near its own peak. Static loads: the load transfer of an acceleration
+        ``a`` moves ``m a h / L`` between the axles (it lowers a front-drive car's traction
+        limit and leaves the all-axle braking limit nearly unchanged).
+        """
+        mu = self.peak_friction_coefficients(friction)
+        loads = self.static_axle_loads_n
+        if braking:
+            return mu[0] * loads[0] + mu[1] * loads[1]
+        shares = (self.front_drive_share, 1.0 - self.front_drive_share)
+        return sum(m * f for m, f, s in zip(mu, loads, shares) if s > 0.0)
 
     def running_resistance_n(self, speed_mps):
         """Rolling plus aerodynamic resistance on a level road [N] (magnitude; array-friendly)."""

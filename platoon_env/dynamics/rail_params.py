@@ -12,9 +12,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
 from .coupler import DraftGearParams, coupler_damping_bound, coupler_stiffness_bound
-from .polach import POLACH_DRY, POLACH_WET, PolachParams, contact_patch, polach_initial_slope_n
+from .polach import (POLACH_DRY, POLACH_WET, PolachParams, contact_patch, polach_creep_force_reference,
+                     polach_initial_slope_n)
 from .rail_resistance import DavisParams
 
 
@@ -215,6 +218,43 @@ class TrainParams:
     @property
     def polach(self) -> PolachParams:
         return POLACH_DRY if self.rail == "dry" else POLACH_WET
+
+    def adhesion_coefficient(self, rail: str | None = None, speed_mps: float = 0.0) -> float:
+        """Peak of Polach's ``F / Q`` over the creepage at ``speed_mps`` [-] (static wheel load).
+
+        ``rail``: "dry" or "wet" (None: this train's :attr:`rail`). Polach's friction falls with
+        the slip velocity, so the peak falls with speed (wet rail: 0.29 at standstill, 0.23 at
+        20 m/s; dry: 0.53, 0.40). The creepage is searched up to 1 (a locked or a twice-too-fast
+        wheel), referred to ``max(|v|, v_floor)`` as in the kernels; at standstill the peak is
+        the value at creepage 1.
+        """
+        from .rail_kernel import CREEP_SPEED_FLOOR_MPS  # the kernel's creepage reference
+
+        o = type(self).__name__ + ".adhesion_coefficient"
+        if rail is not None:
+            check_choice(o, "rail", rail, ("dry", "wet"))
+        check_range(o, "speed_mps", speed_mps, 0.0, 200.0, unit="m/s")
+        polach = self.polach if rail is None else (POLACH_DRY if rail == "dry" else POLACH_WET)
+        a_m, b_m, c11 = contact_constants(self.carriage, polach)
+        q = 0.5 * self.carriage.static_wheelset_load_n
+        creepage = np.geomspace(1e-5, 1.0, 2001)
+        v_ref = max(abs(float(speed_mps)), CREEP_SPEED_FLOOR_MPS)
+        force = polach_creep_force_reference(creepage, creepage * v_ref, q, a_m, b_m, c11, *polach.kernel_args())
+        return float(force.max() / q)
+
+    def adhesion_force_limit_n(self, rail: str | None = None, braking: bool = False,
+                               speed_mps: float = 0.0) -> float:
+        """Largest longitudinal force the rail lets the train transmit at ``speed_mps`` [N] (magnitude).
+
+        :meth:`adhesion_coefficient` times the static load of the motor carriages' wheelsets
+        (traction and dynamic brake act there) or, with ``braking``, of every wheelset (the
+        friction brake acts on all). The slip and slide protection keeps each wheelset near this
+        peak; what the equipment can give (:meth:`traction_limit_n`, the brake envelope) is a
+        separate limit, the smaller of the two binds.
+        """
+        mu = self.adhesion_coefficient(rail, speed_mps)
+        carriages = self.n_carriages if braking else self.n_motor
+        return mu * carriages * self.carriage.mass_kg * self.carriage.gravity_mps2
 
 
 def contact_constants(carriage: RailCarriageParams, polach: PolachParams) -> tuple[float, float, float]:
