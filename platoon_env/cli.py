@@ -44,6 +44,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--drive-mode", default="normal",
                      help="leader drive mode (cars: eco, normal, sport; trains: normal, fast)")
     sim.add_argument("--route", default=None, help="route file (.json or .csv) instead of the built-in one")
+    sim.add_argument("--leader-event", default=None, choices=["emergency-brake"],
+                     help="emergency-brake: the leader brakes at its maximum (from --leader-event-time, "
+                          "default when it first reaches the route's top speed); the run ends at standstill")
+    sim.add_argument("--leader-event-time", type=float, default=None, help="time of the leader event [s]")
+    sim.add_argument("--no-supervision", action="store_true",
+                     help="turn off the speed supervision of every vehicle (the leader stays platoon-aware)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
@@ -66,7 +72,9 @@ def main(argv: list[str] | None = None) -> int:
         run = simulate_car_platoon if args.case == "car" else simulate_train_platoon
         common = dict(topology=args.topology, controller=args.controller, route=route, duration_s=args.duration,
                       seed=args.seed, dt_s=args.dt, control_period_s=args.control_period, delay_s=args.delay,
-                      packet_loss=args.packet_loss, drive_mode=args.drive_mode, headway_s=args.headway)
+                      packet_loss=args.packet_loss, drive_mode=args.drive_mode, headway_s=args.headway,
+                      leader_event=args.leader_event, leader_event_time_s=args.leader_event_time,
+                      supervision=None if args.no_supervision else "default")
         summary = run(out, irregularity=not args.no_irregularity, progress=not args.quiet, **common)
         smooth = None
         if not args.no_irregularity and not args.no_compare:

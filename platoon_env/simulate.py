@@ -16,8 +16,11 @@ import numpy as np
 from ._validation import ParameterError, check_choice, check_nonnegative
 from .control.actuators import car_actuation, car_actuation_arrays
 from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
+from .control.supervision import (SpeedSupervision, grade_force_n, overspeed_mps, platoon_accel_ceiling_mps2,
+                                  violation_stats)
 from .dynamics.car_params import CarParams
 from .dynamics.car_platoon import CarPlatoonDynamics
+from .dynamics.feasibility import check_route_feasible
 from .io.records import software_versions, write_run_hdf5
 from .route import Route, default_metro_line, default_road
 from .route.io import route_to_dict
@@ -103,9 +106,13 @@ def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car
     if not irregularity:
         route = route.with_irregularity(None)
     car = car or CarParams()
+    if route.friction != "dry":  # a wet (snowy, icy) road: the tyres on that surface
+        car = car.on_surface(route.friction)
+    check_choice("simulate", "drive_mode", drive_mode, tuple(CAR_DRIVE_MODES))
+    check_route_feasible(route, car, traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
+                         owner="simulate")
     sim = CarPlatoonDynamics(car, n_cars=n_cars, routes=route, dt_s=dt_s, record_interval_s=0.01,
                              irregularity_seeds=seed if irregularity else None)
-    check_choice("simulate", "drive_mode", drive_mode, tuple(CAR_DRIVE_MODES))
     cruise = LeaderCruiseControl(route, CAR_DRIVE_MODES[drive_mode], car.equivalent_mass_kg, car_length_m,
                                  car.running_resistance_n, mass_kg=car.mass_kg, gravity_mps2=car.gravity_mps2,
                                  traction_force_n=car.traction_limit_n)
@@ -160,6 +167,73 @@ def _event_start_positions(n_cars: int, spacing_m: float, joiners) -> np.ndarray
             x[i] = pos
             pos -= spacing_m
     return x - x.min() + 10.0  # the last car clear of the route start
+
+
+LEADER_EVENTS = ("emergency-brake",)
+
+
+@dataclasses.dataclass
+class EmergencyBrake:
+    """The leader's emergency brake during a run: from ``time_s`` or, with ``time_s`` None, from
+    the first moment the leader runs within 0.5 m/s of its top speed on the route (the highest
+    limit less the drive mode's margin). ``kind`` None: no event."""
+
+    kind: str | None
+    time_s: float | None
+    top_speed_mps: float
+    triggered_at_s: float | None = None
+    trigger_speed_mps: float | None = None
+    active: bool = False
+
+    @classmethod
+    def checked(cls, kind: str | None, time_s: float | None, route: Route, margin_mps: float = 0.3):
+        if kind is not None:
+            check_choice("simulate", "leader_event", kind, LEADER_EVENTS)
+        if time_s is not None:
+            check_nonnegative("simulate", "leader_event_time_s", time_s, "s")
+            if kind is None:
+                raise ParameterError("simulate: leader_event_time_s is given but leader_event is None; "
+                                     f"allowed leader_event values: {', '.join(LEADER_EVENTS)}")
+        return cls(kind, time_s, float(np.max(route.speed_limit_mps)) - margin_mps)
+
+    def update(self, t_s: float, leader_speed_mps: float) -> None:
+        if self.kind is None or self.active:
+            return
+        due = (t_s >= self.time_s - 1e-9) if self.time_s is not None else leader_speed_mps >= self.top_speed_mps - 0.5
+        if due:
+            self.active, self.triggered_at_s, self.trigger_speed_mps = True, t_s, float(leader_speed_mps)
+
+    def all_stopped(self, speeds_mps) -> bool:
+        """Every vehicle at rest after the emergency brake (the run can end)."""
+        return self.active and float(np.max(np.abs(speeds_mps))) < 0.01
+
+    def summary(self, time_s: np.ndarray, leader_x_m: np.ndarray, leader_v_mps: np.ndarray) -> dict:
+        if self.kind is None:
+            return {}
+        out = {"kind": self.kind, "requested_time_s": self.time_s, "triggered": self.active}
+        if self.active:
+            k = int(np.searchsorted(time_s, self.triggered_at_s + 1e-9))
+            k = min(k, time_s.size - 1)
+            stopped = np.flatnonzero(np.abs(leader_v_mps[k:]) < 0.01)
+            out.update(triggered_at_s=self.triggered_at_s, trigger_speed_mps=self.trigger_speed_mps)
+            if stopped.size:
+                j = k + int(stopped[0])
+                duration = float(time_s[j] - time_s[k])
+                out.update(leader_stopping_distance_m=float(leader_x_m[j] - leader_x_m[k]),
+                           leader_stopping_time_s=duration,
+                           leader_mean_decel_mps2=float((leader_v_mps[k] - leader_v_mps[j]) / max(duration, 1e-9)))
+        return out
+
+
+def _supervision(supervision, mode):
+    """The run's speed supervision: "default" (the drive mode's), None (off) or a SpeedSupervision."""
+    if isinstance(supervision, str):
+        check_choice("simulate", "supervision", supervision, ("default",))
+        return SpeedSupervision.for_mode(mode)
+    if supervision is not None and not isinstance(supervision, SpeedSupervision):
+        raise ParameterError(f"simulate: supervision must be 'default', None or a SpeedSupervision, "
+                             f"got {type(supervision).__name__}")
+    return supervision
 
 
 class _NoBar:
@@ -257,6 +331,9 @@ def simulate_car_platoon(
     drive_mode: str = "normal",
     car_length_m: float = 4.9,
     events: Sequence[MembershipEvent] = (),
+    leader_event: str | None = None,
+    leader_event_time_s: float | None = None,
+    supervision: SpeedSupervision | None | str = "default",
     progress: bool = True,
 ) -> dict:
     """The paper's car case: ``n_cars`` identical cars, the leader under cruise control, the
@@ -277,12 +354,22 @@ def simulate_car_platoon(
     followers' laws do not change: the law adds or drops one follower
     (:meth:`AdaptiveSpacingLaw.insert_follower <platoon_env.control.AdaptiveSpacingLaw.insert_follower>`).
     The spacing error of a car outside the platoon is NaN.
+
+    The leader is platoon-aware (it takes a higher limit only once the last car has cleared the
+    lower one, and its traction reserve holds for every car on the worst grade along the
+    platoon), and ``supervision`` (default: :meth:`SpeedSupervision.for_mode` of the drive mode;
+    None turns it off) caps every car's demand below its permitted speed. ``leader_event =
+    "emergency-brake"``: the leader brakes at its maximum from ``leader_event_time_s`` (default:
+    when it first reaches the top speed of the route), the followers may then brake beyond the
+    mode's service deceleration, and a run to the route end stops once every car is at rest.
     """
     from .control import Received, Topology
 
     route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
                                              car_length_m)
     events = _check_events(events, n_cars)
+    emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route)
+    supervision = _supervision(supervision, cruise.mode)
     joiners = {e.vehicle for e in events if e.kind == "join"}
     members = [i for i in range(n_cars) if i not in joiners]  # platoon order, leader first
     sim.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
@@ -290,6 +377,7 @@ def simulate_car_platoon(
     topo = Topology.named(topology, len(members) - 1)
     headway_s, law, channel = _follower_control(controller, topo, spacing_m, headway_s, delay_s, packet_loss, seed)
     front = car_length_m / 2.0
+    adhesion_n = car.adhesion_force_limit_n()  # on the surface the tyres are set for
     n_steps = _n_control_steps(duration_s, control_period_s)
     chunks, predecessors = [], []
     accel = np.zeros(n_cars)
@@ -307,7 +395,7 @@ def simulate_car_platoon(
         body = sim.positions_m[0]
         x = sim.centre_of_mass_m()[0]
         v = sim.centre_of_mass_speed_mps()[0]
-        if duration_s is None and body[-1] >= route.length_m:
+        if duration_s is None and (body[-1] >= route.length_m or emergency.all_stopped(v)):
             break
         while pending and pending[0].time_s <= t + 1e-9:
             ev = pending.pop(0)
@@ -322,8 +410,23 @@ def simulate_car_platoon(
                 members.remove(ev.vehicle)
                 free_speed[ev.vehicle] = max(v[ev.vehicle] - ev.speed_drop_mps, 0.0)
         m = np.asarray(members)
+        emergency.update(t, v[0])
+        grade = np.asarray(route.grade_at(x))
+        gravity = grade_force_n(car.mass_kg, car.gravity_mps2, grade)
+        resistance = car.running_resistance_n(v)
         forces = np.empty(n_cars)
-        forces[0] = cruise.force_demand(body[0] + front, v[0], control_period_s)
+        if emergency.active:
+            forces[0] = -car.max_brake_force_n(v[0])
+        else:
+            # platoon-aware leader: the limits from its front back to the last member's rear,
+            # and the reserve of every member's traction on the worst grade along the platoon
+            rear_m = body[m[-1]] - front
+            traction = np.minimum(car.traction_limit_n(v[m]), adhesion_n)
+            ceiling = platoon_accel_ceiling_mps2(route, rear_m, body[0] + front, max(v[0], 0.0) * mode.preview_s,
+                                                 traction, resistance[m], car.mass_kg, car.equivalent_mass_kg,
+                                                 car.gravity_mps2, cruise.traction_reserve)
+            forces[0] = cruise.force_demand(body[0] + front, v[0], control_period_s, rear_m=rear_m,
+                                            accel_ceiling_mps2=ceiling)
         states = np.stack([x[m], v[m], accel[m]], axis=1)
         received = Received.from_platoon(states[0], states[1:], law.topology, channel=channel, t_s=t)
         a_demand = np.empty(n_cars)
@@ -333,10 +436,15 @@ def simulate_car_platoon(
                 ahead = min((mm for mm in members if x[mm] > x[i]), key=lambda mm: x[mm], default=0)
                 target = v[0] + float(np.clip(0.2 * (x[ahead] - spacing_m - x[i]), -2.0, 2.0))
             a_demand[i] = 0.5 * (target - v[i])
-        a_demand = np.clip(a_demand[1:], -mode.max_decel_mps2, mode.max_accel_mps2)
-        grade = np.asarray(route.grade_at(x[1:]))
-        gravity = car.mass_kg * car.gravity_mps2 * grade / np.sqrt(1.0 + grade * grade)
-        forces[1:] = car.equivalent_mass_kg * a_demand + car.running_resistance_n(v[1:]) + gravity
+        # in an emergency the followers may brake as hard as their brakes allow
+        lowest = -np.inf if emergency.active else -mode.max_decel_mps2
+        a_demand = np.clip(a_demand[1:], lowest, mode.max_accel_mps2)
+        if supervision is not None:
+            cap = supervision.accel_cap_mps2(route, body - front, body + front, v)
+            a_demand = np.minimum(a_demand, cap[1:])
+            if not emergency.active:
+                forces[0] = min(forces[0], car.equivalent_mass_kg * cap[0] + resistance[0] + gravity[0])
+        forces[1:] = car.equivalent_mass_kg * a_demand + resistance[1:] + gravity[1:]
         drive, brake, _, _, _ = car_actuation_arrays(car, forces, v)
         rec = sim.advance(drive, brake, control_period_s)
         chunks.append(rec)
@@ -359,10 +467,13 @@ def simulate_car_platoon(
     # positive: the gap is larger than desired; NaN while a car is outside the platoon
     desired = spacing_m + headway_s * ch["v_mps"][1:]  # constant spacing, or constant time headway
     err = np.where(pred >= 0, x_ahead - ch["x_m"][1:] - desired, np.nan)
+    bumper_gap = np.where(pred >= 0, x_ahead - ch["x_m"][1:] - car_length_m, np.nan)
+    overspeed = overspeed_mps(route, ch["x_m"] - front, ch["x_m"] + front, ch["v_mps"])
     return _platoon_summary(time_s, ch, err, ch["x_m"][0] + front, ch["v_mps"][0], sim, route, wall, out_dir,
                             case="car platoon", topology=topology, controller=controller, seed=seed,
                             irregularity=irregularity, vehicle_length_m=car_length_m,
-                            comfort_vehicle=min(3, n_cars - 1),
+                            comfort_vehicle=min(3, n_cars - 1), overspeed=overspeed, bumper_gap=bumper_gap,
+                            emergency=emergency, supervision=supervision,
                             extra={"spacing_m": spacing_m, "headway_s": headway_s,
                                    "model_natural_frequencies_hz": car.vertical_mode_frequencies_hz(),
                                    **({"events": [dataclasses.asdict(e) for e in events]} if events else {})},
@@ -384,11 +495,13 @@ def _stack_records(chunks):
 
 def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_dir, *, case, topology,
                      controller, seed, irregularity, vehicle_length_m, comfort_vehicle, metadata,
-                     extra=None) -> dict:
+                     overspeed, bumper_gap, emergency, supervision, extra=None) -> dict:
     """Summary metrics of a platoon run. ``err``: (followers, n) spacing errors [m]; the leader's
     front position and speed decide the speed-limit check (a limit holds until its rear has
     cleared it); ``comfort_vehicle`` is the vehicle whose carbody vertical acceleration gives the
-    PSD peaks and the comfort figures."""
+    PSD peaks and the comfort figures. ``overspeed`` (vehicles, n) [m/s]: each vehicle's speed
+    above the lowest limit over its extent; ``bumper_gap`` (followers, n) [m]: the free gap to the
+    vehicle ahead (below 0: a collision)."""
     from .metrics import (iso2631_weighted_rms, psd_peaks, psd_welch, sperling_index, steady_speed_mask,
                           string_stability_ratios)
 
@@ -427,8 +540,13 @@ def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_
         "vertical_accel_psd_peaks_hz": [float(p) for p in psd_peaks(f, pzz, n=3)],
         "iso2631_wk_rms_mps2": float(iso2631_weighted_rms(ch["az_mps2"][k3], fs, "Wk")),
         "sperling_wz": float(sperling_index(ch["az_mps2"][k3], fs)),
+        **violation_stats(overspeed, 1.0 / fs),
+        "supervision": None if supervision is None else dataclasses.asdict(supervision),
+        "min_gap_m": [float(np.nanmin(g)) if np.isfinite(g).any() else None for g in bumper_gap],
+        "collision": [bool(np.nanmin(g) < 0.0) if np.isfinite(g).any() else False for g in bumper_gap],
         "numerical_failure": bool(sim.status[0] != 0),
         "status": sim.failure_message(0),
+        **({"leader_event": emergency.summary(time_s, ch["x_m"][0], lead_v)} if emergency.kind else {}),
         **(extra or {}),
     }
     if out_dir is not None:
@@ -465,12 +583,16 @@ def simulate_train_platoon(
     drive_mode: str = "normal",
     delay_s: float = 0.0,
     packet_loss: float = 0.0,
+    leader_event: str | None = None,
+    leader_event_time_s: float | None = None,
+    supervision: SpeedSupervision | None | str = "default",
     progress: bool = True,
 ) -> dict:
     """The paper's train case: ``n_trains`` metro trains, the leader under cruise control, the
     followers under the spacing controller; ``spacing_m`` between the centres of the adjacent
     carriages of adjacent trains (49 m: a 30 m gap). Whole-train T/B forces are split over the
-    carriages by :func:`distribute_train_force`; each carriage is simulated."""
+    carriages by :func:`distribute_train_force`; each carriage is simulated. The platoon-aware
+    leader, ``supervision`` and ``leader_event`` are those of :func:`simulate_car_platoon`."""
     from .control import Received, Topology
     from .control.cruise import TRAIN_DRIVE_MODES
     from .dynamics.rail_params import TrainParams
@@ -480,6 +602,11 @@ def simulate_train_platoon(
     route = route or default_metro_line()
     if not irregularity:
         route = route.with_irregularity(None)
+    check_route_feasible(route, train, traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
+                         owner="simulate")
+    # the motor wheelsets' adhesion limit falls with speed (Polach): tabulated once for the run
+    adhesion_v = np.linspace(0.0, 1.2 * max(float(np.max(route.speed_limit_mps)), train.max_speed_mps), 13)
+    adhesion_n = np.array([train.adhesion_force_limit_n(route.friction, False, float(s)) for s in adhesion_v])
     sim = TrainPlatoonDynamics(train, n_trains=n_trains, routes=route, dt_s=dt_s, record_interval_s=0.01,
                                irregularity_seeds=seed if irregularity else None)
     gap = spacing_m - train.carriage.length_m
@@ -494,6 +621,8 @@ def simulate_train_platoon(
     length = n_per * c.length_m
     cruise = LeaderCruiseControl(route, mode, m_eq, length, davis, mass_kg=mass, gravity_mps2=c.gravity_mps2,
                                  traction_force_n=train.traction_limit_n)
+    emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route, mode.margin_mps)
+    supervision = _supervision(supervision, mode)
     topo = Topology.named(topology, n_trains - 1)
     # the controller's coordinate of a train is its front carriage's centre: front centres are
     # (n_per - 1) carriage lengths plus the carriage-centre spacing apart
@@ -502,6 +631,8 @@ def simulate_train_platoon(
                                                 seed)
     n_steps = _n_control_steps(duration_s, control_period_s)
     fronts = np.arange(n_trains) * n_per
+    rears = fronts + n_per - 1
+    half = 0.5 * c.length_m
     accel = np.zeros(n_trains)
     chunks = []
     t = 0.0
@@ -512,18 +643,39 @@ def simulate_train_platoon(
         # by the constant 2.5 carriage lengths it is the front carriage's nominal position
         x = sim.train_centre_of_mass_m()[0] + 0.5 * (n_per - 1) * c.length_m
         v = sim.train_centre_of_mass_speed_mps()[0]
-        if duration_s is None and sim.state[0, 0, -1] >= route.length_m:
+        carriage_x = sim.state[0, 0]
+        if duration_s is None and (carriage_x[-1] >= route.length_m or emergency.all_stopped(v)):
             break
+        emergency.update(t, v[0])
+        train_front, train_rear = carriage_x[fronts] + half, carriage_x[rears] - half
+        grade = np.asarray(route.grade_at(x - 0.5 * (n_per - 1) * c.length_m))  # at the centre of mass
+        gravity = grade_force_n(mass, c.gravity_mps2, grade)
+        resistance = np.array([davis(vk) for vk in v])
         demand = np.empty(n_trains)
-        demand[0] = cruise.force_demand(sim.state[0, 0, 0] + 0.5 * c.length_m, v[0], control_period_s)
+        if emergency.active:
+            demand[0] = -train.max_brake_force_n(v[0])
+        else:
+            # platoon-aware leader (see simulate_car_platoon)
+            traction = np.minimum([train.traction_limit_n(vk) for vk in v], np.interp(np.abs(v), adhesion_v, adhesion_n))
+            ceiling = platoon_accel_ceiling_mps2(route, train_rear[-1], train_front[0],
+                                                 max(v[0], 0.0) * mode.preview_s, traction, resistance, mass, m_eq,
+                                                 c.gravity_mps2, cruise.traction_reserve)
+            demand[0] = cruise.force_demand(train_front[0], v[0], control_period_s, rear_m=train_rear[-1],
+                                            accel_ceiling_mps2=ceiling)
         states = np.stack([x, v, accel], axis=1)
         received = Received.from_platoon(states[0], states[1:], topo, channel=channel, t_s=t)
-        a_demand = np.clip(law.step(received, control_period_s), -mode.max_decel_mps2, mode.max_accel_mps2)
-        for k in range(1, n_trains):
-            grade = float(route.grade_at(x[k] - 0.5 * (n_per - 1) * c.length_m))  # at the centre of mass
-            demand[k] = m_eq * a_demand[k - 1] + davis(v[k]) + mass * c.gravity_mps2 * grade / (1 + grade * grade) ** 0.5
-        traction, brake, _ = sim.distribute(demand[None, :])
-        rec = sim.advance(traction, brake, control_period_s)
+        lowest = -np.inf if emergency.active else -mode.max_decel_mps2
+        a_demand = np.clip(law.step(received, control_period_s), lowest, mode.max_accel_mps2)
+        if supervision is not None:
+            cap = supervision.accel_cap_mps2(route, train_rear, train_front, v)
+            a_demand = np.minimum(a_demand, cap[1:])
+            if not emergency.active:
+                demand[0] = min(demand[0], m_eq * cap[0] + resistance[0] + gravity[0])
+        demand[1:] = m_eq * a_demand + resistance[1:] + gravity[1:]
+        if emergency.active:  # the blending caps a demand beyond the brakes at their maximum
+            demand = np.maximum(demand, -np.array([train.max_brake_force_n(vk) for vk in v]))
+        traction_n, brake_n, _ = sim.distribute(demand[None, :])
+        rec = sim.advance(traction_n, brake_n, control_period_s)
         chunks.append(rec)
         accel = (sim.train_centre_of_mass_speed_mps()[0] - v) / control_period_s  # mean over the period
         t += control_period_s
@@ -533,9 +685,12 @@ def simulate_train_platoon(
     bar.close()
     wall = time.perf_counter() - t_wall
     time_s, ch = _stack_records(chunks)
-    rear = fronts + n_per - 1
     v_follow = ch["v_mps"][fronts[1:]]
-    err = (ch["x_m"][rear[:-1]] - ch["x_m"][fronts[1:]]) - (spacing_m + headway_s * v_follow)
+    err = (ch["x_m"][rears[:-1]] - ch["x_m"][fronts[1:]]) - (spacing_m + headway_s * v_follow)
+    bumper_gap = ch["x_m"][rears[:-1]] - ch["x_m"][fronts[1:]] - c.length_m
+    # a train's speed against the lowest limit over the whole train; its fastest carriage counts
+    v_train = ch["v_mps"].reshape(n_trains, n_per, -1).max(axis=1)
+    overspeed = overspeed_mps(route, ch["x_m"][rears] - half, ch["x_m"][fronts] + half, v_train)
     lead_v = ch["v_mps"][:n_per].mean(axis=0)
     from .metrics import psd_peaks, psd_welch
 
@@ -544,7 +699,8 @@ def simulate_train_platoon(
     return _platoon_summary(time_s, ch, err, ch["x_m"][0] + 0.5 * c.length_m, lead_v, sim, route, wall, out_dir,
                             case="train platoon", topology=topology, controller=controller, seed=seed,
                             irregularity=irregularity, vehicle_length_m=length,
-                            comfort_vehicle=k3,
+                            comfort_vehicle=k3, overspeed=overspeed, bumper_gap=bumper_gap,
+                            emergency=emergency, supervision=supervision,
                             extra={"spacing_m": spacing_m, "headway_s": headway_s,
                                    "model_natural_frequencies_hz": c.vertical_mode_frequencies_hz(),
                                    "wheel_rail_fz_psd_peaks_hz": [float(f) for f in psd_peaks(f_wr, p_wr, n=3)],

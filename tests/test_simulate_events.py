@@ -14,12 +14,30 @@ def _errors(path):
     return t, e
 
 
+def test_supervised_car_closes_a_gap_below_its_limit(tmp_path):
+    # the same leave as below, supervised: car 4 closes the 12 m gap, never above its limit by
+    # more than the supervision's tolerance, and without it the same car exceeds the limit
+    events = [MembershipEvent(25.0, "leave", 3)]
+    kw = dict(n_cars=7, duration_s=60.0, events=events, irregularity=False, progress=False)
+    free = simulate_car_platoon(None, supervision=None, **kw)
+    s = simulate_car_platoon(tmp_path, **kw)
+    tol = s["supervision"]["tolerance_mps"]
+    assert max(free["max_overspeed_mps"]) > 2 * tol  # unsupervised, the gap is closed above the limit
+    assert max(s["max_overspeed_mps"]) <= tol
+    t, e = _errors(tmp_path)
+    k_leave = np.searchsorted(t, 25.02)
+    assert e[3, k_leave] == pytest.approx(12.0, abs=0.1)
+    assert e[3, -1] < 0.5 * e[3, k_leave]  # closing, below the limit
+
+
 def test_split_and_merge_mid_run_have_bounded_transients(tmp_path):
     # car 3 leaves at 25 s (car 4 closes a 12 m gap); car 6, approaching in the adjacent lane,
     # joins at the tail at 30 s about 11 m short of its slot
     events = [MembershipEvent(25.0, "leave", 3), MembershipEvent(30.0, "join", 6)]
+    # without the speed supervision: car 4 may run above the limit to close the gap (with it, it
+    # closes at most at its limit, 0.3 m/s faster than the leader: test_supervised_car_closes_a_gap_below_its_limit)
     s = simulate_car_platoon(tmp_path, n_cars=7, duration_s=45.0, events=events, irregularity=False,
-                             progress=False)
+                             progress=False, supervision=None)
     assert not s["numerical_failure"] and s["string_stability_l2"] == []
     t, e = _errors(tmp_path)
     after = t >= 20.0

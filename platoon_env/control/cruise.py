@@ -27,6 +27,7 @@ from typing import Callable
 
 from .._validation import check_nonnegative, check_positive, check_range
 from ..route import Route
+from .supervision import grade_force_n, sustainable_accel_mps2
 
 
 @dataclass(frozen=True)
@@ -85,10 +86,13 @@ class LeaderCruiseControl:
             the power limit, 0.75 0.03 m).
     """
 
+    #: The followers keep a quarter of their traction to close gaps (see ``traction_reserve``).
+    DEFAULT_TRACTION_RESERVE = 0.75
+
     def __init__(self, route: Route, mode: DriveMode, equivalent_mass_kg: float, vehicle_length_m: float,
                  resistance_n: Callable[[float], float], mass_kg: float | None = None,
                  gravity_mps2: float = 9.81, traction_force_n: Callable[[float], float] | None = None,
-                 traction_reserve: float = 0.75) -> None:
+                 traction_reserve: float = DEFAULT_TRACTION_RESERVE) -> None:
         self.route, self.mode = route, mode
         self.equivalent_mass_kg = check_positive("LeaderCruiseControl", "equivalent_mass_kg", equivalent_mass_kg, "kg")
         self.mass_kg = equivalent_mass_kg if mass_kg is None else mass_kg
@@ -108,17 +112,20 @@ class LeaderCruiseControl:
         self.accel = 0.0
         self.previous_error = 0.0
 
-    def limit_over_vehicle(self, front_m: float) -> float:
-        """Lowest speed limit between the rear and the front of the vehicle [m/s]."""
-        k_front = max(bisect.bisect_right(self._starts, front_m) - 1, 0)
-        k_rear = max(bisect.bisect_right(self._starts, front_m - self.length_m) - 1, 0)
-        return min(self._limits[k_rear:k_front + 1])
+    def limit_over_vehicle(self, front_m: float, rear_m: float | None = None) -> float:
+        """Lowest speed limit between ``rear_m`` (default: the leader's own rear) and the front [m/s]."""
+        rear = front_m - self.length_m if rear_m is None else rear_m
+        return float(self.route.speed_limit_over(rear, front_m))
 
-    def reference_speed(self, front_m: float, v_mps: float) -> float:
-        """Speed the leader may run at now, with the braking curves to the lower limits ahead."""
+    def reference_speed(self, front_m: float, v_mps: float, rear_m: float | None = None) -> float:
+        """Speed the leader may run at now, with the braking curves to the lower limits ahead.
+
+        ``rear_m``: the rear of the stretch whose limits bind the leader; a platoon-aware leader
+        passes the rear of its last vehicle, so that it takes a higher limit only once the whole
+        platoon has cleared the lower one (default: its own rear)."""
         m = self.mode
         k = max(bisect.bisect_right(self._starts, front_m) - 1, 0)
-        v_ref = self.limit_over_vehicle(front_m) - m.margin_mps
+        v_ref = self.limit_over_vehicle(front_m, rear_m) - m.margin_mps
         decel = m.planning_fraction * m.max_decel_mps2
         x_view = front_m + max(v_mps, 0.0) * m.preview_s
         for j in range(k + 1, min(k + 6, len(self._starts))):
@@ -126,11 +133,29 @@ class LeaderCruiseControl:
             v_ref = min(v_ref, (max(self._limits[j] - m.margin_mps, 0.0) ** 2 + 2.0 * decel * dist) ** 0.5)
         return max(v_ref, 0.0)
 
-    def force_demand(self, front_m: float, v_mps: float, dt_s: float) -> float:
-        """T/B force request [N] (traction > 0, brake < 0) for one control period of ``dt_s``."""
+    def own_accel_ceiling_mps2(self, front_m: float, v_mps: float) -> float:
+        """What ``traction_reserve`` of the leader's own envelope sustains on its own grade."""
+        if self.traction_force_n is None:
+            return self.mode.max_accel_mps2
+        grade = float(self.route.grade_at(front_m - 0.5 * self.length_m))
+        return float(sustainable_accel_mps2(self.traction_force_n(v_mps), self.resistance_n(v_mps),
+                                            grade_force_n(self.mass_kg, self.gravity_mps2, grade),
+                                            self.equivalent_mass_kg, self.traction_reserve))
+
+    def force_demand(self, front_m: float, v_mps: float, dt_s: float, *, rear_m: float | None = None,
+                     accel_ceiling_mps2: float | None = None) -> float:
+        """T/B force request [N] (traction > 0, brake < 0) for one control period of ``dt_s``.
+
+        Platoon-aware use: ``rear_m`` is the rear of the platoon's last vehicle (see
+        :meth:`reference_speed`) and ``accel_ceiling_mps2`` the acceleration every vehicle of the
+        platoon can follow with its traction reserve on the worst grade along the platoon
+        (:func:`platoon_env.control.supervision.platoon_accel_ceiling_mps2`); by default both
+        are the leader's own. A ceiling below zero (the platoon cannot hold its speed on a
+        climb with the reserve) makes the leader slow down, at most at the mode's deceleration.
+        """
         m = self.mode
         previous = v_mps if self.v_command is None else self.v_command
-        v_ref = self.reference_speed(front_m, v_mps)
+        v_ref = self.reference_speed(front_m, v_mps, rear_m)
         # rise along an S-curve whose acceleration fades at the jerk limit as the reference
         # nears, so the vehicle does not overshoot the limit while its acceleration winds down
         rise = min(0.8 * m.max_accel_mps2, (1.6 * m.max_jerk_mps3 * max(v_ref - previous, 0.0)) ** 0.5)
@@ -142,12 +167,12 @@ class LeaderCruiseControl:
         accel_ff = (command - previous) / dt_s
         wanted = accel_ff + m.kp_per_s * err + m.ki_per_s2 * self.integral + m.kd * derivative
         grade = float(self.route.grade_at(front_m - 0.5 * self.length_m))
-        gravity = self.mass_kg * self.gravity_mps2 * grade / (1.0 + grade * grade) ** 0.5
+        gravity = float(grade_force_n(self.mass_kg, self.gravity_mps2, grade))
         resistance = self.resistance_n(v_mps)
-        upper = m.max_accel_mps2
-        if self.traction_force_n is not None:
-            spare = self.traction_reserve * self.traction_force_n(v_mps) - resistance - gravity
-            upper = min(upper, max(spare / self.equivalent_mass_kg, 0.0))
+        ceiling = self.own_accel_ceiling_mps2(front_m, v_mps) if accel_ceiling_mps2 is None else accel_ceiling_mps2
+        if accel_ceiling_mps2 is None and self.traction_force_n is not None:
+            ceiling = max(ceiling, 0.0)  # alone, a leader at its envelope holds its speed
+        upper = min(m.max_accel_mps2, max(ceiling, -m.max_decel_mps2))
         limited = min(max(wanted, -m.max_decel_mps2), upper)
         step = m.max_jerk_mps3 * dt_s
         accel = min(max(limited, self.accel - step), self.accel + step)

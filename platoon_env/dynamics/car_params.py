@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
 from .tyre import SURFACES, SIMPLE_SURFACE_BCDE, MagicFormulaParams, slip_stiffness_n
 
@@ -159,9 +161,30 @@ class CarParams:
             out[f"wheel_hop_{axle}"] = math.sqrt((-b + disc) / (2.0 * a)) / (2.0 * math.pi)
         return out
 
-    def traction_limit_n(self, speed_mps: float) -> float:
-        """Largest traction force at the road at ``speed_mps`` [N]: ``min(F_max, P_max / v)``."""
-        return min(self.max_drive_force_n, self.max_drive_power_w / max(abs(speed_mps), 1e-3))
+    def traction_limit_n(self, speed_mps):
+        """Largest traction force at the wheels [N] at ``speed_mps``: the force limit, then the
+        power limit ``P / v`` (vectorised)."""
+        f = np.minimum(self.max_drive_force_n, self.max_drive_power_w / np.maximum(np.abs(speed_mps), 1e-3))
+        return float(f) if np.ndim(f) == 0 else f
+
+    def max_brake_force_n(self, speed_mps):
+        """Largest brake force at the road [N] (magnitude): friction brake plus the regenerative
+        brake within its force and power envelope at ``speed_mps`` (vectorised)."""
+        v = np.maximum(np.abs(np.asarray(speed_mps, dtype=float)), 1e-3)
+        regen = np.minimum(self.max_regen_brake_force_n, self.max_regen_brake_power_w / v) \
+            if self.max_regen_brake_force_n > 0 else 0.0
+        total = self.max_friction_brake_force_n + regen
+        return float(total) if np.ndim(total) == 0 else total
+
+    def on_surface(self, friction: str) -> "CarParams":
+        """This car with its tyres on ``friction`` ("dry", "wet", "snow", "ice"): Pacejka's
+        ``lambda_mu`` set to the surface's ratio of peak coefficients, as
+        :meth:`.MagicFormulaParams.mf52` does."""
+        import dataclasses
+
+        check_choice(type(self).__name__ + ".on_surface", "friction", friction, SURFACES)
+        scale = SIMPLE_SURFACE_BCDE[friction][2] / SIMPLE_SURFACE_BCDE["dry"][2]
+        return dataclasses.replace(self, tyre=dataclasses.replace(self.tyre, friction_scale=scale))
 
     def peak_friction_coefficients(self, friction: str | None = None) -> tuple[float, float]:
         """Peak of the tyre law's ``Fx / Fz`` at each axle's static load (front, rear) [-].

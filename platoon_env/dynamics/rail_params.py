@@ -215,6 +215,13 @@ class TrainParams:
         """Largest traction force of the whole train at ``speed_mps`` [N]: motors x their envelope."""
         return self.n_motor * self.traction.force_n(speed_mps)
 
+    def max_brake_force_n(self, speed_mps: float) -> float:
+        """Largest brake force of the whole train at ``speed_mps`` [N] (magnitude): the dynamic
+        brake of every motor carriage within its envelope plus every carriage's friction brake
+        at its load-weighed limit (what :func:`distribute_train_force` gives a full demand)."""
+        return (self.n_motor * self.dynamic_brake.force_n(speed_mps)
+                + self.n_carriages * self.friction_brake_max_decel_mps2 * self.carriage.mass_kg)
+
     @property
     def polach(self) -> PolachParams:
         return POLACH_DRY if self.rail == "dry" else POLACH_WET

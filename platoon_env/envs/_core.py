@@ -5,10 +5,14 @@
 per control period. The physics pipeline per period is the one of
 :func:`platoon_env.simulate.simulate_car_platoon` / :func:`~platoon_env.simulate.simulate_train_platoon`:
 
-1. the leader's cruise control gives its T/B force from the route limits;
+1. the leader's cruise control gives its T/B force from the route limits, platoon-aware (the
+   limits from its front back to the last vehicle's rear, the traction reserve of every vehicle
+   on the worst grade along the platoon), or its full brake during an emergency brake;
 2. each follower's acceleration demand (from its action, or from the adaptive law for the
-   non-learning followers) is clipped to the drive mode's limits and, if ``jerk_limit``, rate
-   limited at the mode's jerk; it becomes a force ``m_eq a + resistance(v) + m g sin(grade)``;
+   non-learning followers) is clipped to the drive mode's limits (in an emergency: down to the
+   full brake) and, if ``jerk_limit``, rate limited at the mode's jerk; the speed supervision
+   caps every vehicle's demand below its permitted speed; a demand becomes a force
+   ``m_eq a + resistance(v) + m g sin(grade)``;
 3. forces become wheel torques (cars: :func:`~platoon_env.control.actuators.car_actuation_arrays`,
    regenerative first, friction rest) or per-carriage traction and brake forces (trains:
    :func:`~platoon_env.dynamics.rail_params.distribute_train_force`);
@@ -17,8 +21,9 @@ per control period. The physics pipeline per period is the one of
 Observation layout of one follower (all entries are physical value / documented scale,
 clipped to ``[-obs_clip, obs_clip]``); see :meth:`PlatoonCore.observation_names`:
 
-* own (6): speed, acceleration, spacing error, gap rate (range sensor), previous action,
-  rank / N;
+* own (7): speed, acceleration, spacing error, gap rate (range sensor), previous action,
+  rank / N, emergency (1 while the leader's emergency brake is on: action -1 is then the full
+  brake instead of the drive mode's deceleration);
 * leader slot (5): mask, leader position error ``p_0 - p_i - D_i``, leader speed minus own,
   leader acceleration, age of the leader's data; zeros and mask 0 unless pinned;
 * preview (4): mask, speed limit at the leader's front, next limit, distance of the next
@@ -37,11 +42,12 @@ import numpy as np
 from .._validation import ParameterError
 from ..control import MULTIBODY_LAW_PARAMS, Received
 from ..control.actuators import car_actuation_arrays
+from ..control.supervision import SpeedSupervision, grade_force_n, sustainable_accel_mps2
 from ..dynamics import car_kernel as ck
 from ..dynamics.rail_params import distribute_train_force
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
 
-OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank")
+OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank", "emergency")
 LEADER_NAMES = ("leader_mask", "leader_position_error", "leader_relative_speed", "leader_accel", "leader_age")
 PREVIEW_NAMES = ("preview_mask", "limit_now", "limit_next", "distance_to_next_limit")
 SLOT_FIELDS = ("mask", "position_error", "relative_speed", "accel", "age")
@@ -129,6 +135,11 @@ class _PlantBase:
         self.sim.state[:, b] = saved[0]
         self.sim.status[b] = saved[1]
 
+    def extent_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rear, front) positions [m] of every vehicle, each (B, V): what a speed limit binds."""
+        half = 0.5 * self.L if hasattr(self, "n_per") else self.front_offset_m
+        return self.rear_positions() - half, self.body_positions() + half
+
 
 class _CarPlant(_PlantBase):
     """B platoons of N + 1 cars; the controller coordinate of a car is its CG."""
@@ -169,6 +180,7 @@ class _CarPlant(_PlantBase):
         self.accel = np.zeros(shape)
         self.traction_power = np.zeros(shape)
         self.force = np.zeros(shape)
+        self.adhesion_n = np.full(shape, p.adhesion_force_limit_n())
 
     def _table(self, k: int) -> None:
         if not self.filled[k]:
@@ -193,6 +205,7 @@ class _CarPlant(_PlantBase):
             self.m_eq[b, i] = p.equivalent_mass_kg
             self.mass[b, i] = p.mass_kg
             self.roll[b, i] = p.rolling_resistance_coeff * p.mass_kg * p.gravity_mps2
+            self.adhesion_n[b, i] = p.adhesion_force_limit_n()
         _reset_one(self.sim, b, x_ref, v0)
         self.accel[b] = 0.0
         self.traction_power[b] = 0.0
@@ -221,15 +234,27 @@ class _CarPlant(_PlantBase):
 
     rear_positions = body_positions
 
+    def resistance_n(self, v) -> np.ndarray:
+        """(B, V) running resistance [N] at the speeds ``v`` (B, V)."""
+        return self.roll + self.aero * v * np.abs(v)
+
+    def gravity_n(self) -> np.ndarray:
+        """(B, V) grade force [N] at each car's centre of mass (positive uphill)."""
+        return grade_force_n(self.mass, self.g, np.asarray(self.route.grade_at(self.ref_positions())))
+
+    def traction_limit_n(self, v) -> np.ndarray:
+        """(B, V) largest traction [N]: the powertrain envelope within the driven axles' adhesion."""
+        return np.minimum(self.base.traction_limit_n(v), self.adhesion_n)
+
+    def max_brake_force_n(self, v) -> np.ndarray:
+        """(B, V) full brake [N] (magnitude)."""
+        return np.broadcast_to(self.base.max_brake_force_n(v), v.shape)
+
     def advance(self, leader_force, follower_accel) -> None:
-        x = self.ref_positions()
         v = self.speeds()
-        xf, vf = x[:, 1:], v[:, 1:]
-        grade = np.asarray(self.route.grade_at(xf))
-        gravity = self.mass[:, 1:] * self.g * grade / np.sqrt(1.0 + grade * grade)
         forces = np.empty_like(v)
         forces[:, 0] = leader_force
-        forces[:, 1:] = self.m_eq[:, 1:] * follower_accel + (self.roll[:, 1:] + self.aero * vf * np.abs(vf)) + gravity
+        forces[:, 1:] = self.m_eq[:, 1:] * follower_accel + self.resistance_n(v)[:, 1:] + self.gravity_n()[:, 1:]
         drive, brake, traction, _, _ = car_actuation_arrays(self.base, forces, v)
         self.force = forces
         self.traction_power = traction * np.abs(v)
@@ -290,6 +315,12 @@ class _TrainPlant(_PlantBase):
         self.accel = np.zeros(shape)
         self.traction_power = np.zeros(shape)
         self.force = np.zeros(shape)
+        # the motor wheelsets' adhesion falls with speed (Polach): per unit of train weight, on a speed grid
+        top = 1.2 * max(float(np.max(route.speed_limit_mps)), self.base.max_speed_mps)
+        self.adhesion_v = np.linspace(0.0, top, 13)
+        weight = self.base.mass_kg * c.gravity_mps2
+        self.adhesion_per_weight = {r: np.array([self.base.adhesion_force_limit_n(r, False, float(s)) / weight
+                                                 for s in self.adhesion_v]) for r in ("dry", "wet")}
 
     def _table(self, k: int) -> None:
         if not self.filled[k]:
@@ -371,14 +402,33 @@ class _TrainPlant(_PlantBase):
         """(B, V) carbody centre of each train's rear carriage."""
         return self.sim.state[0][:, self.rears]
 
+    def resistance_n(self, v) -> np.ndarray:
+        """(B, V) Davis resistance [N] of each train at the speeds ``v`` (B, V)."""
+        return np.array([[self.davis(float(s)) for s in row] for row in v]).reshape(v.shape)
+
+    def gravity_n(self) -> np.ndarray:
+        """(B, V) grade force [N] at each train's centre of mass (positive uphill)."""
+        grade = np.asarray(self.route.grade_at(self.ref_positions() - 0.5 * (self.n_per - 1) * self.L))
+        return grade_force_n(self.mass, self.g, grade)
+
+    def traction_limit_n(self, v) -> np.ndarray:
+        """(B, V) largest traction [N]: the motors' envelope within their wheelsets' adhesion."""
+        envelope = np.array([[self.base.traction_limit_n(float(s)) for s in row] for row in v]).reshape(v.shape)
+        weight = self.mass * self.g
+        adhesion = np.stack([np.interp(np.abs(v[b]), self.adhesion_v, self.adhesion_per_weight[self.sim.rail[b]])
+                             for b in range(self.B)]) * weight
+        return np.minimum(envelope, adhesion)
+
+    def max_brake_force_n(self, v) -> np.ndarray:
+        """(B, V) full brake [N] (magnitude) of each train."""
+        return np.array([[self.trains[b][t].max_brake_force_n(float(v[b, t])) for t in range(self.n_veh)]
+                         for b in range(self.B)])
+
     def advance(self, leader_force, follower_accel) -> None:
-        x = self.ref_positions()
         v = self.speeds()
-        grade = np.asarray(self.route.grade_at(x[:, 1:] - 0.5 * (self.n_per - 1) * self.L))  # at the centre of mass
         demand = np.empty_like(v)
         demand[:, 0] = leader_force
-        davis = np.array([[self.davis(float(s)) for s in row] for row in v[:, 1:]]).reshape(v[:, 1:].shape)
-        demand[:, 1:] = self.m_eq[:, 1:] * follower_accel + davis + self.mass[:, 1:] * self.g * grade / (1 + grade * grade) ** 0.5
+        demand[:, 1:] = self.m_eq[:, 1:] * follower_accel + self.resistance_n(v)[:, 1:] + self.gravity_n()[:, 1:]
         demand = _finite(demand, nan=0.0, posinf=0.0, neginf=0.0)  # a blown-up platoon: zero demand
         n_per = self.n_per
         trac = np.zeros((self.B, self.n_veh * n_per))
@@ -430,6 +480,8 @@ class PlatoonCore:
         self.route = _resolve_route(cfg, road=not self.train)
         pool = self._pool_seeds()
         self.plant = (_TrainPlant if self.train else _CarPlant)(cfg, self.B, self.route, pool)
+        self._check_route_feasible()
+        self.supervision = SpeedSupervision.for_mode(self.mode) if cfg.speed_supervision else None
         # spacing policies: ``gap_policy`` on the physical gap (rear reference of the vehicle ahead to
         # own reference), ``policy`` on the controller coordinates (trains: front-carriage centres)
         span = (self.plant.n_per - 1) * self.plant.L if self.train else 0.0
@@ -461,7 +513,10 @@ class PlatoonCore:
         self.terminated = np.zeros(self.B, dtype=bool)
         self.truncated = np.zeros(self.B, dtype=bool)
         self.collided = np.zeros((self.B, self.N), dtype=bool)
-        self.terms = {k: np.zeros((self.B, self.N)) for k in ("spacing", "relative_speed", "jerk", "energy", "safety")}
+        self.emergency = np.zeros(self.B, dtype=bool)  # the leader's emergency brake is on
+        self.overspeed = np.zeros((self.B, self.V))  # speed above the lowest limit over each vehicle [m/s]
+        self.terms = {k: np.zeros((self.B, self.N))
+                      for k in ("spacing", "relative_speed", "jerk", "energy", "safety", "overspeed")}
         self.spacing_error = np.zeros((self.B, self.N))
         self.bumper_gap = np.zeros((self.B, self.N))
         self.gap_rate = np.zeros((self.B, self.N))
@@ -473,6 +528,21 @@ class PlatoonCore:
         self._precompute_slots()
 
     # ------------------------------------------------------------------ setup helpers
+    def _check_route_feasible(self) -> None:
+        """Refuse a route the vehicles cannot climb or hold (station and grade named), on the
+        worst surface an episode can draw, with the leader's traction reserve."""
+        from ..control.cruise import LeaderCruiseControl
+        from ..dynamics.feasibility import check_route_feasible
+
+        cfg = self.cfg
+        can_be_wet = cfg.friction == "wet" or (cfg.rand("friction") and cfg.wet_probability > 0.0)
+        vehicle = self.plant.base
+        if not self.train and can_be_wet:
+            vehicle = vehicle.on_surface("wet")
+        check_route_feasible(self.route, vehicle, surface="wet" if can_be_wet else "dry",
+                             traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
+                             owner=type(cfg).__name__ + ".route")
+
     def _pool_seeds(self) -> list:
         cfg = self.cfg
         if self.route.irregularity is None:
@@ -506,14 +576,27 @@ class PlatoonCore:
     def max_decel(self) -> float:
         return self.mode.max_decel_mps2
 
+    #: deceleration [m/s^2] that action -1 stands for while the leader's emergency brake is on:
+    #: beyond every vehicle's brake, which caps it (the full brake)
+    EMERGENCY_DECEL_MPS2 = 50.0
+
+    def _decel_scale(self, shape) -> np.ndarray:
+        """Deceleration of action -1 per platoon, broadcast to an action array of ``shape``
+        ((B, N) or (B,) for the platoons, (N,) for the single platoon of B = 1)."""
+        scale = np.where(self.emergency, self.EMERGENCY_DECEL_MPS2, self.max_decel)
+        if len(shape) == 2 or (len(shape) == 1 and self.B > 1 and shape[0] == self.B):
+            return scale.reshape((self.B,) + (1,) * (len(shape) - 1))
+        return np.full(shape, scale[0]) if len(shape) else scale[0]
+
     def action_to_accel(self, action) -> np.ndarray:
-        """Normalised action in [-1, 1] -> acceleration demand [m/s^2] (clipped first)."""
+        """Normalised action in [-1, 1] -> acceleration demand [m/s^2] (clipped first): +1 the drive
+        mode's acceleration, -1 its deceleration (the full brake during an emergency brake)."""
         a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        return np.where(a >= 0.0, a * self.max_accel, a * self.max_decel)
+        return np.where(a >= 0.0, a * self.max_accel, a * self._decel_scale(a.shape))
 
     def accel_to_action(self, accel) -> np.ndarray:
         a = np.asarray(accel, dtype=float)
-        return np.clip(np.where(a >= 0.0, a / self.max_accel, a / self.max_decel), -1.0, 1.0)
+        return np.clip(np.where(a >= 0.0, a / self.max_accel, a / self._decel_scale(a.shape)), -1.0, 1.0)
 
     # ------------------------------------------------------------------ reset
     def reset_platoon(self, b: int, rng: np.random.Generator) -> None:
@@ -595,6 +678,7 @@ class PlatoonCore:
         self.terminated[b] = False
         self.truncated[b] = False
         self.collided[b] = False
+        self.emergency[b] = False
         for v in self.terms.values():
             v[b] = 0.0
         self._observe(np.array([b]))
@@ -628,6 +712,9 @@ class PlatoonCore:
         gap_rate = ahead_v - own_v
         self.spacing_error[which] = err
         self.bumper_gap[which] = ahead_rear - own_body - (plant.L if self.train else cfg.vehicle_length_m)
+        rear_m, front_m = (e[which] for e in plant.extent_m())
+        for k, b in enumerate(which):
+            self.overspeed[b] = v[k] - np.asarray(self.leader_routes[b].speed_limit_over(rear_m[k], front_m[k]))
         self.gap_rate[which] = gap_rate
         ps, vs, rvs, acs, ags = (cfg.position_scale_m, cfg.speed_scale_mps, cfg.relative_speed_scale_mps,
                                  cfg.accel_scale_mps2, cfg.age_scale_s)
@@ -638,6 +725,7 @@ class PlatoonCore:
         o[:, :, 3] = gap_rate / rvs
         o[:, :, 4] = self.prev_action[which]
         o[:, :, 5] = self.rank / self.N
+        o[:, :, 6] = self.emergency[which, None]
         c = len(OWN_NAMES)
         pin = self.pinned
         lead = rx[:, :, 0, :]  # (b, N, 3) leader as received by each follower
@@ -715,20 +803,28 @@ class PlatoonCore:
         cfg = self.cfg
         dt = self.dt
         demand = np.asarray(accel_demand, dtype=float).reshape(self.B, self.N)
-        cmd = np.clip(demand, -self.max_decel, self.max_accel)
+        if cfg.leader_emergency_brake_s is not None:  # the leader's emergency brake starts
+            self.emergency |= self.t >= cfg.leader_emergency_brake_s - 1e-9
+        emergency = self.emergency[:, None]
+        # in an emergency brake the followers may brake as hard as their brakes allow
+        cmd = np.clip(demand, np.where(emergency, -np.inf, -self.max_decel), self.max_accel)
         if cfg.jerk_limit:
             step = self.mode.max_jerk_mps3 * dt
-            cmd = np.clip(cmd, self.prev_cmd - step, self.prev_cmd + step)
+            cmd = np.where(emergency, cmd, np.clip(cmd, self.prev_cmd - step, self.prev_cmd + step))
         plant = self.plant
-        front = plant.body_positions()[:, 0] + plant.front_offset_m
+        rear_m, front_m = plant.extent_m()
         v = plant.speeds()
-        leader_force = np.zeros(self.B)
+        leader_force = self._leader_forces(rear_m, front_m, v, skip)
+        if self.supervision is not None:
+            cap = np.stack([self.supervision.accel_cap_mps2(self.leader_routes[b], rear_m[b], front_m[b], v[b])
+                            for b in range(self.B)])
+            cmd = np.minimum(cmd, cap[:, 1:])
+            lead_cap = plant.m_eq[:, 0] * cap[:, 0] + plant.resistance_n(v)[:, 0] + plant.gravity_n()[:, 0]
+            leader_force = np.where(self.emergency, leader_force, np.minimum(leader_force, lead_cap))
         saved = {}
         for b in range(self.B):
             if skip is not None and skip[b]:
                 saved[b] = (plant.state_columns(b), plant.accel[b].copy())
-                continue
-            leader_force[b] = self.cruise[b].force_demand(float(front[b]), float(v[b, 0]), dt)
         v_old = v.copy()
         plant.advance(leader_force, cmd)
         active = np.ones(self.B, dtype=bool)
@@ -753,6 +849,31 @@ class PlatoonCore:
         self.mean_accel[which] = a_mean
         self._rewards(which)
 
+    def _leader_forces(self, rear_m, front_m, v, skip) -> np.ndarray:
+        """(B,) leader T/B forces [N]: the full brake in an emergency brake, else the platoon-aware
+        cruise control (the limits back to the last vehicle's rear; the acceleration every vehicle
+        can follow with the reserve of its traction on the worst grade along the platoon)."""
+        cfg, plant, dt = self.cfg, self.plant, self.dt
+        lookahead = np.maximum(v[:, 0], 0.0) * np.array([c.mode.preview_s if c is not None else 0.0
+                                                          for c in self.cruise])
+        grade = np.asarray(self.route.max_grade_over(rear_m[:, -1], front_m[:, 0] + lookahead))
+        reserve = np.array([c.traction_reserve if c is not None else 1.0 for c in self.cruise])
+        ceiling = sustainable_accel_mps2(plant.traction_limit_n(v), plant.resistance_n(v),
+                                         grade_force_n(plant.mass, plant.g, grade[:, None]), plant.m_eq,
+                                         reserve[:, None]).min(axis=1)
+        full_brake = -plant.max_brake_force_n(v)[:, 0]
+        forces = np.zeros(self.B)
+        for b in range(self.B):
+            if skip is not None and skip[b]:
+                continue
+            if self.emergency[b]:
+                forces[b] = full_brake[b]
+            else:
+                forces[b] = self.cruise[b].force_demand(float(front_m[b, 0]), float(v[b, 0]), dt,
+                                                        rear_m=float(rear_m[b, -1]),
+                                                        accel_ceiling_mps2=float(ceiling[b]))
+        return forces
+
     def _rewards(self, which: np.ndarray) -> None:
         cfg = self.cfg
         err = _finite(self.spacing_error[which])
@@ -766,6 +887,8 @@ class PlatoonCore:
             "jerk": cfg.w_jerk * np.minimum((jerk / cfg.jerk_scale_mps3) ** 2, 100.0),
             "energy": cfg.w_energy * np.minimum(power / cfg.power_scale_w, 100.0),
             "safety": cfg.w_safety * (np.clip((cfg.safety_gap_m - gap) / cfg.safety_gap_m, 0.0, 1.0) ** 2),
+            "overspeed": cfg.w_overspeed * np.minimum(
+                (np.maximum(_finite(self.overspeed[which, 1:]), 0.0) / cfg.overspeed_scale_mps) ** 2, 100.0),
         }
         reward = -sum(terms.values())
         failed = self.plant.status[which] != 0
@@ -820,6 +943,7 @@ class PlatoonCore:
             "force_demand_n": self.plant.force[b, 1:],
             "traction_power_w": self.plant.traction_power[b, 1:],
             "jerk_mps3": self.jerk[b],
+            "overspeed_mps": self.overspeed[b, 1:],
         }
         lists = {k: _finite(v).tolist() for k, v in cols.items()}
         terms = {k: (-v[b]).tolist() for k, v in self.terms.items()}
@@ -830,6 +954,7 @@ class PlatoonCore:
             info = {k: v[i] for k, v in lists.items()}
             info["reward_terms"] = {k: v[i] for k, v in terms.items()}
             info["collision"] = coll[i]
+            info["emergency"] = bool(self.emergency[b])
             info["numerical_failure"] = failed
             info["time_s"] = t
             if failed:
@@ -849,6 +974,8 @@ class PlatoonCore:
             "gap_m": _finite(self.bumper_gap[b]).copy(),
             "leader_speed_mps": float(_finite(self.plant.speeds()[b, 0])),
             "collision": bool(self.collided[b].any()),
+            "overspeed_mps": _finite(self.overspeed[b]).copy(),
+            "emergency": bool(self.emergency[b]),
             "numerical_failure": failed,
         }
         if failed:

@@ -80,6 +80,15 @@ class PlatoonEnvConfig:
     #: car episodes with a collision, against 1-11 m and none without it). Comfort enters the
     #: reward through the jerk term instead; switch it on to train jerk-limited policies
     jerk_limit: bool = False
+    #: speed supervision of every vehicle (:class:`~platoon_env.control.supervision.SpeedSupervision`
+    #: of the drive mode, as in the simulation driver): each vehicle's demand is capped below its
+    #: permitted speed (the limits over its own extent and the braking curves ahead), whatever
+    #: the policy asks; the leader is platoon-aware either way
+    speed_supervision: bool = True
+    #: the leader brakes at its maximum from this episode time [s] to standstill (None: never); the
+    #: followers' deceleration limit is then their full brake (action -1 = full brake, observation
+    #: ``emergency`` = 1; the emergency message is taken to get through at once)
+    leader_emergency_brake_s: float | None = None
     #: length of a vehicle for the bumper gap [m] (trains: one carriage, the gap is coupler face
     #: to coupler face between the trains)
     vehicle_length_m: float = 4.9
@@ -93,6 +102,9 @@ class PlatoonEnvConfig:
     w_jerk: float = 0.02
     w_energy: float = 0.01
     w_safety: float = 1.0
+    #: weight of the overspeed term ``min((max(v - limit, 0) / overspeed_scale_mps)^2, 100)``: the
+    #: speed above the lowest limit over the follower's extent
+    w_overspeed: float = 1.0
     #: penalty of a follower whose gap fell below ``min_gap_m``; on top of it the collision costs
     #: every remaining step of the episode at :attr:`max_step_cost`, so crashing never pays
     collision_penalty: float = 100.0
@@ -105,6 +117,7 @@ class PlatoonEnvConfig:
     age_scale_s: float = 0.5
     jerk_scale_mps3: float = 2.0
     power_scale_w: float = 50e3
+    overspeed_scale_mps: float = 1.0
     #: observations are clipped to [-obs_clip, obs_clip]
     obs_clip: float = 10.0
     # ---- domain randomisation (per episode, from the reset seed); ``randomize`` is the master switch
@@ -192,10 +205,15 @@ class PlatoonEnvConfig:
         # the desired spacing itself must not be penalised (nor start the platoon collided)
         for name in ("spacing_m", "standstill_m"):
             check_range(o, name, getattr(self, name), self.vehicle_length_m + self.safety_gap_m, None, unit="m")
-        for name in ("w_spacing", "w_relative_speed", "w_jerk", "w_energy", "w_safety", "collision_penalty"):
+        if self.leader_emergency_brake_s is not None:
+            check_range(o, "leader_emergency_brake_s", self.leader_emergency_brake_s, 0.0, self.episode_length_s,
+                        unit="s")
+        for name in ("w_spacing", "w_relative_speed", "w_jerk", "w_energy", "w_safety", "w_overspeed",
+                     "collision_penalty"):
             check_nonnegative(o, name, getattr(self, name))
         for name in ("position_scale_m", "speed_scale_mps", "relative_speed_scale_mps", "accel_scale_mps2",
-                     "distance_scale_m", "age_scale_s", "jerk_scale_mps3", "power_scale_w", "obs_clip"):
+                     "distance_scale_m", "age_scale_s", "jerk_scale_mps3", "power_scale_w", "overspeed_scale_mps",
+                     "obs_clip"):
             check_positive(o, name, getattr(self, name))
         object.__setattr__(self, "initial_speed_fraction",
                            _check_pair(o, "initial_speed_fraction", self.initial_speed_fraction, 0.0, 1.0))
@@ -211,7 +229,7 @@ class PlatoonEnvConfig:
                                  "[1, 64] (integer)")
         object.__setattr__(self, "delay_range_s", _check_pair(o, "delay_range_s", self.delay_range_s, 0.0, 2.0, "s"))
         for name in ("randomize", "randomize_start", "randomize_speed_profile", "randomize_mass", "randomize_friction",
-                     "randomize_irregularity", "randomize_delay", "jerk_limit"):
+                     "randomize_irregularity", "randomize_delay", "jerk_limit", "speed_supervision"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{o}.{name} = {getattr(self, name)!r} must be True or False")
 
@@ -219,7 +237,8 @@ class PlatoonEnvConfig:
     def max_step_cost(self) -> float:
         """The largest cost one follower can get in one step: every term at its cap (100 after
         its scale; the safety term at 1)."""
-        return 100.0 * (self.w_spacing + self.w_relative_speed + self.w_jerk + self.w_energy) + self.w_safety
+        return 100.0 * (self.w_spacing + self.w_relative_speed + self.w_jerk + self.w_energy + self.w_overspeed) \
+            + self.w_safety
 
     def rand(self, name: str) -> bool:
         """Is the randomisation ``randomize_<name>`` on (and the master switch too)?"""

@@ -42,6 +42,30 @@ def _zero_segment() -> np.ndarray:
     return np.zeros(1)
 
 
+def _sparse_table(values: np.ndarray, op) -> tuple:
+    """Levels ``t[j][i] = op(values[i : i + 2**j])`` for O(1) range queries (op idempotent)."""
+    levels = [np.asarray(values, dtype=float)]
+    while 2 * levels[-1].size > values.size and levels[-1].size > 1:
+        prev, half = levels[-1], 1 << (len(levels) - 1)
+        levels.append(op(prev[:-half], prev[half:]))
+    return tuple(levels)
+
+
+def _range_query(table: tuple, lo, hi, op):
+    """``op`` over ``values[lo..hi]`` (inclusive, ``lo <= hi``) for arrays of index pairs."""
+    lo = np.asarray(lo)
+    hi = np.asarray(hi)
+    span = hi - lo + 1
+    j = np.minimum(np.floor(np.log2(np.maximum(span, 1))).astype(np.int64), len(table) - 1)
+    out = np.empty(np.broadcast(lo, hi).shape)
+    for level in np.unique(j):  # at most log2(n) distinct levels
+        sel = j == level
+        t = table[int(level)]
+        w = 1 << int(level)
+        out[sel] = op(t[np.broadcast_to(lo, out.shape)[sel]], t[np.broadcast_to(hi, out.shape)[sel] - w + 1])
+    return out
+
+
 def _scalar_if_0d(value):
     """Return a Python float for 0-d input so scalar lookups give plain numbers."""
     return float(value) if np.ndim(value) == 0 else value
@@ -124,6 +148,10 @@ class Route:
     kind: str = "road"
     # Grade at each elevation station, computed once from the stations.
     _station_grade: np.ndarray = field(init=False, repr=False)
+    # Range-extremum tables of the speed limits (minimum) and station grades (maximum), so
+    # that the limit or the worst grade over a stretch costs O(1) for arrays of stretches.
+    _limit_table: tuple = field(init=False, repr=False)
+    _grade_table: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         owner = "Route"
@@ -178,6 +206,8 @@ class Route:
             ("_station_grade", grade),
         ):
             object.__setattr__(self, name, value)
+        object.__setattr__(self, "_limit_table", _sparse_table(limits, np.minimum))
+        object.__setattr__(self, "_grade_table", _sparse_table(grade, np.maximum))
 
     def _segments(self, owner: str, start_name: str, value_name: str, length: float):
         starts = _frozen_float_array(owner, start_name, getattr(self, start_name))
@@ -283,6 +313,40 @@ class Route:
         """Speed limit (m/s) at ``x_m`` (m); a new limit applies from its segment start on."""
         x = np.asarray(x_m, dtype=float)
         return _scalar_if_0d(self.speed_limit_mps[self._segment_index(self.speed_limit_start_m, x)])
+
+    def speed_limit_over(self, rear_m, front_m):
+        """Most restrictive speed limit (m/s) over the stretch ``[rear_m, front_m]``.
+
+        A vehicle (or a whole platoon) is bound by every limit it occupies: a lower limit holds
+        from where its front reaches it until its rear has cleared it. Vectorised over
+        broadcastable arrays of stretches (O(1) each); ``front_m < rear_m`` is read as the
+        stretch between the two.
+        """
+        rear = np.asarray(rear_m, dtype=float)
+        front = np.asarray(front_m, dtype=float)
+        lo = self._segment_index(self.speed_limit_start_m, np.minimum(rear, front))
+        hi = self._segment_index(self.speed_limit_start_m, np.maximum(rear, front))
+        return _scalar_if_0d(_range_query(self._limit_table, lo, hi, np.minimum))
+
+    def max_grade_over(self, rear_m, front_m):
+        """Steepest uphill grade dz/dx over ``[rear_m, front_m]`` (the grade is linear between
+        stations, so the maximum is at an end of the stretch or at a station inside it).
+        Vectorised like :meth:`speed_limit_over`; a downhill stretch gives its least negative
+        grade."""
+        a = np.asarray(rear_m, dtype=float)
+        b = np.asarray(front_m, dtype=float)
+        lo_x, hi_x = np.minimum(a, b), np.maximum(a, b)
+        ends = np.maximum(np.asarray(self.grade_at(lo_x)), np.asarray(self.grade_at(hi_x)))
+        d = self.distance_m
+        lo = np.searchsorted(d, lo_x, side="right")
+        hi = np.searchsorted(d, hi_x, side="left") - 1
+        inside = lo <= hi
+        top = _range_query(self._grade_table, np.where(inside, lo, 0), np.where(inside, hi, 0), np.maximum)
+        return _scalar_if_0d(np.where(inside, np.maximum(ends, top), ends))
+
+    def station_grades(self) -> np.ndarray:
+        """Grade dz/dx at each elevation station (read-only; ``grade_at`` interpolates it)."""
+        return self._station_grade
 
     def curvature_at(self, x_m):
         """Curvature (1/m, signed) at ``x_m`` (m)."""

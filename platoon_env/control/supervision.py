@@ -1,0 +1,149 @@
+"""Speed supervision of every vehicle of a platoon, and the platoon-wide traction reserve.
+
+A speed limit binds each vehicle where it is, not only the leader: a lower limit holds from
+where a vehicle's front reaches it until its rear has cleared it, and a vehicle must already be
+down to it when its front gets there. Train protection (ETCS, CBTC) supervises a train this way:
+it computes a *permitted speed* from the limits over the train and the braking curves to the
+lower limits ahead, and intervenes before the train exceeds it. :class:`SpeedSupervision` does
+the same for every vehicle (leader and followers, cars and trains), once per control period and
+over arrays of vehicles: it caps each vehicle's acceleration demand at
+``gain_per_s * (permitted + allowance_mps - v)``, so a follower that is behind its slot closes
+the gap at its limit instead of above it, and the followers' spacing laws keep working
+everywhere else (the cap binds only within ``a / gain`` of the intervention speed).
+
+:func:`sustainable_accel_mps2` is the one formula for what acceleration a vehicle can hold while
+keeping a reserve of its traction: the leader's cruise control uses it for itself and, platoon-
+aware, as the minimum over every vehicle at the worst grade along the platoon
+(:func:`platoon_accel_ceiling_mps2`), so that no follower is asked for more than its reserve
+allows on the steepest part of the platoon's stretch.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validation import check_nonnegative, check_positive, check_range
+from ..route import Route
+
+#: Limit changes ahead of a vehicle's front that the braking curves look at (the route
+#: segments are longer than a vehicle's braking distance, so a few suffice).
+BRAKING_CURVE_LOOKAHEAD = 6
+
+
+@dataclass(frozen=True)
+class SpeedSupervision:
+    """Permitted speed and acceleration cap of every vehicle (SI units).
+
+    Attributes:
+        decel_mps2: deceleration of the braking curves towards lower limits ahead [m/s^2]:
+            the permitted speed at distance d before a limit change to ``v_next`` is
+            ``sqrt(v_next^2 + 2 decel d)``.
+        gain_per_s: acceleration cap per m/s below the intervention speed [1/s].
+        allowance_mps: the intervention speed lies this far above the permitted speed [m/s]
+            (train protection's margin between the permitted and the intervention curve): a
+            vehicle at the leader's cruising speed, 0.3 m/s below the limit, keeps
+            ``gain * 0.5`` m/s^2 of authority for its spacing law, so supervision does not
+            disturb a platoon that runs within its limits.
+        tolerance_mps: the documented bound [m/s]: no supervised vehicle exceeds the limit at
+            its position by more than this (asserted by the tests on hard routes; measured
+            figures in the README).
+    """
+
+    decel_mps2: float
+    gain_per_s: float = 2.0
+    allowance_mps: float = 0.2
+    tolerance_mps: float = 0.5
+
+    def __post_init__(self) -> None:
+        check_positive("SpeedSupervision", "decel_mps2", self.decel_mps2, "m/s^2")
+        check_positive("SpeedSupervision", "gain_per_s", self.gain_per_s, "1/s")
+        check_nonnegative("SpeedSupervision", "allowance_mps", self.allowance_mps, "m/s")
+        check_range("SpeedSupervision", "tolerance_mps", self.tolerance_mps, self.allowance_mps, None, unit="m/s")
+
+    @classmethod
+    def for_mode(cls, mode) -> "SpeedSupervision":
+        """The supervision of a drive mode (:class:`~platoon_env.control.cruise.DriveMode`): braking
+        curves at the deceleration the leader plans with (``planning_fraction`` of the mode's),
+        gain 1 1/s."""
+        return cls(decel_mps2=mode.planning_fraction * mode.max_decel_mps2)
+
+    def permitted_speed_mps(self, route: Route, rear_m, front_m):
+        """Permitted speed [m/s] of vehicles occupying ``[rear_m, front_m]`` (arrays broadcast):
+        the lowest limit over each vehicle and the braking curves to the next lower limits
+        ahead of its front."""
+        return permitted_speed_mps(route, rear_m, front_m, self.decel_mps2)
+
+    def accel_cap_mps2(self, route: Route, rear_m, front_m, v_mps):
+        """Largest acceleration demand [m/s^2] each vehicle may make now."""
+        permitted = self.permitted_speed_mps(route, rear_m, front_m)
+        return self.gain_per_s * (permitted + self.allowance_mps - np.asarray(v_mps, dtype=float))
+
+
+def permitted_speed_mps(route: Route, rear_m, front_m, decel_mps2: float):
+    """Lowest limit over ``[rear_m, front_m]`` and braking curves at ``decel_mps2`` to the next
+    :data:`BRAKING_CURVE_LOOKAHEAD` limit changes ahead of ``front_m`` (vectorised)."""
+    front = np.asarray(front_m, dtype=float)
+    v = np.asarray(route.speed_limit_over(rear_m, front), dtype=float)
+    starts, limits = route.speed_limit_start_m, route.speed_limit_mps
+    nxt = np.searchsorted(starts, front, side="right")
+    for k in range(BRAKING_CURVE_LOOKAHEAD):
+        j = nxt + k
+        ahead = j < starts.size
+        if not np.any(ahead):
+            break
+        jj = np.minimum(j, starts.size - 1)
+        dist = np.maximum(starts[jj] - front, 0.0)
+        curve = np.sqrt(limits[jj] ** 2 + 2.0 * decel_mps2 * dist)
+        v = np.where(ahead, np.minimum(v, curve), v)
+    return v if v.ndim else float(v)
+
+
+def overspeed_mps(route: Route, rear_m, front_m, v_mps):
+    """How far each vehicle is above the lowest limit over its extent [m/s] (negative below)."""
+    return np.asarray(v_mps, dtype=float) - np.asarray(route.speed_limit_over(rear_m, front_m), dtype=float)
+
+
+def violation_stats(overspeed: np.ndarray, sample_period_s: float) -> dict:
+    """Per-vehicle speed-limit figures of a run from ``overspeed`` (vehicles, samples) [m/s]:
+    time above the limit [s], number of excursions above it, worst overspeed [m/s] (0 when the
+    vehicle never exceeded its limit). NaN samples (a vehicle outside the run) are ignored."""
+    over = np.nan_to_num(np.asarray(overspeed, dtype=float), nan=-np.inf)
+    above = over > 0.0
+    starts = np.count_nonzero(np.diff(above.astype(np.int8), axis=1) == 1, axis=1) + above[:, 0]
+    worst = np.where(above.any(axis=1), np.max(np.where(above, over, 0.0), axis=1), 0.0)
+    return {
+        "speed_violation_time_s": (above.sum(axis=1) * sample_period_s).tolist(),
+        "speed_violation_count": starts.astype(int).tolist(),
+        "max_overspeed_mps": worst.tolist(),
+    }
+
+
+def sustainable_accel_mps2(traction_n, resistance_n, gravity_n, equivalent_mass_kg, reserve: float):
+    """Acceleration [m/s^2] a vehicle can hold with ``reserve`` of its traction ``traction_n``
+    against ``resistance_n`` and the grade force ``gravity_n`` (negative where even the reserve
+    cannot hold the speed). Vectorised."""
+    return (reserve * np.asarray(traction_n) - np.asarray(resistance_n) - np.asarray(gravity_n)) / np.asarray(
+        equivalent_mass_kg)
+
+
+def grade_force_n(mass_kg, gravity_mps2: float, grade):
+    """Gravity along the route [N] (positive uphill) of ``mass_kg`` on ``grade`` (dz/dx)."""
+    grade = np.asarray(grade, dtype=float)
+    return np.asarray(mass_kg) * gravity_mps2 * grade / np.sqrt(1.0 + grade * grade)
+
+
+def platoon_accel_ceiling_mps2(route: Route, platoon_rear_m: float, leader_front_m: float, lookahead_m: float,
+                               traction_n, resistance_n, mass_kg, equivalent_mass_kg, gravity_mps2: float,
+                               reserve: float) -> float:
+    """The acceleration the whole platoon can follow with ``reserve`` of every vehicle's traction
+    on the steepest grade between its rear and ``lookahead_m`` ahead of the leader's front: the
+    minimum over the vehicles (arrays ``traction_n``, ``resistance_n``, ``mass_kg``,
+    ``equivalent_mass_kg``, one entry per vehicle at its current speed)."""
+    grade = route.max_grade_over(platoon_rear_m, leader_front_m + lookahead_m)
+    gravity = grade_force_n(mass_kg, gravity_mps2, grade)
+    return float(np.min(sustainable_accel_mps2(traction_n, resistance_n, gravity, equivalent_mass_kg, reserve)))
+
+
+__all__ = ["BRAKING_CURVE_LOOKAHEAD", "SpeedSupervision", "grade_force_n", "overspeed_mps", "permitted_speed_mps",
+           "platoon_accel_ceiling_mps2", "sustainable_accel_mps2", "violation_stats"]
