@@ -679,6 +679,7 @@ class PlatoonCore:
         self.truncated[b] = False
         self.collided[b] = False
         self.emergency[b] = False
+        self._update_emergency(np.array([b]))
         for v in self.terms.values():
             v[b] = 0.0
         self._observe(np.array([b]))
@@ -803,8 +804,6 @@ class PlatoonCore:
         cfg = self.cfg
         dt = self.dt
         demand = np.asarray(accel_demand, dtype=float).reshape(self.B, self.N)
-        if cfg.leader_emergency_brake_s is not None:  # the leader's emergency brake starts
-            self.emergency |= self.t >= cfg.leader_emergency_brake_s - 1e-9
         emergency = self.emergency[:, None]
         # in an emergency brake the followers may brake as hard as their brakes allow
         cmd = np.clip(demand, np.where(emergency, -np.inf, -self.max_decel), self.max_accel)
@@ -841,6 +840,7 @@ class PlatoonCore:
         self.prev_action[which] = np.clip(act[which], -1.0, 1.0)
         self.t[which] = self.steps[which] * dt + dt
         self.steps[which] += 1
+        self._update_emergency(which)
         self._observe(which)
         # jerk of the period-mean acceleration of the centre of mass: the longitudinal motion the
         # controller makes, without the suspension vibration that an instantaneous sample aliases
@@ -848,6 +848,12 @@ class PlatoonCore:
         self.jerk[which] = (a_mean - self.mean_accel[which]) / dt
         self.mean_accel[which] = a_mean
         self._rewards(which)
+
+    def _update_emergency(self, which: np.ndarray) -> None:
+        """The leader's emergency brake is on from ``leader_emergency_brake_s`` on: set before the
+        observation of that time, so that the step starting then brakes (as the driver does)."""
+        if self.cfg.leader_emergency_brake_s is not None:
+            self.emergency[which] |= self.t[which] >= self.cfg.leader_emergency_brake_s - 1e-9
 
     def _leader_forces(self, rear_m, front_m, v, skip) -> np.ndarray:
         """(B,) leader T/B forces [N]: the full brake in an emergency brake, else the platoon-aware
