@@ -76,18 +76,21 @@ from numba import njit
 
 from .car_params import CarParams
 from .fastmath import select_max, select_min, small_angle_sin_cos
+from .slip_control import slip_control_factor
 from .tyre import MF_KERNEL_FIELDS, magic_formula_fx_pair, magic_formula_fx_triple, mf_kernel_coefficients
 
 # ---- state ----
 S_X, S_Z, S_PITCH, S_XWF, S_ZWF, S_XWR, S_ZWR = 0, 1, 2, 3, 4, 5, 6
 S_VX, S_VZ, S_PITCH_RATE, S_VXWF, S_VZWF, S_VXWR, S_VZWR = 7, 8, 9, 10, 11, 12, 13
 S_OMEGA_F, S_OMEGA_R, S_DEFL_F, S_DEFL_R = 14, 15, 16, 17
-N_STATE = 18
+#: the slip controller's modulation factor of each axle (ABS / traction control, see below)
+S_SLIP_CONTROL_F, S_SLIP_CONTROL_R = 18, 19
+N_STATE = 20
 STATE_NAMES = (
     "x_m", "z_m", "pitch_rad", "x_front_wheel_m", "z_front_wheel_m", "x_rear_wheel_m", "z_rear_wheel_m",
     "vx_mps", "vz_mps", "pitch_rate_radps", "vx_front_wheel_mps", "vz_front_wheel_mps",
     "vx_rear_wheel_mps", "vz_rear_wheel_mps", "omega_front_radps", "omega_rear_radps",
-    "tyre_deflection_front_m", "tyre_deflection_rear_m",
+    "tyre_deflection_front_m", "tyre_deflection_rear_m", "slip_control_front", "slip_control_rear",
 )
 
 # ---- parameters ----
@@ -97,11 +100,13 @@ _PARAM_NAMES = (
     "n_tyre", "sigma", "c_low", "v_low", "f_r", "cda", "drive_f", "brake_f", "g",
     "fz0", "pcx1", "pdx1", "pdx2", "pex1", "pex2", "pex3", "pex4", "pkx1", "pkx2", "pkx3",
     "phx1", "phx2", "pvx1", "pvx2", "lam_mu",
+    "abs_on", "tcs_on", "sc_dump", "sc_reapply", "sc_v_floor", "sc_dump_rate", "sc_reapply_rate",
 )
 (P_M_S, P_I_Y, P_M_UF, P_M_UR, P_I_WF, P_I_WR, P_R_W, P_A_S, P_B_S, P_H_ATT, P_KZF, P_CZF, P_KZR,
  P_CZR, P_KX, P_CX, P_KT, P_CT, P_FS0F, P_FS0R, P_DT0F, P_DT0R, P_N_TYRE, P_SIGMA, P_C_LOW,
  P_V_LOW, P_F_R, P_CDA, P_DRIVE_F, P_BRAKE_F, P_G, P_FZ0, P_PCX1, P_PDX1, P_PDX2, P_PEX1, P_PEX2,
- P_PEX3, P_PEX4, P_PKX1, P_PKX2, P_PKX3, P_PHX1, P_PHX2, P_PVX1, P_PVX2, P_LAM_MU) = range(47)
+ P_PEX3, P_PEX4, P_PKX1, P_PKX2, P_PKX3, P_PHX1, P_PHX2, P_PVX1, P_PVX2, P_LAM_MU,
+ P_ABS_ON, P_TCS_ON, P_SC_DUMP, P_SC_REAPPLY, P_SC_V_FLOOR, P_SC_DUMP_RATE, P_SC_REAPPLY_RATE) = range(54)
 N_PARAM = len(_PARAM_NAMES)
 
 # ---- road table columns ----
@@ -115,11 +120,11 @@ RECORD_NAMES = (
     "tyre_fx_front_n", "tyre_fx_rear_n", "tyre_fz_front_n", "tyre_fz_rear_n",
     "susp_fz_front_n", "susp_fz_rear_n", "susp_fx_front_n", "susp_fx_rear_n",
     "slip_front", "slip_rear", "omega_front_radps", "omega_rear_radps",
-    "drive_torque_nm", "brake_torque_nm",
+    "drive_torque_nm", "brake_torque_nm", "slip_control_front", "slip_control_rear",
 )
 (R_X, R_V, R_Z, R_PITCH, R_AX, R_AZ, R_PITCH_ACC, R_FX_F, R_FX_R, R_FZ_F, R_FZ_R,
  R_FSZ_F, R_FSZ_R, R_FSX_F, R_FSX_R, R_SLIP_F, R_SLIP_R, R_OMEGA_F, R_OMEGA_R,
- R_DRIVE, R_BRAKE) = range(len(RECORD_NAMES))
+ R_DRIVE, R_BRAKE, R_SLIP_CONTROL_F, R_SLIP_CONTROL_R) = range(len(RECORD_NAMES))
 N_REC = len(RECORD_NAMES)
 
 STATUS_OK = 0
@@ -146,6 +151,7 @@ def car_param_vector(p: CarParams) -> np.ndarray:
     fs0r = m_s * g * a_s / p.wheelbase_m
     kt = p.tyre_vertical_stiffness_per_tyre_npm * p.tyres_per_axle
     t = p.tyre
+    sc = p.slip_control
     values = dict(
         m_s=m_s, i_y=p.pitch_inertia_kgm2, m_uf=p.unsprung_mass_front_kg, m_ur=p.unsprung_mass_rear_kg,
         i_wf=p.spin_inertia_front_kgm2, i_wr=p.spin_inertia_rear_kgm2, r_w=p.wheel_radius_m,
@@ -163,6 +169,9 @@ def car_param_vector(p: CarParams) -> np.ndarray:
         fz0=t.fz0_n, pcx1=t.pcx1, pdx1=t.pdx1, pdx2=t.pdx2, pex1=t.pex1, pex2=t.pex2, pex3=t.pex3,
         pex4=t.pex4, pkx1=t.pkx1, pkx2=t.pkx2, pkx3=t.pkx3, phx1=t.phx1, phx2=t.phx2,
         pvx1=t.pvx1, pvx2=t.pvx2, lam_mu=t.friction_scale,
+        abs_on=1.0 if sc.brakes else 0.0, tcs_on=1.0 if sc.traction else 0.0,
+        sc_dump=sc.dump_slip, sc_reapply=sc.reapply_slip, sc_v_floor=sc.speed_floor_mps,
+        sc_dump_rate=sc.dump_rate_per_s, sc_reapply_rate=sc.reapply_rate_per_s,
     )
     return np.array([values[n] for n in _PARAM_NAMES], dtype=np.float64)
 
@@ -176,6 +185,7 @@ def car_rest_state(p: CarParams, x_m: float = 0.0, v_mps: float = 0.0) -> np.nda
     s[S_XWR] = x_m - (p.wheelbase_m - a_s)
     s[S_VX] = s[S_VXWF] = s[S_VXWR] = v_mps
     s[S_OMEGA_F] = s[S_OMEGA_R] = v_mps / p.wheel_radius_m
+    s[S_SLIP_CONTROL_F] = s[S_SLIP_CONTROL_R] = 1.0  # brakes and drive as demanded
     return s
 
 
@@ -234,17 +244,21 @@ LANES = 4
  W_SZF, W_SZR, W_AX, W_AZ, W_ALPHA, W_TBAPP,
  # a packed tail's four tyres in one vector each, front tyres in the lower half of the lanes,
  # rear tyres in the upper half (see the module docstring): slip, load, force
- W_KAPP, W_FZP, W_FXP) = range(42)
-N_WORK = 42
+ W_KAPP, W_FZP, W_FXP,
+ W_TDAPP) = range(43)  # drive torque applied (after traction control), for the records
+N_WORK = 43
 
 # Derived per-car constants of one call. The step and the step-to-inertia ratios are zero for a
 # car of a failed platoon (see _set_active).
 (C_INV_MS, C_INV_IY, C_INV_MUF, C_INV_MUR, C_GRADE_F, C_GRADE_R, C_INV_SIGMA,
  C_INV_VLOW, C_INV_DX, C_ROLL, C_TDF, C_TDR, C_TBF, C_TBR, C_H_IWF, C_H_IWR, C_IWF_H, C_IWR_H,
- C_STEP) = range(19)
+ C_STEP,
+ # the slip controller: the demand's direction (+1 drive, -1 brake, 0 none or its controller
+ # switched off) and the factor's change per substep when it dumps and when it reapplies
+ C_SC_DIR, C_SC_H_DUMP, C_SC_H_REAPPLY) = range(22)
 #: then the Magic Formula's coefficients in the kernel form (tyre.MF_KERNEL_FIELDS) of each
 #: axle's tyres together, row by row
-C_MF = 19
+C_MF = 22
 _N_MF = len(MF_KERNEL_FIELDS)
 assert _N_MF == 19, "_tyre_coefficients spells out 19 coefficient rows"
 N_CONST = C_MF + _N_MF
@@ -338,6 +352,11 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
         ws[cst + LANES * C_TBR] = tb - tb * params[P_BRAKE_F, b, i]
         ws[cst + LANES * C_IWF_H] = params[P_I_WF, b, i] / dt
         ws[cst + LANES * C_IWR_H] = params[P_I_WR, b, i] / dt
+        # the net demand's direction for forward motion picks the controller: traction control
+        # for drive, anti-lock for brake; a controller switched off sees no direction
+        net = td - tb
+        ws[cst + LANES * C_SC_DIR] = (params[P_TCS_ON, b, i] if net > 0.0
+                                      else (-params[P_ABS_ON, b, i] if net < 0.0 else 0.0))
     for c in range(n_lane):
         _set_active(ws, c, status[lane_car[c] // n_car] == STATUS_OK, dt)
         # cache every wheel's road segment; the substeps refresh only those of wheels that moved
@@ -404,6 +423,8 @@ def _set_active(ws, c, active, dt):
     ws[cst + LANES * C_STEP] = h
     ws[cst + LANES * C_H_IWF] = h / ws[par + LANES * P_I_WF]
     ws[cst + LANES * C_H_IWR] = h / ws[par + LANES * P_I_WR]
+    ws[cst + LANES * C_SC_H_DUMP] = h * ws[par + LANES * P_SC_DUMP_RATE]
+    ws[cst + LANES * C_SC_H_REAPPLY] = h * ws[par + LANES * P_SC_REAPPLY_RATE]
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
@@ -578,8 +599,11 @@ def _spin_and_integrate(ws, q, n_points, packed):
     gr = select_max(1.0 - qr * qr, 0.0)
     fxf = ws[fx_at_f] + c_low * gf * gf * (wf * r_w - vxwf)
     fxr = ws[fx_at_r] + c_low * gr * gr * (wr * r_w - vxwr)
-    # wheel spin: drive torque explicit; brake and rolling resistance as implicit Coulomb torques
-    t_df = ws[cst + L * C_TDF]; t_dr = ws[cst + L * C_TDR]; t_bf = ws[cst + L * C_TBF]; t_br = ws[cst + L * C_TBR]
+    # wheel spin: drive torque explicit; brake and rolling resistance as implicit Coulomb torques;
+    # the slip controller's factor of each axle scales its demanded torques
+    lam_f = ws[q + L * S_SLIP_CONTROL_F]; lam_r = ws[q + L * S_SLIP_CONTROL_R]
+    t_df = lam_f * ws[cst + L * C_TDF]; t_dr = lam_r * ws[cst + L * C_TDR]
+    t_bf = lam_f * ws[cst + L * C_TBF]; t_br = lam_r * ws[cst + L * C_TBR]
     roll = ws[cst + L * C_ROLL]
     rrf = roll * ftzf
     rrr = roll * ftzr
@@ -626,9 +650,20 @@ def _spin_and_integrate(ws, q, n_points, packed):
     inv_sigma = ws[cst + L * C_INV_SIGMA]
     ws[q + L * S_DEFL_F] = (ws[q + L * S_DEFL_F] + hj * (wf_new * r_w - vxwf)) / (1.0 + hj * abs(vxwf) * inv_sigma)
     ws[q + L * S_DEFL_R] = (ws[q + L * S_DEFL_R] + hj * (wr_new * r_w - vxwr)) / (1.0 + hj * abs(vxwr) * inv_sigma)
+    # the slip controllers see each wheel's slip speed against its axle's speed at the end of
+    # the substep and set the factor of the next one
+    ws[q + L * S_SLIP_CONTROL_F] = slip_control_factor(
+        lam_f, wf_new * r_w - vxwf, vxwf, ws[cst + L * C_SC_DIR], ws[par + L * P_SC_DUMP],
+        ws[par + L * P_SC_REAPPLY], ws[par + L * P_SC_V_FLOOR], ws[cst + L * C_SC_H_DUMP],
+        ws[cst + L * C_SC_H_REAPPLY])
+    ws[q + L * S_SLIP_CONTROL_R] = slip_control_factor(
+        lam_r, wr_new * r_w - vxwr, vxwr, ws[cst + L * C_SC_DIR], ws[par + L * P_SC_DUMP],
+        ws[par + L * P_SC_REAPPLY], ws[par + L * P_SC_V_FLOOR], ws[cst + L * C_SC_H_DUMP],
+        ws[cst + L * C_SC_H_REAPPLY])
     # kept for the records
     ws[fx_at_f] = fxf; ws[fx_at_r] = fxr
     ws[wk + L * W_AX] = ax; ws[wk + L * W_AZ] = az; ws[wk + L * W_ALPHA] = alpha; ws[wk + L * W_TBAPP] = tb_app
+    ws[wk + L * W_TDAPP] = t_df + t_dr
     return _locate_on_road(ws, q, n_points)
 
 
@@ -680,4 +715,5 @@ def _write_records(records, k_rec, ws, m, n_car, first_packed):
         R[R_SLIP_F] = ws[q + LANES * S_DEFL_F] * ws[cst + LANES * C_INV_SIGMA]
         R[R_SLIP_R] = ws[q + LANES * S_DEFL_R] * ws[cst + LANES * C_INV_SIGMA]
         R[R_OMEGA_F] = ws[q + LANES * S_OMEGA_F]; R[R_OMEGA_R] = ws[q + LANES * S_OMEGA_R]
-        R[R_DRIVE] = ws[cst + LANES * C_TDF] + ws[cst + LANES * C_TDR]; R[R_BRAKE] = ws[wk + LANES * W_TBAPP]
+        R[R_DRIVE] = ws[wk + LANES * W_TDAPP]; R[R_BRAKE] = ws[wk + LANES * W_TBAPP]
+        R[R_SLIP_CONTROL_F] = ws[q + LANES * S_SLIP_CONTROL_F]; R[R_SLIP_CONTROL_R] = ws[q + LANES * S_SLIP_CONTROL_R]

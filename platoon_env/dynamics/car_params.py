@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
+from .slip_control import SlipControlParams
 from .tyre import SURFACES, SIMPLE_SURFACE_BCDE, MagicFormulaParams, slip_stiffness_n
 
 
@@ -70,6 +71,9 @@ class CarParams:
     max_regen_brake_force_n: float = 0.0  #: dynamic (regenerative) brake; 0 for a car without it
     max_regen_brake_power_w: float = 0.0
     gravity_mps2: float = 9.81
+    #: Anti-lock brakes and traction control per axle, inside the kernel at every substep
+    #: (:mod:`.slip_control`); ``SlipControlParams.off()`` lets the wheels lock and spin.
+    slip_control: SlipControlParams = field(default_factory=SlipControlParams.car)
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -97,6 +101,8 @@ class CarParams:
         check_range(o, "front_brake_share", self.front_brake_share, 0.0, 1.0)
         if not isinstance(self.tyres_per_axle, int) or self.tyres_per_axle not in (1, 2, 4):
             raise ParameterError(f"{o}.tyres_per_axle = {self.tyres_per_axle!r} is not one of the allowed values (1, 2, 4)")
+        if not isinstance(self.slip_control, SlipControlParams):
+            raise ParameterError(f"{o}.slip_control must be a SlipControlParams, got {type(self.slip_control).__name__}")
         if not isinstance(self.tyre, MagicFormulaParams):
             raise ParameterError(f"{o}.tyre must be a MagicFormulaParams, got {type(self.tyre).__name__}")
         unsprung = self.unsprung_mass_front_kg + self.unsprung_mass_rear_kg

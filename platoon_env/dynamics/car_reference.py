@@ -82,6 +82,10 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
     tb = brake_torque_nm.reshape(m)
     t_df, t_bf = td * P[ck.P_DRIVE_F], tb * P[ck.P_BRAKE_F]
     t_dr, t_br = td - t_df, tb - t_bf
+    # slip control (see .slip_control): the net demand's direction picks traction control
+    # (+1) or anti-lock (-1); a controller switched off sees no direction (0)
+    net = td - tb
+    direction = np.where(net > 0.0, P[ck.P_TCS_ON], np.where(net < 0.0, -P[ck.P_ABS_ON], 0.0))
     a_s, b_s, h_att, r_w = P[ck.P_A_S], P[ck.P_B_S], P[ck.P_H_ATT], P[ck.P_R_W]
     g = P[ck.P_G]
     h = dt
@@ -122,13 +126,16 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
         t_d = np.stack([t_df, t_dr])
         t_b = np.stack([t_bf, t_br])
         inertia = np.stack([P[ck.P_I_WF], P[ck.P_I_WR]])
+        lam = np.stack([S[ck.S_SLIP_CONTROL_F], S[ck.S_SLIP_CONTROL_R]])
+        t_d = lam * t_d
+        t_b = lam * t_b
         w_new, tc = _coulomb(w, t_d - fx * r_w, t_b + rr, inertia, h)
         tb_app = np.where(t_b > 0.0, tc * t_b / np.where(t_b + rr > 0.0, t_b + rr, 1.0), 0.0).sum(axis=0)
         sgc = (sg[0] * b_s + sg[1] * a_s) / (a_s + b_s)
         cgc = (cg[0] * b_s + cg[1] * a_s) / (a_s + b_s)
         ax = (-fsx.sum(axis=0) - P[ck.P_CDA] * vx * np.abs(vx)) / P[ck.P_M_S] - g * sgc
         az = fsz.sum(axis=0) / P[ck.P_M_S] - g * cgc
-        alpha = ((rz * -fsx - rx * fsz).sum(axis=0) - td + tb_app) / P[ck.P_I_Y]
+        alpha = ((rz * -fsx - rx * fsz).sum(axis=0) - t_d.sum(axis=0) + tb_app) / P[ck.P_I_Y]
         m_u = np.stack([P[ck.P_M_UF], P[ck.P_M_UR]])
         axw = (fx + fsx) / m_u - g * sg
         azw = (ftz - fsz) / m_u - g * cg
@@ -143,6 +150,12 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
         S[ck.S_OMEGA_F], S[ck.S_OMEGA_R] = w_new
         u_n = (u + h * (w_new * r_w - vxw_n)) / (1.0 + h * np.abs(vxw_n) / P[ck.P_SIGMA])
         S[ck.S_DEFL_F], S[ck.S_DEFL_R] = u_n
+        # dump / hold / reapply on the slip speed in the demand's direction at the end of the step
+        excess = direction * (w_new * r_w - vxw_n)
+        ref = np.maximum(np.abs(vxw_n), P[ck.P_SC_V_FLOOR])
+        change = np.where(excess > P[ck.P_SC_DUMP] * ref, -h * P[ck.P_SC_DUMP_RATE],
+                          np.where(excess < P[ck.P_SC_REAPPLY] * ref, h * P[ck.P_SC_REAPPLY_RATE], 0.0))
+        S[ck.S_SLIP_CONTROL_F], S[ck.S_SLIP_CONTROL_R] = np.clip(lam + change, 0.0, 1.0)
         if (k + 1) % record_every == 0:
             kr = (k + 1) // record_every - 1
             R = recs[:, :, kr, :].reshape(m, ck.N_REC)
@@ -154,6 +167,7 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
             R[:, ck.R_FSX_F], R[:, ck.R_FSX_R] = fsx
             R[:, ck.R_SLIP_F], R[:, ck.R_SLIP_R] = u_n / P[ck.P_SIGMA]
             R[:, ck.R_OMEGA_F], R[:, ck.R_OMEGA_R] = w_new
-            R[:, ck.R_DRIVE], R[:, ck.R_BRAKE] = td, tb_app
+            R[:, ck.R_DRIVE], R[:, ck.R_BRAKE] = t_d.sum(axis=0), tb_app
+            R[:, ck.R_SLIP_CONTROL_F], R[:, ck.R_SLIP_CONTROL_R] = S[ck.S_SLIP_CONTROL_F], S[ck.S_SLIP_CONTROL_R]
             recs[:, :, kr, :] = R.reshape(n_plat, n_car, ck.N_REC)
     return recs

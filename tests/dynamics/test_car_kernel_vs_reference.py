@@ -54,6 +54,9 @@ def test_kernel_matches_reference_over_1000_substeps():
     # the scenario really exercised what it claims: a launch, a braking car, a car on the grade
     assert s_ref[ck.S_VX, 0, 0] > 0.1 and s_ref[ck.S_VX, 0, 1] < 5.0
     assert np.abs(recs_ref[..., ck.R_FX_F]).max() > 1000.0
+    # ... and the slip controllers: traction control on the launch, anti-lock on the braking car
+    assert recs_ref[0, 0, :, ck.R_SLIP_CONTROL_F].min() < 0.95
+    assert recs_ref[0, 1, :, ck.R_SLIP_CONTROL_R].min() < 0.95
 
 
 def _relative_differences(s_a, s_b, recs_a, recs_b):
