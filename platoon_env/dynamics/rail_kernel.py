@@ -79,6 +79,7 @@ from .fastmath import select_max, select_min
 from .polach import polach_creep_force_and_slope_pair
 from .rail_params import RailCarriageParams, TrainParams, contact_constants
 from .rail_resistance import KMH_PER_MPS, roeckl_specific_resistance_n_per_kn
+from .slip_control import slip_control_factor
 
 # ---- state (per carriage) ----
 S_XC, S_ZC, S_THC, S_VXC, S_VZC, S_OMC = range(6)
@@ -86,7 +87,8 @@ S_BOGIE = 6  # bogie k (0 front, 1 rear) at S_BOGIE + 6 k: x, z, pitch, vx, vz, 
 S_WHEELSET = 18  # wheelset j (0..3 front to rear) at S_WHEELSET + 5 j: x, z, vx, vz, spin
 B_X, B_Z, B_TH, B_VX, B_VZ, B_OM = range(6)
 W_X, W_Z, W_VX, W_VZ, W_SPIN = range(5)
-N_STATE = 38
+S_SLIP_CONTROL = 38  # wheelset j's slip-control (WSP / anti-slip) modulation factor at S_SLIP_CONTROL + j
+N_STATE = 42
 
 
 def state_names() -> tuple[str, ...]:
@@ -96,6 +98,7 @@ def state_names() -> tuple[str, ...]:
         names += [f"bogie{k + 1}_{n}" for n in ("x_m", "z_m", "pitch_rad", "vx_mps", "vz_mps", "pitch_rate_radps")]
     for j in range(4):
         names += [f"wheelset{j + 1}_{n}" for n in ("x_m", "z_m", "vx_mps", "vz_mps", "spin_radps")]
+    names += [f"wheelset{j + 1}_slip_control" for j in range(4)]
     return tuple(names)
 
 
@@ -112,12 +115,16 @@ _PARAM_NAMES = (
     "cp_a", "cp_b", "c11", "k_a", "k_s", "mu0", "a_ratio", "b_sm", "shear",  # Polach (one wheel)
     "v_floor",
     "cg_slack", "cg_travel", "cg_k0", "cg_k3", "cg_eta", "cg_vt", "cg_c", "cg_klock", "cg_engage",  # coupler
+    "sc_brakes_on", "sc_traction_on", "sc_dump", "sc_reapply", "sc_v_floor", "sc_dump_rate",  # slip control
+    "sc_reapply_rate",
 )
 (P_M_C, P_I_C, P_M_B, P_I_B, P_M_W, P_I_W, P_R_W, P_HALF_BOGIE, P_HALF_WHEELBASE, P_HALF_LENGTH,
  P_DZ_SEC_C, P_DZ_SEC_B, P_DZ_PRI_B, P_DZ_CPL, P_KZ_P, P_CZ_P, P_KX_P, P_CX_P, P_KZ_S, P_CZ_S, P_KX_S,
  P_CX_S, P_K_CT, P_C_CT, P_F0_SEC, P_F0_PRI, P_D0_CT, P_MOTOR, P_DAVIS_A, P_DAVIS_B, P_DAVIS_C,
  P_DAVIS_BAND, P_G, P_CP_A, P_CP_B, P_C11, P_K_A, P_K_S, P_MU0, P_A_RATIO, P_B_SM, P_SHEAR, P_V_FLOOR,
- P_CG_SLACK, P_CG_TRAVEL, P_CG_K0, P_CG_K3, P_CG_ETA, P_CG_VT, P_CG_C, P_CG_KLOCK, P_CG_ENGAGE) = range(len(_PARAM_NAMES))
+ P_CG_SLACK, P_CG_TRAVEL, P_CG_K0, P_CG_K3, P_CG_ETA, P_CG_VT, P_CG_C, P_CG_KLOCK, P_CG_ENGAGE,
+ P_SC_BRAKES_ON, P_SC_TRACTION_ON, P_SC_DUMP, P_SC_REAPPLY, P_SC_V_FLOOR, P_SC_DUMP_RATE,
+ P_SC_REAPPLY_RATE) = range(len(_PARAM_NAMES))
 N_PARAM = len(_PARAM_NAMES)
 
 # ---- track table columns ----
@@ -133,10 +140,11 @@ RECORD_NAMES = (
     "creepage_1", "creepage_2", "creepage_3", "creepage_4",
     "secondary_fz_1_n", "secondary_fz_2_n",
     "traction_force_n", "brake_force_n",
+    "slip_control_1", "slip_control_2", "slip_control_3", "slip_control_4",
 )
 (R_X, R_V, R_Z, R_PITCH, R_AX, R_AZ, R_PITCH_ACC, R_CPL_F_FRONT, R_CPL_D_FRONT, R_CPL_F_REAR, R_CPL_D_REAR,
  R_FZ1, R_FZ2, R_FZ3, R_FZ4, R_FX1, R_FX2, R_FX3, R_FX4, R_S1, R_S2, R_S3, R_S4, R_SEC1, R_SEC2,
- R_TRACTION, R_BRAKE) = range(len(RECORD_NAMES))
+ R_TRACTION, R_BRAKE, R_SC1, R_SC2, R_SC3, R_SC4) = range(len(RECORD_NAMES))
 N_REC = len(RECORD_NAMES)
 
 STATUS_OK = 0
@@ -174,6 +182,7 @@ def rail_param_vector(c: RailCarriageParams, motor: bool, lead: bool, train: Tra
     f0_sec = 0.5 * c.carbody_mass_kg * g
     f0_pri = 0.5 * (f0_sec + c.bogie_mass_kg * g)
     cpl = train.coupler
+    sc = train.slip_control
     d_a, d_b, d_c = c.davis.coefficients(lead_car=lead)
     v = dict(
         m_c=c.carbody_mass_kg, i_c=c.carbody_pitch_inertia_kgm2, m_b=c.bogie_mass_kg, i_b=c.bogie_pitch_inertia_kgm2,
@@ -193,6 +202,9 @@ def rail_param_vector(c: RailCarriageParams, motor: bool, lead: bool, train: Tra
         cg_slack=cpl.slack_m, cg_travel=cpl.travel_m, cg_k0=cpl.initial_stiffness_npm, cg_k3=cpl.hardening_npm3,
         cg_eta=cpl.unloading_ratio, cg_vt=cpl.switch_velocity_mps, cg_c=cpl.damping_nspm,
         cg_klock=cpl.lockup_stiffness_npm, cg_engage=cpl.damping_engagement_m,
+        sc_brakes_on=1.0 if sc.brakes else 0.0, sc_traction_on=1.0 if sc.traction else 0.0,
+        sc_dump=sc.dump_slip, sc_reapply=sc.reapply_slip, sc_v_floor=sc.speed_floor_mps,
+        sc_dump_rate=sc.dump_rate_per_s, sc_reapply_rate=sc.reapply_rate_per_s,
     )
     return np.array([v[n] for n in _PARAM_NAMES], dtype=np.float64)
 
@@ -212,6 +224,7 @@ def carriage_rest_state(c: RailCarriageParams, x_m: float = 0.0, v_mps: float = 
             s[w + W_X] = x_m + sb * hb + sw * hw
             s[w + W_VX] = v_mps
             s[w + W_SPIN] = v_mps / c.wheel_radius_m
+    s[S_SLIP_CONTROL:S_SLIP_CONTROL + 4] = 1.0  # motors and brakes as demanded
     return s
 
 
@@ -237,11 +250,14 @@ LANES = 4
 # Derived per-carriage constants of one call. C_ACTIVE is 1.0, or 0.0 for a carriage of a failed
 # platoon and for the padding lanes; C_STEP is dt times C_ACTIVE.
 (C_INV_MC, C_INV_IC, C_INV_MB, C_INV_IB, C_INV_MW, C_MU_W, C_T_MOTOR, C_T_BRAKE,
- C_TRACTION, C_INV_DX, C_INV_BAND, C_BAND_POS, C_ACTIVE, C_STEP,
+ C_INV_DX, C_INV_BAND, C_BAND_POS, C_ACTIVE, C_STEP,
  C_POLACH_STIFFNESS, C_MU_DECAYING, C_MU_INF,  # Polach's combined constants
  C_R_IW, C_R_H, C_H_IW, C_IW_H,  # r/I, r/dt, dt/I, I/dt of the wheelsets
- C_COUPLED) = range(22)  # 1.0 if coupled to the next carriage
-N_CONST = 22
+ C_COUPLED,  # 1.0 if coupled to the next carriage
+ # slip control: the demand's direction (+1 traction, -1 brake, 0 none or its controller off) and
+ # the factor's change per substep when dumping and reapplying (zero for a frozen carriage)
+ C_SC_DIR, C_SC_H_DUMP, C_SC_H_REAPPLY) = range(24)
+N_CONST = 24
 
 # Scratch rows of a carriage.
 (W_SC, W_CC, W_RZ_FRONT, W_RZ_REAR,  # carbody pitch sin/cos and coupler lever arms, start of the substep
@@ -272,7 +288,8 @@ W_WHEEL = W_BOGIE + 2 * N_WB
 (WW_GRID, WW_SEG, WW_Z0, WW_DZ, WW_SL, WW_SG0, WW_DSG, WW_CG0, WW_DCG,
  WW_FN, WW_VREF, WW_H_OVER_VREF, WW_CREEP, WW_AX, WW_AZ, WW_FCR, WW_SLOPE, WW_FX) = range(18)
 N_WW = 18
-N_WORK = W_WHEEL + 4 * N_WW
+W_TRACTION = W_WHEEL + 4 * N_WW  # the motor force applied (after anti-slip / WSP), for the records
+N_WORK = W_TRACTION + 1
 
 # A block holds everything of LANES carriages, row by row: state, parameters, constants, scratch.
 _ROW_PARAM = N_STATE
@@ -389,14 +406,16 @@ def _advance_carriage(ws, q, implicit, n_points):
     gr1, gl1 = _creep_gains(ws, q, 1)
     gr2, gl2 = _creep_gains(ws, q, 2)
     gr3, gl3 = _creep_gains(ws, q, 3)
-    t0, moved0 = _advance_wheelset(ws, q, 0, implicit, n_points, gr0, gl0)
-    t1, moved1 = _advance_wheelset(ws, q, 1, implicit, n_points, gr1, gl1)
-    t2, moved2 = _advance_wheelset(ws, q, 2, implicit, n_points, gr2, gl2)
-    t3, moved3 = _advance_wheelset(ws, q, 3, implicit, n_points, gr3, gl3)
+    t0, m0, moved0 = _advance_wheelset(ws, q, 0, implicit, n_points, gr0, gl0)
+    t1, m1, moved1 = _advance_wheelset(ws, q, 1, implicit, n_points, gr1, gl1)
+    t2, m2, moved2 = _advance_wheelset(ws, q, 2, implicit, n_points, gr2, gl2)
+    t3, m3, moved3 = _advance_wheelset(ws, q, 3, implicit, n_points, gr3, gl3)
     hj = ws[q + LANES * (_ROW_CONST + C_STEP)]
-    _advance_bogie(ws, q, 0, hj, t0, t1)
-    _advance_bogie(ws, q, 1, hj, t2, t3)
-    ws[q + LANES * (_ROW_WORK + W_BRAKE)] = (t0 + t1 + t2 + t3) / ws[q + LANES * (_ROW_PARAM + P_R_W)]
+    _advance_bogie(ws, q, 0, hj, t0 - m0, t1 - m1)
+    _advance_bogie(ws, q, 1, hj, t2 - m2, t3 - m3)
+    inv_r = 1.0 / ws[q + LANES * (_ROW_PARAM + P_R_W)]
+    ws[q + LANES * (_ROW_WORK + W_BRAKE)] = (t0 + t1 + t2 + t3) * inv_r
+    ws[q + LANES * (_ROW_WORK + W_TRACTION)] = (m0 + m1 + m2 + m3) * inv_r
     moved = moved0 + moved1 + moved2 + moved3 + _advance_carbody(ws, q, n_points)
     ws[q + LANES * (_ROW_WORK + W_MOVED)] = moved
     return moved
@@ -448,7 +467,6 @@ def _new_workspace(state, params, track, track_dx, track_index, coupled, tractio
         ws[cst + LANES * C_MU_W] = r_w * r_w / i_w + 1.0 / m_w
         ws[cst + LANES * C_T_MOTOR] = t_motor
         ws[cst + LANES * C_T_BRAKE] = 0.25 * max(bf, 0.0) * r_w  # friction-brake capacity per wheelset [N m]
-        ws[cst + LANES * C_TRACTION] = 4.0 * t_motor / r_w
         ws[cst + LANES * C_INV_DX] = 1.0 / track_dx[track_index[b]]
         ws[cst + LANES * C_INV_BAND] = 1.0 / band if band > 0.0 else 1.0
         ws[cst + LANES * C_BAND_POS] = 1.0 if band > 0.0 else 0.0
@@ -463,6 +481,11 @@ def _new_workspace(state, params, track, track_dx, track_index, coupled, tractio
         ws[cst + LANES * C_H_IW] = h / i_w
         ws[cst + LANES * C_IW_H] = i_w / h
         ws[cst + LANES * C_COUPLED] = 1.0 if c < m and coupled[b, i] and i + 1 < n_car else 0.0
+        # the net demand's direction for forward motion picks anti-slip (traction) or wheel-slide
+        # protection (dynamic and friction brake); a controller switched off sees no direction
+        net = t_motor - ws[cst + LANES * C_T_BRAKE]
+        ws[cst + LANES * C_SC_DIR] = (P[P_SC_TRACTION_ON, j] if net > 0.0
+                                      else (-P[P_SC_BRAKES_ON, j] if net < 0.0 else 0.0))
     for c in range(n_lane):
         q = _lane(c)
         _set_active(ws, c, c < m and status[min(c, m - 1) // n_car] == STATUS_OK, h)
@@ -490,8 +513,12 @@ def _pitch_sin_cos(x):
 @njit(cache=True, inline="always")
 def _set_active(ws, c, active, dt):
     cst = _lane(c) + LANES * _ROW_CONST
+    par = _lane(c) + LANES * _ROW_PARAM
+    h = dt if active else 0.0
     ws[cst + LANES * C_ACTIVE] = 1.0 if active else 0.0
-    ws[cst + LANES * C_STEP] = dt if active else 0.0
+    ws[cst + LANES * C_STEP] = h
+    ws[cst + LANES * C_SC_H_DUMP] = h * ws[par + LANES * P_SC_DUMP_RATE]
+    ws[cst + LANES * C_SC_H_REAPPLY] = h * ws[par + LANES * P_SC_REAPPLY_RATE]
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
@@ -765,8 +792,9 @@ def _creep_gains(ws, q, w):
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
 def _advance_wheelset(ws, q, w, implicit, n_points, gain_roll, gain_lock):
     """Stage 3 (SIMD): creep force (linearly implicit), brake, semi-implicit Euler step of
-    wheelset w of the carriage at ``ws[q]``. Returns the brake torque applied and 1 if the
-    wheelset moved onto another track segment (else 0).
+    wheelset w of the carriage at ``ws[q]``, then its slip controller's factor for the next
+    substep. Returns the brake and motor torques applied and 1 if the wheelset moved onto
+    another track segment (else 0).
 
     Branch-free: every candidate solution is evaluated and the brake logic selects one."""
     L = LANES
@@ -778,8 +806,10 @@ def _advance_wheelset(ws, q, w, implicit, n_points, gain_roll, gain_lock):
     r_w = ws[par + L * P_R_W]
     inv_mw = ws[cst + L * C_INV_MW]
     h_iw = ws[cst + L * C_H_IW]
-    tm = ws[cst + L * C_T_MOTOR]
-    tb = ws[cst + L * C_T_BRAKE]
+    # the slip controller's factor scales the wheelset's motor torque and brake capacity
+    lam = ws[q + L * (S_SLIP_CONTROL + w)]
+    tm = lam * ws[cst + L * C_T_MOTOR]
+    tb = lam * ws[cst + L * C_T_BRAKE]
     f_cr = ws[o + L * WW_FCR]
     a_x = ws[o + L * WW_AX]  # wheelset acceleration without the creep force
     if implicit:
@@ -828,8 +858,14 @@ def _advance_wheelset(ws, q, w, implicit, n_points, gain_roll, gain_lock):
     ws[sv + L * W_VZ] = vzw
     ws[sv + L * W_X] = xw
     ws[sv + L * W_Z] += hj * vzw
-    ws[sv + L * W_SPIN] = spin_new if ws[cst + L * C_ACTIVE] != 0.0 else spin
-    return t_applied, _moved(ws, o + L * WW_GRID, o + L * WW_SEG, xw, ws[cst + L * C_INV_DX], n_points)
+    spin_end = spin_new if ws[cst + L * C_ACTIVE] != 0.0 else spin
+    ws[sv + L * W_SPIN] = spin_end
+    # dump / hold / reapply on the wheelset's slip speed at the end of the substep
+    ws[q + L * (S_SLIP_CONTROL + w)] = slip_control_factor(
+        lam, spin_end * r_w - vxw, vxw, ws[cst + L * C_SC_DIR], ws[par + L * P_SC_DUMP],
+        ws[par + L * P_SC_REAPPLY], ws[par + L * P_SC_V_FLOOR], ws[cst + L * C_SC_H_DUMP],
+        ws[cst + L * C_SC_H_REAPPLY])
+    return t_applied, tm, _moved(ws, o + L * WW_GRID, o + L * WW_SEG, xw, ws[cst + L * C_INV_DX], n_points)
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
@@ -885,15 +921,14 @@ def _advance_carbody(ws, q, n_points):
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
-def _advance_bogie(ws, q, kb, hj, t_brake_0, t_brake_1):
+def _advance_bogie(ws, q, kb, hj, t_react_0, t_react_1):
     """Semi-implicit Euler step of bogie kb, with the reactions on its frame of its wheelsets'
-    motor and brake torques (``t_brake_0``, ``t_brake_1``)."""
+    brake minus motor torques (``t_react_0``, ``t_react_1``)."""
     L = LANES
     cst = q + L * _ROW_CONST
     ob = q + L * _ROW_WORK + L * _bogie_row(kb, 0)
     sb = q + L * (S_BOGIE + 6 * kb)
-    tm = ws[cst + L * C_T_MOTOR]
-    alpha = (ws[ob + L * WB_MOMENT] + ((t_brake_0 - tm) + (t_brake_1 - tm))) * ws[cst + L * C_INV_IB]
+    alpha = (ws[ob + L * WB_MOMENT] + (t_react_0 + t_react_1)) * ws[cst + L * C_INV_IB]
     vx = ws[sb + L * B_VX] + hj * ws[ob + L * WB_AX]
     vz = ws[sb + L * B_VZ] + hj * ws[ob + L * WB_AZ]
     om = ws[sb + L * B_OM] + hj * alpha
@@ -958,5 +993,7 @@ def _write_records(records, k_rec, ws, m, n_car):
             R[R_S1 + w] = ws[wk + L * _wheel_row(w, WW_CREEP)]
         R[R_SEC1] = ws[wk + L * _bogie_row(0, WB_SEC_FZ)]
         R[R_SEC2] = ws[wk + L * _bogie_row(1, WB_SEC_FZ)]
-        R[R_TRACTION] = ws[q + L * (_ROW_CONST + C_TRACTION)]
+        R[R_TRACTION] = ws[wk + L * W_TRACTION]
         R[R_BRAKE] = ws[wk + L * W_BRAKE]
+        for w in range(4):
+            R[R_SC1 + w] = ws[q + L * (S_SLIP_CONTROL + w)]

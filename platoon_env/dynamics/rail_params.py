@@ -19,6 +19,7 @@ from .coupler import DraftGearParams, coupler_damping_bound, coupler_stiffness_b
 from .polach import (POLACH_DRY, POLACH_WET, PolachParams, contact_patch, polach_creep_force_reference,
                      polach_initial_slope_n)
 from .rail_resistance import DavisParams
+from .slip_control import SlipControlParams
 
 
 @dataclass(frozen=True)
@@ -169,6 +170,9 @@ class TrainParams:
     friction_brake_max_decel_mps2: float = 1.3
     max_speed_mps: float = 80.0 / 3.6
     rail: str = "dry"  #: "dry" or "wet": Polach's parameter set (a route's friction overrides it)
+    #: Wheel-slide protection and anti-slip control per wheelset, inside the kernel at every
+    #: substep (:mod:`.slip_control`); ``SlipControlParams.off()`` lets wheelsets lock and spin.
+    slip_control: SlipControlParams = field(default_factory=SlipControlParams.train)
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -178,6 +182,8 @@ class TrainParams:
         check_range(o, "friction_brake_max_decel_mps2", self.friction_brake_max_decel_mps2, 0.1, 3.0, unit="m/s^2")
         check_positive(o, "max_speed_mps", self.max_speed_mps, "m/s")
         check_choice(o, "rail", self.rail, ("dry", "wet"))
+        if not isinstance(self.slip_control, SlipControlParams):
+            raise ParameterError(f"{o}.slip_control must be a SlipControlParams, got {type(self.slip_control).__name__}")
 
     @classmethod
     def with_motors(cls, n_carriages: int, motor_indices: tuple[int, ...], **kw) -> "TrainParams":
@@ -233,7 +239,7 @@ class TrainParams:
         o = type(self).__name__ + ".adhesion_coefficient"
         if rail is not None:
             check_choice(o, "rail", rail, ("dry", "wet"))
-        check_range(o, "speed_mps", speed_mps, 0.0, 200.0, unit="m/s")
+        check_range(o, "speed_mps", speed_mps, -200.0, 200.0, unit="m/s")  # either direction
         polach = self.polach if rail is None else (POLACH_DRY if rail == "dry" else POLACH_WET)
         a_m, b_m, c11 = contact_constants(self.carriage, polach)
         q = 0.5 * self.carriage.static_wheelset_load_n

@@ -135,8 +135,13 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
     r_w, i_w, m_w, g = P[rk.P_R_W], P[rk.P_I_W], P[rk.P_M_W], P[rk.P_G]
     m_c, m_b = P[rk.P_M_C], P[rk.P_M_B]
     traction = np.asarray(traction_force_n, dtype=float).reshape(m) * P[rk.P_MOTOR]
-    t_m = 0.25 * traction * r_w  # motor torque per wheelset
-    t_b = 0.25 * np.maximum(np.asarray(brake_force_n, dtype=float).reshape(m), 0.0) * r_w  # brake capacity
+    t_m_demand = 0.25 * traction * r_w  # motor torque per wheelset
+    t_b_demand = 0.25 * np.maximum(np.asarray(brake_force_n, dtype=float).reshape(m), 0.0) * r_w  # brake capacity
+    # slip control (see .slip_control): the net demand's direction picks anti-slip (+1) or
+    # wheel-slide protection (-1); a controller switched off sees no direction (0)
+    net = t_m_demand - t_b_demand
+    sc_dir = np.where(net > 0.0, P[rk.P_SC_TRACTION_ON], np.where(net < 0.0, -P[rk.P_SC_BRAKES_ON], 0.0))
+    sc_rows = [rk.S_SLIP_CONTROL + q for q in range(4)]
 
     # body-frame attachment geometry (x forward, z up; pitch positive nose-down about +y):
     # a body point (px, pz) sits at (px cos + pz sin, -px sin + pz cos) from the CG; its velocity
@@ -166,6 +171,9 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
         vxw = np.stack([S[o + rk.W_VX] for o in ow])
         vzw = np.stack([S[o + rk.W_VZ] for o in ow])
         spin = np.stack([S[o + rk.W_SPIN] for o in ow])
+        lam = np.stack([S[r] for r in sc_rows])
+        t_m = lam * t_m_demand  # per wheelset (4, m): the factor scales motor torque and brake
+        t_b = lam * t_b_demand
 
         # ---- track ----
         zr, zr_slope, sg_w, cg_w, _ = _track(track, track_dx, idx_w, xw)
@@ -254,7 +262,7 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
             kb = bogie_of[q]
             fxb[kb] -= fpx_w[q]
             fzb[kb] += fpz_b[q]
-            mb[kb] += pz_b[q] * (-fpx_w[q]) - px_b[q] * fpz_b[q] + (t_brake[q] - t_m)
+            mb[kb] += pz_b[q] * (-fpx_w[q]) - px_b[q] * fpz_b[q] + (t_brake[q] - t_m[q])
         sg_b = 0.5 * (sg_w[0::2] + sg_w[1::2])
         cg_b = 0.5 * (cg_w[0::2] + cg_w[1::2])
         axb = fxb / m_b - g * sg_b
@@ -281,6 +289,13 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
             S[o + rk.B_VX], S[o + rk.B_VZ], S[o + rk.B_OM] = vxb_n[kb], vzb_n[kb], omb_n[kb]
         S[rk.S_XC], S[rk.S_ZC], S[rk.S_THC] = xc + h * vxc_n, zc + h * vzc_n, thc + h * omc_n
         S[rk.S_VXC], S[rk.S_VZC], S[rk.S_OMC] = vxc_n, vzc_n, omc_n
+        # dump / hold / reapply on each wheelset's slip speed at the end of the substep
+        excess = sc_dir * (spin_new * r_w - vxw_n)
+        ref = np.maximum(np.abs(vxw_n), P[rk.P_SC_V_FLOOR])
+        change = np.where(excess > P[rk.P_SC_DUMP] * ref, -h * P[rk.P_SC_DUMP_RATE],
+                          np.where(excess < P[rk.P_SC_REAPPLY] * ref, h * P[rk.P_SC_REAPPLY_RATE], 0.0))
+        for q, r in enumerate(sc_rows):
+            S[r] = np.clip(lam[q] + change[q], 0.0, 1.0)
 
         if (k + 1) % record_every == 0:
             R = np.empty((m, rk.N_REC))
@@ -292,7 +307,8 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
             R[:, rk.R_FX1:rk.R_FX1 + 4] = f_x.T
             R[:, rk.R_S1:rk.R_S1 + 4] = creep.T
             R[:, rk.R_SEC1:rk.R_SEC1 + 2] = fsz_c.T
-            R[:, rk.R_TRACTION] = traction
+            R[:, rk.R_TRACTION] = t_m.sum(axis=0) / r_w
             R[:, rk.R_BRAKE] = t_brake.sum(axis=0) / r_w
+            R[:, rk.R_SC1:rk.R_SC1 + 4] = np.stack([S[r] for r in sc_rows]).T
             recs[:, :, (k + 1) // record_every - 1, :] = R.reshape(n_plat, n_car, rk.N_REC)
     return recs

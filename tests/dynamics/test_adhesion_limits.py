@@ -79,4 +79,4 @@ def test_train_adhesion_force_limit_is_the_motor_or_all_wheelset_load_times_the_
     with pytest.raises(ParameterError, match="rail"):
         train.adhesion_force_limit_n("icy")
     with pytest.raises(ParameterError, match="speed_mps"):
-        train.adhesion_force_limit_n(speed_mps=-1.0)
+        train.adhesion_force_limit_n(speed_mps=300.0)

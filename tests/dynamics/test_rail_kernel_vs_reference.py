@@ -76,8 +76,14 @@ def _scenario(min_speed=0.0):
     return state, params, track, dx, track_index, coupled, traction, brake
 
 
-def _run_both(min_speed=0.0, implicit=True, n=1000):
+def _run_both(min_speed=0.0, implicit=True, n=1000, beyond_adhesion=False):
     state, params, track, dx, ti, cpl, trac, brake = _scenario(min_speed)
+    if beyond_adhesion:
+        # demands the rail cannot take: 400 kN traction on the cruising train's motor carriage
+        # (dry adhesion about 0.45 x 523 kN) and 300 kN friction brake on every carriage of the
+        # wet train braking from 12 m/s (about 0.25 x 523 kN)
+        trac[0, 1] = 400e3
+        brake[1, 3:] = 300e3
     s_kernel, s_ref = state.copy(), state.copy()
     recs = np.zeros((N_PLAT, N_CAR, n, rk.N_REC))
     status = np.zeros(N_PLAT, dtype=np.int64)
@@ -139,6 +145,19 @@ def test_kernel_matches_reference_above_the_creep_speed_floor():
     assert np.abs(s_ref[_wheelset_rows(rk.W_VX)]).min() > 0.2
     assert np.all(s_ref[_wheelset_rows(rk.W_SPIN), 1, 0] == 0.0)  # locked at speed, sliding
     assert recs_ref[1, 0, :, rk.R_S1:rk.R_S1 + 4].min() == -1.0
+    e_state, n_state, e_rec, n_rec = _errors(s_kernel, s_ref, recs, recs_ref)
+    assert e_state < 1e-9, f"state error {e_state:.3g} in {n_state}"
+    assert e_rec < 1e-9, f"record error {e_rec:.3g} in {n_rec}"
+
+
+def test_kernel_matches_reference_with_the_slip_control_acting():
+    """Demands beyond adhesion: wheel-slide protection dumps the brakes of the wet train and
+    anti-slip control the motor torque of the dry one, within the first 600 substeps."""
+    s_kernel, s_ref, recs, recs_ref = _run_both(n=600, beyond_adhesion=True)
+    factors = recs_ref[..., rk.R_SC1:rk.R_SC1 + 4]
+    assert factors[0, 1].min() < 0.9  # anti-slip on the motor carriage
+    assert factors[1, 3:].min() < 0.9  # wheel-slide protection on the braking train
+    assert np.all(factors[0, 3:] == 1.0)  # the standstill start within adhesion is untouched
     e_state, n_state, e_rec, n_rec = _errors(s_kernel, s_ref, recs, recs_ref)
     assert e_state < 1e-9, f"state error {e_state:.3g} in {n_state}"
     assert e_rec < 1e-9, f"record error {e_rec:.3g} in {n_rec}"

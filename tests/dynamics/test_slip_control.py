@@ -110,3 +110,105 @@ def test_slip_control_parameters_are_validated_by_name():
         SlipControlParams(brakes="yes")
     with pytest.raises(ParameterError, match="slip_control"):
         CarParams(slip_control=None)
+
+
+# --------------------------------------------------------------------------- trains
+from platoon_env.dynamics.rail_params import TrainParams  # noqa: E402
+from platoon_env.dynamics.train_platoon import TrainPlatoonDynamics  # noqa: E402
+
+TRACK = Route.uniform(3000.0, 30.0, kind="track", name="level")
+
+
+def _train_sim(tp, rail, v0):
+    sim = TrainPlatoonDynamics(tp, n_trains=1, routes=TRACK, rail=rail)
+    sim.reset(v_mps=v0)
+    return sim
+
+
+def _train_channels(recs, name):
+    return np.concatenate([r.channel(name)[0] for r in recs], axis=-1)  # (carriages, samples)
+
+
+def _wet_stop(tp, brake_n=300e3, v0=20.0):
+    sim = _train_sim(tp, "wet", v0)
+    x0 = sim.positions_m[0].mean()
+    recs = []
+    while sim.train_speeds_mps()[0, 0] > 0.05 and len(recs) < 800:
+        recs.append(sim.advance(0.0, brake_n, 0.1))
+    return sim.positions_m[0].mean() - x0, recs, sim.record_interval_s
+
+
+def test_wet_rail_brake_beyond_adhesion_stops_at_the_adhesion_limit_without_locked_wheelsets():
+    """300 kN friction brake on every carriage from 20 m/s on wet rail (about twice what the rail
+    takes): the stopping distance is close to the adhesion-limited one, the integral of
+    v / (mu(v) g) with TrainParams.adhesion_coefficient, and no wheelset stays locked."""
+    tp = TrainParams(rail="wet")
+    distance, recs, dt = _wet_stop(tp)
+    speeds = np.linspace(0.0, 20.0, 81)
+    mu = np.array([tp.adhesion_coefficient("wet", v) for v in speeds])
+    ideal = np.trapezoid(speeds / (mu * tp.carriage.gravity_mps2), speeds)  # about 86 m
+    assert ideal / 1.1 < distance < ideal / 0.9  # measured 0.956 of the adhesion-limited deceleration
+    v = _train_channels(recs, "v_mps")
+    for j in range(1, 5):
+        creep = _train_channels(recs, f"creepage_{j}")
+        for car in range(tp.n_carriages):
+            assert _longest_run_s((creep[car] < -0.95) & (v[car] > 2.0), dt) <= 0.05
+        assert _train_channels(recs, f"slip_control_{j}").min() < 0.5  # every wheelset position modulated
+    distance_off, recs_off, _ = _wet_stop(dataclasses.replace(tp, slip_control=SlipControlParams.off()))
+    locked_off = (_train_channels(recs_off, "creepage_1") < -0.95) & (_train_channels(recs_off, "v_mps") > 2.0)
+    assert locked_off.sum(axis=1).min() * dt > 3.0  # unprotected: locked and sliding most of the stop
+    assert distance < 0.75 * distance_off  # measured 89.6 m against 145 m
+
+
+def test_wet_rail_traction_beyond_adhesion_is_held_near_the_limit():
+    """2.5 x the motor envelope from standstill on wet rail (more than any wheelset's adhesion):
+    no wheelset spins away, and the motor carriages' creep force is close to mu(v) times their
+    weight."""
+    tp = TrainParams(rail="wet")
+    motors = np.array([c == "M" for c in tp.layout])
+    demand = np.where(motors, 2.5 * tp.traction.max_force_n, 0.0)[None]
+    weight = tp.carriage.mass_kg * tp.carriage.gravity_mps2
+
+    def launch(params):
+        sim = _train_sim(params, "wet", 0.0)
+        recs = [sim.advance(demand, 0.0, 0.1) for _ in range(80)]  # 8 s
+        v = _train_channels(recs, "v_mps")[motors]
+        creep = np.stack([_train_channels(recs, f"creepage_{j}")[motors] for j in range(1, 5)])
+        fx = sum(_train_channels(recs, f"wr_fx_{j}_n")[motors].sum(axis=0) for j in range(1, 5))
+        return v, creep, fx
+
+    v, creep, fx = launch(tp)
+    late = slice(100, None)  # after the first second
+    slip_speed = np.abs(creep[..., late]) * np.maximum(v[None, :, late], 0.05)
+    assert slip_speed.max() < 1.5  # m/s; the dump threshold is 1.0 m/s below 10 m/s
+    v_train = v.mean(axis=0)[late][::50]
+    limit = np.array([tp.adhesion_coefficient("wet", s) for s in v_train]) * motors.sum() * weight
+    ratio = fx[late][::50] / limit
+    assert ratio.mean() > 0.9 and ratio.max() < 1.05  # measured 0.95-0.99
+    v_off, creep_off, _ = launch(dataclasses.replace(tp, slip_control=SlipControlParams.off()))
+    assert creep_off[..., -1].min() > 2.0  # unprotected, every motor wheelset spins away
+    assert v.mean(axis=0)[-1] > 1.2 * v_off.mean(axis=0)[-1]
+
+
+def test_dry_rail_service_braking_is_unchanged_by_the_protection():
+    """A 0.8 m/s^2 service brake (dynamic and friction) from 15 m/s on dry rail: the controller never
+    acts, bit for bit the unprotected run."""
+    tp = TrainParams()
+    out = []
+    for params in (tp, dataclasses.replace(tp, slip_control=SlipControlParams.off())):
+        sim = _train_sim(params, "dry", 15.0)
+        recs = []
+        for _ in range(30):
+            trac, fric, _splits = sim.distribute(-0.8 * tp.mass_kg)
+            recs.append(sim.advance(trac, fric, 0.1))
+        out.append({n: _train_channels(recs, n) for n in ("v_mps", "wr_fx_1_n", "brake_force_n", "traction_force_n",
+                                                          "slip_control_1", "slip_control_4")})
+    assert np.all(out[0]["slip_control_1"] == 1.0) and np.all(out[0]["slip_control_4"] == 1.0)
+    for name in ("v_mps", "wr_fx_1_n", "brake_force_n", "traction_force_n"):
+        np.testing.assert_array_equal(out[0][name], out[1][name])
+    assert out[0]["traction_force_n"].min() < -1e4  # the dynamic brake took part
+
+
+def test_train_slip_control_must_be_a_parameter_set():
+    with pytest.raises(ParameterError, match="slip_control"):
+        TrainParams(slip_control="on")
