@@ -45,11 +45,21 @@ def _parser() -> argparse.ArgumentParser:
                      help="leader drive mode (cars: eco, normal, sport; trains: normal, fast)")
     sim.add_argument("--route", default=None, help="route file (.json or .csv) instead of the built-in one")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.add_argument("--parallel", default=None, choices=["mpi"],
+                     help="car and train: integrate the vehicles on MPI ranks (mpiexec -n K platoon simulate ...)")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.parallel == "mpi":
+        if args.case == "single-car":
+            _parser().error("--parallel applies to the car and train cases")
+        from .parallel import mpi
+
+        if mpi.is_worker():  # ranks >= 1 integrate vehicles for rank 0, which runs everything else
+            mpi.serve()
+            return 0
 
     from pathlib import Path
 
@@ -67,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
         common = dict(topology=args.topology, controller=args.controller, route=route, duration_s=args.duration,
                       seed=args.seed, dt_s=args.dt, control_period_s=args.control_period, delay_s=args.delay,
                       packet_loss=args.packet_loss, drive_mode=args.drive_mode, headway_s=args.headway)
+        if args.parallel:
+            common["parallel"] = args.parallel
         summary = run(out, irregularity=not args.no_irregularity, progress=not args.quiet, **common)
         smooth = None
         if not args.no_irregularity and not args.no_compare:

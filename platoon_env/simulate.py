@@ -19,6 +19,7 @@ from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
 from .dynamics.car_params import CarParams
 from .dynamics.car_platoon import CarPlatoonDynamics
 from .io.records import software_versions, write_run_hdf5
+from .parallel import platoon_dynamics
 from .route import Route, default_metro_line, default_road
 from .route.io import route_to_dict
 
@@ -97,14 +98,17 @@ def simulate_single_car(
     return summary
 
 
-def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car_length_m):
-    """Route (smoothed if asked), car, dynamics and the leader's cruise control of a car run."""
+def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car_length_m, parallel=None,
+                   out_dir=None):
+    """Route (smoothed if asked), car, dynamics (``parallel``: backend, see
+    :func:`platoon_env.parallel.platoon_dynamics`) and the leader's cruise control of a car run."""
     route = route or default_road()
     if not irregularity:
         route = route.with_irregularity(None)
     car = car or CarParams()
-    sim = CarPlatoonDynamics(car, n_cars=n_cars, routes=route, dt_s=dt_s, record_interval_s=0.01,
-                             irregularity_seeds=seed if irregularity else None)
+    sim = platoon_dynamics(parallel, CarPlatoonDynamics, car, n_cars=n_cars, routes=route, dt_s=dt_s,
+                           record_interval_s=0.01, irregularity_seeds=seed if irregularity else None,
+                           out_dir=out_dir)
     check_choice("simulate", "drive_mode", drive_mode, tuple(CAR_DRIVE_MODES))
     cruise = LeaderCruiseControl(route, CAR_DRIVE_MODES[drive_mode], car.equivalent_mass_kg, car_length_m,
                                  car.running_resistance_n, mass_kg=car.mass_kg, gravity_mps2=car.gravity_mps2,
@@ -258,6 +262,7 @@ def simulate_car_platoon(
     car_length_m: float = 4.9,
     events: Sequence[MembershipEvent] = (),
     progress: bool = True,
+    parallel: str | None = None,
 ) -> dict:
     """The paper's car case: ``n_cars`` identical cars, the leader under cruise control, the
     followers under the spacing controller on ``topology``, centre-to-centre spacing ``spacing_m``.
@@ -277,11 +282,13 @@ def simulate_car_platoon(
     followers' laws do not change: the law adds or drops one follower
     (:meth:`AdaptiveSpacingLaw.insert_follower <platoon_env.control.AdaptiveSpacingLaw.insert_follower>`).
     The spacing error of a car outside the platoon is NaN.
+
+    ``parallel="mpi"`` integrates the cars on the MPI ranks (:mod:`platoon_env.parallel.mpi`).
     """
     from .control import Received, Topology
 
     route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
-                                             car_length_m)
+                                             car_length_m, parallel, out_dir)
     events = _check_events(events, n_cars)
     joiners = {e.vehicle for e in events if e.kind == "join"}
     members = [i for i in range(n_cars) if i not in joiners]  # platoon order, leader first
@@ -466,11 +473,13 @@ def simulate_train_platoon(
     delay_s: float = 0.0,
     packet_loss: float = 0.0,
     progress: bool = True,
+    parallel: str | None = None,
 ) -> dict:
     """The paper's train case: ``n_trains`` metro trains, the leader under cruise control, the
     followers under the spacing controller; ``spacing_m`` between the centres of the adjacent
     carriages of adjacent trains (49 m: a 30 m gap). Whole-train T/B forces are split over the
-    carriages by :func:`distribute_train_force`; each carriage is simulated."""
+    carriages by :func:`distribute_train_force`; each carriage is simulated. ``parallel="mpi"``
+    integrates whole trains on the MPI ranks (:mod:`platoon_env.parallel.mpi`)."""
     from .control import Received, Topology
     from .control.cruise import TRAIN_DRIVE_MODES
     from .dynamics.rail_params import TrainParams
@@ -480,8 +489,9 @@ def simulate_train_platoon(
     route = route or default_metro_line()
     if not irregularity:
         route = route.with_irregularity(None)
-    sim = TrainPlatoonDynamics(train, n_trains=n_trains, routes=route, dt_s=dt_s, record_interval_s=0.01,
-                               irregularity_seeds=seed if irregularity else None)
+    sim = platoon_dynamics(parallel, TrainPlatoonDynamics, train, n_trains=n_trains, routes=route, dt_s=dt_s,
+                           record_interval_s=0.01, irregularity_seeds=seed if irregularity else None,
+                           out_dir=out_dir)
     gap = spacing_m - train.carriage.length_m
     sim.reset(gap_m=gap)
     n_per = train.n_carriages

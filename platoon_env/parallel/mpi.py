@@ -1,0 +1,565 @@
+"""Master-worker vehicle dynamics on MPI (mpi4py): the paper's parallel scheme (its Fig. 4).
+
+Rank 0 is the master. It runs the simulation driver: the controllers, the force distribution
+and the records, exactly as in one process, around a :class:`MPIPlatoonDynamics` proxy that
+has the public interface of :class:`~platoon_env.dynamics.CarPlatoonDynamics` or
+:class:`~platoon_env.dynamics.train_platoon.TrainPlatoonDynamics`. Every other rank runs
+:func:`serve`: it owns a contiguous block of vehicles in its own dynamics object and, once per
+control period, receives their force package (car wheel torques; train traction/dynamic brake
+and friction brake per carriage), integrates them with the compiled kernel and returns their
+state (positions, speeds and everything else) and records.
+
+Grouping (the default, and the only one): cars are independent between two control steps, so a
+rank owns a contiguous block of cars; carriages of a train are coupled at every 0.1 ms substep,
+so a rank owns whole trains, and a control period costs one exchange per rank whatever the
+grouping. Splitting a train would need its coupler forces exchanged 100 times per control
+period; this backend does not do it. The blocks are as even as possible; the master, which
+also runs the controllers, integrates a block too (without it, two ranks on two cores would
+leave one core to the controllers alone) and gets the smaller one when they cannot be equal.
+Ranks beyond the number of cars (trains) stay idle. A singleton run (no ``mpiexec``) is the
+master alone and integrates everything.
+
+Exactness: every rank runs the same compiled kernel on the same inputs, and the master
+overwrites its full copy of the state with what the ranks return, so the drivers compute
+exactly what they compute in one process. The train case is bit-identical. The car kernel
+packs a last block of at most two cars into a different code path, which may round a tyre
+force differently in the last bit (see :mod:`platoon_env.dynamics.car_kernel`), so cars that
+change blocks can differ at that level (the README quotes the measured difference).
+
+Faults: a worker that raises ends the run on the master with a :class:`WorkerError` naming the
+rank and its vehicles and carrying the worker's traceback; a worker that stays silent for
+``reply_timeout_s`` (dead, or hung) does too. MPICH's ``mpiexec`` tears the whole job down
+with SIGKILL when a process dies, before the master can react, so the master streams the
+records to ``records.partial.h5`` (:class:`~platoon_env.io.stream.RecordStream`) at most once
+per second of wall time: what was written stays readable. The stream is removed once the
+driver has written its own ``records.h5``.
+
+numba cache: rank 0 compiles (or loads) the kernel first, then one rank per host, then the
+others, so that no two ranks write one cache directory at once.
+"""
+from __future__ import annotations
+
+import atexit
+import hashlib
+import os
+import socket
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._validation import ParameterError
+from ..dynamics import car_kernel, rail_kernel
+from ..dynamics.car_platoon import CarPlatoonDynamics, StepRecords
+from ..dynamics.platoon_base import checked_inputs, whole_multiple
+from ..dynamics.train_platoon import TrainPlatoonDynamics
+
+TAG_BUILD, TAG_ACK, TAG_WARM, TAG_RESET, TAG_ADVANCE, TAG_REPLY, TAG_ERROR, TAG_PING, TAG_STOP = range(11, 20)
+
+#: Seconds the master waits for a worker's reply to a control step before it declares the
+#: worker dead (override with the environment variable PLATOON_MPI_REPLY_TIMEOUT_S).
+REPLY_TIMEOUT_S = 120.0
+#: The same for building and compiling (a first compile of a kernel takes about a minute).
+BUILD_TIMEOUT_S = 900.0
+# a waiting rank polls without sleeping this long, then sleeps between polls (so that ranks
+# that oversubscribe the cores leave them to those that compute)
+_SPIN_S = 2e-3
+_SLEEP_S = 5e-5
+
+
+class WorkerError(RuntimeError):
+    """A worker rank raised or stopped answering; the message names its vehicles."""
+
+
+def _mpi():
+    try:
+        from mpi4py import MPI
+    except ImportError as exc:
+        raise ImportError("parallel='mpi' needs mpi4py: install the extra, pip install -e '.[mpi]' "
+                          "(mpi4py and the MPICH wheel, which brings mpiexec)") from exc
+    return MPI
+
+
+def rank(comm=None) -> int:
+    """This process's rank in ``comm`` (default COMM_WORLD); 0 is the master."""
+    return (comm or _mpi().COMM_WORLD).Get_rank()
+
+
+def is_worker(comm=None) -> bool:
+    """True on the ranks that should run :func:`serve` (all but rank 0)."""
+    return rank(comm) != 0
+
+
+# ---------------------------------------------------------------------------------------------
+# What differs between cars and trains
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Kind:
+    cls: type
+    unit: str                      # what a rank owns whole: a car or a train
+    inputs: tuple[str, str, str]   # names of advance's two inputs and their unit
+    channels: tuple[str, ...]      # record channels
+
+    def n_units(self, sim) -> int:
+        return sim.n_cars if self.cls is CarPlatoonDynamics else sim.n_trains
+
+    def per_unit(self, sim) -> int:
+        """Simulated vehicles (cars or carriages) per unit."""
+        return 1 if self.cls is CarPlatoonDynamics else sim.train.n_carriages
+
+    def n_vehicles(self, sim) -> int:
+        return sim.n_cars if self.cls is CarPlatoonDynamics else sim.n_carriages
+
+    def block_args(self, sim, kwargs: dict, u0: int, u1: int) -> tuple[tuple, dict]:
+        """Constructor arguments of the dynamics of units ``u0 .. u1 - 1`` (all platoons)."""
+        if self.cls is CarPlatoonDynamics:
+            grid = [row[u0:u1] for row in sim.cars]
+            return (grid,), {**kwargs, "n_cars": u1 - u0}
+        return (sim.train,), {**kwargs, "n_trains": u1 - u0}
+
+    def table(self, sim) -> np.ndarray:
+        return sim.road if self.cls is CarPlatoonDynamics else sim.track
+
+    def describe(self, sim, u0: int, u1: int) -> str:
+        if u1 <= u0:
+            return "no vehicles"
+        if self.cls is CarPlatoonDynamics:
+            what = f"car {u0}" if u1 == u0 + 1 else f"cars {u0}-{u1 - 1}"
+            return what + (" of every platoon" if sim.n_platoons > 1 else "")
+        n = sim.train.n_carriages
+        what = f"train {u0}" if u1 == u0 + 1 else f"trains {u0}-{u1 - 1}"
+        return f"{what} (carriages {u0 * n}-{u1 * n - 1}" + (" of every platoon)" if sim.n_platoons > 1 else ")")
+
+
+_KINDS = {
+    CarPlatoonDynamics: _Kind(CarPlatoonDynamics, "car", ("drive_torque_nm", "brake_torque_nm", "N m"),
+                                 car_kernel.RECORD_NAMES),
+    TrainPlatoonDynamics: _Kind(TrainPlatoonDynamics, "train", ("traction_force_n", "brake_force_n", "N"),
+                                     rail_kernel.RECORD_NAMES),
+}
+
+
+def assign_blocks(n_units: int, n_ranks: int) -> list[tuple[int, int]]:
+    """Contiguous, as even as possible blocks ``(u0, u1)`` of ``n_units`` over ``n_ranks``; the
+    larger blocks go to the last ranks (the master, rank 0, also runs the controllers); ranks
+    beyond ``n_units`` get empty blocks."""
+    active = min(n_ranks, n_units)
+    base, extra = divmod(n_units, active)
+    blocks, u = [], 0
+    for r in range(n_ranks):
+        size = 0 if r >= active else base + (1 if r >= active - extra else 0)
+        blocks.append((u, u + size))
+        u += size
+    return blocks
+
+
+def _table_hash(table: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(table).tobytes()).hexdigest()
+
+
+def _warm_up(sim) -> None:
+    """Compile (or load from the cache) the kernel with one substep; :meth:`reset` follows."""
+    shape = (sim.n_platoons, sim.state.shape[2])
+    sim.advance(np.zeros(shape), np.zeros(shape), sim.dt_s)
+
+
+def _wait_for(comm, source: int, tag: int, status, deadline: float | None) -> bool:
+    """Poll until a message from ``source`` (ANY_SOURCE allowed) with ``tag`` is there; False
+    on the deadline (``time.monotonic``)."""
+    t0 = time.monotonic()
+    while not comm.Iprobe(source=source, tag=tag, status=status):
+        now = time.monotonic()
+        if deadline is not None and now > deadline:
+            return False
+        if now - t0 > _SPIN_S:
+            time.sleep(_SLEEP_S)
+    return True
+
+
+# ---------------------------------------------------------------------------------------------
+# Master side
+# ---------------------------------------------------------------------------------------------
+
+class _Master:
+    """Rank 0's bookkeeping across proxies: live proxies, dead ranks, shutdown at exit."""
+
+    def __init__(self) -> None:
+        self.proxies: list[MPIPlatoonDynamics] = []
+        self.dead: set[int] = set()
+        self.comm = None
+        self.stopped = False
+
+    def register(self, proxy: "MPIPlatoonDynamics") -> None:
+        if self.comm is None:
+            self.comm = proxy._comm
+            atexit.register(shutdown)
+        for old in self.proxies:
+            old._discard_stream()
+        self.proxies = [proxy]
+
+
+_MASTER = _Master()
+
+
+def shutdown() -> None:
+    """Release the workers (they return from :func:`serve`); runs at exit on rank 0 anyway."""
+    m = _MASTER
+    if m.stopped or m.comm is None:
+        return
+    m.stopped = True
+    for p in m.proxies:
+        p._discard_stream()
+    comm = m.comm
+    for r in range(1, comm.Get_size()):
+        if r not in m.dead:
+            comm.send(None, dest=r, tag=TAG_STOP)
+    if m.dead:
+        # MPI_Finalize would wait for the dead rank for ever
+        comm.Abort(1)
+
+
+class MPIPlatoonDynamics:
+    """The dynamics of ``cls(*args, **kwargs)`` integrated by the ranks of ``comm``.
+
+    Construct on rank 0 only, while every other rank runs :func:`serve`. The proxy keeps a full
+    ``cls`` object whose state it overwrites with what the ranks return after every
+    :meth:`advance`; every read-only accessor of ``cls`` (positions, speeds, centres of mass,
+    ``distribute``, ``status``, ``failure_message`` ...) is that object's.
+
+    Args:
+        cls: :class:`CarPlatoonDynamics` or :class:`TrainPlatoonDynamics`.
+        comm: the communicator (default COMM_WORLD).
+        stream_path: where to stream the records during the run (None: no stream).
+        reply_timeout_s: how long to wait for a worker's reply to a control step before
+            declaring it dead (default :data:`REPLY_TIMEOUT_S`, or PLATOON_MPI_REPLY_TIMEOUT_S).
+    """
+
+    # the accessors of the wrapped class that only read its state
+    _READ = frozenset({
+        "n_platoons", "n_cars", "n_trains", "n_carriages", "dt_s", "record_interval_s", "record_every",
+        "cars", "train", "params", "routes", "samples", "road", "road_dx", "road_index", "road_grid_m",
+        "track", "track_dx", "track_index", "track_grid_m", "coupled", "rail", "implicit_creep",
+        "state", "status", "positions_m", "speeds_mps", "centre_of_mass_m", "centre_of_mass_speed_mps",
+        "train_speeds_mps", "train_centre_of_mass_m", "train_centre_of_mass_speed_mps", "default_positions",
+        "distribute", "failure_message",
+    })
+
+    def __init__(self, cls, *args, comm=None, stream_path: str | Path | None = None,
+                 reply_timeout_s: float | None = None, **kwargs) -> None:
+        if cls not in _KINDS:
+            raise ParameterError(f"MPIPlatoonDynamics.cls = {cls!r} is not one of the allowed values "
+                                 f"(CarPlatoonDynamics, TrainPlatoonDynamics)")
+        MPI = _mpi()
+        self._MPI = MPI
+        self._comm = comm or MPI.COMM_WORLD
+        if self._comm.Get_rank() != 0:
+            raise RuntimeError(f"MPIPlatoonDynamics is built on rank 0; rank {self._comm.Get_rank()} "
+                               "must run platoon_env.parallel.mpi.serve()")
+        if _MASTER.stopped:
+            raise RuntimeError("the MPI workers were shut down; no new parallel dynamics in this job")
+        self._kind = kind = _KINDS[cls]
+        if reply_timeout_s is None:
+            reply_timeout_s = float(os.environ.get("PLATOON_MPI_REPLY_TIMEOUT_S", REPLY_TIMEOUT_S))
+        self.reply_timeout_s = float(reply_timeout_s)
+        # the master's full copy: every accessor reads it, reset lays the state out on it
+        self._shadow = cls(*args, **kwargs)
+        sim = self._shadow
+        n_ranks = self._comm.Get_size()
+        self.blocks = assign_blocks(kind.n_units(sim), n_ranks)
+        per = kind.per_unit(sim)
+        self._slices = [slice(u0 * per, u1 * per) for u0, u1 in self.blocks]
+        self._workers = [r for r in range(1, n_ranks) if self.blocks[r][1] > self.blocks[r][0]]
+        self.assignment = {r: kind.describe(sim, *self.blocks[r]) for r in range(n_ranks)}
+        self._failure: str | None = None
+        self.timings = {"steps": 0, "advance_s": 0.0, "master_compute_s": 0.0, "master_wait_s": 0.0,
+                        "worker_compute_s": {r: 0.0 for r in self._workers}}
+        _MASTER.register(self)
+
+        # build the blocks: every worker gets its constructor arguments (or None: idle)
+        for r in range(1, n_ranks):
+            spec = None
+            if r in self._workers:
+                spec = (cls, *kind.block_args(sim, kwargs, *self.blocks[r]))
+            self._comm.send(spec, dest=r, tag=TAG_BUILD)
+        b_args, b_kwargs = kind.block_args(sim, kwargs, *self.blocks[0])
+        self._local = cls(*b_args, **b_kwargs)
+        acks = self._acks(range(1, n_ranks), "building its vehicles")
+        reference = _table_hash(kind.table(sim))
+        for r in self._workers:
+            if acks[r][1] != reference:
+                self._fail(f"MPI rank {r} ({self.assignment[r]}) on host {acks[r][0]} built a different "
+                           "route table than rank 0 (different numpy or platoon_env version?)", dead=())
+        # compile in turns: rank 0, then the first rank on every other host, then the rest
+        _warm_up(self._local)
+        hosts = {acks[r][0]: r for r in reversed(self._workers)}
+        first = [r for h, r in hosts.items() if h != socket.gethostname()]
+        for group in (first, [r for r in self._workers if r not in first]):
+            for r in group:
+                self._comm.send(None, dest=r, tag=TAG_WARM)
+            self._acks(group, "compiling the kernel")
+
+        self._stream = None
+        self._stream_started = time.time()
+        if stream_path is not None:
+            from ..io.stream import RecordStream
+
+            self._stream = RecordStream(stream_path, kind.channels, (sim.n_platoons, kind.n_vehicles(sim)),
+                                        {"backend": "mpi", "kind": kind.unit, "ranks": n_ranks,
+                                         "assignment": {str(r): a for r, a in self.assignment.items()},
+                                         "dt_s": sim.dt_s, "record_interval_s": sim.record_interval_s})
+        self._scatter_state()
+
+    # ---- read-only interface of the wrapped class ----
+    def __getattr__(self, name: str) -> Any:
+        if name in MPIPlatoonDynamics._READ:
+            return getattr(self._shadow, name)
+        if name.startswith("_"):
+            raise AttributeError(name)
+        raise AttributeError(f"MPIPlatoonDynamics has no {name!r}: it offers reset, advance and the read-only "
+                             f"accessors of {self._kind.cls.__name__} ({', '.join(sorted(self._READ))})")
+
+    @property
+    def time_s(self) -> float:
+        return self._local.time_s
+
+    @property
+    def n_ranks(self) -> int:
+        return self._comm.Get_size()
+
+    # ---- state ----
+    def reset(self, *args, **kwargs) -> None:
+        """As the wrapped class's ``reset``; the state is laid out on rank 0 and sent to the ranks."""
+        self._check_usable()
+        self._shadow.reset(*args, **kwargs)
+        self._scatter_state()
+
+    def _scatter_state(self) -> None:
+        state = self._shadow.state
+        for r in self._workers:
+            self._comm.Send(np.ascontiguousarray(state[:, :, self._slices[r]]), dest=r, tag=TAG_RESET)
+        self._local.reset()
+        self._local.state[...] = state[:, :, self._slices[0]]
+
+    # ---- stepping ----
+    def advance(self, a, b, duration_s: float) -> StepRecords:
+        """As the wrapped class's ``advance``: ``a``, ``b`` are (B, N) inputs (car drive and brake
+        torques, or train traction and friction brake forces), held for ``duration_s``."""
+        self._check_usable()
+        t_start = time.perf_counter()
+        sim, kind = self._shadow, self._kind
+        shape = (sim.n_platoons, kind.n_vehicles(sim))
+        fa, fb = checked_inputs(shape, a, kind.inputs[0], b, kind.inputs[1], kind.inputs[2])
+        whole_multiple(f"{kind.cls.__name__}.advance", "duration_s", duration_s, sim.dt_s)
+        sends = []
+        for r in self._workers:
+            sl = self._slices[r]
+            buf = np.concatenate(([float(duration_s)], fa[:, sl].ravel(), fb[:, sl].ravel()))
+            sends.append((self._comm.Isend(buf, dest=r, tag=TAG_ADVANCE), buf))
+        t0 = time.perf_counter()
+        local = self._local.advance(fa[:, self._slices[0]], fb[:, self._slices[0]], duration_s)
+        t1 = time.perf_counter()
+        replies, errors, dead = self._replies(self._workers, TAG_REPLY, self.reply_timeout_s)
+        t2 = time.perf_counter()
+        if not dead:
+            self._MPI.Request.Waitall([req for req, _ in sends])
+        if errors or dead:
+            parts = [f"MPI rank {r} ({self.assignment[r]}) raised at t = {self.time_s:.2f} s:\n{text}"
+                     for r, text in errors.items()]
+            parts += [f"MPI rank {r} ({self.assignment[r]}) gave no reply within {self.reply_timeout_s:g} s "
+                      f"at t = {self.time_s:.2f} s (dead or hung)" for r in dead]
+            self._fail("\n".join(parts), dead=dead)
+
+        n_b, n_v = shape
+        n_rec = local.data.shape[2]
+        n_state = sim.state.shape[0]
+        data = np.empty((n_b, n_v, n_rec, local.data.shape[3]))
+        data[:, self._slices[0]] = local.data
+        status = self._local.status.copy()
+        state = sim.state
+        state[:, :, self._slices[0]] = self._local.state
+        for r in self._workers:
+            sl = self._slices[r]
+            n = sl.stop - sl.start
+            reply = replies[r]
+            self.timings["worker_compute_s"][r] += reply[1]
+            o = 2
+            worker_status = reply[o:o + n_b].astype(np.int64)
+            o += n_b
+            state[:, :, sl] = reply[o:o + n_state * n_b * n].reshape(n_state, n_b, n)
+            o += n_state * n_b * n
+            data[:, sl] = reply[o:].reshape(n_b, n, n_rec, data.shape[3])
+            # a platoon's status is that of its first failed vehicle, as in one process
+            status = np.where(status != 0, status, worker_status)
+        sim.status[:] = status
+        rec = StepRecords(time_s=local.time_s, data=data, channels=local.channels)
+        if self._stream is not None:
+            self._stream.append(rec.time_s, rec.data)
+        t = self.timings
+        t["steps"] += 1
+        t["master_compute_s"] += t1 - t0
+        t["master_wait_s"] += t2 - t1
+        t["advance_s"] += time.perf_counter() - t_start
+        return rec
+
+    def measure_exchange(self, repeats: int = 200, n_records: int = 1) -> float:
+        """Median round trip [s] of one control step's messages with no integration: the force
+        packages out, every block's status, state and ``n_records`` records back."""
+        self._check_usable()
+        sim = self._shadow
+        n_b, n_state, n_ch = sim.n_platoons, sim.state.shape[0], len(self._kind.channels)
+        samples = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            sends = []
+            for r in self._workers:
+                n = self._slices[r].stop - self._slices[r].start
+                buf = np.zeros(1 + 2 * n_b * n)
+                buf[0] = 2 + n_b + n_state * n_b * n + n_b * n * n_records * n_ch  # the reply's length
+                sends.append((self._comm.Isend(buf, dest=r, tag=TAG_PING), buf))
+            replies, errors, dead = self._replies(self._workers, TAG_PING, self.reply_timeout_s)
+            if errors or dead:
+                self._fail(f"MPI ranks {sorted(set(errors) | set(dead))} failed the exchange measurement", dead=dead)
+            self._MPI.Request.Waitall([req for req, _ in sends])
+            samples.append(time.perf_counter() - t0)
+        return float(np.median(samples))
+
+    # ---- messages and failures ----
+    def _replies(self, ranks, tag: int, timeout_s: float):
+        """Buffers of ``ranks``' replies; ``(replies, errors {rank: text}, dead [ranks])``."""
+        MPI = self._MPI
+        status = MPI.Status()
+        pending = list(ranks)
+        replies, errors = {}, {}
+        deadline = time.monotonic() + timeout_s
+        t_poll = time.monotonic()
+        while pending:
+            got = False
+            for r in list(pending):
+                if self._comm.Iprobe(source=r, tag=tag, status=status):
+                    buf = np.empty(status.Get_count(MPI.DOUBLE))
+                    self._comm.Recv(buf, source=r, tag=tag)
+                    if buf[0] != 0.0:
+                        errors[r] = self._comm.recv(source=r, tag=TAG_ERROR)
+                    else:
+                        replies[r] = buf
+                    pending.remove(r)
+                    got = True
+            if pending and not got:
+                now = time.monotonic()
+                if now > deadline:
+                    break
+                if now - t_poll > _SPIN_S:
+                    time.sleep(_SLEEP_S)
+        return replies, errors, pending
+
+    def _acks(self, ranks, what: str) -> dict:
+        """Pickled acknowledgements ``(host, payload)`` of ``ranks``; a failure raises."""
+        status = self._MPI.Status()
+        deadline = time.monotonic() + BUILD_TIMEOUT_S
+        acks, errors, dead = {}, {}, []
+        for r in ranks:
+            if not _wait_for(self._comm, r, TAG_ACK, status, deadline):
+                dead.append(r)
+                continue
+            ok, host, payload = self._comm.recv(source=r, tag=TAG_ACK)
+            if ok:
+                acks[r] = (host, payload)
+            else:
+                errors[r] = payload
+        if errors or dead:
+            parts = [f"MPI rank {r} ({self.assignment[r]}) raised while {what}:\n{text}" for r, text in errors.items()]
+            parts += [f"MPI rank {r} ({self.assignment[r]}) gave no reply while {what}" for r in dead]
+            self._fail("\n".join(parts), dead=dead)
+        return acks
+
+    def _fail(self, message: str, dead) -> None:
+        self._failure = message
+        _MASTER.dead.update(dead)
+        if self._stream is not None:
+            self._stream.flush(failure={"message": message, "time_s": self.time_s if hasattr(self, "_local") else 0.0})
+        raise WorkerError(message + (f"\nrecords up to the failure: {self._stream.path}" if self._stream else ""))
+
+    def _check_usable(self) -> None:
+        if self._failure is not None:
+            raise WorkerError("the parallel dynamics failed earlier:\n" + self._failure)
+
+    def _discard_stream(self) -> None:
+        """Drop the record stream once the driver has written its own records after it."""
+        s = self._stream
+        if s is None or self._failure is not None:
+            return
+        final = s.path.parent / "records.h5"
+        if final.exists() and final.stat().st_mtime >= self._stream_started:
+            s.path.unlink(missing_ok=True)
+            self._stream = None
+        else:
+            s.flush()
+
+
+# ---------------------------------------------------------------------------------------------
+# Worker side
+# ---------------------------------------------------------------------------------------------
+
+def serve(comm=None) -> None:
+    """Run a worker rank (rank >= 1) until rank 0 shuts the workers down.
+
+    Serves any number of successive :class:`MPIPlatoonDynamics` built on rank 0 (the command
+    line's car case runs the irregular and the smooth road one after the other).
+    """
+    MPI = _mpi()
+    comm = comm or MPI.COMM_WORLD
+    me = comm.Get_rank()
+    if me == 0:
+        raise RuntimeError("serve() runs on the worker ranks; rank 0 is the master and builds MPIPlatoonDynamics")
+    host = socket.gethostname()
+    sim = None
+    status = MPI.Status()
+    while True:
+        _wait_for(comm, 0, MPI.ANY_TAG, status, None)
+        tag = status.Get_tag()
+        if tag == TAG_STOP:
+            comm.recv(source=0, tag=TAG_STOP)
+            return
+        if tag in (TAG_BUILD, TAG_WARM):
+            spec = comm.recv(source=0, tag=tag)
+            try:
+                if tag == TAG_BUILD:
+                    sim = None
+                    table = None
+                    if spec is not None:
+                        cls, args, kwargs = spec
+                        sim = cls(*args, **kwargs)
+                        table = _table_hash(_KINDS[cls].table(sim))
+                    ack = (True, host, table)
+                else:
+                    _warm_up(sim)
+                    ack = (True, host, None)
+            except Exception:
+                ack = (False, host, traceback.format_exc())
+            comm.send(ack, dest=0, tag=TAG_ACK)
+            continue
+        buf = np.empty(status.Get_count(MPI.DOUBLE))
+        comm.Recv(buf, source=0, tag=tag)
+        if tag == TAG_RESET:
+            sim.reset()
+            sim.state[...] = buf.reshape(sim.state.shape)
+        elif tag == TAG_PING:
+            comm.Send(np.zeros(int(buf[0])), dest=0, tag=TAG_PING)
+        elif tag == TAG_ADVANCE:
+            try:
+                shape = (sim.n_platoons, sim.state.shape[2])
+                n = shape[0] * shape[1]
+                t0 = time.perf_counter()
+                rec = sim.advance(buf[1:1 + n].reshape(shape), buf[1 + n:].reshape(shape), float(buf[0]))
+                compute = time.perf_counter() - t0
+                reply = np.concatenate(([0.0, compute], sim.status.astype(float), sim.state.ravel(),
+                                        rec.data.ravel()))
+            except Exception:
+                comm.Send(np.array([1.0, 0.0]), dest=0, tag=TAG_REPLY)
+                comm.send(traceback.format_exc(), dest=0, tag=TAG_ERROR)
+                continue
+            comm.Send(reply, dest=0, tag=TAG_REPLY)
