@@ -40,9 +40,11 @@ others, so that no two ranks write one cache directory at once.
 from __future__ import annotations
 
 import atexit
+import faulthandler
 import hashlib
 import os
 import socket
+import sys
 import time
 import traceback
 from dataclasses import dataclass
@@ -67,6 +69,8 @@ BUILD_TIMEOUT_S = 900.0
 # a waiting rank polls without sleeping this long, then sleeps between polls (so that ranks
 # that oversubscribe the cores leave them to those that compute)
 _SPIN_S = 2e-3
+#: Wall time [s] between two appends of the record stream (0: every control step).
+STREAM_FLUSH_S = 1.0
 _SLEEP_S = 5e-5
 
 
@@ -86,6 +90,11 @@ def _mpi():
 def rank(comm=None) -> int:
     """This process's rank in ``comm`` (default COMM_WORLD); 0 is the master."""
     return (comm or _mpi().COMM_WORLD).Get_rank()
+
+
+def size(comm=None) -> int:
+    """Number of ranks in ``comm`` (default COMM_WORLD); 1 in a run without mpiexec."""
+    return (comm or _mpi().COMM_WORLD).Get_size()
 
 
 def is_worker(comm=None) -> bool:
@@ -278,6 +287,10 @@ class MPIPlatoonDynamics:
         self.timings = {"steps": 0, "advance_s": 0.0, "master_compute_s": 0.0, "master_wait_s": 0.0,
                         "worker_compute_s": {r: 0.0 for r in self._workers}}
         _MASTER.register(self)
+        if n_ranks > 1:
+            # the map from rank to vehicles (MPICH's message on a dead process names the rank)
+            print("platoon_env MPI: " + "; ".join(f"rank {r}: {a}" for r, a in self.assignment.items()),
+                  file=sys.stderr, flush=True)
 
         # build the blocks: every worker gets its constructor arguments (or None: idle)
         for r in range(1, n_ranks):
@@ -310,7 +323,8 @@ class MPIPlatoonDynamics:
             self._stream = RecordStream(stream_path, kind.channels, (sim.n_platoons, kind.n_vehicles(sim)),
                                         {"backend": "mpi", "kind": kind.unit, "ranks": n_ranks,
                                          "assignment": {str(r): a for r, a in self.assignment.items()},
-                                         "dt_s": sim.dt_s, "record_interval_s": sim.record_interval_s})
+                                         "dt_s": sim.dt_s, "record_interval_s": sim.record_interval_s},
+                                        flush_interval_s=STREAM_FLUSH_S)
         self._scatter_state()
 
     # ---- read-only interface of the wrapped class ----
@@ -367,10 +381,10 @@ class MPIPlatoonDynamics:
         if not dead:
             self._MPI.Request.Waitall([req for req, _ in sends])
         if errors or dead:
-            parts = [f"MPI rank {r} ({self.assignment[r]}) raised at t = {self.time_s:.2f} s:\n{text}"
+            parts = [f"MPI rank {r} ({self.assignment[r]}) raised in the control step to t = {self.time_s:.2f} s:\n{text}"
                      for r, text in errors.items()]
             parts += [f"MPI rank {r} ({self.assignment[r]}) gave no reply within {self.reply_timeout_s:g} s "
-                      f"at t = {self.time_s:.2f} s (dead or hung)" for r in dead]
+                      f"in the control step to t = {self.time_s:.2f} s (dead or hung)" for r in dead]
             self._fail("\n".join(parts), dead=dead)
 
         n_b, n_v = shape
@@ -516,6 +530,8 @@ def serve(comm=None) -> None:
     if me == 0:
         raise RuntimeError("serve() runs on the worker ranks; rank 0 is the master and builds MPIPlatoonDynamics")
     host = socket.gethostname()
+    # a worker killed by a fatal signal (a crash in compiled code) prints its Python traceback
+    faulthandler.enable()
     sim = None
     status = MPI.Status()
     while True:

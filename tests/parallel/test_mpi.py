@@ -1,0 +1,110 @@
+"""The MPI backend (platoon_env.parallel.mpi) run for real under MPICH's mpiexec.
+
+Each test launches ``mpiexec -n K python mpi_cases.py CASE DIR`` (or the ``platoon`` command)
+in a subprocess and checks what rank 0 wrote. They need mpi4py and the MPICH wheel (the
+``[mpi]`` extra); without them they skip. CI runs them in a virtual environment with the extra.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mpi4py", reason="the MPI tests need the [mpi] extra (mpi4py and the MPICH wheel)")
+
+CASES = Path(__file__).with_name("mpi_cases.py")
+BIN = Path(sys.executable).parent
+
+
+def _mpiexec() -> str:
+    exe = BIN / "mpiexec"
+    if exe.exists():
+        return str(exe)
+    found = shutil.which("mpiexec")
+    if found is None:
+        pytest.skip("no mpiexec next to the interpreter or on PATH (pip install mpich)")
+    return found
+
+
+def _run(args, *, env=None, timeout=300) -> subprocess.CompletedProcess:
+    return subprocess.run(args, capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **(env or {})})
+
+
+def _case(tmp_path, case, n=2, launcher=(), env=None) -> tuple[subprocess.CompletedProcess, dict | None]:
+    cmd = ([_mpiexec(), *launcher, "-n", str(n)] if n else []) + [sys.executable, str(CASES), case, str(tmp_path)]
+    proc = _run(cmd, env=env)
+    result = tmp_path / "result.json"
+    return proc, (json.loads(result.read_text()) if result.exists() else None)
+
+
+@pytest.mark.parametrize("n", [0, 2], ids=["singleton", "mpiexec-n2"])
+def test_parallel_runs_equal_single_process_runs_bit_for_bit(tmp_path, n):
+    proc, result = _case(tmp_path, "equivalence", n=n)
+    assert proc.returncode == 0, proc.stderr
+    assert result["ranks"] == max(n, 1)
+    for case in ("car", "train"):
+        assert result[case]["identical"], result[case]
+        assert not result[case]["numerical_failure"]
+    assert result["batch"]["identical"] and result["batch"]["time_s"] == pytest.approx(0.5)
+    if n == 2:  # two platoons of five cars: the master takes the smaller block of every platoon
+        assert result["batch"]["assignment"] == {"0": "cars 0-1 of every platoon", "1": "cars 2-4 of every platoon"}
+    # the drivers wrote their records.h5, so the streams kept for a run that dies are gone
+    assert result["streams_left"] == []
+
+
+def test_worker_that_raises_ends_the_run_naming_its_vehicles(tmp_path):
+    proc, result = _case(tmp_path, "raise")
+    assert proc.returncode == 0, proc.stderr
+    message = result["message"]
+    assert message.startswith("MPI rank 1 (cars 3-5) raised in the control step to t = 0.30 s")
+    assert "RuntimeError: injected fault in the car kernel" in message
+    # the 29 control steps before the fault, every car, readable from the stream
+    assert result["n_samples"] == 29 and result["last_time_s"] == pytest.approx(0.29)
+    assert result["x_m_shape"] == [1, 6, 29] and result["finite"]
+    assert "injected fault" in result["failure"]["message"]
+
+
+def test_worker_that_dies_leaves_the_streamed_records_readable(tmp_path):
+    from platoon_env.io.stream import read_record_stream
+
+    # MPICH's default: the whole job is killed when the worker exits, the master included
+    proc, result = _case(tmp_path, "die")
+    assert proc.returncode == 3 and result is None
+    assert "rank 1: cars 3-5" in proc.stderr  # the master's map from rank to vehicles
+    time_s, channels, metadata, failure = read_record_stream(tmp_path / "run" / "records.partial.h5")
+    assert time_s.size == 29 and np.allclose(np.diff(time_s), 0.01)
+    assert np.isfinite(channels["v_mps"]).all() and channels["v_mps"].shape == (1, 6, 29)
+    assert metadata["assignment"]["1"] == "cars 3-5" and failure is None
+
+
+def test_dead_worker_is_named_by_the_master_when_the_job_survives_it(tmp_path):
+    # with -disable-auto-cleanup MPICH leaves the master alive: it waits for the reply, names
+    # the silent rank's vehicles, writes the stream and aborts the job
+    proc, result = _case(tmp_path, "die", launcher=("-disable-auto-cleanup",),
+                         env={"PLATOON_MPI_REPLY_TIMEOUT_S": "3"})
+    assert proc.returncode != 0
+    assert result["message"].startswith("MPI rank 1 (cars 3-5) gave no reply within 3 s in the control step "
+                                        "to t = 0.30 s")
+    assert result["n_samples"] == 29 and "gave no reply" in result["failure"]["message"]
+
+
+def test_cli_parallel_train_run(tmp_path):
+    import h5py
+
+    out = tmp_path / "train"
+    proc = _run([_mpiexec(), "-n", "2", str(BIN / "platoon"), "simulate", "train", "--parallel", "mpi",
+                 "--duration", "1", "--no-figures", "--no-compare", "--quiet", "--out", str(out)])
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)  # only the master prints
+    assert summary == json.loads((out / "summary.json").read_text()) and not summary["numerical_failure"]
+    assert "rank 0: train 0 (carriages 0-5); rank 1: trains 1-2 (carriages 6-17)" in proc.stderr
+    with h5py.File(out / "records.h5") as f:
+        assert f["time_s"].shape == (100,) and f["vehicle_17/x_m"].shape == (100,)
+    assert not (out / "records.partial.h5").exists()
