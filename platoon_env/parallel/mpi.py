@@ -214,6 +214,12 @@ class _Master:
 _MASTER = _Master()
 
 
+def active_dynamics() -> "MPIPlatoonDynamics | None":
+    """The proxy built last on this rank 0 (for benchmarks and diagnostics: ``timings``,
+    ``assignment``, ``measure_exchange``), or None."""
+    return _MASTER.proxies[-1] if _MASTER.proxies else None
+
+
 def shutdown() -> None:
     """Release the workers (they return from :func:`serve`); runs at exit on rank 0 anyway."""
     m = _MASTER
@@ -284,6 +290,7 @@ class MPIPlatoonDynamics:
         self._workers = [r for r in range(1, n_ranks) if self.blocks[r][1] > self.blocks[r][0]]
         self.assignment = {r: kind.describe(sim, *self.blocks[r]) for r in range(n_ranks)}
         self._failure: str | None = None
+        self._stream = None
         self.timings = {"steps": 0, "advance_s": 0.0, "master_compute_s": 0.0, "master_wait_s": 0.0,
                         "worker_compute_s": {r: 0.0 for r in self._workers}}
         _MASTER.register(self)
@@ -315,7 +322,6 @@ class MPIPlatoonDynamics:
                 self._comm.send(None, dest=r, tag=TAG_WARM)
             self._acks(group, "compiling the kernel")
 
-        self._stream = None
         self._stream_started = time.time()
         if stream_path is not None:
             from ..io.stream import RecordStream

@@ -16,7 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("mpi4py", reason="the MPI tests need the [mpi] extra (mpi4py and the MPICH wheel)")
+# CI's MPI environment sets PLATOON_REQUIRE_MPI=1: there a missing extra fails instead of skipping
+REQUIRED = os.environ.get("PLATOON_REQUIRE_MPI") == "1"
+if REQUIRED:
+    import mpi4py  # noqa: F401
+else:
+    pytest.importorskip("mpi4py", reason="the MPI tests need the [mpi] extra (mpi4py and the MPICH wheel)")
 
 CASES = Path(__file__).with_name("mpi_cases.py")
 BIN = Path(sys.executable).parent
@@ -28,6 +33,8 @@ def _mpiexec() -> str:
         return str(exe)
     found = shutil.which("mpiexec")
     if found is None:
+        if REQUIRED:
+            pytest.fail("no mpiexec next to the interpreter or on PATH (pip install mpich)")
         pytest.skip("no mpiexec next to the interpreter or on PATH (pip install mpich)")
     return found
 
@@ -108,3 +115,19 @@ def test_cli_parallel_train_run(tmp_path):
     with h5py.File(out / "records.h5") as f:
         assert f["time_s"].shape == (100,) and f["vehicle_17/x_m"].shape == (100,)
     assert not (out / "records.partial.h5").exists()
+
+
+def test_readme_mpi_example_runs_under_mpiexec(tmp_path):
+    import re
+
+    readme = Path(__file__).resolve().parents[2] / "README.md"
+    blocks = re.findall(r"```py\n(.*?)```", readme.read_text(encoding="utf-8"), re.S)
+    assert len(blocks) == 1 and "mpi.serve()" in blocks[0]
+    script = tmp_path / "example.py"
+    script.write_text(blocks[0])
+    proc = subprocess.run([_mpiexec(), "-n", "2", sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    errors = json.loads(proc.stdout.replace("'", '"'))  # rank 0's print of the two followers' errors
+    assert len(errors) == 2 and all(0.0 <= e < 0.1 for e in errors)
+    assert (tmp_path / "runs" / "train_mpi" / "records.h5").exists()
