@@ -128,6 +128,7 @@ def main() -> None:
         rank_run(args.rank_run, args.parallel, args.duration, args.repeats)
         return
 
+    print(f"load average before: {os.getloadavg()[0]:.1f} (cores: {os.cpu_count()})")
     print(f"driver runs of {args.duration:g} s simulated (10 ms control, 0.1 ms step), median of {args.repeats}; "
           f"times per control step\n")
     header = (f"{'case':26s} {'K':>2s} {'wall ms':>8s} {'speed-up':>8s} {'master int. ms':>14s} "
@@ -148,6 +149,7 @@ def main() -> None:
                   f"{1e3 * r['master_compute_s']:14.3f} {1e3 * r['master_wait_s']:14.3f} "
                   f"{1e3 * r['worker_compute_s']:14.3f} {1e6 * r['exchange_s']:11.1f}")
         models.append((case, base["step_s"], base["dynamics_s"], t_msg))
+    print(f"load average after: {os.getloadavg()[0]:.1f}")
     print("\nexpected time per step T(K) = T_master + T_dynamics / K + (K - 1) t_message, from the one-process "
           "run and the K = 2 exchange:")
     ks = (2, 8, 32, 128)

@@ -19,12 +19,17 @@ leave one core to the controllers alone) and gets the smaller one when they cann
 Ranks beyond the number of cars (trains) stay idle. A singleton run (no ``mpiexec``) is the
 master alone and integrates everything.
 
-Exactness: every rank runs the same compiled kernel on the same inputs, and the master
+Exactness: every rank runs the same compiled kernel on the same inputs (the workers rebuild
+the route tables from the same seeds; the master checks their hash), and the master
 overwrites its full copy of the state with what the ranks return, so the drivers compute
-exactly what they compute in one process. The train case is bit-identical. The car kernel
-packs a last block of at most two cars into a different code path, which may round a tyre
-force differently in the last bit (see :mod:`platoon_env.dynamics.car_kernel`), so cars that
-change blocks can differ at that level (the README quotes the measured difference).
+exactly what they compute in one process: both case studies, run to the route end on two
+ranks, gave bit-identical records (``bench/mpi_exactness.py``). The car kernel packs a last
+block of at most two cars into a code path that may round a tyre force differently in the
+last bit (see :mod:`platoon_env.dynamics.car_kernel`), so a car that changes blocks could
+differ at that level; no such difference has appeared. One difference by design: a platoon
+whose state blows up is frozen by the kernel from that substep, but only in the block that
+failed; the other blocks finish that control period (the drivers stop after it). Its status
+is the code of the lowest-ranked failed block.
 
 Faults: a worker that raises ends the run on the master with a :class:`WorkerError` naming the
 rank and its vehicles and carrying the worker's traceback; a worker that stays silent for
@@ -243,7 +248,9 @@ class MPIPlatoonDynamics:
     Construct on rank 0 only, while every other rank runs :func:`serve`. The proxy keeps a full
     ``cls`` object whose state it overwrites with what the ranks return after every
     :meth:`advance`; every read-only accessor of ``cls`` (positions, speeds, centres of mass,
-    ``distribute``, ``status``, ``failure_message`` ...) is that object's.
+    ``distribute``, ``status``, ``failure_message`` ...) is that object's. Its ``state`` is for
+    reading: writing into it does not reach the ranks (``reset`` does). Setters such as
+    ``set_car`` are not offered.
 
     Args:
         cls: :class:`CarPlatoonDynamics` or :class:`TrainPlatoonDynamics`.
@@ -412,7 +419,7 @@ class MPIPlatoonDynamics:
             state[:, :, sl] = reply[o:o + n_state * n_b * n].reshape(n_state, n_b, n)
             o += n_state * n_b * n
             data[:, sl] = reply[o:].reshape(n_b, n, n_rec, data.shape[3])
-            # a platoon's status is that of its first failed vehicle, as in one process
+            # a platoon's status: the code of its lowest-ranked failed block
             status = np.where(status != 0, status, worker_status)
         sim.status[:] = status
         rec = StepRecords(time_s=local.time_s, data=data, channels=local.channels)

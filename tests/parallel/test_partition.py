@@ -46,3 +46,14 @@ def test_mpi_backend_without_mpi4py_says_what_to_install(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_mpi4py)
     with pytest.raises(ImportError, match=r"parallel='mpi' needs mpi4py: install the extra, pip install -e '\.\[mpi\]'"):
         platoon_dynamics("mpi", CarPlatoonDynamics, n_cars=2)
+
+
+def test_cli_parallel_option_is_for_the_platoon_cases(tmp_path, capsys):
+    from platoon_env.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "single-car", "--parallel", "mpi", "--out", str(tmp_path), "--quiet"])
+    assert exc.value.code == 2 and "--parallel applies to the car and train cases" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["simulate", "car", "--parallel", "threads", "--out", str(tmp_path)])
+    assert "argument --parallel: invalid choice: 'threads'" in capsys.readouterr().err
