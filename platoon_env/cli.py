@@ -51,11 +51,21 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-supervision", action="store_true",
                      help="turn off the speed supervision of every vehicle (the leader stays platoon-aware)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.add_argument("--parallel", default=None, choices=["mpi"],
+                     help="car and train: integrate the vehicles on MPI ranks (mpiexec -n K platoon simulate ...)")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.parallel == "mpi":
+        if args.case == "single-car":
+            _parser().error("--parallel applies to the car and train cases")
+        from .parallel import mpi
+
+        if mpi.is_worker():  # ranks >= 1 integrate vehicles for rank 0, which runs everything else
+            mpi.serve()
+            return 0
 
     from pathlib import Path
 
@@ -75,6 +85,8 @@ def main(argv: list[str] | None = None) -> int:
                       packet_loss=args.packet_loss, drive_mode=args.drive_mode, headway_s=args.headway,
                       leader_event=args.leader_event, leader_event_time_s=args.leader_event_time,
                       supervision=None if args.no_supervision else "default")
+        if args.parallel:
+            common["parallel"] = args.parallel
         summary = run(out, irregularity=not args.no_irregularity, progress=not args.quiet, **common)
         smooth = None
         if not args.no_irregularity and not args.no_compare:

@@ -22,6 +22,7 @@ from .dynamics.car_params import CarParams
 from .dynamics.car_platoon import CarPlatoonDynamics
 from .dynamics.feasibility import check_route_feasible
 from .io.records import software_versions, write_run_hdf5
+from .parallel import platoon_dynamics
 from .route import Route, default_metro_line, default_road
 from .route.io import route_to_dict
 
@@ -100,8 +101,10 @@ def simulate_single_car(
     return summary
 
 
-def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car_length_m):
-    """Route (smoothed if asked), car, dynamics and the leader's cruise control of a car run."""
+def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car_length_m, parallel=None,
+                   out_dir=None):
+    """Route (smoothed if asked), car, dynamics (``parallel``: backend, see
+    :func:`platoon_env.parallel.platoon_dynamics`) and the leader's cruise control of a car run."""
     route = route or default_road()
     if not irregularity:
         route = route.with_irregularity(None)
@@ -111,8 +114,9 @@ def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car
     check_choice("simulate", "drive_mode", drive_mode, tuple(CAR_DRIVE_MODES))
     check_route_feasible(route, car, traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
                          owner="simulate")
-    sim = CarPlatoonDynamics(car, n_cars=n_cars, routes=route, dt_s=dt_s, record_interval_s=0.01,
-                             irregularity_seeds=seed if irregularity else None)
+    sim = platoon_dynamics(parallel, CarPlatoonDynamics, car, n_cars=n_cars, routes=route, dt_s=dt_s,
+                           record_interval_s=0.01, irregularity_seeds=seed if irregularity else None,
+                           out_dir=out_dir)
     cruise = LeaderCruiseControl(route, CAR_DRIVE_MODES[drive_mode], car.equivalent_mass_kg, car_length_m,
                                  car.running_resistance_n, mass_kg=car.mass_kg, gravity_mps2=car.gravity_mps2,
                                  traction_force_n=car.traction_limit_n)
@@ -335,6 +339,7 @@ def simulate_car_platoon(
     leader_event_time_s: float | None = None,
     supervision: SpeedSupervision | None | str = "default",
     progress: bool = True,
+    parallel: str | None = None,
 ) -> dict:
     """The paper's car case: ``n_cars`` identical cars, the leader under cruise control, the
     followers under the spacing controller on ``topology``, centre-to-centre spacing ``spacing_m``.
@@ -362,11 +367,13 @@ def simulate_car_platoon(
     "emergency-brake"``: the leader brakes at its maximum from ``leader_event_time_s`` (default:
     when it first reaches the top speed of the route), the followers may then brake beyond the
     mode's service deceleration, and a run to the route end stops once every car is at rest.
+
+    ``parallel="mpi"`` integrates the cars on the MPI ranks (:mod:`platoon_env.parallel.mpi`).
     """
     from .control import Received, Topology
 
     route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
-                                             car_length_m)
+                                             car_length_m, parallel, out_dir)
     events = _check_events(events, n_cars)
     emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route)
     supervision = _supervision(supervision, cruise.mode)
@@ -587,12 +594,14 @@ def simulate_train_platoon(
     leader_event_time_s: float | None = None,
     supervision: SpeedSupervision | None | str = "default",
     progress: bool = True,
+    parallel: str | None = None,
 ) -> dict:
     """The paper's train case: ``n_trains`` metro trains, the leader under cruise control, the
     followers under the spacing controller; ``spacing_m`` between the centres of the adjacent
     carriages of adjacent trains (49 m: a 30 m gap). Whole-train T/B forces are split over the
     carriages by :func:`distribute_train_force`; each carriage is simulated. The platoon-aware
-    leader, ``supervision`` and ``leader_event`` are those of :func:`simulate_car_platoon`."""
+    leader, ``supervision`` and ``leader_event`` are those of :func:`simulate_car_platoon`.
+    ``parallel="mpi"`` integrates whole trains on the MPI ranks (:mod:`platoon_env.parallel.mpi`)."""
     from .control import Received, Topology
     from .control.cruise import TRAIN_DRIVE_MODES
     from .dynamics.rail_params import TrainParams
@@ -607,8 +616,9 @@ def simulate_train_platoon(
     # the motor wheelsets' adhesion limit falls with speed (Polach): tabulated once for the run
     adhesion_v = np.linspace(0.0, 1.2 * max(float(np.max(route.speed_limit_mps)), train.max_speed_mps), 13)
     adhesion_n = np.array([train.adhesion_force_limit_n(route.friction, False, float(s)) for s in adhesion_v])
-    sim = TrainPlatoonDynamics(train, n_trains=n_trains, routes=route, dt_s=dt_s, record_interval_s=0.01,
-                               irregularity_seeds=seed if irregularity else None)
+    sim = platoon_dynamics(parallel, TrainPlatoonDynamics, train, n_trains=n_trains, routes=route, dt_s=dt_s,
+                           record_interval_s=0.01, irregularity_seeds=seed if irregularity else None,
+                           out_dir=out_dir)
     gap = spacing_m - train.carriage.length_m
     sim.reset(gap_m=gap)
     n_per = train.n_carriages
