@@ -43,6 +43,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--dt", type=float, default=1e-4, help="integration step [s]")
     sim.add_argument("--drive-mode", default="normal",
                      help="leader drive mode (cars: eco, normal, sport; trains: normal, fast)")
+    sim.add_argument("--actuator-lag", type=float, default=0.0, metavar="S",
+                     help="first-order lag [s] of the followers' powertrain and brakes (cars ~0.1, trains ~0.7)")
+    sim.add_argument("--jerk-limit", action="store_true", help="rate-limit the followers' acceleration command")
     sim.add_argument("--route", default=None, help="route file (.json or .csv) instead of the built-in one")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
@@ -66,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
         run = simulate_car_platoon if args.case == "car" else simulate_train_platoon
         common = dict(topology=args.topology, controller=args.controller, route=route, duration_s=args.duration,
                       seed=args.seed, dt_s=args.dt, control_period_s=args.control_period, delay_s=args.delay,
-                      packet_loss=args.packet_loss, drive_mode=args.drive_mode, headway_s=args.headway)
+                      packet_loss=args.packet_loss, drive_mode=args.drive_mode, headway_s=args.headway,
+                      actuator_lag_s=args.actuator_lag, jerk_limit=args.jerk_limit)
         summary = run(out, irregularity=not args.no_irregularity, progress=not args.quiet, **common)
         smooth = None
         if not args.no_irregularity and not args.no_compare:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ._validation import ParameterError, check_choice, check_nonnegative
-from .control.actuators import car_actuation, car_actuation_arrays
+from .control.actuators import actuate_acceleration, car_actuation, car_actuation_arrays, check_actuator_lag
 from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
 from .dynamics.car_params import CarParams
 from .dynamics.car_platoon import CarPlatoonDynamics
@@ -257,6 +257,8 @@ def simulate_car_platoon(
     drive_mode: str = "normal",
     car_length_m: float = 4.9,
     events: Sequence[MembershipEvent] = (),
+    actuator_lag_s: float = 0.0,
+    jerk_limit: bool = False,
     progress: bool = True,
 ) -> dict:
     """The paper's car case: ``n_cars`` identical cars, the leader under cruise control, the
@@ -277,12 +279,18 @@ def simulate_car_platoon(
     followers' laws do not change: the law adds or drops one follower
     (:meth:`AdaptiveSpacingLaw.insert_follower <platoon_env.control.AdaptiveSpacingLaw.insert_follower>`).
     The spacing error of a car outside the platoon is NaN.
+
+    ``actuator_lag_s`` (first-order lag from the acceleration command to what the powertrain
+    and brakes deliver; 0: none) and ``jerk_limit`` (rate limit of the command at the drive
+    mode's jerk) act on every follower through
+    :func:`~platoon_env.control.actuators.actuate_acceleration`, as in the environments.
     """
     from .control import Received, Topology
 
     route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
                                              car_length_m)
     events = _check_events(events, n_cars)
+    check_actuator_lag("simulate_car_platoon", actuator_lag_s)
     joiners = {e.vehicle for e in events if e.kind == "join"}
     members = [i for i in range(n_cars) if i not in joiners]  # platoon order, leader first
     sim.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
@@ -293,6 +301,7 @@ def simulate_car_platoon(
     n_steps = _n_control_steps(duration_s, control_period_s)
     chunks, predecessors = [], []
     accel = np.zeros(n_cars)
+    command, lag_state = np.zeros(n_cars - 1), np.zeros(n_cars - 1)  # the followers' actuators
     free_speed = {}  # cars outside the platoon (adjacent lane): target speed [m/s], None = the leader's
     for i in joiners:
         free_speed[i] = None
@@ -333,7 +342,10 @@ def simulate_car_platoon(
                 ahead = min((mm for mm in members if x[mm] > x[i]), key=lambda mm: x[mm], default=0)
                 target = v[0] + float(np.clip(0.2 * (x[ahead] - spacing_m - x[i]), -2.0, 2.0))
             a_demand[i] = 0.5 * (target - v[i])
-        a_demand = np.clip(a_demand[1:], -mode.max_decel_mps2, mode.max_accel_mps2)
+        command, a_demand, lag_state = actuate_acceleration(
+            a_demand[1:], command, lag_state, max_accel_mps2=mode.max_accel_mps2, max_decel_mps2=mode.max_decel_mps2,
+            period_s=control_period_s, max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit else None,
+            lag_s=actuator_lag_s)
         grade = np.asarray(route.grade_at(x[1:]))
         gravity = car.mass_kg * car.gravity_mps2 * grade / np.sqrt(1.0 + grade * grade)
         forces[1:] = car.equivalent_mass_kg * a_demand + car.running_resistance_n(v[1:]) + gravity
@@ -368,7 +380,8 @@ def simulate_car_platoon(
                                    **({"events": [dataclasses.asdict(e) for e in events]} if events else {})},
                             metadata={"car": car, "dt_s": dt_s, "control_period_s": control_period_s,
                                       "spacing_m": spacing_m, "headway_s": headway_s,
-                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode})
+                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode,
+                                      "actuator_lag_s": actuator_lag_s, "jerk_limit": jerk_limit})
 
 
 def _nanmax_rows(a: np.ndarray) -> list:
@@ -465,17 +478,21 @@ def simulate_train_platoon(
     drive_mode: str = "normal",
     delay_s: float = 0.0,
     packet_loss: float = 0.0,
+    actuator_lag_s: float = 0.0,
+    jerk_limit: bool = False,
     progress: bool = True,
 ) -> dict:
     """The paper's train case: ``n_trains`` metro trains, the leader under cruise control, the
     followers under the spacing controller; ``spacing_m`` between the centres of the adjacent
     carriages of adjacent trains (49 m: a 30 m gap). Whole-train T/B forces are split over the
-    carriages by :func:`distribute_train_force`; each carriage is simulated."""
+    carriages by :func:`distribute_train_force`; each carriage is simulated. ``actuator_lag_s``
+    and ``jerk_limit`` as in :func:`simulate_car_platoon`."""
     from .control import Received, Topology
     from .control.cruise import TRAIN_DRIVE_MODES
     from .dynamics.rail_params import TrainParams
     from .dynamics.train_platoon import TrainPlatoonDynamics
 
+    check_actuator_lag("simulate_train_platoon", actuator_lag_s)
     train = train or TrainParams()
     route = route or default_metro_line()
     if not irregularity:
@@ -503,6 +520,7 @@ def simulate_train_platoon(
     n_steps = _n_control_steps(duration_s, control_period_s)
     fronts = np.arange(n_trains) * n_per
     accel = np.zeros(n_trains)
+    command, lag_state = np.zeros(n_trains - 1), np.zeros(n_trains - 1)  # the followers' actuators
     chunks = []
     t = 0.0
     t_wall = time.perf_counter()
@@ -518,7 +536,10 @@ def simulate_train_platoon(
         demand[0] = cruise.force_demand(sim.state[0, 0, 0] + 0.5 * c.length_m, v[0], control_period_s)
         states = np.stack([x, v, accel], axis=1)
         received = Received.from_platoon(states[0], states[1:], topo, channel=channel, t_s=t)
-        a_demand = np.clip(law.step(received, control_period_s), -mode.max_decel_mps2, mode.max_accel_mps2)
+        command, a_demand, lag_state = actuate_acceleration(
+            law.step(received, control_period_s), command, lag_state, max_accel_mps2=mode.max_accel_mps2,
+            max_decel_mps2=mode.max_decel_mps2, period_s=control_period_s,
+            max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit else None, lag_s=actuator_lag_s)
         for k in range(1, n_trains):
             grade = float(route.grade_at(x[k] - 0.5 * (n_per - 1) * c.length_m))  # at the centre of mass
             demand[k] = m_eq * a_demand[k - 1] + davis(v[k]) + mass * c.gravity_mps2 * grade / (1 + grade * grade) ** 0.5
@@ -551,4 +572,5 @@ def simulate_train_platoon(
                                    "wheel_rail_fz_psd_vehicle": int(k3)},
                             metadata={"train": train, "dt_s": dt_s, "control_period_s": control_period_s,
                                       "spacing_m": spacing_m, "headway_s": headway_s,
-                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode})
+                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode,
+                                      "actuator_lag_s": actuator_lag_s, "jerk_limit": jerk_limit})

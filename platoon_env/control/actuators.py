@@ -85,3 +85,61 @@ def car_actuation_arrays(p: CarParams, force_n, speed_mps):
                                max_friction_brake_force_n=p.max_friction_brake_force_n,
                                max_regen_brake_force_n=p.max_regen_brake_force_n,
                                max_regen_brake_power_w=p.max_regen_brake_power_w)
+
+
+# ---------------------------------------------------------------------------------------------
+# Acceleration command -> what the powertrain and brakes deliver (limits, jerk, first-order lag)
+# ---------------------------------------------------------------------------------------------
+
+#: First-order lag from the demanded to the delivered acceleration of a car [s]. Ploeg et al.,
+#: "Design and experimental evaluation of cooperative adaptive cruise control", ITSC 2011, and
+#: Ploeg, van de Wouw, Nijmeijer, IEEE TCST 22(2), 2014, identify about 0.1 s on their test
+#: cars; CACC design studies use 0.1-0.5 s (Rajamani, *Vehicle Dynamics and Control*, ch. 5-7).
+CAR_ACTUATOR_LAG_S = 0.1
+
+#: The same for a metro train [s]: traction and electro-pneumatic brake build-up is slower than a
+#: car's, of the order of 0.5-1.5 s for the friction brake; 0.7 s is a value inside that range
+#: (no single published figure: use your own fleet's when you have it).
+TRAIN_ACTUATOR_LAG_S = 0.7
+
+
+def check_actuator_lag(owner: str, lag_s: float) -> float:
+    """A first-order lag time constant [s] in [0, 5] (0: the command is delivered at once)."""
+    from .._validation import check_range
+
+    return check_range(owner, "actuator_lag_s", lag_s, 0.0, 5.0, unit="s")
+
+
+def actuate_acceleration(demand_mps2, prev_command_mps2, lag_state_mps2, *, max_accel_mps2: float,
+                         max_decel_mps2: float, period_s: float, max_jerk_mps3: float | None = None,
+                         lag_s: float = 0.0):
+    """One control period of the followers' actuation, over arrays of any shape (e.g. (B, N)).
+
+    1. the demand is clipped to ``[-max_decel_mps2, max_accel_mps2]``;
+    2. with ``max_jerk_mps3`` (None: off) its change from ``prev_command_mps2`` is limited to
+       ``max_jerk_mps3 * period_s`` (the drive mode's jerk limit, a rate limit on the command);
+    3. with ``lag_s > 0`` the delivered acceleration ``y`` follows the command ``u`` (held over
+       the period) as ``tau dy/dt = u - y``, from ``lag_state_mps2`` (``y`` at the period's
+       start). The vehicle gets the exact mean of ``y`` over the period,
+       ``u + (y0 - u) (tau / T) (1 - exp(-T / tau))``, so that a point mass driven by it has,
+       at every control instant, the speed of the continuous lag's response (the dynamics take
+       one constant force per period); ``y`` at the end, ``u + (y0 - u) exp(-T / tau)``, is
+       the new state. ``lag_s = 0`` delivers the command itself, unchanged.
+
+    Returns ``(command, delivered_mean, new_lag_state)`` [m/s^2]; the caller keeps ``command``
+    (for the next jerk limit) and ``new_lag_state``.
+    """
+    import numpy as np
+
+    u = np.clip(np.asarray(demand_mps2, dtype=float), -max_decel_mps2, max_accel_mps2)
+    if max_jerk_mps3 is not None:
+        step = max_jerk_mps3 * period_s
+        prev = np.asarray(prev_command_mps2, dtype=float)
+        u = np.clip(u, prev - step, prev + step)
+    if lag_s <= 0.0:
+        return u, u, u.copy()
+    y0 = np.asarray(lag_state_mps2, dtype=float)
+    decay = np.exp(-period_s / lag_s)
+    mean = u + (y0 - u) * (lag_s / period_s) * (1.0 - decay)
+    end = u + (y0 - u) * decay
+    return u, mean, end

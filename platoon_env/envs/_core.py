@@ -8,7 +8,9 @@ per control period. The physics pipeline per period is the one of
 1. the leader's cruise control gives its T/B force from the route limits;
 2. each follower's acceleration demand (from its action, or from the adaptive law for the
    non-learning followers) is clipped to the drive mode's limits and, if ``jerk_limit``, rate
-   limited at the mode's jerk; it becomes a force ``m_eq a + resistance(v) + m g sin(grade)``;
+   limited at the mode's jerk, then delayed by the first-order ``actuator_lag_s``
+   (:func:`~platoon_env.control.actuators.actuate_acceleration`, as the simulation driver); the
+   delivered acceleration becomes a force ``m_eq a + resistance(v) + m g sin(grade)``;
 3. forces become wheel torques (cars: :func:`~platoon_env.control.actuators.car_actuation_arrays`,
    regenerative first, friction rest) or per-carriage traction and brake forces (trains:
    :func:`~platoon_env.dynamics.rail_params.distribute_train_force`);
@@ -36,7 +38,7 @@ import numpy as np
 
 from .._validation import ParameterError
 from ..control import MULTIBODY_LAW_PARAMS, Received
-from ..control.actuators import car_actuation_arrays
+from ..control.actuators import actuate_acceleration, car_actuation_arrays
 from ..dynamics import car_kernel as ck
 from ..dynamics.rail_params import distribute_train_force
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
@@ -467,6 +469,8 @@ class PlatoonCore:
         self.gap_rate = np.zeros((self.B, self.N))
         self.jerk = np.zeros((self.B, self.N))
         self.cmd = np.zeros((self.B, self.N))
+        self.delivered = np.zeros((self.B, self.N))  # period-mean delivered acceleration [m/s^2]
+        self.lag_state = np.zeros((self.B, self.N))  # actuator lag output at the period's end [m/s^2]
         self.mean_accel = np.zeros((self.B, self.N))
         self._rx = np.zeros((self.B, self.N, self.V, 3))
         self._age = np.zeros((self.B, self.N, self.V))
@@ -589,6 +593,8 @@ class PlatoonCore:
         self.prev_cmd[b] = 0.0
         self.prev_action[b] = 0.0
         self.cmd[b] = 0.0
+        self.delivered[b] = 0.0
+        self.lag_state[b] = 0.0
         self.jerk[b] = 0.0
         self.mean_accel[b] = 0.0
         self.rewards[b] = 0.0
@@ -715,10 +721,10 @@ class PlatoonCore:
         cfg = self.cfg
         dt = self.dt
         demand = np.asarray(accel_demand, dtype=float).reshape(self.B, self.N)
-        cmd = np.clip(demand, -self.max_decel, self.max_accel)
-        if cfg.jerk_limit:
-            step = self.mode.max_jerk_mps3 * dt
-            cmd = np.clip(cmd, self.prev_cmd - step, self.prev_cmd + step)
+        cmd, delivered, lag_state = actuate_acceleration(
+            demand, self.prev_cmd, self.lag_state, max_accel_mps2=self.max_accel, max_decel_mps2=self.max_decel,
+            period_s=dt, max_jerk_mps3=self.mode.max_jerk_mps3 if cfg.jerk_limit else None,
+            lag_s=cfg.actuator_lag_s)
         plant = self.plant
         front = plant.body_positions()[:, 0] + plant.front_offset_m
         v = plant.speeds()
@@ -730,7 +736,7 @@ class PlatoonCore:
                 continue
             leader_force[b] = self.cruise[b].force_demand(float(front[b]), float(v[b, 0]), dt)
         v_old = v.copy()
-        plant.advance(leader_force, cmd)
+        plant.advance(leader_force, delivered)
         active = np.ones(self.B, dtype=bool)
         for b, (cols, acc) in saved.items():
             plant.restore_columns(b, cols)
@@ -741,6 +747,8 @@ class PlatoonCore:
             return
         self.cmd[which] = cmd[which]
         self.prev_cmd[which] = cmd[which]
+        self.delivered[which] = delivered[which]
+        self.lag_state[which] = lag_state[which]
         act = self.accel_to_action(demand) if actions is None else np.asarray(actions, dtype=float).reshape(self.B, self.N)
         self.prev_action[which] = np.clip(act[which], -1.0, 1.0)
         self.t[which] = self.steps[which] * dt + dt
@@ -817,6 +825,7 @@ class PlatoonCore:
             "speed_mps": self.plant.speeds()[b, 1:],
             "accel_mps2": self.plant.accel[b, 1:],
             "accel_command_mps2": self.cmd[b],
+            "accel_delivered_mps2": self.delivered[b],
             "force_demand_n": self.plant.force[b, 1:],
             "traction_power_w": self.plant.traction_power[b, 1:],
             "jerk_mps3": self.jerk[b],

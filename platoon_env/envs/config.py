@@ -80,6 +80,13 @@ class PlatoonEnvConfig:
     #: car episodes with a collision, against 1-11 m and none without it). Comfort enters the
     #: reward through the jerk term instead; switch it on to train jerk-limited policies
     jerk_limit: bool = False
+    #: first-order lag [s] from each follower's (limited) acceleration command to what its
+    #: powertrain and brakes deliver (:func:`~platoon_env.control.actuators.actuate_acceleration`,
+    #: the simulation driver's ``actuator_lag_s`` too). 0 (default): delivered at once, as before.
+    #: Literature values: ``CAR_ACTUATOR_LAG_S`` = 0.1 s (Ploeg et al. 2011),
+    #: ``TRAIN_ACTUATOR_LAG_S`` = 0.7 s (in ``platoon_env.control.actuators``); the
+    #: ``*-actuator`` scenario suites use them
+    actuator_lag_s: float = 0.0
     #: length of a vehicle for the bumper gap [m] (trains: one carriage, the gap is coupler face
     #: to coupler face between the trains)
     vehicle_length_m: float = 4.9
@@ -165,6 +172,9 @@ class PlatoonEnvConfig:
         check_range(o, "packet_loss", self.packet_loss, 0.0, 1.0, hi_open=True)
         check_range(o, "beacon_period_s", self.beacon_period_s, 0.0, 2.0, unit="s")
         check_range(o, "dt_s", self.dt_s, 1e-6, 1e-3, unit="s")
+        from ..control.actuators import check_actuator_lag
+
+        check_actuator_lag(o, self.actuator_lag_s)
         check_range(o, "control_period_s", self.control_period_s, 1e-3, 1.0, unit="s")
         n = round(self.control_period_s / self.dt_s)
         if abs(n * self.dt_s - self.control_period_s) > 1e-9 * self.control_period_s:
