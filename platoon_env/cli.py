@@ -1,4 +1,4 @@
-"""Command line: ``platoon simulate car|train|single-car``.
+"""Command line: ``platoon simulate car|train|single-car`` and ``platoon evaluate``.
 
 ``car`` and ``train`` are the paper's two case studies (6 cars on the built-in road, 3 metro
 trains of 6 carriages on the built-in line). Each writes ``DIR/records.h5`` (100 Hz),
@@ -48,11 +48,117 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--jerk-limit", action="store_true", help="rate-limit the followers' acceleration command")
     sim.add_argument("--route", default=None, help="route file (.json or .csv) instead of the built-in one")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev = sub.add_parser("evaluate", help="run policies on a scenario suite; results, aggregates with 95 % intervals, "
+                                         "table and plots", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ev.add_argument("--suite", action="append", default=None, metavar="NAME",
+                    help="scenario suite (repeatable), e.g. car-nominal; --list shows them")
+    ev.add_argument("--split", default="held-out", choices=["train", "validation", "held-out"], help="split")
+    ev.add_argument("--route", default=None, metavar="FILE",
+                    help="run the suites' conditions on this route (.json or .csv) instead of the split's")
+    ev.add_argument("--policy", action="append", default=None, metavar="P",
+                    help="adaptive, acc, path, ploeg, random, a model path or pretrained:NAME, optionally as "
+                         "LABEL=P (entries with one label are aggregated as training seeds); repeatable")
+    ev.add_argument("--episodes", type=int, default=3, metavar="K", help="episodes (seeds) per scenario and policy")
+    ev.add_argument("--episode-length", type=float, default=None, metavar="S",
+                    help="episode length [s] (default: the suite's, 60 s)")
+    ev.add_argument("--out", default="runs/evaluate", metavar="DIR", help="output directory")
+    ev.add_argument("--bootstrap-reps", type=int, default=2000, metavar="N", help="bootstrap resamples")
+    ev.add_argument("--no-figures", action="store_true", help="no plots")
+    ev.add_argument("--list", action="store_true", help="print the suites and the pretrained policies, and exit")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
+def _evaluate(parser: argparse.ArgumentParser, args) -> int:
+    """``platoon evaluate``: check every option first (errors name it), then run."""
+    from pathlib import Path
+
+    from agents.resolve import BASELINES, PRETRAINED_PREFIX, list_pretrained
+
+    from ._validation import ParameterError
+    from .scenarios import SUITES
+    from .scenarios.evaluate import evaluate, parse_policy_args, write_outputs
+
+    if args.list:
+        print("suites (name, version, family, conditions: description):")
+        for s in SUITES.values():
+            print(f"  {s.name:<16} v{s.version}  {s.family:<5}  {len(s.conditions)} conditions: {s.description}")
+        have = list_pretrained()
+        print("pretrained policies: " + (", ".join(f"pretrained:{n}" for n in have) if have else "none shipped"))
+        print("baselines: " + ", ".join(BASELINES))
+        return 0
+    if not args.suite:
+        parser.error("argument --suite: required (one or more of: " + ", ".join(SUITES) + ")")
+    for name in args.suite:
+        if name not in SUITES:
+            parser.error(f"argument --suite: unknown suite {name!r}; allowed: {', '.join(SUITES)}")
+    if not args.policy:
+        parser.error("argument --policy: required (e.g. --policy adaptive)")
+    if args.episodes < 1:
+        parser.error(f"argument --episodes: {args.episodes} must be >= 1")
+    if args.bootstrap_reps < 100:
+        parser.error(f"argument --bootstrap-reps: {args.bootstrap_reps} must be >= 100")
+    try:
+        entries = parse_policy_args(args.policy)
+    except ParameterError as e:
+        parser.error(f"argument --policy: {e}")
+    pretrained = list_pretrained()
+    for e in entries:
+        spec = e.spec
+        if spec in BASELINES or Path(spec).exists():
+            continue
+        if spec.startswith(PRETRAINED_PREFIX):
+            if spec[len(PRETRAINED_PREFIX):] in pretrained:
+                continue
+            parser.error(f"argument --policy: no pretrained policy {spec!r}; available: "
+                         f"{', '.join(pretrained) if pretrained else 'none shipped'}")
+        parser.error(f"argument --policy: {spec!r} is neither a baseline ({', '.join(BASELINES)}), nor "
+                     "pretrained:NAME, nor an existing model path")
+    suites = [SUITES[n] for n in args.suite]
+    scenarios = [sc for s in suites for sc in s.scenarios(args.split)]
+    if args.route is not None:
+        from .route import load_route
+
+        try:
+            route = load_route(args.route)
+        except (ParameterError, OSError, ValueError) as e:
+            parser.error(f"argument --route: {e}")
+        want = {"car": "road", "train": "track"}
+        for s in suites:
+            if want[s.family] != route.kind:
+                parser.error(f"argument --route: {args.route!r} is a {route.kind}; suite {s.name} needs a "
+                             f"{want[s.family]}")
+        unique = {}
+        for sc in scenarios:
+            moved = sc.on_route(args.route)
+            unique.setdefault(moved.name, moved)
+        scenarios = list(unique.values())
+    if args.episode_length is not None:
+        from .envs.config import CarPlatoonConfig
+
+        try:
+            CarPlatoonConfig(episode_length_s=args.episode_length)
+        except ParameterError as e:
+            parser.error(f"argument --episode-length: {e}")
+    rows, skipped = evaluate(scenarios, entries, args.episodes, episode_length_s=args.episode_length,
+                             progress=not args.quiet)
+    meta = {"suites": ", ".join(args.suite), "suite_versions": {s.name: s.version for s in suites},
+            "split": args.split, "route": args.route, "episodes": args.episodes,
+            "episode_length_s": args.episode_length, "policies": [e.__dict__ for e in entries]}
+    out = write_outputs(Path(args.out), rows, skipped, meta, reps=args.bootstrap_reps, figures=not args.no_figures)
+    print(out["markdown"].read_text())
+    print(f"wrote {out['results_json']}, {out['results_csv']}, {out['markdown']}"
+          + (f" and {len(out['figures'])} figure(s)" if out["figures"] else ""))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command == "evaluate":
+        return _evaluate(parser, args)
+    if not 0.0 <= args.actuator_lag <= 5.0:
+        parser.error(f"argument --actuator-lag: {args.actuator_lag:g} s is outside the allowed range [0, 5] s")
 
     from pathlib import Path
 

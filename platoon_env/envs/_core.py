@@ -147,7 +147,7 @@ class _CarPlant(_PlantBase):
         self.B = n_platoons
         self.route = route
         self.sim = CarPlatoonDynamics(self.base, n_cars=self.n_veh, n_platoons=n_platoons, routes=route,
-                                      dt_s=cfg.dt_s, record_interval_s=cfg.control_period_s,
+                                      dt_s=cfg.dt_s, record_interval_s=cfg.record_interval_s or cfg.control_period_s,
                                       irregularity_seeds=[pool_seeds[0]] * n_platoons)
         self.grid_m = self.sim.road_grid_m
         k = len(pool_seeds)
@@ -171,6 +171,7 @@ class _CarPlant(_PlantBase):
         self.accel = np.zeros(shape)
         self.traction_power = np.zeros(shape)
         self.force = np.zeros(shape)
+        self.last_records = None  # the dynamics records of the last step
 
     def _table(self, k: int) -> None:
         if not self.filled[k]:
@@ -199,6 +200,10 @@ class _CarPlant(_PlantBase):
         self.accel[b] = 0.0
         self.traction_power[b] = 0.0
         self.force[b] = 0.0
+
+    def comfort_bodies(self) -> np.ndarray:
+        """Record index of each follower's carbody for ride comfort (cars: the car itself)."""
+        return np.arange(1, self.n_veh)
 
     def leader_cruise(self, b: int, route, mode):
         from ..control.cruise import LeaderCruiseControl
@@ -236,7 +241,7 @@ class _CarPlant(_PlantBase):
         self.force = forces
         self.traction_power = traction * np.abs(v)
         # a platoon whose state blew up gets zero torques (it is frozen and flagged by the kernel)
-        self.sim.advance(_finite(drive, nan=0.0, posinf=0.0, neginf=0.0),
+        self.last_records = self.sim.advance(_finite(drive, nan=0.0, posinf=0.0, neginf=0.0),
                          _finite(brake, nan=0.0, posinf=0.0, neginf=0.0), self.dt)
         # acceleration (observed, broadcast): the centre of mass's mean over the period, as in
         # the simulation driver (the carbody's instantaneous one carries the suspension vibrations)
@@ -259,7 +264,7 @@ class _TrainPlant(_PlantBase):
         self.B = n_platoons
         self.route = route
         self.sim = TrainPlatoonDynamics(self.base, n_trains=self.n_veh, n_platoons=n_platoons, routes=route,
-                                        dt_s=cfg.dt_s, record_interval_s=cfg.control_period_s,
+                                        dt_s=cfg.dt_s, record_interval_s=cfg.record_interval_s or cfg.control_period_s,
                                         irregularity_seeds=[pool_seeds[0]] * n_platoons, rail="dry")
         self.grid_m = self.sim.track_grid_m
         k = len(pool_seeds)
@@ -292,6 +297,7 @@ class _TrainPlant(_PlantBase):
         self.accel = np.zeros(shape)
         self.traction_power = np.zeros(shape)
         self.force = np.zeros(shape)
+        self.last_records = None  # the dynamics records of the last step
 
     def _table(self, k: int) -> None:
         if not self.filled[k]:
@@ -333,6 +339,11 @@ class _TrainPlant(_PlantBase):
         self.accel[b] = 0.0
         self.traction_power[b] = 0.0
         self.force[b] = 0.0
+
+    def comfort_bodies(self) -> np.ndarray:
+        """Record index of each follower train's carbody for ride comfort: its carriage 3, as
+        the simulation driver's comfort figures."""
+        return self.fronts[1:] + min(2, self.n_per - 1)
 
     def leader_cruise(self, b: int, route, mode):
         from ..control.cruise import LeaderCruiseControl
@@ -395,7 +406,7 @@ class _TrainPlant(_PlantBase):
                 power[b, t] = sum(s.traction_n) * abs(v[b, t])
         self.force = demand
         self.traction_power = power
-        self.sim.advance(trac, fric, self.dt)
+        self.last_records = self.sim.advance(trac, fric, self.dt)
         self.accel = _finite((self.speeds() - v) / self.dt)  # the centre of mass's mean over the period
 
 
@@ -794,6 +805,27 @@ class PlatoonCore:
         term = collided.any(axis=1)
         self.terminated[which] = term
         self.truncated[which] = ~term & ((self.steps[which] >= self.max_steps) | at_end | failed)
+
+    # ------------------------------------------------------------------ evaluation signals
+    def vertical_accel_last_step(self, b: int) -> tuple[float, np.ndarray]:
+        """Carbody vertical acceleration of each follower of platoon ``b`` over the last step:
+        ``(sample rate [Hz], (N, k) samples [m/s^2])`` (cars: each car; trains: carriage 3 of each
+        follower train). Sampled at ``record_interval_s`` (set it to 0.01 s for ride comfort:
+        one sample per control period otherwise)."""
+        rec = self.plant.last_records
+        if rec is None:
+            raise RuntimeError("vertical_accel_last_step: no step since the environment was built")
+        az = rec.data[b][self.plant.comfort_bodies(), :, rec.channels.index("az_mps2")]
+        return 1.0 / self.plant.sim.record_interval_s, az.copy()
+
+    def follower_speed_limits(self, b: int) -> np.ndarray:
+        """(N,) legal speed limit [m/s] over each follower of platoon ``b`` (the route's limits,
+        not the leader's scaled ones): the lower of the limits at its front and at its rear (a
+        limit holds until the rear has cleared it)."""
+        plant = self.plant
+        front = plant.body_positions()[b, 1:] + plant.front_offset_m
+        rear = plant.rear_positions()[b, 1:] - plant.front_offset_m
+        return np.minimum(np.asarray(self.route.speed_limit_at(front)), np.asarray(self.route.speed_limit_at(rear)))
 
     # ------------------------------------------------------------------ global state / infos
     def global_state(self, b: int) -> np.ndarray:

@@ -69,6 +69,9 @@ class PlatoonEnvConfig:
     control_period_s: float = 0.1
     #: dynamics integration step [s] (0.1 ms: the stiff tyre/contact modes need it)
     dt_s: float = 1e-4
+    #: sampling interval of the dynamics records of a step [s] (None: one per control period);
+    #: evaluation sets 0.01 s for ride comfort (``PlatoonCore.vertical_accel_last_step``)
+    record_interval_s: float | None = None
     #: episode length [s of simulated time]; the episode is truncated after it
     episode_length_s: float = 60.0
     #: drive mode of the followers (action scaling, jerk limit) and of the leader by default
@@ -176,6 +179,8 @@ class PlatoonEnvConfig:
 
         check_actuator_lag(o, self.actuator_lag_s)
         check_range(o, "control_period_s", self.control_period_s, 1e-3, 1.0, unit="s")
+        if self.record_interval_s is not None:
+            check_range(o, "record_interval_s", self.record_interval_s, self.dt_s, self.control_period_s, unit="s")
         n = round(self.control_period_s / self.dt_s)
         if abs(n * self.dt_s - self.control_period_s) > 1e-9 * self.control_period_s:
             raise ParameterError(f"{o}.control_period_s = {self.control_period_s:.6g} s must be a whole multiple of "

@@ -147,14 +147,15 @@ def _family_suites(family: str) -> list[Suite]:
     car = family == "car"
     lag = CAR_ACTUATOR_LAG_S if car else TRAIN_ACTUATOR_LAG_S
     p = f"{family}-"
-    vehicle = "cars" if car else "metro trains"
+    vehicle = "car" if car else "train"
+    lag_name = "CAR_ACTUATOR_LAG_S" if car else "TRAIN_ACTUATOR_LAG_S"
     return [
         Suite(p + "nominal", 1, family,
               f"the paper's {vehicle} case: ideal V2V, ideal actuation, dry, nominal masses, +-0.25 m initial "
               "errors; PF and PLF",
               (("PF", {"topology": "PF"}), ("PLF", {"topology": "PLF"}))),
         Suite(p + "actuator", 1, family,
-              f"first-order powertrain/brake lag ({lag:g} s, the literature value, and {2 * lag:g} s), with and "
+              f"first-order powertrain/brake lag ({lag:g} s = {lag_name}, and {2 * lag:g} s), with and "
               "without the drive mode's jerk limit; PF",
               ((f"lag{lag:g}", {"actuator_lag_s": lag}),
                (f"lag{lag:g}-jerk", {"actuator_lag_s": lag, "jerk_limit": True}),

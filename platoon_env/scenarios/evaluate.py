@@ -1,0 +1,319 @@
+"""``platoon evaluate``: run policies on a suite's scenarios and aggregate with confidence intervals.
+
+One row per scenario x policy x episode (:data:`ROW_METRICS`, SI units), computed from the env's
+per-step infos with :mod:`platoon_env.metrics`:
+
+* ``spacing_rms_m``, ``spacing_max_m``: RMS and max |spacing error| over all followers and steps;
+* ``jerk_rms_mps3``: RMS over the followers of :func:`~platoon_env.metrics.jerk_stats` of each
+  follower's period-mean acceleration (the control rate);
+* ``iso2631_wk_rms_mps2``: ISO 2631-1 Wk-weighted RMS of the carbody vertical acceleration at
+  100 Hz (cars: each follower; trains: carriage 3 of each follower train), mean over followers;
+* ``energy_j``: traction energy of all followers (regenerated energy not deducted);
+* ``min_gap_m``: smallest bumper (coupler-face) gap; ``min_ttc_s``: smallest time to collision
+  at constant speeds (None: no follower ever closed in);
+* ``collision``: a gap fell below the env's ``min_gap_m`` (the episode ended there);
+* ``max_overspeed_mps``: largest excess of a follower's speed over the legal limit (0 if never).
+
+Aggregates per suite and policy (and per scenario and policy): interquartile mean (IQM) with
+95 % stratified-bootstrap intervals over the episodes (and training seeds: policies given the
+same label) and scenarios, from ``rliable`` (Agarwal et al., NeurIPS 2021); the collision rate
+as a mean with its interval; ``min_gap_m`` and ``min_ttc_s`` as the worst case over episodes.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from .._validation import ParameterError
+from .suites import Scenario
+
+ROW_METRICS = ("spacing_rms_m", "spacing_max_m", "jerk_rms_mps3", "iso2631_wk_rms_mps2", "energy_j", "min_gap_m",
+               "min_ttc_s", "collision", "max_overspeed_mps")
+#: aggregated as IQM with an interval
+IQM_METRICS = ("spacing_rms_m", "spacing_max_m", "jerk_rms_mps3", "iso2631_wk_rms_mps2", "energy_j",
+               "max_overspeed_mps")
+#: the ride-comfort records' sampling interval [s] (the paper's 100 Hz)
+COMFORT_RECORD_INTERVAL_S = 0.01
+
+
+@dataclass(frozen=True)
+class PolicyEntry:
+    """A policy to evaluate: ``spec`` (see :func:`agents.resolve.make_policy`) under ``label``
+    (entries with the same label are one policy's training seeds, aggregated together)."""
+
+    label: str
+    spec: str
+    instance: int = 0
+
+
+def parse_policy_args(values: Sequence[str]) -> list[PolicyEntry]:
+    """``LABEL=SPEC`` or ``SPEC`` (the label is then the spec) -> entries, instances numbered per label."""
+    out, count = [], {}
+    for v in values:
+        label, spec = v.split("=", 1) if "=" in v and not v.startswith("pretrained:") else (v, v)
+        if not label or not spec:
+            raise ParameterError(f"--policy {v!r}: expected SPEC or LABEL=SPEC")
+        out.append(PolicyEntry(label, spec, count.get(label, 0)))
+        count[label] = count.get(label, 0) + 1
+    return out
+
+
+def _episode_metrics(steps: list[dict], az: list[np.ndarray], fs_az: float, limits: list[np.ndarray],
+                     dt: float) -> dict:
+    from ..metrics import (iso2631_weighted_rms, jerk_stats, min_gap_m, time_to_collision_s,
+                           traction_and_regenerated_energy)
+
+    def col(key):  # (N, T)
+        return np.array([s[key] for s in steps]).T
+
+    err, gap, rel, speed = col("spacing_error_m"), col("gap_m"), col("relative_speed_mps"), col("speed_mps")
+    accel, power = col("accel_mps2"), col("traction_power_w")
+    jerk = np.atleast_1d(jerk_stats(accel, 1.0 / dt)["rms_mps3"]) if err.shape[1] >= 2 else np.zeros(1)
+    wk = np.atleast_1d(iso2631_weighted_rms(np.concatenate(az, axis=1), fs_az, "Wk"))
+    # traction power is force x speed: integrated as a "force" at unit speed
+    energy = np.atleast_1d(traction_and_regenerated_energy(power, np.ones_like(power), 1.0 / dt)["traction_j"]) \
+        if err.shape[1] >= 2 else power.sum(axis=1) * dt
+    _, ttc = time_to_collision_s(gap, -rel)
+    ttc_min = float(np.min(ttc))
+    over = float(np.max(speed - np.array(limits).T))
+    return {
+        "spacing_rms_m": float(np.sqrt(np.mean(err ** 2))),
+        "spacing_max_m": float(np.max(np.abs(err))),
+        "jerk_rms_mps3": float(np.sqrt(np.mean(jerk ** 2))),
+        "iso2631_wk_rms_mps2": float(np.mean(wk)),
+        "energy_j": float(np.sum(energy)),
+        "min_gap_m": float(np.min(min_gap_m(gap))),
+        "min_ttc_s": ttc_min if math.isfinite(ttc_min) else None,
+        "collision": bool(any(any(s["collision"]) for s in steps)),
+        "max_overspeed_mps": max(over, 0.0),
+    }
+
+
+def rollout(env, policy, seed: int) -> dict:
+    """One episode of ``policy`` on the parallel env ``env`` from ``env.reset(seed=seed)``: the
+    metrics of :data:`ROW_METRICS` plus ``steps``, ``sim_time_s`` and ``numerical_failure``."""
+    core = env.core
+    obs, _ = env.reset(seed=int(seed))
+    policy.reset(int(seed))
+    agents = list(env.possible_agents)
+    steps, az, limits = [], [], []
+    fs_az, failed = 0.0, False
+    while env.agents:
+        obs, _, _, _, infos = env.step(policy.act(obs))
+        steps.append({k: [infos[a][k] for a in agents] for k in ("spacing_error_m", "gap_m", "relative_speed_mps",
+                                                                 "speed_mps", "accel_mps2", "traction_power_w",
+                                                                 "collision")})
+        fs_az, chunk = core.vertical_accel_last_step(0)
+        az.append(chunk)
+        limits.append(core.follower_speed_limits(0))
+        failed = failed or bool(infos[agents[0]]["numerical_failure"])
+    row = _episode_metrics(steps, az, fs_az, limits, env.config.control_period_s)
+    row.update(steps=len(steps), sim_time_s=len(steps) * env.config.control_period_s, numerical_failure=failed)
+    return row
+
+
+def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], episodes: int, *,
+             episode_length_s: float | None = None, progress: bool = False):
+    """Run every policy on every scenario for ``episodes`` episodes (the scenario's first seeds).
+
+    Returns ``(rows, skipped)``: one dict per scenario x policy x episode, and the
+    (scenario, policy) pairs that could not run, with the reason (e.g. PATH CACC without a leader
+    link, a suite that needs an env field this version lacks).
+    """
+    from agents.resolve import make_policy
+
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ParameterError(f"episodes = {episodes!r} must be an integer >= 1")
+    scenarios = list(scenarios)
+    rows, skipped = [], []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(scenarios) * len(policies) * episodes, unit="episode", desc="evaluating")
+    for sc in scenarios:
+        missing = sc.missing_fields()
+        if missing:
+            for p in policies:
+                skipped.append({"scenario": sc.name, "policy": p.label, "policy_spec": p.spec,
+                                "reason": f"needs env config field(s) {', '.join(missing)}, not in this version"})
+            if bar:
+                bar.update(len(policies) * episodes)
+            continue
+        overrides = {"record_interval_s": COMFORT_RECORD_INTERVAL_S}
+        if episode_length_s is not None:
+            overrides["episode_length_s"] = float(episode_length_s)
+        env = sc.make_env(**overrides)
+        for p in policies:
+            try:
+                policy = make_policy(p.spec, env)
+            except ParameterError as e:  # a baseline that cannot run on this configuration
+                skipped.append({"scenario": sc.name, "policy": p.label, "policy_spec": p.spec, "reason": str(e)})
+                if bar:
+                    bar.update(episodes)
+                continue
+            for seed in sc.seeds[:episodes]:
+                t = time.perf_counter()
+                row = rollout(env, policy, seed)
+                rows.append({"suite": sc.suite, "suite_version": sc.suite_version, "split": sc.split,
+                             "scenario": sc.name, "condition": sc.condition, "route": sc.route or "builtin",
+                             "policy": p.label, "policy_spec": p.spec, "policy_instance": p.instance,
+                             "seed": int(seed), **row, "wall_s": time.perf_counter() - t})
+                if bar:
+                    bar.update(1)
+    if bar:
+        bar.close()
+    return rows, skipped
+
+
+# --------------------------------------------------------------------------------------------
+# aggregation
+# --------------------------------------------------------------------------------------------
+
+def _score_matrix(rows: list[dict], metric: str) -> np.ndarray | None:
+    """(runs, scenarios) matrix of one policy's rows: runs = instance x seed; None if ragged."""
+    by_sc: dict[str, list] = {}
+    for r in sorted(rows, key=lambda r: (r["scenario"], r["policy_instance"], r["seed"])):
+        v = r[metric]
+        by_sc.setdefault(r["scenario"], []).append(float(v))
+    cols = list(by_sc.values())
+    if not cols or len({len(c) for c in cols}) != 1:
+        return None
+    return np.array(cols).T
+
+
+def aggregate(rows: list[dict], *, by: str = "suite", reps: int = 2000, seed: int = 0) -> list[dict]:
+    """Aggregates per ``by`` ("suite" or "scenario") and policy (see the module docstring)."""
+    from rliable import library as rly
+    from rliable import metrics as rlm
+
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        groups.setdefault((r[by], r["policy"]), []).append(r)
+    out = []
+    for (key, label), rs in groups.items():
+        agg = {by: key, "policy": label, "episodes": len(rs), "scenarios": len({r["scenario"] for r in rs}),
+               "instances": len({r["policy_instance"] for r in rs})}
+        for metric, fn, name in [(m, rlm.aggregate_iqm, "iqm") for m in IQM_METRICS] + [
+                ("collision", rlm.aggregate_mean, "rate")]:
+            scores = _score_matrix(rs, metric)
+            if scores is None:
+                agg[f"{metric}_{name}"] = None
+                continue
+            with warnings.catch_warnings():  # arch (under rliable) deprecates the RandomState argument
+                warnings.simplefilter("ignore", FutureWarning)
+                point, ci = rly.get_interval_estimates({label: scores}, lambda s, fn=fn: np.array([fn(s)]),
+                                                       reps=reps, random_state=np.random.RandomState(seed))
+            agg[f"{metric}_{name}"] = float(point[label][0])
+            agg[f"{metric}_ci95"] = [float(ci[label][0, 0]), float(ci[label][1, 0])]
+        agg["min_gap_m_worst"] = float(min(r["min_gap_m"] for r in rs))
+        ttc = [r["min_ttc_s"] for r in rs if r["min_ttc_s"] is not None]
+        agg["min_ttc_s_worst"] = float(min(ttc)) if ttc else None
+        agg["numerical_failures"] = int(sum(r["numerical_failure"] for r in rs))
+        out.append(agg)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# outputs
+# --------------------------------------------------------------------------------------------
+
+def _fmt_ci(a: dict, metric: str, kind: str, digits: int) -> str:
+    v = a.get(f"{metric}_{kind}")
+    if v is None:
+        return "n/a"
+    lo, hi = a[f"{metric}_ci95"]
+    return f"{v:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def markdown_table(aggregates: list[dict], by: str = "suite") -> str:
+    """The aggregates as a Markdown table (IQM [95 % CI]; collision rate; worst gap and TTC)."""
+    head = (f"| {by} | policy | episodes | spacing RMS [m] | spacing max [m] | jerk RMS [m/s^3] | "
+            "ISO 2631 Wk RMS [m/s^2] | energy [kJ] | collision rate | min gap [m] | min TTC [s] | "
+            "max overspeed [m/s] |")
+    lines = [head, "|" + "---|" * 2 + "---:|" * 10]
+    for a in sorted(aggregates, key=lambda a: (a[by], a["policy"])):
+        e = dict(a)
+        for k in ("energy_j_iqm", "energy_j_ci95"):
+            if e.get(k) is not None:
+                e[k] = [x / 1e3 for x in e[k]] if isinstance(e[k], list) else e[k] / 1e3
+        ttc = "none" if a["min_ttc_s_worst"] is None else f"{a['min_ttc_s_worst']:.1f}"
+        lines.append(f"| {a[by]} | {a['policy']} | {a['episodes']} | {_fmt_ci(e, 'spacing_rms_m', 'iqm', 3)} | "
+                     f"{_fmt_ci(e, 'spacing_max_m', 'iqm', 3)} | {_fmt_ci(e, 'jerk_rms_mps3', 'iqm', 3)} | "
+                     f"{_fmt_ci(e, 'iso2631_wk_rms_mps2', 'iqm', 3)} | {_fmt_ci(e, 'energy_j', 'iqm', 0)} | "
+                     f"{_fmt_ci(e, 'collision', 'rate', 2)} | {a['min_gap_m_worst']:.2f} | {ttc} | "
+                     f"{_fmt_ci(e, 'max_overspeed_mps', 'iqm', 2)} |")
+    return "\n".join(lines) + "\n"
+
+
+def _plots(out: Path, aggregates: list[dict]) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    suites = sorted({a["suite"] for a in aggregates})
+    panels = (("spacing_rms_m", "spacing RMS [m]"), ("jerk_rms_mps3", "jerk RMS [m/s^3]"),
+              ("iso2631_wk_rms_mps2", "Wk RMS [m/s^2]"))
+    for suite in suites:
+        rs = sorted((a for a in aggregates if a["suite"] == suite), key=lambda a: a["policy"])
+        fig, axes = plt.subplots(1, len(panels), figsize=(4.0 * len(panels), 3.2), constrained_layout=True)
+        for ax, (metric, label) in zip(axes, panels):
+            names = [a["policy"] for a in rs if a.get(f"{metric}_iqm") is not None]
+            vals = np.array([a[f"{metric}_iqm"] for a in rs if a.get(f"{metric}_iqm") is not None])
+            ci = np.array([a[f"{metric}_ci95"] for a in rs if a.get(f"{metric}_iqm") is not None]).reshape(-1, 2)
+            y = np.arange(len(names))
+            ax.barh(y, vals, xerr=np.abs(ci.T - vals), color="tab:blue", alpha=0.7, capsize=3)
+            ax.set_yticks(y, names)
+            ax.set_xlabel(f"{label}, IQM, 95 % CI")
+            if metric == "spacing_rms_m" and len(vals) and vals.max() > 0 and vals.max() / max(vals.min(), 1e-9) > 50:
+                ax.set_xscale("log")
+        fig.suptitle(suite)
+        f = out / f"fig_{suite}.png"
+        fig.savefig(f, dpi=110)
+        plt.close(fig)
+        files.append(f)
+    return files
+
+
+def write_outputs(out_dir, rows: list[dict], skipped: list[dict], meta: dict, *, reps: int = 2000,
+                  figures: bool = True) -> dict:
+    """``results.json`` (the rows), ``results.csv``, ``aggregates.json``, ``results.md`` and
+    ``fig_<suite>.png`` into ``out_dir``; returns the paths and the aggregates."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(rows, indent=1))
+    cols = list(rows[0]) if rows else ["suite", "scenario", "policy", "seed", *ROW_METRICS]
+    with open(out / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r[k] is None else r[k]) for k in cols})
+    by_suite = aggregate(rows, by="suite", reps=reps) if rows else []
+    by_scenario = aggregate(rows, by="scenario", reps=reps) if rows else []
+    (out / "aggregates.json").write_text(json.dumps({"meta": meta, "by_suite": by_suite, "by_scenario": by_scenario,
+                                                     "skipped": skipped}, indent=1))
+    md = [f"# platoon evaluate: {meta.get('suites')} ({meta.get('split')})", "",
+          f"{meta.get('episodes')} episode(s) per scenario and policy, seeds from the split's list; "
+          "IQM with 95 % stratified-bootstrap intervals (rliable); collision rate: mean; min gap / TTC: worst case.",
+          "", "## Per suite", "", markdown_table(by_suite, "suite"), "## Per scenario", "",
+          markdown_table(by_scenario, "scenario")]
+    if skipped:
+        md += ["## Not run", ""] + [f"- {s['scenario']} / {s['policy']}: {s['reason']}" for s in skipped] + [""]
+    (out / "results.md").write_text("\n".join(md))
+    figs = _plots(out, by_suite) if figures and by_suite else []
+    return {"results_json": out / "results.json", "results_csv": out / "results.csv",
+            "aggregates": by_suite, "markdown": out / "results.md", "figures": figs}
+
+
+__all__ = ["COMFORT_RECORD_INTERVAL_S", "IQM_METRICS", "ROW_METRICS", "PolicyEntry", "aggregate", "evaluate",
+           "markdown_table", "parse_policy_args", "rollout", "write_outputs"]
