@@ -37,6 +37,13 @@ def test_cli_rejects_unknown_drive_mode(tmp_path):
         main(["simulate", "car", "--out", str(tmp_path), "--drive-mode", "fast", "--duration", "1", "--quiet"])
 
 
+def test_cli_rejects_a_negative_actuator_lag(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "car", "--out", str(tmp_path), "--actuator-lag", "-0.2", "--duration", "1", "--quiet"])
+    assert e.value.code == 2
+    assert "platoon: error: argument --actuator-lag: -0.2 s is outside the allowed range [0, 5] s" in capsys.readouterr().err
+
+
 REQUIRED_KEYS = ("max_abs_spacing_error_m", "steady_abs_spacing_error_m", "leader_speed_violations", "topology",
                  "sim_time_s", "wall_time_s", "vertical_accel_psd_peaks_hz", "iso2631_wk_rms_mps2", "sperling_wz",
                  "string_stability_l2", "string_stability_linf", "model_natural_frequencies_hz")

@@ -30,7 +30,8 @@ _COMMON_DOC = """
     Per agent ``Box(-1, 1, (1,), float32)``: a normalised acceleration demand; +1 is the drive mode's
     maximum acceleration, -1 its maximum deceleration. Values outside [-1, 1] are clipped; NaN or inf raises
     ``ValueError`` naming the agent. The demand is clipped to the mode's limits, optionally rate limited at
-    its jerk limit (``jerk_limit``, off by default as in the simulation driver), becomes a force ``m_eq a + resistance(v) + m g sin(grade)`` (the feed-forward of the simulation driver)
+    its jerk limit (``jerk_limit``, off by default as in the simulation driver), delayed by the first-order
+    powertrain/brake lag ``actuator_lag_s`` (0 by default), becomes a force ``m_eq a + resistance(v) + m g sin(grade)`` (the feed-forward of the simulation driver)
     and goes through the vehicle's traction/brake blending and limits.
 
     ## Rewards
@@ -92,7 +93,7 @@ class CarPlatoonParallelEnv(PlatoonParallelEnv):
     field of :class:`~platoon_env.envs.config.CarPlatoonConfig` (documented there with its SI default):
     ``n_followers``, ``topology``, ``spacing_policy``/``spacing_m``/``standstill_m``/``headway_s``, ``route``,
     ``irregularity`` ("A".."E" or None), ``friction``, ``delay_s``, ``packet_loss``, ``beacon_period_s``,
-    ``control_period_s``, ``episode_length_s``, ``drive_mode``, ``jerk_limit``, reward weights ``w_*`` and
+    ``control_period_s``, ``episode_length_s``, ``drive_mode``, ``jerk_limit``, ``actuator_lag_s``, reward weights ``w_*`` and
     ``collision_penalty``, observation scales, randomisation switches and ranges, ``car`` (CarParams).
     A bad value raises ``ParameterError`` naming the field and the allowed values.
 """ + _COMMON_DOC
