@@ -8,7 +8,9 @@
   (:func:`list_pretrained` lists them).
 
 Trained models and pretrained policies are loaded by ``agents.trained.load_trained_policy(path,
-env)``; a clear error says so if that loader is not installed.
+env)``; a clear error says so if that loader is not installed. A loaded policy that needs env
+settings of its own (e.g. the action mode it was trained with) lists them as a dict attribute
+``env_overrides``; ``platoon evaluate`` then rebuilds the scenario's env with them.
 """
 from __future__ import annotations
 

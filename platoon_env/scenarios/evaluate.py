@@ -155,6 +155,13 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
         for p in policies:
             try:
                 policy = make_policy(p.spec, env)
+                # a trained policy may need env settings of its own (e.g. its action mode): it
+                # lists them in ``env_overrides``; the scenario's conditions stay as they are
+                need = dict(getattr(policy, "env_overrides", None) or {})
+                penv = env
+                if any(getattr(env.config, k, object()) != v for k, v in need.items()):
+                    penv = sc.make_env(**overrides, **need)
+                    policy = make_policy(p.spec, penv)
             except ParameterError as e:  # a baseline that cannot run on this configuration
                 skipped.append({"scenario": sc.name, "policy": p.label, "policy_spec": p.spec, "reason": str(e)})
                 if bar:
@@ -162,7 +169,7 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
                 continue
             for seed in sc.seeds[:episodes]:
                 t = time.perf_counter()
-                row = rollout(env, policy, seed)
+                row = rollout(penv, policy, seed)
                 rows.append({"suite": sc.suite, "suite_version": sc.suite_version, "split": sc.split,
                              "scenario": sc.name, "condition": sc.condition, "route": sc.route or "builtin",
                              "policy": p.label, "policy_spec": p.spec, "policy_instance": p.instance,

@@ -124,3 +124,22 @@ def test_cli_writes_results_table_and_plots(tmp_path, capsys):
     assert "| car-errors | adaptive | 2 |" in md
     assert (out / "fig_car-errors.png").stat().st_size > 1000
     assert "pretrained policies:" in (main(["evaluate", "--list"]) == 0 and capsys.readouterr().out)
+
+
+def test_a_policy_that_needs_env_settings_gets_an_env_with_them(monkeypatch):
+    import agents.resolve
+
+    seen = []
+
+    class NeedsSettings(AdaptiveLawPolicy):
+        env_overrides = {"w_jerk": 0.5}
+
+        def __init__(self, env):
+            super().__init__(env)
+            seen.append(env.config)
+
+    monkeypatch.setattr(agents.resolve, "make_policy", lambda spec, env: NeedsSettings(env))
+    sc = get_suite("car-v2v").scenarios("held-out")[2]
+    rows, _ = evaluate([sc], parse_policy_args(["model"]), 1, episode_length_s=0.5)
+    assert [c.w_jerk for c in seen] == [0.02, 0.5]
+    assert seen[-1].delay_s == sc.config["delay_s"] and len(rows) == 1
