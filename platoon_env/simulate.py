@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ._validation import ParameterError, check_choice, check_nonnegative
-from .control.actuators import car_actuation, car_actuation_arrays
+from .control.actuators import actuate_acceleration, car_actuation, car_actuation_arrays, check_actuator_lag
 from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
 from .control.supervision import (SpeedSupervision, grade_force_n, overspeed_mps, platoon_accel_ceiling_mps2,
                                   violation_stats)
@@ -338,6 +338,8 @@ def simulate_car_platoon(
     leader_event: str | None = None,
     leader_event_time_s: float | None = None,
     supervision: SpeedSupervision | None | str = "default",
+    actuator_lag_s: float = 0.0,
+    jerk_limit: bool = False,
     progress: bool = True,
     parallel: str | None = None,
 ) -> dict:
@@ -369,6 +371,11 @@ def simulate_car_platoon(
     mode's service deceleration, and a run to the route end stops once every car is at rest.
 
     ``parallel="mpi"`` integrates the cars on the MPI ranks (:mod:`platoon_env.parallel.mpi`).
+
+    ``actuator_lag_s`` (first-order lag from the acceleration command to what the powertrain
+    and brakes deliver; 0: none) and ``jerk_limit`` (rate limit of the command at the drive
+    mode's jerk) act on every follower through
+    :func:`~platoon_env.control.actuators.actuate_acceleration`, as in the environments.
     """
     from .control import Received, Topology
 
@@ -377,6 +384,7 @@ def simulate_car_platoon(
     events = _check_events(events, n_cars)
     emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route)
     supervision = _supervision(supervision, cruise.mode)
+    check_actuator_lag("simulate_car_platoon", actuator_lag_s)
     joiners = {e.vehicle for e in events if e.kind == "join"}
     members = [i for i in range(n_cars) if i not in joiners]  # platoon order, leader first
     sim.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
@@ -388,6 +396,7 @@ def simulate_car_platoon(
     n_steps = _n_control_steps(duration_s, control_period_s)
     chunks, predecessors = [], []
     accel = np.zeros(n_cars)
+    command, lag_state = np.zeros(n_cars - 1), np.zeros(n_cars - 1)  # the followers' actuators
     free_speed = {}  # cars outside the platoon (adjacent lane): target speed [m/s], None = the leader's
     for i in joiners:
         free_speed[i] = None
@@ -443,14 +452,18 @@ def simulate_car_platoon(
                 ahead = min((mm for mm in members if x[mm] > x[i]), key=lambda mm: x[mm], default=0)
                 target = v[0] + float(np.clip(0.2 * (x[ahead] - spacing_m - x[i]), -2.0, 2.0))
             a_demand[i] = 0.5 * (target - v[i])
-        # in an emergency the followers may brake as hard as their brakes allow
-        lowest = -np.inf if emergency.active else -mode.max_decel_mps2
-        a_demand = np.clip(a_demand[1:], lowest, mode.max_accel_mps2)
+        a_demand = a_demand[1:]
         if supervision is not None:
             cap = supervision.accel_cap_mps2(route, body - front, body + front, v)
             a_demand = np.minimum(a_demand, cap[1:])
             if not emergency.active:
                 forces[0] = min(forces[0], car.equivalent_mass_kg * cap[0] + resistance[0] + gravity[0])
+        # in an emergency the followers may brake as hard as their brakes allow, with no jerk limit
+        command, a_demand, lag_state = actuate_acceleration(
+            a_demand, command, lag_state, max_accel_mps2=mode.max_accel_mps2,
+            max_decel_mps2=np.inf if emergency.active else mode.max_decel_mps2, period_s=control_period_s,
+            max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit and not emergency.active else None,
+            lag_s=actuator_lag_s)
         forces[1:] = car.equivalent_mass_kg * a_demand + resistance[1:] + gravity[1:]
         drive, brake, _, _, _ = car_actuation_arrays(car, forces, v)
         rec = sim.advance(drive, brake, control_period_s)
@@ -486,7 +499,8 @@ def simulate_car_platoon(
                                    **({"events": [dataclasses.asdict(e) for e in events]} if events else {})},
                             metadata={"car": car, "dt_s": dt_s, "control_period_s": control_period_s,
                                       "spacing_m": spacing_m, "headway_s": headway_s,
-                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode})
+                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode,
+                                      "actuator_lag_s": actuator_lag_s, "jerk_limit": jerk_limit})
 
 
 def _nanmax_rows(a: np.ndarray) -> list:
@@ -593,6 +607,8 @@ def simulate_train_platoon(
     leader_event: str | None = None,
     leader_event_time_s: float | None = None,
     supervision: SpeedSupervision | None | str = "default",
+    actuator_lag_s: float = 0.0,
+    jerk_limit: bool = False,
     progress: bool = True,
     parallel: str | None = None,
 ) -> dict:
@@ -600,13 +616,15 @@ def simulate_train_platoon(
     followers under the spacing controller; ``spacing_m`` between the centres of the adjacent
     carriages of adjacent trains (49 m: a 30 m gap). Whole-train T/B forces are split over the
     carriages by :func:`distribute_train_force`; each carriage is simulated. The platoon-aware
-    leader, ``supervision`` and ``leader_event`` are those of :func:`simulate_car_platoon`.
-    ``parallel="mpi"`` integrates whole trains on the MPI ranks (:mod:`platoon_env.parallel.mpi`)."""
+    leader, ``supervision``, ``leader_event``, ``actuator_lag_s`` and ``jerk_limit`` are those of
+    :func:`simulate_car_platoon`. ``parallel="mpi"`` integrates whole trains on the MPI ranks
+    (:mod:`platoon_env.parallel.mpi`)."""
     from .control import Received, Topology
     from .control.cruise import TRAIN_DRIVE_MODES
     from .dynamics.rail_params import TrainParams
     from .dynamics.train_platoon import TrainPlatoonDynamics
 
+    check_actuator_lag("simulate_train_platoon", actuator_lag_s)
     train = train or TrainParams()
     route = route or default_metro_line()
     if not irregularity:
@@ -644,6 +662,7 @@ def simulate_train_platoon(
     rears = fronts + n_per - 1
     half = 0.5 * c.length_m
     accel = np.zeros(n_trains)
+    command, lag_state = np.zeros(n_trains - 1), np.zeros(n_trains - 1)  # the followers' actuators
     chunks = []
     t = 0.0
     t_wall = time.perf_counter()
@@ -674,13 +693,17 @@ def simulate_train_platoon(
                                             accel_ceiling_mps2=ceiling)
         states = np.stack([x, v, accel], axis=1)
         received = Received.from_platoon(states[0], states[1:], topo, channel=channel, t_s=t)
-        lowest = -np.inf if emergency.active else -mode.max_decel_mps2
-        a_demand = np.clip(law.step(received, control_period_s), lowest, mode.max_accel_mps2)
+        a_demand = law.step(received, control_period_s)
         if supervision is not None:
             cap = supervision.accel_cap_mps2(route, train_rear, train_front, v)
             a_demand = np.minimum(a_demand, cap[1:])
             if not emergency.active:
                 demand[0] = min(demand[0], m_eq * cap[0] + resistance[0] + gravity[0])
+        command, a_demand, lag_state = actuate_acceleration(
+            a_demand, command, lag_state, max_accel_mps2=mode.max_accel_mps2,
+            max_decel_mps2=np.inf if emergency.active else mode.max_decel_mps2, period_s=control_period_s,
+            max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit and not emergency.active else None,
+            lag_s=actuator_lag_s)
         demand[1:] = m_eq * a_demand + resistance[1:] + gravity[1:]
         if emergency.active:  # the blending caps a demand beyond the brakes at their maximum
             demand = np.maximum(demand, -np.array([train.max_brake_force_n(vk) for vk in v]))
@@ -717,4 +740,5 @@ def simulate_train_platoon(
                                    "wheel_rail_fz_psd_vehicle": int(k3)},
                             metadata={"train": train, "dt_s": dt_s, "control_period_s": control_period_s,
                                       "spacing_m": spacing_m, "headway_s": headway_s,
-                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode})
+                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode,
+                                      "actuator_lag_s": actuator_lag_s, "jerk_limit": jerk_limit})

@@ -10,8 +10,10 @@ per control period. The physics pipeline per period is the one of
    on the worst grade along the platoon), or its full brake during an emergency brake;
 2. each follower's acceleration demand (from its action, or from the adaptive law for the
    non-learning followers) is clipped to the drive mode's limits (in an emergency: down to the
-   full brake) and, if ``jerk_limit``, rate limited at the mode's jerk; the speed supervision
-   caps every vehicle's demand below its permitted speed; a demand becomes a force
+   full brake; the speed supervision caps it below the vehicle's permitted speed first) and, if
+   ``jerk_limit``, rate limited at the mode's jerk, then delayed by the first-order
+   ``actuator_lag_s`` (:func:`~platoon_env.control.actuators.actuate_acceleration`, as the
+   simulation driver); the delivered acceleration becomes a force
    ``m_eq a + resistance(v) + m g sin(grade)``;
 3. forces become wheel torques (cars: :func:`~platoon_env.control.actuators.car_actuation_arrays`,
    regenerative first, friction rest) or per-carriage traction and brake forces (trains:
@@ -41,7 +43,7 @@ import numpy as np
 
 from .._validation import ParameterError
 from ..control import MULTIBODY_LAW_PARAMS, Received
-from ..control.actuators import car_actuation_arrays
+from ..control.actuators import actuate_acceleration, car_actuation_arrays
 from ..control.supervision import SpeedSupervision, grade_force_n, sustainable_accel_mps2
 from ..dynamics import car_kernel as ck
 from ..dynamics.rail_params import distribute_train_force
@@ -156,7 +158,7 @@ class _CarPlant(_PlantBase):
         self.B = n_platoons
         self.route = route
         self.sim = CarPlatoonDynamics(self.base, n_cars=self.n_veh, n_platoons=n_platoons, routes=route,
-                                      dt_s=cfg.dt_s, record_interval_s=cfg.control_period_s,
+                                      dt_s=cfg.dt_s, record_interval_s=cfg.record_interval_s or cfg.control_period_s,
                                       irregularity_seeds=[pool_seeds[0]] * n_platoons)
         self.grid_m = self.sim.road_grid_m
         k = len(pool_seeds)
@@ -181,6 +183,7 @@ class _CarPlant(_PlantBase):
         self.traction_power = np.zeros(shape)
         self.force = np.zeros(shape)
         self.adhesion_n = np.full(shape, p.adhesion_force_limit_n())
+        self.last_records = None  # the dynamics records of the last step
 
     def _table(self, k: int) -> None:
         if not self.filled[k]:
@@ -210,6 +213,10 @@ class _CarPlant(_PlantBase):
         self.accel[b] = 0.0
         self.traction_power[b] = 0.0
         self.force[b] = 0.0
+
+    def comfort_bodies(self) -> np.ndarray:
+        """Record index of each follower's carbody for ride comfort (cars: the car itself)."""
+        return np.arange(1, self.n_veh)
 
     def leader_cruise(self, b: int, route, mode):
         from ..control.cruise import LeaderCruiseControl
@@ -259,7 +266,7 @@ class _CarPlant(_PlantBase):
         self.force = forces
         self.traction_power = traction * np.abs(v)
         # a platoon whose state blew up gets zero torques (it is frozen and flagged by the kernel)
-        self.sim.advance(_finite(drive, nan=0.0, posinf=0.0, neginf=0.0),
+        self.last_records = self.sim.advance(_finite(drive, nan=0.0, posinf=0.0, neginf=0.0),
                          _finite(brake, nan=0.0, posinf=0.0, neginf=0.0), self.dt)
         # acceleration (observed, broadcast): the centre of mass's mean over the period, as in
         # the simulation driver (the carbody's instantaneous one carries the suspension vibrations)
@@ -282,7 +289,7 @@ class _TrainPlant(_PlantBase):
         self.B = n_platoons
         self.route = route
         self.sim = TrainPlatoonDynamics(self.base, n_trains=self.n_veh, n_platoons=n_platoons, routes=route,
-                                        dt_s=cfg.dt_s, record_interval_s=cfg.control_period_s,
+                                        dt_s=cfg.dt_s, record_interval_s=cfg.record_interval_s or cfg.control_period_s,
                                         irregularity_seeds=[pool_seeds[0]] * n_platoons, rail="dry")
         self.grid_m = self.sim.track_grid_m
         k = len(pool_seeds)
@@ -321,6 +328,7 @@ class _TrainPlant(_PlantBase):
         weight = self.base.mass_kg * c.gravity_mps2
         self.adhesion_per_weight = {r: np.array([self.base.adhesion_force_limit_n(r, False, float(s)) / weight
                                                  for s in self.adhesion_v]) for r in ("dry", "wet")}
+        self.last_records = None  # the dynamics records of the last step
 
     def _table(self, k: int) -> None:
         if not self.filled[k]:
@@ -362,6 +370,11 @@ class _TrainPlant(_PlantBase):
         self.accel[b] = 0.0
         self.traction_power[b] = 0.0
         self.force[b] = 0.0
+
+    def comfort_bodies(self) -> np.ndarray:
+        """Record index of each follower train's carbody for ride comfort: its carriage 3, as
+        the simulation driver's comfort figures."""
+        return self.fronts[1:] + min(2, self.n_per - 1)
 
     def leader_cruise(self, b: int, route, mode):
         from ..control.cruise import LeaderCruiseControl
@@ -443,7 +456,7 @@ class _TrainPlant(_PlantBase):
                 power[b, t] = sum(s.traction_n) * abs(v[b, t])
         self.force = demand
         self.traction_power = power
-        self.sim.advance(trac, fric, self.dt)
+        self.last_records = self.sim.advance(trac, fric, self.dt)
         self.accel = _finite((self.speeds() - v) / self.dt)  # the centre of mass's mean over the period
 
 
@@ -522,6 +535,8 @@ class PlatoonCore:
         self.gap_rate = np.zeros((self.B, self.N))
         self.jerk = np.zeros((self.B, self.N))
         self.cmd = np.zeros((self.B, self.N))
+        self.delivered = np.zeros((self.B, self.N))  # period-mean delivered acceleration [m/s^2]
+        self.lag_state = np.zeros((self.B, self.N))  # actuator lag output at the period's end [m/s^2]
         self.mean_accel = np.zeros((self.B, self.N))
         self._rx = np.zeros((self.B, self.N, self.V, 3))
         self._age = np.zeros((self.B, self.N, self.V))
@@ -672,6 +687,8 @@ class PlatoonCore:
         self.prev_cmd[b] = 0.0
         self.prev_action[b] = 0.0
         self.cmd[b] = 0.0
+        self.delivered[b] = 0.0
+        self.lag_state[b] = 0.0
         self.jerk[b] = 0.0
         self.mean_accel[b] = 0.0
         self.rewards[b] = 0.0
@@ -805,11 +822,6 @@ class PlatoonCore:
         dt = self.dt
         demand = np.asarray(accel_demand, dtype=float).reshape(self.B, self.N)
         emergency = self.emergency[:, None]
-        # in an emergency brake the followers may brake as hard as their brakes allow
-        cmd = np.clip(demand, np.where(emergency, -np.inf, -self.max_decel), self.max_accel)
-        if cfg.jerk_limit:
-            step = self.mode.max_jerk_mps3 * dt
-            cmd = np.where(emergency, cmd, np.clip(cmd, self.prev_cmd - step, self.prev_cmd + step))
         plant = self.plant
         rear_m, front_m = plant.extent_m()
         v = plant.speeds()
@@ -817,15 +829,21 @@ class PlatoonCore:
         if self.supervision is not None:
             cap = np.stack([self.supervision.accel_cap_mps2(self.leader_routes[b], rear_m[b], front_m[b], v[b])
                             for b in range(self.B)])
-            cmd = np.minimum(cmd, cap[:, 1:])
+            demand = np.minimum(demand, cap[:, 1:])
             lead_cap = plant.m_eq[:, 0] * cap[:, 0] + plant.resistance_n(v)[:, 0] + plant.gravity_n()[:, 0]
             leader_force = np.where(self.emergency, leader_force, np.minimum(leader_force, lead_cap))
+        # in an emergency brake the followers may brake as hard as their brakes allow, with no jerk limit
+        jerk = np.where(emergency, np.inf, self.mode.max_jerk_mps3) if cfg.jerk_limit else None
+        cmd, delivered, lag_state = actuate_acceleration(
+            demand, self.prev_cmd, self.lag_state, max_accel_mps2=self.max_accel,
+            max_decel_mps2=np.where(emergency, np.inf, self.max_decel), period_s=dt, max_jerk_mps3=jerk,
+            lag_s=cfg.actuator_lag_s)
         saved = {}
         for b in range(self.B):
             if skip is not None and skip[b]:
                 saved[b] = (plant.state_columns(b), plant.accel[b].copy())
         v_old = v.copy()
-        plant.advance(leader_force, cmd)
+        plant.advance(leader_force, delivered)
         active = np.ones(self.B, dtype=bool)
         for b, (cols, acc) in saved.items():
             plant.restore_columns(b, cols)
@@ -836,6 +854,8 @@ class PlatoonCore:
             return
         self.cmd[which] = cmd[which]
         self.prev_cmd[which] = cmd[which]
+        self.delivered[which] = delivered[which]
+        self.lag_state[which] = lag_state[which]
         act = self.accel_to_action(demand) if actions is None else np.asarray(actions, dtype=float).reshape(self.B, self.N)
         self.prev_action[which] = np.clip(act[which], -1.0, 1.0)
         self.t[which] = self.steps[which] * dt + dt
@@ -916,6 +936,27 @@ class PlatoonCore:
         self.terminated[which] = term
         self.truncated[which] = ~term & ((self.steps[which] >= self.max_steps) | at_end | failed)
 
+    # ------------------------------------------------------------------ evaluation signals
+    def vertical_accel_last_step(self, b: int) -> tuple[float, np.ndarray]:
+        """Carbody vertical acceleration of each follower of platoon ``b`` over the last step:
+        ``(sample rate [Hz], (N, k) samples [m/s^2])`` (cars: each car; trains: carriage 3 of each
+        follower train). Sampled at ``record_interval_s`` (set it to 0.01 s for ride comfort:
+        one sample per control period otherwise)."""
+        rec = self.plant.last_records
+        if rec is None:
+            raise RuntimeError("vertical_accel_last_step: no step since the environment was built")
+        az = rec.data[b][self.plant.comfort_bodies(), :, rec.channels.index("az_mps2")]
+        return 1.0 / self.plant.sim.record_interval_s, az.copy()
+
+    def follower_speed_limits(self, b: int) -> np.ndarray:
+        """(N,) legal speed limit [m/s] over each follower of platoon ``b`` (the route's limits,
+        not the leader's scaled ones): the lower of the limits at its front and at its rear (a
+        limit holds until the rear has cleared it)."""
+        plant = self.plant
+        front = plant.body_positions()[b, 1:] + plant.front_offset_m
+        rear = plant.rear_positions()[b, 1:] - plant.front_offset_m
+        return np.minimum(np.asarray(self.route.speed_limit_at(front)), np.asarray(self.route.speed_limit_at(rear)))
+
     # ------------------------------------------------------------------ global state / infos
     def global_state(self, b: int) -> np.ndarray:
         """Centralised-critic state of platoon ``b``: per vehicle (leader first) position relative
@@ -946,6 +987,7 @@ class PlatoonCore:
             "speed_mps": self.plant.speeds()[b, 1:],
             "accel_mps2": self.plant.accel[b, 1:],
             "accel_command_mps2": self.cmd[b],
+            "accel_delivered_mps2": self.delivered[b],
             "force_demand_n": self.plant.force[b, 1:],
             "traction_power_w": self.plant.traction_power[b, 1:],
             "jerk_mps3": self.jerk[b],

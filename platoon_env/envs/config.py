@@ -69,6 +69,9 @@ class PlatoonEnvConfig:
     control_period_s: float = 0.1
     #: dynamics integration step [s] (0.1 ms: the stiff tyre/contact modes need it)
     dt_s: float = 1e-4
+    #: sampling interval of the dynamics records of a step [s] (None: one per control period);
+    #: evaluation sets 0.01 s for ride comfort (``PlatoonCore.vertical_accel_last_step``)
+    record_interval_s: float | None = None
     #: episode length [s of simulated time]; the episode is truncated after it
     episode_length_s: float = 60.0
     #: drive mode of the followers (action scaling, jerk limit) and of the leader by default
@@ -89,6 +92,13 @@ class PlatoonEnvConfig:
     #: followers' deceleration limit is then their full brake (action -1 = full brake, observation
     #: ``emergency`` = 1; the emergency message is taken to get through at once)
     leader_emergency_brake_s: float | None = None
+    #: first-order lag [s] from each follower's (limited) acceleration command to what its
+    #: powertrain and brakes deliver (:func:`~platoon_env.control.actuators.actuate_acceleration`,
+    #: the simulation driver's ``actuator_lag_s`` too). 0 (default): delivered at once, as before.
+    #: Literature values: ``CAR_ACTUATOR_LAG_S`` = 0.1 s (Ploeg et al. 2011),
+    #: ``TRAIN_ACTUATOR_LAG_S`` = 0.7 s (in ``platoon_env.control.actuators``); the
+    #: ``*-actuator`` scenario suites use them
+    actuator_lag_s: float = 0.0
     #: length of a vehicle for the bumper gap [m] (trains: one carriage, the gap is coupler face
     #: to coupler face between the trains)
     vehicle_length_m: float = 4.9
@@ -178,7 +188,12 @@ class PlatoonEnvConfig:
         check_range(o, "packet_loss", self.packet_loss, 0.0, 1.0, hi_open=True)
         check_range(o, "beacon_period_s", self.beacon_period_s, 0.0, 2.0, unit="s")
         check_range(o, "dt_s", self.dt_s, 1e-6, 1e-3, unit="s")
+        from ..control.actuators import check_actuator_lag
+
+        check_actuator_lag(o, self.actuator_lag_s)
         check_range(o, "control_period_s", self.control_period_s, 1e-3, 1.0, unit="s")
+        if self.record_interval_s is not None:
+            check_range(o, "record_interval_s", self.record_interval_s, self.dt_s, self.control_period_s, unit="s")
         n = round(self.control_period_s / self.dt_s)
         if abs(n * self.dt_s - self.control_period_s) > 1e-9 * self.control_period_s:
             raise ParameterError(f"{o}.control_period_s = {self.control_period_s:.6g} s must be a whole multiple of "
