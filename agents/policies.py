@@ -132,6 +132,12 @@ class _ControllerPolicy(Policy):
 
     def __init__(self, env) -> None:
         super().__init__(env)
+        if self.cfg.action_mode != "absolute":
+            from platoon_env._validation import ParameterError
+
+            raise ParameterError(f"{type(self).__name__} drives absolute demands: the env's action_mode must be "
+                                 f"'absolute', got {self.cfg.action_mode!r} (in residual mode action 0 is the "
+                                 "adaptive law)")
         self.controller = self._make()
 
     def _make(self):

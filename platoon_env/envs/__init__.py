@@ -16,9 +16,18 @@ _NAMES = {
     "PlatoonVectorEnv": "vector", "CarPlatoonVectorEnv": "vector", "TrainPlatoonVectorEnv": "vector",
     "CarPlatoonSingleFollowerVectorEnv": "vector", "TrainPlatoonSingleFollowerVectorEnv": "vector",
     "PlatoonRenderer": "rendering",
+    "FollowerVecEnv": "follower_vec", "CarFollowerVecEnv": "follower_vec", "TrainFollowerVecEnv": "follower_vec",
+    "FollowerGymVectorEnv": "follower_vec", "CarFollowerGymVectorEnv": "follower_vec",
+    "TrainFollowerGymVectorEnv": "follower_vec",
 }
 
 __all__ = [  # noqa: RUF022  (the names of _NAMES)
+    "CarFollowerGymVectorEnv",
+    "CarFollowerVecEnv",
+    "FollowerGymVectorEnv",
+    "FollowerVecEnv",
+    "TrainFollowerGymVectorEnv",
+    "TrainFollowerVecEnv",
     "CarPlatoonConfig",
     "CarPlatoonEnv",
     "CarPlatoonParallelEnv",

@@ -511,6 +511,24 @@ class PlatoonCore:
         a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
         return np.where(a >= 0.0, a * self.max_accel, a * self.max_decel)
 
+    @property
+    def residual(self) -> bool:
+        """Is the action a correction of the adaptive law's demand (``action_mode = "residual"``)?"""
+        return self.cfg.action_mode == "residual"
+
+    def demand_from_actions(self, action, law_accel=None) -> np.ndarray:
+        """Acceleration demands [m/s^2] of normalised actions (clipped to [-1, 1] first) in the
+        configured ``action_mode``: absolute (:meth:`action_to_accel`) or residual,
+        ``law_accel + residual_scale_mps2 * action``. ``law_accel``: the adaptive law's demands of
+        this step for the same followers (:meth:`law_accel`, which advances the law's state, so
+        the caller runs it once per step); needed in residual mode only."""
+        if not self.residual:
+            return self.action_to_accel(action)
+        if law_accel is None:
+            raise ValueError("residual action mode: the adaptive law's demands (law_accel) are needed")
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        return np.asarray(law_accel, dtype=float) + self.cfg.residual_scale_mps2 * a
+
     def accel_to_action(self, accel) -> np.ndarray:
         a = np.asarray(accel, dtype=float)
         return np.clip(np.where(a >= 0.0, a / self.max_accel, a / self.max_decel), -1.0, 1.0)

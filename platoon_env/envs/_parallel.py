@@ -107,7 +107,12 @@ class PlatoonParallelEnv(ParallelEnv):
             check_actions(arr, [a])
             act[self._index[a]] = arr[0]
         act = np.clip(act, -1.0, 1.0)
-        self.core.step(self.core.action_to_accel(act)[None, :], actions=act[None, :])
+        core = self.core
+        if core.residual:
+            # the previous-action observation is the normalised demand, the same in both modes
+            core.step(core.demand_from_actions(act[None, :], core.law_accel([0])))
+        else:
+            core.step(core.action_to_accel(act)[None, :], actions=act[None, :])
         return self._finish_step()
 
     def _finish_step(self):

@@ -16,6 +16,7 @@ Range = tuple[float, float]
 #: names accepted by ``topology`` (a :class:`~platoon_env.control.Topology` is accepted too)
 TOPOLOGIES = ("PF", "PLF", "BD", "BDL", "TPF", "TPLF")
 SPACING_POLICIES = ("constant", "cth")
+ACTION_MODES = ("absolute", "residual")
 ROAD_IRREGULARITY = ("A", "B", "C", "D", "E", None)
 TRACK_IRREGULARITY = ("low", "high", None)
 
@@ -73,6 +74,14 @@ class PlatoonEnvConfig:
     episode_length_s: float = 60.0
     #: drive mode of the followers (action scaling, jerk limit) and of the leader by default
     drive_mode: str = "normal"
+    #: what an action means: "absolute" (+1 the drive mode's maximum acceleration, -1 its maximum
+    #: deceleration) or "residual" (residual policy learning: the action scales a bounded
+    #: correction of +-``residual_scale_mps2`` added to the adaptive spacing law's demand; the
+    #: law runs for every follower every step, so action 0 drives exactly as the law)
+    action_mode: str = "absolute"
+    #: the largest residual correction [m/s^2] (action +-1); cars: 1.0, two thirds of the normal
+    #: mode's 1.5 m/s^2 acceleration, so that the law's demand stays the larger part
+    residual_scale_mps2: float = 1.0
     #: rate-limit every follower's acceleration demand at the drive mode's jerk limit. Off by
     #: default, as in the simulation driver: the adaptive law (designed without an actuator
     #: model) becomes oscillatory behind a 2 m/s^3 (cars) / 0.5 m/s^3 (trains) rate limit at a
@@ -171,6 +180,8 @@ class PlatoonEnvConfig:
             raise ParameterError(f"{o}.control_period_s = {self.control_period_s:.6g} s must be a whole multiple of "
                                  f"dt_s = {self.dt_s:.6g} s")
         check_range(o, "episode_length_s", self.episode_length_s, self.control_period_s, 3600.0, unit="s")
+        check_choice(o, "action_mode", self.action_mode, ACTION_MODES)
+        check_range(o, "residual_scale_mps2", self.residual_scale_mps2, 0.0, 10.0, lo_open=True, unit="m/s^2")
         from ..control.cruise import CAR_DRIVE_MODES, TRAIN_DRIVE_MODES
 
         modes = tuple(CAR_DRIVE_MODES if self._ROAD else TRAIN_DRIVE_MODES)
@@ -267,9 +278,11 @@ class TrainPlatoonConfig(PlatoonEnvConfig):
     jerk_scale_mps3: float = 0.75
     power_scale_w: float = 2e6
     leader_drive_modes: tuple = ("normal",)
+    #: trains: 0.3 m/s^2, about a third of the metro modes' 0.8-1.0 m/s^2
+    residual_scale_mps2: float = 0.3
     #: the train (None: TrainParams(), T-M-M-M-M-T)
     train: Any = None
     _ROAD = False
 
 
-__all__ = ["SPACING_POLICIES", "TOPOLOGIES", "CarPlatoonConfig", "PlatoonEnvConfig", "TrainPlatoonConfig"]
+__all__ = ["ACTION_MODES", "SPACING_POLICIES", "TOPOLOGIES", "CarPlatoonConfig", "PlatoonEnvConfig", "TrainPlatoonConfig"]

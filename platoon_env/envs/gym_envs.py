@@ -106,15 +106,16 @@ class _PlatoonGymEnv(gym.Env):
         if self.learner is None:
             a = check_actions(np.asarray(action, dtype=float).reshape(core.N), self.agent_names)
             a = np.clip(a, -1.0, 1.0)
-            demand = core.action_to_accel(a)
-            acts = a
+            demand = core.demand_from_actions(a, self._law_demand() if core.residual else None)
+            acts = core.accel_to_action(demand) if core.residual else a
         else:
             a = check_actions(np.asarray(action, dtype=float).reshape(1), [self.agent_names[self.learner]])
             a = np.clip(a, -1.0, 1.0)
             demand = self._law_demand()
-            demand[self.learner] = core.action_to_accel(a)[0]
+            demand[self.learner] = core.demand_from_actions(a, demand[self.learner:self.learner + 1])[0]
             acts = core.accel_to_action(demand)
-            acts[self.learner] = a[0]
+            if not core.residual:
+                acts[self.learner] = a[0]
         core.step(demand[None, :], actions=acts[None, :])
         reward = float(core.rewards[0].sum() if self.learner is None else core.rewards[0, self.learner])
         if self._renderer is not None:
@@ -137,7 +138,10 @@ class _PlatoonGymEnv(gym.Env):
         """The adaptive spacing law's action for what this env's policy drives (all followers,
         or the learning one), normalised like the action space: the baseline to compare a learned
         policy with. Calling it any number of times per step changes nothing."""
-        acts = np.clip(self.core.accel_to_action(self._law_demand()), -1.0, 1.0).astype(np.float32)
+        if self.core.residual:  # the law itself: no correction
+            acts = np.zeros(self.core.N, dtype=np.float32)
+        else:
+            acts = np.clip(self.core.accel_to_action(self._law_demand()), -1.0, 1.0).astype(np.float32)
         return acts if self.learner is None else acts[self.learner:self.learner + 1]
 
     def state(self) -> np.ndarray:

@@ -129,15 +129,16 @@ class PlatoonVectorEnv(VectorEnv):
         restart = self._autoreset.copy()
         for b in np.flatnonzero(restart):
             core.reset_platoon(int(b), self._rngs[b])
+        live = [int(b) for b in np.flatnonzero(~restart)]
         if self.learner is None:
-            demand = core.action_to_accel(a)
-            acts = a
+            demand = core.demand_from_actions(a, core.law_accel(live) if core.residual else None)
+            acts = core.accel_to_action(demand) if core.residual else a
         else:
-            live = [int(b) for b in np.flatnonzero(~restart)]
             demand = core.law_accel(live)
             acts = core.accel_to_action(demand)
-            demand[:, self.learner] = core.action_to_accel(a[:, 0])
-            acts[:, self.learner] = a[:, 0]
+            demand[:, self.learner] = core.demand_from_actions(a[:, 0], demand[:, self.learner])
+            if not core.residual:
+                acts[:, self.learner] = a[:, 0]
         core.step(demand, actions=acts, skip=restart if restart.any() else None)
         if self.learner is None:
             rewards = core.rewards.sum(axis=1)
