@@ -1,15 +1,19 @@
-"""Baseline policies for the platoon environments (``from agents import ...``).
+"""Baseline and trained policies for the platoon environments (``from agents import ...``).
 
 Every policy is built from a PettingZoo parallel env (``Policy(env)``), then ``reset(seed)`` and
-``act(observations) -> actions``; see :mod:`agents.policies`.
+``act(observations) -> actions``; see :mod:`agents.policies` and, for models trained with
+``platoon train``, :func:`agents.trained.load_trained_policy`.
 """
-from .policies import (  # noqa: F401  (the names of policies.__all__)
+from .policies import (
     ACCPolicy,
     AdaptiveLawPolicy,
     PathCACCPolicy,
     PloegCACCPolicy,
     Policy,
     RandomPolicy,
-    __all__,
     received_from_observations,
 )
+from .policies import __all__ as _policies_all
+from .trained import TrainedPolicy, load_trained_policy
+
+__all__ = [*_policies_all, "TrainedPolicy", "load_trained_policy"]

@@ -1,4 +1,4 @@
-"""Command line: ``platoon simulate car|train|single-car``.
+"""Command line: ``platoon simulate car|train|single-car`` and ``platoon train CONFIG.toml``.
 
 ``car`` and ``train`` are the paper's two case studies (6 cars on the built-in road, 3 metro
 trains of 6 carriages on the built-in line). Each writes ``DIR/records.h5`` (100 Hz),
@@ -45,11 +45,35 @@ def _parser() -> argparse.ArgumentParser:
                      help="leader drive mode (cars: eco, normal, sport; trains: normal, fast)")
     sim.add_argument("--route", default=None, help="route file (.json or .csv) instead of the built-in one")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr = sub.add_parser("train", help="train a parameter-sharing policy (SB3 PPO/SAC) from a TOML config",
+                        description="Train from CONFIG.toml (see train/configs/); writes the model, its "
+                                    "VecNormalize statistics, the resolved config, TensorBoard logs, checkpoints "
+                                    "and evaluations into the config's out directory. Needs the train extra.")
+    tr.add_argument("config", help="training configuration (TOML)")
+    tr.add_argument("--resume", default=None, metavar="CHECKPOINT",
+                    help="continue from a checkpoint (.zip from OUT/checkpoints, or a run directory)")
+    tr.add_argument("--out", default=None, help="run directory (overrides the config's out)")
+    tr.add_argument("--seed", type=int, default=None, help="seed (overrides the config's)")
+    tr.add_argument("--total-timesteps", type=int, default=None, help="agent steps (overrides the config's)")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar or evaluation lines")
     return parser
+
+
+def _train(args) -> int:
+    from .training import train_from_file
+
+    over = {k: v for k, v in (("out", args.out), ("seed", args.seed), ("total_timesteps", args.total_timesteps))
+            if v is not None}
+    log = train_from_file(args.config, resume=args.resume, overrides=over, quiet=args.quiet)
+    json.dump({k: v for k, v in log.items() if k != "final_evaluation"}, sys.stdout, indent=2)
+    print()
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.command == "train":
+        return _train(args)
 
     from pathlib import Path
 

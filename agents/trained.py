@@ -1,0 +1,128 @@
+"""Trained policies (``platoon train`` runs) behind the :class:`~agents.policies.Policy` interface.
+
+``policy = load_trained_policy(path, env)`` takes a run directory (``model.zip``,
+``vecnormalize.pkl``, ``config.toml``) or a model ``.zip`` (a checkpoint: its VecNormalize file
+next to it) and a PettingZoo parallel env of the same family; ``policy.act(observations)``
+applies the ONE shared network to every follower's observation (normalised with the training
+statistics), deterministically.
+
+Action modes: a policy trained in residual mode outputs a correction of the adaptive law. On an
+env in residual mode its actions are passed as they are; on an env in absolute mode (e.g. the
+evaluation suites) the policy runs the adaptive law itself from the observations
+(:class:`~agents.policies.AdaptiveLawPolicy`) and returns the absolute action of
+``law + residual_scale_mps2 * action``, which drives the env exactly as the residual env would
+(the law in the env and from the observations agree to 3e-8 m). A policy trained in absolute
+mode needs an absolute env.
+"""
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+
+from platoon_env._validation import ParameterError
+
+from .policies import AdaptiveLawPolicy, Policy
+
+
+class TrainedPolicy(Policy):
+    """A Stable-Baselines3 model shared by every follower; see the module docstring."""
+
+    name = "trained"
+
+    def __init__(self, env, model, vecnormalize=None, action_mode: str = "absolute",
+                 residual_scale_mps2: float | None = None, family: str | None = None,
+                 deterministic: bool = True) -> None:
+        super().__init__(env)
+        shape = tuple(model.observation_space.shape)
+        if shape != (len(self.names),):
+            raise ParameterError(f"load_trained_policy: the model observes {shape}, the env gives "
+                                 f"({len(self.names)},) per follower: train and evaluate with the same topology")
+        env_family = "train" if type(self.cfg).__name__.startswith("Train") else "car"
+        if family is not None and family != env_family:
+            raise ParameterError(f"load_trained_policy: a {family} policy on a {env_family} env")
+        self.model = model
+        self.vecnormalize = vecnormalize
+        self.action_mode = action_mode
+        self.deterministic = deterministic
+        self.scale = self.cfg.residual_scale_mps2 if residual_scale_mps2 is None else float(residual_scale_mps2)
+        env_mode = self.cfg.action_mode
+        if action_mode == "absolute" and env_mode != "absolute":
+            raise ParameterError("load_trained_policy: a policy trained in absolute mode needs an env with "
+                                 f"action_mode='absolute', got {env_mode!r}")
+        if action_mode == "residual" and env_mode == "residual" and self.scale != self.cfg.residual_scale_mps2:
+            raise ParameterError(f"load_trained_policy: trained with residual_scale_mps2 = {self.scale}, the env "
+                                 f"has {self.cfg.residual_scale_mps2}")
+        # residual policy on an absolute env: the law runs here, from the observations
+        self.law = AdaptiveLawPolicy(env) if action_mode == "residual" and env_mode == "absolute" else None
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        if self.law is not None:
+            self.law.reset(seed)
+
+    def raw_actions(self, obs: np.ndarray) -> np.ndarray:
+        """The network's actions (rows of ``obs``: one follower each) in [-1, 1]."""
+        o = np.asarray(obs, dtype=np.float32)
+        if self.vecnormalize is not None:
+            o = self.vecnormalize.normalize_obs(o)
+        a, _ = self.model.predict(o, deterministic=self.deterministic)
+        return np.clip(np.asarray(a, dtype=float).reshape(len(o)), -1.0, 1.0)
+
+    def act(self, observations: dict) -> dict:
+        live = [i for i, a in enumerate(self.agents) if a in observations]
+        m = self._matrix(observations)
+        raw = np.zeros(self.n)
+        if live:
+            raw[live] = self.raw_actions(m[live])
+        if self.law is None:
+            return {a: np.array([raw[i]], dtype=np.float32) for i, a in enumerate(self.agents) if a in observations}
+        accel = self.law.accel(observations) + self.scale * raw
+        return self._actions(accel, observations)
+
+
+def _read_run_config(directory: Path) -> dict:
+    p = directory / "config.toml"
+    if not p.is_file():
+        return {}
+    from platoon_env.training.config import read_toml
+
+    return read_toml(p)
+
+
+def load_trained_policy(path, env, deterministic: bool = True) -> TrainedPolicy:
+    """A trained model as a :class:`~agents.policies.Policy` on ``env`` (a parallel env).
+
+    ``path``: a run directory of ``platoon train`` or a model ``.zip`` (final or checkpoint);
+    its VecNormalize statistics and ``config.toml`` are read from beside it (the algorithm,
+    family and action mode come from the config; without one, PPO and absolute mode)."""
+    from platoon_env.training.trainer import checkpoint_files
+
+    files = checkpoint_files(path)
+    run_dir = files["model"].parent
+    cfg = _read_run_config(run_dir) or _read_run_config(run_dir.parent)
+    algorithm = cfg.get("algorithm", "PPO")
+    from stable_baselines3 import PPO, SAC
+
+    algos = {"PPO": PPO, "SAC": SAC}
+    if algorithm not in algos:
+        raise ParameterError(f"load_trained_policy: algorithm {algorithm!r} is not one of {tuple(algos)}")
+    model = algos[algorithm].load(str(files["model"]), device="cpu")
+    vecnorm = None
+    if files["vecnormalize"] is not None:
+        with open(files["vecnormalize"], "rb") as f:
+            vecnorm = pickle.load(f)
+        vecnorm.training = False
+    env_cfg = cfg.get("env", {})
+    default_scale = None
+    if "residual_scale_mps2" not in env_cfg and cfg.get("family"):
+        from platoon_env.training.config import env_config_class
+
+        default_scale = env_config_class(cfg["family"])().residual_scale_mps2
+    return TrainedPolicy(env, model, vecnorm, action_mode=env_cfg.get("action_mode", "absolute"),
+                         residual_scale_mps2=env_cfg.get("residual_scale_mps2", default_scale),
+                         family=cfg.get("family"), deterministic=deterministic)
+
+
+__all__ = ["TrainedPolicy", "load_trained_policy"]

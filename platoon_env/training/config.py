@@ -1,0 +1,247 @@
+"""Training configurations of ``platoon train CONFIG.toml``: read, validated, resolved, written back.
+
+A configuration is a TOML file (layout in ``train/configs/README.md``; shipped recipes in
+``train/configs/``)::
+
+    family = "car"                 # "car" | "train"
+    algorithm = "PPO"              # "PPO" | "SAC"
+    seed = 0
+    total_timesteps = 1_000_000    # agent steps (one follower, one control step)
+    n_platoons = 16                # platoons stepped together (B); slots = B x n_followers
+    n_processes = 1                # processes the platoons are split over (1: this process)
+    out = "runs/train/car-ppo"     # run directory (relative: to the current directory)
+
+    [env]          # any CarPlatoonConfig / TrainPlatoonConfig field
+    [algo]         # keyword arguments of the SB3 algorithm (policy_kwargs as a sub-table)
+    [normalize]    # VecNormalize: obs, reward, clip_obs, clip_reward (gamma: the algorithm's)
+    [eval]         # every_steps, episodes, seed, deterministic, envs = [{name = ..., <env overrides>}, ...]
+    [checkpoint]   # every_steps
+
+Every key is checked: an unknown one is a :class:`~platoon_env._validation.ParameterError`
+listing the allowed ones, a bad value names the key and the allowed range. The resolved
+configuration (defaults filled in) is written as ``OUT/config.toml``, so that
+``platoon train OUT/config.toml`` repeats the run.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+from .._validation import ParameterError, check_choice, check_range
+
+FAMILIES = ("car", "train")
+ALGORITHMS = ("PPO", "SAC")
+
+#: defaults of the top-level keys and of each table
+DEFAULTS: dict[str, Any] = {
+    "family": "car",
+    "algorithm": "PPO",
+    "seed": 0,
+    "total_timesteps": 1_000_000,
+    "n_platoons": 16,
+    "n_processes": 1,
+    "out": "runs/train/run",
+    "device": "cpu",
+    "torch_threads": 1,
+    "progress_bar": True,
+    "env": {},
+    "algo": {},
+    "normalize": {"obs": True, "reward": True, "clip_obs": 10.0, "clip_reward": 10.0},
+    "eval": {"every_steps": 200_000, "episodes": 4, "seed": 1_000_000, "deterministic": True,
+             "envs": [{"name": "default"}]},
+    "checkpoint": {"every_steps": 200_000},
+}
+
+#: the algorithms' defaults we change (SB3's own apply to everything else): small networks,
+#: a start close to the mean action (the residual mode then starts from the adaptive law)
+ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
+    "PPO": {"learning_rate": 3e-4, "n_steps": 128, "batch_size": 1024, "n_epochs": 5, "gamma": 0.98,
+            "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
+            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5}},
+    "SAC": {"learning_rate": 3e-4, "buffer_size": 200_000, "batch_size": 256, "gamma": 0.98, "tau": 0.01,
+            "learning_starts": 2_000, "train_freq": 1, "gradient_steps": 1,
+            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5}},
+}
+
+
+def _check_int(owner: str, name: str, value, lo: int, hi: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ParameterError(f"{owner}.{name} = {value!r} must be an integer")
+    check_range(owner, name, value, lo, hi)
+    return int(value)
+
+
+def _unknown(owner: str, table: dict, allowed) -> None:
+    extra = sorted(set(table) - set(allowed))
+    if extra:
+        raise ParameterError(f"{owner}: unknown key(s) {', '.join(map(repr, extra))}; allowed: "
+                             f"{', '.join(sorted(allowed))}")
+
+
+def env_config_class(family: str):
+    from ..envs import CarPlatoonConfig, TrainPlatoonConfig
+
+    return CarPlatoonConfig if family == "car" else TrainPlatoonConfig
+
+
+def read_toml(path) -> dict:
+    """Parse a TOML file (tomllib on Python 3.11+, tomli before)."""
+    try:
+        import tomllib
+    except ImportError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+    p = Path(path)
+    if not p.is_file():
+        raise ParameterError(f"training config {str(p)!r} does not exist")
+    with p.open("rb") as f:
+        try:
+            return tomllib.load(f)
+        except tomllib.TOMLDecodeError as e:
+            raise ParameterError(f"training config {str(p)!r} is not valid TOML: {e}") from None
+
+
+def resolve(raw: dict, overrides: dict | None = None) -> dict:
+    """Defaults filled in and every key validated; ``overrides`` (top-level keys) win."""
+    owner = "training config"
+    cfg = copy.deepcopy(DEFAULTS)
+    raw = {**copy.deepcopy(raw), **(overrides or {})}
+    _unknown(owner, raw, DEFAULTS)
+    for k, v in raw.items():
+        if isinstance(DEFAULTS[k], dict) and k not in ("env", "algo"):
+            if not isinstance(v, dict):
+                raise ParameterError(f"{owner}.{k} must be a table, got {v!r}")
+            _unknown(f"{owner}.{k}", v, DEFAULTS[k])
+            cfg[k].update(v)
+        else:
+            cfg[k] = v
+    check_choice(owner, "family", cfg["family"], FAMILIES)
+    check_choice(owner, "algorithm", cfg["algorithm"], ALGORITHMS)
+    _check_int(owner, "seed", cfg["seed"], 0)
+    _check_int(owner, "total_timesteps", cfg["total_timesteps"], 1)
+    _check_int(owner, "n_platoons", cfg["n_platoons"], 1, 4096)
+    _check_int(owner, "n_processes", cfg["n_processes"], 1, 64)
+    _check_int(owner, "torch_threads", cfg["torch_threads"], 1, 64)
+    if cfg["n_platoons"] % cfg["n_processes"]:
+        raise ParameterError(f"{owner}.n_platoons = {cfg['n_platoons']} must be a multiple of n_processes = "
+                             f"{cfg['n_processes']} (each process steps as many platoons)")
+    if not isinstance(cfg["out"], str) or not cfg["out"]:
+        raise ParameterError(f"{owner}.out must be a directory path (string), got {cfg['out']!r}")
+    check_choice(owner, "device", cfg["device"], ("cpu", "auto", "cuda"))
+    if not isinstance(cfg["progress_bar"], bool):
+        raise ParameterError(f"{owner}.progress_bar must be true or false")
+    # env: every field must be one of the env config's, and valid (the config checks the values)
+    if not isinstance(cfg["env"], dict):
+        raise ParameterError(f"{owner}.env must be a table")
+    cls = env_config_class(cfg["family"])
+    env_fields = {f.name for f in dataclasses.fields(cls)}
+    _unknown(f"{owner}.env", cfg["env"], env_fields)
+    cls(**_env_kwargs(cfg["env"]))
+    # algo: the SB3 defaults we change, then the file's
+    algo = copy.deepcopy(ALGO_DEFAULTS[cfg["algorithm"]])
+    user = copy.deepcopy(cfg["algo"])
+    if not isinstance(user, dict):
+        raise ParameterError(f"{owner}.algo must be a table")
+    pk = user.pop("policy_kwargs", {})
+    algo.update(user)
+    algo["policy_kwargs"] = {**algo["policy_kwargs"], **pk}
+    for k in ("seed", "env", "policy", "device", "verbose", "tensorboard_log"):
+        if k in algo:
+            raise ParameterError(f"{owner}.algo.{k} is set by the trainer (top-level seed/device, out for the logs)")
+    cfg["algo"] = algo
+    nz = cfg["normalize"]
+    for k in ("obs", "reward"):
+        if not isinstance(nz[k], bool):
+            raise ParameterError(f"{owner}.normalize.{k} must be true or false")
+    check_range(f"{owner}.normalize", "clip_obs", nz["clip_obs"], 0.0, None, lo_open=True)
+    check_range(f"{owner}.normalize", "clip_reward", nz["clip_reward"], 0.0, None, lo_open=True)
+    ev = cfg["eval"]
+    _check_int(f"{owner}.eval", "every_steps", ev["every_steps"], 0)
+    _check_int(f"{owner}.eval", "episodes", ev["episodes"], 1, 256)
+    _check_int(f"{owner}.eval", "seed", ev["seed"], 0)
+    if not isinstance(ev["deterministic"], bool):
+        raise ParameterError(f"{owner}.eval.deterministic must be true or false")
+    if not isinstance(ev["envs"], list) or not ev["envs"]:
+        raise ParameterError(f"{owner}.eval.envs must be a non-empty list of tables {{name = ..., <env fields>}}")
+    names = set()
+    for k, e in enumerate(ev["envs"]):
+        if not isinstance(e, dict) or not isinstance(e.get("name"), str):
+            raise ParameterError(f"{owner}.eval.envs[{k}] must be a table with a string 'name'")
+        if e["name"] in names:
+            raise ParameterError(f"{owner}.eval.envs[{k}].name = {e['name']!r} is used twice")
+        names.add(e["name"])
+        over = {kk: vv for kk, vv in e.items() if kk != "name"}
+        _unknown(f"{owner}.eval.envs[{k}]", over, env_fields)
+        cls(**_env_kwargs({**cfg["env"], **over}))
+    _check_int(f"{owner}.checkpoint", "every_steps", cfg["checkpoint"]["every_steps"], 0)
+    return cfg
+
+
+def _env_kwargs(table: dict) -> dict:
+    """TOML arrays become the tuples the env configs expect for ranges."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
+
+
+def env_config(cfg: dict, overrides: dict | None = None):
+    """The env configuration of a resolved training config (plus one eval env's overrides)."""
+    over = {k: v for k, v in (overrides or {}).items() if k != "name"}
+    return env_config_class(cfg["family"])(**_env_kwargs({**cfg["env"], **over}))
+
+
+def load(path, overrides: dict | None = None) -> dict:
+    return resolve(read_toml(path), overrides)
+
+
+# ------------------------------------------------------------------------------------------
+# writing (the resolved config next to the model): the TOML subset the configs use
+# ------------------------------------------------------------------------------------------
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ParameterError(f"training config: {v!r} cannot be written")
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + "}"
+    if v is None:
+        raise ParameterError("training config: None has no TOML form (leave the key out for the default)")
+    raise ParameterError(f"training config: a {type(v).__name__} ({v!r}) cannot be written to TOML")
+
+
+def dumps(cfg: dict) -> str:
+    """TOML text of a resolved config (top-level scalars, then one table per section)."""
+    lines = []
+    tables = []
+    for k, v in cfg.items():
+        if isinstance(v, dict):
+            tables.append((k, v))
+        else:
+            lines.append(f"{k} = {_value(v)}")
+    for name, table in tables:
+        lines.append("")
+        lines.append(f"[{name}]")
+        for k, v in table.items():
+            if v is None:
+                continue  # None means "the default" in the env configs
+            lines.append(f"{k} = {_value(v)}")
+    return "\n".join(lines) + "\n"
+
+
+def write(cfg: dict, path) -> Path:
+    p = Path(path)
+    p.write_text(dumps(cfg))
+    return p
+
+
+__all__ = ["ALGORITHMS", "ALGO_DEFAULTS", "DEFAULTS", "FAMILIES", "dumps", "env_config", "load", "read_toml",
+           "resolve", "write"]
