@@ -113,8 +113,13 @@ def _callbacks(cfg: dict, out: Path, quiet: bool):
         def _on_training_start(self) -> None:
             from tqdm.auto import tqdm
 
+            import sys
+
+            # a log file gets a line every 30 s, a terminal a live bar
+            tty = hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
             self.bar = tqdm(total=cfg["total_timesteps"], initial=self.model.num_timesteps, unit="agent steps",
-                            dynamic_ncols=True, disable=quiet or not cfg["progress_bar"])
+                            dynamic_ncols=True, mininterval=0.5 if tty else 30.0,
+                            disable=quiet or not cfg["progress_bar"])
 
         def _on_step(self) -> bool:
             self.bar.update(self.model.num_timesteps - self.bar.n)

@@ -1,10 +1,11 @@
-"""train/train_ppo.py end to end on a tiny budget: SB3 PPO in subprocess envs, saved, evaluated."""
+"""train/train_ppo.py is `platoon train` on the shipped car recipe (or the config given)."""
 import importlib.util
 import json
 from pathlib import Path
 
-import numpy as np
+import pytest
 
+pytest.importorskip("stable_baselines3")
 SCRIPT = Path(__file__).resolve().parents[2] / "train" / "train_ppo.py"
 
 
@@ -15,19 +16,14 @@ def _load():
     return mod
 
 
-def test_ppo_trains_in_subprocesses_saves_and_evaluates_against_the_adaptive_law(tmp_path):
+def test_wrapper_forwards_to_platoon_train(tmp_path):
     mod = _load()
-    out = tmp_path / "ppo"
-    result = mod.main(["--timesteps", "64", "--n-envs", "2", "--episode-length", "3", "--eval-episodes", "1",
-                       "--out", str(out)])
-    assert (out / "model.zip").stat().st_size > 0
-    assert json.loads((out / "evaluation.json").read_text()) == result
-    for who in ("ppo", "adaptive_law"):
-        assert np.isfinite(result[who]["mean_return"]) and len(result[who]["max_abs_spacing_error_m"]) == 1
-    # the baseline holds the platoon together over the short episode (random initial errors <= 0.25 m)
-    assert result["adaptive_law"]["max_abs_spacing_error_m"][0] < 1.0
-
-    from stable_baselines3 import PPO
-
-    model = PPO.load(out / "model.zip", device="cpu")
-    assert model.predict(np.zeros(model.observation_space.shape, np.float32))[0].shape == (5,)
+    assert mod.DEFAULT_CONFIG.is_file()
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text('n_platoons = 1\ntotal_timesteps = 100\nprogress_bar = false\n'
+                   '[env]\nn_followers = 2\nepisode_length_s = 1.0\n'
+                   '[algo]\nn_steps = 25\nbatch_size = 50\nn_epochs = 1\n'
+                   '[eval]\nepisodes = 1\n[checkpoint]\nevery_steps = 0\n')
+    assert mod.main([str(cfg), "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    log = json.loads((tmp_path / "run" / "train_log.json").read_text())
+    assert log["algorithm"] == "PPO" and log["agent_steps"] == 100 and (tmp_path / "run" / "model.zip").is_file()
