@@ -12,7 +12,8 @@ evaluation suites) the policy runs the adaptive law itself from the observations
 (:class:`~agents.policies.AdaptiveLawPolicy`) and returns the absolute action of
 ``law + residual_scale_mps2 * action``, which drives the env exactly as the residual env would
 (the law in the env and from the observations agree to 3e-8 m). A policy trained in absolute
-mode needs an absolute env.
+mode needs an absolute env. A policy trained with ``observe_law_action`` gets the law's demand
+(run here from the observations) as its last observation entry, as in training.
 """
 from __future__ import annotations
 
@@ -26,6 +27,22 @@ from platoon_env._validation import ParameterError
 from .policies import AdaptiveLawPolicy, Policy
 
 
+class _LawFromObservations(AdaptiveLawPolicy):
+    """The adaptive law run from the observations for a trained policy (its demands only, so the
+    env may be in either action mode)."""
+
+    def __init__(self, env) -> None:
+        Policy.__init__(self, env)
+        self.params = _law_params()
+        self.controller = self._make()
+
+
+def _law_params():
+    from platoon_env.control import MULTIBODY_LAW_PARAMS
+
+    return MULTIBODY_LAW_PARAMS
+
+
 class TrainedPolicy(Policy):
     """A Stable-Baselines3 model shared by every follower; see the module docstring."""
 
@@ -33,12 +50,14 @@ class TrainedPolicy(Policy):
 
     def __init__(self, env, model, vecnormalize=None, action_mode: str = "absolute",
                  residual_scale_mps2: float | None = None, family: str | None = None,
-                 deterministic: bool = True) -> None:
+                 deterministic: bool = True, observe_law_action: bool = False) -> None:
         super().__init__(env)
         shape = tuple(model.observation_space.shape)
-        if shape != (len(self.names),):
+        want = (len(self.names) + (1 if observe_law_action else 0),)
+        if shape != want:
             raise ParameterError(f"load_trained_policy: the model observes {shape}, the env gives "
-                                 f"({len(self.names)},) per follower: train and evaluate with the same topology")
+                                 f"{want} per follower: train and evaluate with the same topology")
+        self.observe_law_action = observe_law_action
         env_family = "train" if type(self.cfg).__name__.startswith("Train") else "car"
         if family is not None and family != env_family:
             raise ParameterError(f"load_trained_policy: a {family} policy on a {env_family} env")
@@ -54,8 +73,10 @@ class TrainedPolicy(Policy):
         if action_mode == "residual" and env_mode == "residual" and self.scale != self.cfg.residual_scale_mps2:
             raise ParameterError(f"load_trained_policy: trained with residual_scale_mps2 = {self.scale}, the env "
                                  f"has {self.cfg.residual_scale_mps2}")
-        # residual policy on an absolute env: the law runs here, from the observations
-        self.law = AdaptiveLawPolicy(env) if action_mode == "residual" and env_mode == "absolute" else None
+        # residual policy on an absolute env, or a policy that observes the law: the law runs
+        # here, from the observations
+        self.compose = action_mode == "residual" and env_mode == "absolute"
+        self.law = _LawFromObservations(env) if self.compose or observe_law_action else None
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
@@ -73,13 +94,15 @@ class TrainedPolicy(Policy):
     def act(self, observations: dict) -> dict:
         live = [i for i, a in enumerate(self.agents) if a in observations]
         m = self._matrix(observations)
+        law = self.law.accel(observations) if self.law is not None else None
+        if self.observe_law_action:
+            m = np.concatenate([m, self.env.core.accel_to_action(law)[:, None]], axis=1)
         raw = np.zeros(self.n)
         if live:
             raw[live] = self.raw_actions(m[live])
-        if self.law is None:
+        if not self.compose:
             return {a: np.array([raw[i]], dtype=np.float32) for i, a in enumerate(self.agents) if a in observations}
-        accel = self.law.accel(observations) + self.scale * raw
-        return self._actions(accel, observations)
+        return self._actions(law + self.scale * raw, observations)
 
 
 def _read_run_config(directory: Path) -> dict:
@@ -122,7 +145,8 @@ def load_trained_policy(path, env, deterministic: bool = True) -> TrainedPolicy:
         default_scale = env_config_class(cfg["family"])().residual_scale_mps2
     return TrainedPolicy(env, model, vecnorm, action_mode=env_cfg.get("action_mode", "absolute"),
                          residual_scale_mps2=env_cfg.get("residual_scale_mps2", default_scale),
-                         family=cfg.get("family"), deterministic=deterministic)
+                         family=cfg.get("family"), deterministic=deterministic,
+                         observe_law_action=bool(cfg.get("observe_law_action", False)))
 
 
 __all__ = ["TrainedPolicy", "load_trained_policy"]

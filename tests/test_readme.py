@@ -1,4 +1,5 @@
 """The README's Python examples run as written (an API change that breaks one fails here)."""
+import inspect
 import pathlib
 import re
 
@@ -21,6 +22,8 @@ def test_readme_python_block_runs(index, tmp_path, monkeypatch):
         exec(compile(BLOCKS[index], f"README.md python block {index}", "exec"), namespace)
     finally:
         for value in namespace.values():
+            if isinstance(value, type) or inspect.ismodule(value):
+                continue  # close the example's env objects, not classes or modules
             close = getattr(value, "close", None)
             if callable(close) and hasattr(value, "step"):
                 close()

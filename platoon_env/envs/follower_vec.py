@@ -17,6 +17,12 @@ Two fronts share the step:
 * :class:`FollowerGymVectorEnv` is a Gymnasium ``VectorEnv`` with the ``SAME_STEP`` autoreset
   mode (``infos["final_obs"]`` / ``infos["final_info"]`` with their masks).
 
+``observe_law_action=True`` appends one entry to every slot's observation: the adaptive law's
+demand for the coming step as a normalised action (``law_action``; the law runs for every
+follower every step, on the state the policy observes), so that a residual policy sees what it
+corrects. :func:`agents.trained.load_trained_policy` rebuilds it from the parallel env's
+observations.
+
 Seeding: platoon ``b`` is seeded ``seed + b`` and then runs exactly as the parallel env
 ``car_platoon_v0.parallel_env(...)`` reset with that seed (and reset without a seed after each
 episode, continuing its random stream): the same observations, rewards and ends (tested).
@@ -43,7 +49,7 @@ class _FollowerSlots:
 
     config_class: type[PlatoonEnvConfig] = PlatoonEnvConfig
 
-    def _setup(self, n_platoons, config, kwargs) -> None:
+    def _setup(self, n_platoons, config, kwargs, observe_law_action: bool = False) -> None:
         owner = type(self).__name__
         if isinstance(n_platoons, bool) or not isinstance(n_platoons, (int, np.integer)) or n_platoons < 1:
             raise ParameterError(f"{owner}.n_platoons = {n_platoons!r} must be an integer >= 1")
@@ -52,8 +58,13 @@ class _FollowerSlots:
         self.core = PlatoonCore(self.config, self.n_platoons)
         self.n_followers = self.core.N
         self.n_slots = self.n_platoons * self.n_followers
+        if not isinstance(observe_law_action, bool):
+            raise ParameterError(f"{owner}.observe_law_action must be True or False, got {observe_law_action!r}")
+        self.observe_law_action = observe_law_action
+        self._law_now = None  # the adaptive law's demands (B, N) for the coming step, when computed
         clip = float(self.config.obs_clip)
-        self.slot_observation_space = spaces.Box(-clip, clip, (self.core.obs_dim,), np.float32)
+        dim = self.core.obs_dim + (1 if observe_law_action else 0)
+        self.slot_observation_space = spaces.Box(-clip, clip, (dim,), np.float32)
         self.slot_action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.agent_names = [follower_name(i) for i in range(self.n_followers)]
         self._rngs: list = [None] * self.n_platoons
@@ -61,8 +72,9 @@ class _FollowerSlots:
 
     @property
     def observation_names(self) -> list[str]:
-        """Names of one slot's observation entries (the parallel env's per-agent names)."""
-        return self.core.observation_names()
+        """Names of one slot's observation entries (the parallel env's per-agent names, then
+        ``law_action`` if ``observe_law_action``)."""
+        return self.core.observation_names() + (["law_action"] if self.observe_law_action else [])
 
     def _platoon_seeds(self, seed) -> list:
         if seed is None:
@@ -79,13 +91,20 @@ class _FollowerSlots:
             if seeds[b] is not None or self._rngs[b] is None:
                 self._rngs[b], _ = seeding.np_random(seeds[b])
             self.core.reset_platoon(b, self._rngs[b])
+        self._law_now = self.core.law_accel() if self.observe_law_action else None
 
     def _slot_obs(self) -> np.ndarray:
-        return self.core.obs.reshape(self.n_slots, -1).copy()
+        o = self.core.obs.reshape(self.n_slots, -1)
+        if not self.observe_law_action:
+            return o.copy()
+        law = self.core.accel_to_action(self._law_now).reshape(self.n_slots, 1).astype(np.float32)
+        return np.concatenate([o, law], axis=1)
 
-    def _advance(self, actions):
-        """One control step of every platoon; returns per slot (obs, rewards, terminated,
-        truncated) BEFORE any reset, and the platoons that ended."""
+    def _advance(self, actions, before_restart=None):
+        """One control step of every platoon, then the ended platoons restarted; returns per slot
+        the observations (after the restarts), the observations before them, rewards,
+        terminated, truncated, and the platoons that ended. ``before_restart()`` is called
+        before the restarts (for the infos of the ended episodes)."""
         core = self.core
         a = np.asarray(actions, dtype=float)
         if a.size != self.n_slots:
@@ -102,8 +121,11 @@ class _FollowerSlots:
                                  f"{e}") from None
         a = np.clip(a, -1.0, 1.0)
         if core.residual:
+            # the law's demands: computed at the end of the last step when observed (the state
+            # has not changed since), else now; the law runs once per step either way
+            law = self._law_now if self._law_now is not None else core.law_accel()
             # the previous-action observation is the normalised demand, the same in both modes
-            core.step(core.demand_from_actions(a, core.law_accel()))
+            core.step(core.demand_from_actions(a, law))
         else:
             core.step(core.action_to_accel(a), actions=a)
         n = self.n_followers
@@ -111,7 +133,17 @@ class _FollowerSlots:
         terminated = np.repeat(core.terminated, n)
         truncated = np.repeat(core.truncated, n)
         ended = np.flatnonzero(core.terminated | core.truncated)
-        return self._slot_obs(), rewards, terminated, truncated, ended
+        self._law_now = core.law_accel() if self.observe_law_action else None
+        final = self._slot_obs()
+        if before_restart is not None:
+            before_restart()
+        for b in ended:
+            self._restart(b)
+        if ended.size and self.observe_law_action:
+            # the new episodes' first law step (the law was reset with the platoon)
+            self._law_now[ended] = core.law_accel([int(b) for b in ended])[ended]
+        obs = self._slot_obs() if ended.size else final.copy()
+        return obs, final, rewards, terminated, truncated, ended
 
     def _slot_infos(self, b: int, terminated: bool, truncated: bool) -> list[dict]:
         infos = self.core.agent_infos(b)
@@ -147,8 +179,8 @@ class FollowerVecEnv(_FollowerSlots, _sb3_vec_base()):
     """
 
     def __init__(self, n_platoons: int = 1, *, config: PlatoonEnvConfig | None = None, seed: int | None = None,
-                 **kwargs) -> None:
-        self._setup(n_platoons, config, kwargs)
+                 observe_law_action: bool = False, **kwargs) -> None:
+        self._setup(n_platoons, config, kwargs, observe_law_action)
         self.render_mode = None
         super().__init__(self.n_slots, self.slot_observation_space, self.slot_action_space)
         self._next_seeds = self._platoon_seeds(seed)
@@ -175,17 +207,18 @@ class FollowerVecEnv(_FollowerSlots, _sb3_vec_base()):
         if self._actions is None:
             raise RuntimeError(f"{type(self).__name__}.step_wait called without step_async")
         actions, self._actions = self._actions, None
-        obs, rewards, terminated, truncated, ended = self._advance(actions)
         n = self.n_followers
         infos = []
-        for b in range(self.n_platoons):
-            infos += self._slot_infos(b, bool(terminated[b * n]), bool(truncated[b * n]))
+
+        def collect():
+            for b in range(self.n_platoons):
+                infos.extend(self._slot_infos(b, bool(self.core.terminated[b]), bool(self.core.truncated[b])))
+
+        obs, final, rewards, terminated, truncated, ended = self._advance(actions, collect)
         for b in ended:
             sl = slice(b * n, (b + 1) * n)
             for k in range(b * n, (b + 1) * n):
-                infos[k]["terminal_observation"] = obs[k].copy()
-            self._restart(b)
-            obs[sl] = self.core.obs[b]
+                infos[k]["terminal_observation"] = final[k].copy()
             self.reset_infos[sl] = self._slot_infos(b, False, False)
         dones = terminated | truncated
         return obs, rewards.astype(np.float32), dones, infos
@@ -238,11 +271,12 @@ class FollowerGymVectorEnv(_FollowerSlots, _gym_vector_base()):
     the last one in ``infos["final_obs"]`` (mask ``infos["_final_obs"]``). ``infos`` carries per
     slot ``spacing_error_m``, ``gap_m``, ``collision`` and ``numerical_failure``."""
 
-    def __init__(self, n_platoons: int = 1, *, config: PlatoonEnvConfig | None = None, **kwargs) -> None:
+    def __init__(self, n_platoons: int = 1, *, config: PlatoonEnvConfig | None = None,
+                 observe_law_action: bool = False, **kwargs) -> None:
         from gymnasium.vector import AutoresetMode
         from gymnasium.vector.utils import batch_space
 
-        self._setup(n_platoons, config, kwargs)
+        self._setup(n_platoons, config, kwargs, observe_law_action)
         self.num_envs = self.n_slots
         self.metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
         self.render_mode = None
@@ -267,23 +301,21 @@ class FollowerGymVectorEnv(_FollowerSlots, _gym_vector_base()):
         return self._slot_obs(), self._infos()
 
     def step(self, actions):
-        obs, rewards, terminated, truncated, ended = self._advance(actions)
-        infos = self._infos()
-        if ended.size:
-            n = self.n_followers
-            final_obs = np.empty(self.num_envs, dtype=object)
-            mask = np.zeros(self.num_envs, dtype=bool)
-            for b in ended:
-                for k in range(b * n, (b + 1) * n):
-                    final_obs[k] = obs[k].copy()
-                    mask[k] = True
-                self._restart(b)
-                obs[b * n:(b + 1) * n] = self.core.obs[b]
-            infos["final_obs"], infos["_final_obs"] = final_obs, mask
-            final_info = {k: v for k, v in infos.items() if k not in ("final_obs", "_final_obs")}
-            infos["final_info"], infos["_final_info"] = final_info, mask
-            # after the restart the arrays describe the new episodes (final_info keeps the ended ones)
-            infos.update(self._infos())
+        before = {}
+        obs, final, rewards, terminated, truncated, ended = self._advance(
+            actions, lambda: before.update(self._infos()))
+        if not ended.size:
+            return obs, rewards, terminated, truncated, before
+        infos = self._infos()  # the new episodes where a platoon restarted
+        n = self.n_followers
+        final_obs = np.empty(self.num_envs, dtype=object)
+        mask = np.zeros(self.num_envs, dtype=bool)
+        for b in ended:
+            for k in range(b * n, (b + 1) * n):
+                final_obs[k] = final[k].copy()
+                mask[k] = True
+        infos["final_obs"], infos["_final_obs"] = final_obs, mask
+        infos["final_info"], infos["_final_info"] = before, mask
         return obs, rewards, terminated, truncated, infos
 
 

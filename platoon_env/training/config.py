@@ -9,6 +9,7 @@ A configuration is a TOML file (layout in ``train/configs/README.md``; shipped r
     total_timesteps = 1_000_000    # agent steps (one follower, one control step)
     n_platoons = 16                # platoons stepped together (B); slots = B x n_followers
     n_processes = 1                # processes the platoons are split over (1: this process)
+    observe_law_action = false     # the adaptive law's demand as one more observation entry
     out = "runs/train/car-ppo"     # run directory (relative: to the current directory)
 
     [env]          # any CarPlatoonConfig / TrainPlatoonConfig field
@@ -47,6 +48,8 @@ DEFAULTS: dict[str, Any] = {
     "device": "cpu",
     "torch_threads": 1,
     "progress_bar": True,
+    #: append the adaptive law's demand to every observation (FollowerVecEnv's observe_law_action)
+    "observe_law_action": False,
     "env": {},
     "algo": {},
     "normalize": {"obs": True, "reward": True, "clip_obs": 10.0, "clip_reward": 10.0},
@@ -130,8 +133,9 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
     if not isinstance(cfg["out"], str) or not cfg["out"]:
         raise ParameterError(f"{owner}.out must be a directory path (string), got {cfg['out']!r}")
     check_choice(owner, "device", cfg["device"], ("cpu", "auto", "cuda"))
-    if not isinstance(cfg["progress_bar"], bool):
-        raise ParameterError(f"{owner}.progress_bar must be true or false")
+    for k in ("progress_bar", "observe_law_action"):
+        if not isinstance(cfg[k], bool):
+            raise ParameterError(f"{owner}.{k} must be true or false, got {cfg[k]!r}")
     # env: every field must be one of the env config's, and valid (the config checks the values)
     if not isinstance(cfg["env"], dict):
         raise ParameterError(f"{owner}.env must be a table")

@@ -16,12 +16,12 @@ from stable_baselines3.common.vec_env import VecEnv
 from .._validation import ParameterError
 
 
-def _worker(remote, parent, family: str, n_platoons: int, config, seed) -> None:
+def _worker(remote, parent, family: str, n_platoons: int, config, seed, observe_law_action: bool) -> None:
     parent.close()
     from ..envs import CarFollowerVecEnv, TrainFollowerVecEnv
 
     cls = CarFollowerVecEnv if family == "car" else TrainFollowerVecEnv
-    env = cls(n_platoons, config=config, seed=seed)
+    env = cls(n_platoons, config=config, seed=seed, observe_law_action=observe_law_action)
     try:
         while True:
             cmd, data = remote.recv()
@@ -59,10 +59,11 @@ class SubprocFollowerVecEnv(VecEnv):
         config: the env configuration (a CarPlatoonConfig / TrainPlatoonConfig).
         seed: seed of the first reset (platoon b: ``seed + b``).
         start_method: multiprocessing start method (default "forkserver", as SB3's SubprocVecEnv).
+        observe_law_action: as :class:`~platoon_env.envs.follower_vec.FollowerVecEnv`'s.
     """
 
     def __init__(self, family: str, n_platoons: int, n_processes: int, config, seed: int | None = None,
-                 start_method: str = "forkserver") -> None:
+                 start_method: str = "forkserver", observe_law_action: bool = False) -> None:
         if n_processes < 1 or n_platoons % n_processes:
             raise ParameterError(f"SubprocFollowerVecEnv: n_platoons = {n_platoons} must be a multiple of "
                                  f"n_processes = {n_processes} (>= 1)")
@@ -74,7 +75,7 @@ class SubprocFollowerVecEnv(VecEnv):
         for k in range(n_processes):
             here, there = ctx.Pipe()
             s = None if seed is None else seed + k * self.per
-            p = ctx.Process(target=_worker, args=(there, here, family, self.per, config, s), daemon=True)
+            p = ctx.Process(target=_worker, args=(there, here, family, self.per, config, s, observe_law_action), daemon=True)
             p.start()
             there.close()
             self.remotes.append(here)

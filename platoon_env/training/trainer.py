@@ -38,22 +38,23 @@ def make_train_env(cfg: dict, seed: int | None):
         from ..envs import CarFollowerVecEnv, TrainFollowerVecEnv
 
         cls = CarFollowerVecEnv if cfg["family"] == "car" else TrainFollowerVecEnv
-        venv = cls(cfg["n_platoons"], config=env_cfg, seed=seed)
+        venv = cls(cfg["n_platoons"], config=env_cfg, seed=seed, observe_law_action=cfg["observe_law_action"])
     else:
         from .subproc import SubprocFollowerVecEnv
 
-        venv = SubprocFollowerVecEnv(cfg["family"], cfg["n_platoons"], cfg["n_processes"], env_cfg, seed=seed)
+        venv = SubprocFollowerVecEnv(cfg["family"], cfg["n_platoons"], cfg["n_processes"], env_cfg, seed=seed,
+                                     observe_law_action=cfg["observe_law_action"])
     return VecMonitor(venv)
 
 
-def rollout_metrics(family: str, env_cfg, episodes: int, seed: int, act) -> dict:
+def rollout_metrics(family: str, env_cfg, episodes: int, seed: int, act, observe_law_action: bool = False) -> dict:
     """One episode in each of ``episodes`` platoons seeded ``seed, seed + 1, ..`` driven by
     ``act(obs (slots, D)) -> actions (slots, 1)``; per episode: spacing RMS / max |error| [m],
     jerk RMS [m/s^3] over the followers and steps, collision, return per follower."""
     from ..envs import CarFollowerVecEnv, TrainFollowerVecEnv
 
     cls = CarFollowerVecEnv if family == "car" else TrainFollowerVecEnv
-    env = cls(episodes, config=env_cfg, seed=seed)
+    env = cls(episodes, config=env_cfg, seed=seed, observe_law_action=observe_law_action)
     n = env.n_followers
     obs = env.reset()
     live = np.ones(episodes, dtype=bool)
@@ -164,7 +165,8 @@ def _callbacks(cfg: dict, out: Path, quiet: bool):
                 if name not in self.baseline:
                     self.baseline[name] = summarize(adaptive_law_metrics(cfg["family"], env_cfg, ev["episodes"],
                                                                          ev["seed"]))
-                pol = summarize(rollout_metrics(cfg["family"], env_cfg, ev["episodes"], ev["seed"], act))
+                pol = summarize(rollout_metrics(cfg["family"], env_cfg, ev["episodes"], ev["seed"], act,
+                                                cfg["observe_law_action"]))
                 row["envs"][name] = {"policy": pol, "adaptive_law": self.baseline[name]}
                 if logging:
                     for k, v in pol.items():

@@ -168,3 +168,33 @@ def test_supersuit_pettingzoo_to_sb3_path():
         obs, rew, dones, infos = venv.step(np.zeros((6, 1), np.float32))
     assert dones.all() and all("terminal_observation" in i for i in infos)
     venv.close()
+
+
+def test_observed_law_action_is_the_law_of_the_observations_and_changes_nothing_else():
+    """observe_law_action appends the law's demand (as the law run from the parallel env's
+    observations computes it) and leaves the dynamics as they are."""
+    from agents.trained import _LawFromObservations
+
+    kw = dict(KW, action_mode="residual")
+    seen = CarFollowerVecEnv(1, seed=6, observe_law_action=True, **kw)
+    plain = CarFollowerVecEnv(1, seed=6, **kw)
+    assert seen.observation_space.shape == (plain.observation_space.shape[0] + 1,)
+    assert seen.observation_names[-1] == "law_action"
+    par = car_platoon_v0.parallel_env(**kw)
+    law = _LawFromObservations(par)
+    o_par, _ = par.reset(seed=6)
+    law.reset(6)
+    o_seen, o_plain = seen.reset(), plain.reset()
+    actions = np.random.default_rng(4).uniform(-1, 1, (12, 3, 1)).astype(np.float32)
+    for a in actions:
+        np.testing.assert_array_equal(o_seen[:, :-1], o_plain)
+        expect = par.core.accel_to_action(law.accel(o_par))
+        np.testing.assert_allclose(o_seen[:, -1], expect, atol=1e-6)
+        o_seen, r_seen, d_seen, i_seen = seen.step(a)
+        o_plain, r_plain, d_plain, _ = plain.step(a)
+        np.testing.assert_array_equal(r_seen, r_plain)
+        o_par, *_ = par.step({ag: a[i] for i, ag in enumerate(par.possible_agents)})
+        if d_seen.any():
+            assert i_seen[0]["terminal_observation"].shape == seen.observation_space.shape
+            o_par, _ = par.reset()
+            law.reset()

@@ -122,14 +122,18 @@ def test_train_smoke_run_writes_a_reloadable_model_with_finite_losses(tmp_path, 
     assert log2["agent_steps_this_run"] == log2["agent_steps"] - steps_ckpt
 
 
-def test_residual_policy_on_an_absolute_env_drives_as_on_the_residual_env(tmp_path):
+@pytest.mark.parametrize("observe_law", [False, True])
+def test_residual_policy_on_an_absolute_env_drives_as_on_the_residual_env(tmp_path, observe_law):
     """A residual model evaluated on an absolute env (the law run from the observations)
     reproduces its rollout on the residual env."""
     from agents import load_trained_policy
     from platoon_env import car_platoon_v0
 
     cfg_path = _write(tmp_path, "PPO", steps=300)
-    assert cli_main(["train", str(cfg_path), "--quiet"]) == 0
+    over = ["--quiet"]
+    if observe_law:
+        cfg_path.write_text("observe_law_action = true\n" + cfg_path.read_text())
+    assert cli_main(["train", str(cfg_path), *over]) == 0
     kw = dict(n_followers=3, episode_length_s=2.0)
     res = car_platoon_v0.parallel_env(action_mode="residual", **kw)
     ab = car_platoon_v0.parallel_env(**kw)
