@@ -6,6 +6,7 @@ refresh_kernel_cache()
 # the guard must run before any kernel module is imported  # noqa: E402
 from .car_params import CarParams
 from .car_platoon import CarPlatoonDynamics, StepRecords, road_table
+from .slip_control import SlipControlParams
 from .tyre import MagicFormulaParams
 
-__all__ = ["CarParams", "CarPlatoonDynamics", "StepRecords", "road_table", "MagicFormulaParams"]
+__all__ = ["CarParams", "CarPlatoonDynamics", "StepRecords", "road_table", "MagicFormulaParams", "SlipControlParams"]

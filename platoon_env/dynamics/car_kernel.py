@@ -28,6 +28,13 @@ speed and are treated so that they cannot chatter:
 - brake torque and rolling-resistance moment are Coulomb torques on the wheel spin, integrated
   implicitly (they stop the wheel exactly, instead of reversing it every substep).
 
+Anti-lock brakes and traction control (:mod:`.slip_control`) act here, per axle and substep: a
+modulation factor in [0, 1] per axle (state ``S_SLIP_CONTROL_F/R``) multiplies the axle's
+demanded drive and brake torques; after the spin update it dumps, holds or reapplies on the
+wheel's slip against the axle's speed. The demand's direction (drive or brake) is fixed per call,
+so the rule is two selects per axle and the loops stay SIMD. A wheel within adhesion keeps the
+factor at exactly 1 (the demand passes bit for bit); ``SlipControlParams.off()`` turns it off.
+
 Performance: the kernel copies the cars into a workspace of blocks of ``LANES`` cars
 (``ws[block][row][lane]``: the state, parameters, derived constants and scratch of LANES cars,
 row by row) and runs every substep as three short loops over the lanes of one block after the

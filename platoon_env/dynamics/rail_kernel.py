@@ -16,6 +16,11 @@ Each carriage (2D: x, z and pitch for every body):
 - Davis running resistance (lead carriage of each train with its own C), Roeckl curving
   resistance from the track curvature, gravity with the grade;
 - polymer draft-gear couplers between the carbody ends of coupled carriages.
+- wheel-slide protection and anti-slip control (:mod:`.slip_control`) per wheelset and substep:
+  a modulation factor in [0, 1] (state ``S_SLIP_CONTROL + j``) multiplies the wheelset's motor
+  torque (traction or dynamic brake) and friction-brake capacity, and dumps, holds or reapplies on
+  its slip speed after the spin update (branch-free; exactly 1 while the wheelset is within
+  adhesion, so normal braking and traction are unchanged).
 
 Layout: ``state[S_*, b, i]`` (N_STATE, B, N); ``params[P_*, b, i]`` (N_PARAM, B, N) from
 :func:`rail_param_vector`; ``track[r, j, T_*]`` (R, n, N_TABLE) on a uniform grid of spacing

@@ -23,6 +23,7 @@ from platoon_env.dynamics.rail_params import (
     contact_constants,
     distribute_train_force,
 )
+from platoon_env.dynamics.slip_control import SlipControlParams
 from platoon_env.dynamics.train_platoon import TrainPlatoonDynamics
 from platoon_env.route import Route
 
@@ -367,11 +368,13 @@ def test_wet_start_at_full_demand_creeps_far_more_than_dry_but_still_adheres():
 
 def test_wet_start_beyond_adhesion_slips_and_the_creep_force_saturates_at_mu_q():
     """An over-powered train (200 kN per motor carriage, 50 kN per wheelset, above mu0 Q = 34 -
-    44 kN on wet rail) cannot be carried: the wheels spin up (macro-slip), the creep force is
-    capped by the adhesion limit mu(w) Q with Polach's falling friction
-    mu(w) = mu0 ((1 - A) exp(-B w) + A), w = |s| |v_wheelset|, and everything stays finite."""
+    44 kN on wet rail) without anti-slip control cannot be carried: the wheels spin up
+    (macro-slip), the creep force is capped by the adhesion limit mu(w) Q with Polach's falling
+    friction mu(w) = mu0 ((1 - A) exp(-B w) + A), w = |s| |v_wheelset|, and everything stays
+    finite. (With the control on, tests/dynamics/test_slip_control.py.)"""
     base = TrainParams()
-    train = replace(base, traction=TractionEnvelope(max_force_n=200e3, base_speed_mps=base.traction.base_speed_mps))
+    train = replace(base, traction=TractionEnvelope(max_force_n=200e3, base_speed_mps=base.traction.base_speed_mps),
+                    slip_control=SlipControlParams.off())
     sim = _train(train, route=LEVEL_WET, rec=H)
     trac, fric, _ = sim.distribute(1e9)
     assert trac.max() == pytest.approx(200e3)
