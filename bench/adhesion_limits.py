@@ -116,7 +116,11 @@ def train_traction(rail: str, protected: bool, factor: float = 1.0, duration_s: 
     late = slice(len(fx) // 10, None, 50)  # after the first tenth, every half second
     limit = np.array([tp.adhesion_force_limit_n(rail, speed_mps=v) for v in v_train[late]])
     v = sim.train_speeds_mps()[0, 0]
-    return dict(speed_mps=v, mean_accel_mps2=v / duration_s, max_creepage=creep.max(),
+    # slip speed |Omega r - v| (creepage times max(|v|, v_floor), carbody speed) after the first second
+    v_car = np.concatenate([r.channel("v_mps")[0, motors] for r in recs], axis=-1)
+    first = int(round(1.0 / sim.record_interval_s))
+    slip_speed = np.abs(creep[..., first:]) * np.maximum(np.abs(v_car[None, :, first:]), 0.05)
+    return dict(speed_mps=v, mean_accel_mps2=v / duration_s, max_slip_speed_after_1s_mps=slip_speed.max(),
                 force_over_adhesion_limit=float(np.mean(fx[late] / limit)))
 
 

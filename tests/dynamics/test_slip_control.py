@@ -180,7 +180,9 @@ def test_wet_rail_traction_beyond_adhesion_is_held_near_the_limit():
     v, creep, fx = launch(tp)
     late = slice(100, None)  # after the first second
     slip_speed = np.abs(creep[..., late]) * np.maximum(v[None, :, late], 0.05)
-    assert slip_speed.max() < 1.5  # m/s; the dump threshold is 1.0 m/s below 10 m/s
+    sc = tp.slip_control
+    dump_threshold = sc.dump_slip * np.maximum(v[None, :, late], sc.speed_floor_mps)  # 1.0 m/s below 10 m/s
+    assert (slip_speed / dump_threshold).max() < 1.5  # measured 1.31: the overshoot while the factor falls
     v_train = v.mean(axis=0)[late][::50]
     limit = np.array([tp.adhesion_coefficient("wet", s) for s in v_train]) * motors.sum() * weight
     ratio = fx[late][::50] / limit
