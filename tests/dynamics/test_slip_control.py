@@ -101,6 +101,26 @@ def test_wet_road_traction_beyond_adhesion_is_held_near_the_limit():
     assert ch["v_mps"][-1] > 1.5 * ch_off["v_mps"][-1]
 
 
+@pytest.mark.parametrize("slip_speed, speed, direction, expected", [
+    (-6.0, 25.0, -1.0, 0.5 - 0.1),  # braking, slip -0.24 beyond -0.20: dump
+    (-3.0, 25.0, -1.0, 0.5),  # slip -0.12, between the thresholds: hold
+    (-1.0, 25.0, -1.0, 0.5 + 0.02),  # slip -0.04: reapply
+    (6.0, 25.0, -1.0, 0.5 + 0.02),  # a wheel faster than the road under a brake demand: not locking
+    (6.0, 25.0, 1.0, 0.5 - 0.1),  # traction, slip +0.24: dump
+    (-0.5, 1.0, -1.0, 0.5 - 0.1),  # below the 2 m/s floor: a fixed 0.4 m/s slip speed
+    (-0.3, 1.0, -1.0, 0.5),
+    (-6.0, 25.0, 0.0, 0.5 + 0.02),  # no demand (or the controller off): back to 1
+])
+def test_slip_control_law_dumps_holds_and_reapplies(slip_speed, speed, direction, expected):
+    from platoon_env.dynamics.slip_control import slip_control_factor
+
+    sc = SlipControlParams()  # dump above 0.20, reapply below 0.10, floor 2 m/s
+    args = (direction, sc.dump_slip, sc.reapply_slip, sc.speed_floor_mps, 0.1, 0.02)
+    assert slip_control_factor(0.5, slip_speed, speed, *args) == pytest.approx(expected, abs=1e-15)
+    assert slip_control_factor(0.05, -6.0, 25.0, -1.0, *args[1:]) == 0.0  # clipped to [0, 1]
+    assert slip_control_factor(0.99, 0.0, 25.0, -1.0, *args[1:]) == 1.0
+
+
 def test_slip_control_parameters_are_validated_by_name():
     with pytest.raises(ParameterError, match="dump_slip"):
         SlipControlParams(dump_slip=0.05, reapply_slip=0.1)
