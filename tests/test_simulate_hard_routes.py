@@ -8,41 +8,13 @@ import pytest
 from platoon_env._validation import ParameterError
 from platoon_env.cli import main
 from platoon_env.route import Route, load_route
+from platoon_env.route.examples import hard_road, hard_track
 from platoon_env.simulate import simulate_car_platoon, simulate_train_platoon
 
 #: documented bounds on hard routes (README, "Speed limits and hard routes")
 CAR_SPACING_BOUND_M = 0.5
 TRAIN_SPACING_BOUND_M = 0.25
 TRAIN_TRAINING_STEP_S = 6.25e-4  # the validated training step (bench/rail_step_validation.py)
-
-
-def _profile(d, climbs):
-    """Elevation from piecewise-constant grades ``[(start, end, grade), ...]``."""
-    slope = np.zeros_like(d)
-    for a, b, g in climbs:
-        slope += np.where((d >= a) & (d < b), g, 0.0)
-    return np.concatenate([[0.0], np.cumsum(0.5 * (slope[1:] + slope[:-1]) * np.diff(d))])
-
-
-def hard_road(friction="wet"):
-    """1.6 km wet road: stop-and-go limits between 20 and 100 km/h, a 7 % climb and a 7 %
-    descent (250 m each), a 40 m and a 30 m radius curve."""
-    d = np.arange(0.0, 1601.0, 10.0)
-    kmh = [50, 100, 20, 100, 30, 90]
-    return Route(name="hard road", distance_m=d, elevation_m=_profile(d, [(300, 550, 0.07), (900, 1150, -0.07)]),
-                 speed_limit_start_m=[0, 150, 550, 700, 1150, 1300], speed_limit_mps=[k / 3.6 for k in kmh],
-                 curvature_start_m=[0, 600, 700, 1350], curvature_1pm=[0, 1 / 40.0, 0, -1 / 30.0],
-                 friction=friction, kind="road")
-
-
-def hard_track(friction="wet"):
-    """2.5 km wet track: a 3 % climb of 900 m on which the limit rises from 45 to 80 km/h, a
-    3 % descent, 250 m and 200 m radius curves."""
-    d = np.arange(0.0, 2501.0, 10.0)
-    return Route(name="hard track", distance_m=d, elevation_m=_profile(d, [(400, 1300, 0.03), (1700, 2200, -0.03)]),
-                 speed_limit_start_m=[0, 500, 1400, 1800], speed_limit_mps=[k / 3.6 for k in (45, 80, 40, 70)],
-                 curvature_start_m=[0, 800, 1100, 1900, 2100], curvature_1pm=[0, 1 / 250.0, 0, -1 / 200.0, 0],
-                 friction=friction, kind="track")
 
 
 def _assert_platoon_ok(s, bound_m):
