@@ -207,25 +207,29 @@ class EmergencyBrake:
         if due:
             self.active, self.triggered_at_s, self.trigger_speed_mps = True, t_s, float(leader_speed_mps)
 
+    #: a vehicle below this speed [m/s] is at rest (the carbody rocks on its suspension after a
+    #: stop, a few cm/s either way)
+    STANDSTILL_MPS = 0.05
+
     def all_stopped(self, speeds_mps) -> bool:
         """Every vehicle at rest after the emergency brake (the run can end)."""
-        return self.active and float(np.max(np.abs(speeds_mps))) < 0.01
+        return self.active and float(np.max(np.abs(speeds_mps))) < self.STANDSTILL_MPS
 
     def summary(self, time_s: np.ndarray, leader_x_m: np.ndarray, leader_v_mps: np.ndarray) -> dict:
+        """Trigger time and speed; the leader's stopping time and distance (to the first sample
+        below :attr:`STANDSTILL_MPS`) and its mean deceleration ``v0^2 / (2 d)``."""
         if self.kind is None:
             return {}
         out = {"kind": self.kind, "requested_time_s": self.time_s, "triggered": self.active}
         if self.active:
-            k = int(np.searchsorted(time_s, self.triggered_at_s + 1e-9))
-            k = min(k, time_s.size - 1)
-            stopped = np.flatnonzero(np.abs(leader_v_mps[k:]) < 0.01)
+            k = min(int(np.searchsorted(time_s, self.triggered_at_s + 1e-9)), time_s.size - 1)
+            stopped = np.flatnonzero(leader_v_mps[k:] < self.STANDSTILL_MPS)
             out.update(triggered_at_s=self.triggered_at_s, trigger_speed_mps=self.trigger_speed_mps)
             if stopped.size:
                 j = k + int(stopped[0])
-                duration = float(time_s[j] - time_s[k])
-                out.update(leader_stopping_distance_m=float(leader_x_m[j] - leader_x_m[k]),
-                           leader_stopping_time_s=duration,
-                           leader_mean_decel_mps2=float((leader_v_mps[k] - leader_v_mps[j]) / max(duration, 1e-9)))
+                distance = float(leader_x_m[j] - leader_x_m[k])
+                out.update(leader_stopping_distance_m=distance, leader_stopping_time_s=float(time_s[j] - time_s[k]),
+                           leader_mean_decel_mps2=float(leader_v_mps[k] ** 2 / (2.0 * max(distance, 1e-9))))
         return out
 
 

@@ -51,7 +51,7 @@ def test_car_leader_emergency_brake_from_top_speed(friction):
     ev = s["leader_event"]
     assert ev["triggered"] and ev["trigger_speed_mps"] > 100 / 3.6 - 0.8
     # the car's full brake, 20 kN on 2.23 t equivalent: about 9 m/s^2 where the tyres allow it
-    assert ev["leader_mean_decel_mps2"] > (7.0 if friction == "dry" else 5.0)
+    assert ev["leader_mean_decel_mps2"] > (8.0 if friction == "dry" else 7.5)  # ABS holds the wet stop near mu g
     assert s["sim_time_s"] < ev["triggered_at_s"] + ev["leader_stopping_time_s"] + 10.0  # ends at standstill
     assert not any(s["collision"]) and min(s["min_gap_m"]) > 0.5
     assert min(s["min_gap_m"]) < 7.1 - 0.2  # the followers did close in
