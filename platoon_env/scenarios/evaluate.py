@@ -197,11 +197,28 @@ def _score_matrix(rows: list[dict], metric: str) -> np.ndarray | None:
     return np.array(cols).T
 
 
+def _iqm_rows(a: np.ndarray) -> np.ndarray:
+    """Interquartile mean of each row: rliable's ``aggregate_iqm`` (scipy's 25 % ``trim_mean``
+    over all entries: sort, drop ``int(0.25 n)`` at each end, average), over the rows at once; the
+    bootstrap calls it once per resample, where scipy's per-call overhead (about 2 ms) would
+    dominate. ``tests/scenarios`` checks it against ``rliable.metrics.aggregate_iqm``."""
+    a = np.sort(a, axis=1)
+    cut = int(0.25 * a.shape[1])
+    return a[:, cut:a.shape[1] - cut].mean(axis=1)
+
+
 def aggregate(rows: list[dict], *, by: str = "suite", reps: int = 2000, seed: int = 0) -> list[dict]:
-    """Aggregates per ``by`` ("suite" or "scenario") and policy (see the module docstring)."""
+    """Aggregates per ``by`` ("suite" or "scenario") and policy (see the module docstring).
+
+    One stratified bootstrap per group covers every metric: the (runs, scenarios) matrices of
+    the metrics sit side by side as the bootstrap's tasks, so that each metric's scenarios are
+    resampled within themselves exactly as in a bootstrap of that metric alone (rliable's
+    ``StratifiedBootstrap`` draws every task's runs independently), at one pass instead of one
+    per metric."""
     from rliable import library as rly
     from rliable import metrics as rlm
 
+    names = list(IQM_METRICS) + ["collision"]
     groups: dict[tuple, list] = {}
     for r in rows:
         groups.setdefault((r[by], r["policy"]), []).append(r)
@@ -209,18 +226,26 @@ def aggregate(rows: list[dict], *, by: str = "suite", reps: int = 2000, seed: in
     for (key, label), rs in groups.items():
         agg = {by: key, "policy": label, "episodes": len(rs), "scenarios": len({r["scenario"] for r in rs}),
                "instances": len({r["policy_instance"] for r in rs})}
-        for metric, fn, name in [(m, rlm.aggregate_iqm, "iqm") for m in IQM_METRICS] + [
-                ("collision", rlm.aggregate_mean, "rate")]:
-            scores = _score_matrix(rs, metric)
-            if scores is None:
-                agg[f"{metric}_{name}"] = None
-                continue
+        blocks = [_score_matrix(rs, m) for m in names]
+        if any(b is None for b in blocks):  # ragged: not every scenario has the same runs
+            for m in names:
+                agg[f"{m}_{'rate' if m == 'collision' else 'iqm'}"] = None
+        else:
+            width = blocks[0].shape[1]
+            joined = np.concatenate(blocks, axis=1)
+
+            def stats(x, width=width):
+                parts = [x[:, k * width:(k + 1) * width] for k in range(len(names))]
+                iqm = _iqm_rows(np.stack([p.ravel() for p in parts[:-1]]))
+                return np.append(iqm, rlm.aggregate_mean(parts[-1]))
+
             with warnings.catch_warnings():  # arch (under rliable) deprecates the RandomState argument
                 warnings.simplefilter("ignore", FutureWarning)
-                point, ci = rly.get_interval_estimates({label: scores}, lambda s, fn=fn: np.array([fn(s)]),
-                                                       reps=reps, random_state=np.random.RandomState(seed))
-            agg[f"{metric}_{name}"] = float(point[label][0])
-            agg[f"{metric}_ci95"] = [float(ci[label][0, 0]), float(ci[label][1, 0])]
+                point, ci = rly.get_interval_estimates({label: joined}, stats, reps=reps,
+                                                       random_state=np.random.RandomState(seed))
+            for k, m in enumerate(names):
+                agg[f"{m}_{'rate' if m == 'collision' else 'iqm'}"] = float(point[label][k])
+                agg[f"{m}_ci95"] = [float(ci[label][0, k]), float(ci[label][1, k])]
         agg["min_gap_m_worst"] = float(min(r["min_gap_m"] for r in rs))
         ttc = [r["min_ttc_s"] for r in rs if r["min_ttc_s"] is not None]
         agg["min_ttc_s_worst"] = float(min(ttc)) if ttc else None

@@ -68,13 +68,20 @@ def _fake_rows(values):
 
 
 def test_aggregates_are_the_interquartile_mean_with_a_bootstrap_interval():
+    from rliable.metrics import aggregate_iqm
     from scipy.stats import trim_mean
+
+    from platoon_env.scenarios.evaluate import _iqm_rows
 
     rng = np.random.default_rng(3)
     values = rng.lognormal(size=(3, 8))
     values[0, 0] = 1e3  # an outlier the IQM ignores
     (agg,) = aggregate(_fake_rows(values), reps=500)
     assert agg["spacing_rms_m_iqm"] == pytest.approx(trim_mean(values.ravel(), 0.25))
+    assert agg["spacing_rms_m_iqm"] == pytest.approx(aggregate_iqm(values.T))
+    for n in (5, 8, 9, 11):  # the vectorised IQM is rliable's for any count
+        x = rng.normal(size=(2, n))
+        np.testing.assert_allclose(_iqm_rows(x), [aggregate_iqm(x[0]), aggregate_iqm(x[1])], rtol=1e-12)
     lo, hi = agg["spacing_rms_m_ci95"]
     assert lo < agg["spacing_rms_m_iqm"] < hi < values.max()
     assert agg["collision_rate"] == pytest.approx(1 / 8)
