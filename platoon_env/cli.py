@@ -1,4 +1,5 @@
-"""Command line: ``platoon simulate car|train|single-car`` and ``platoon evaluate``.
+"""Command line: ``platoon simulate car|train|single-car``, ``platoon train CONFIG.toml`` and
+``platoon evaluate``.
 
 ``car`` and ``train`` are the paper's two case studies (6 cars on the built-in road, 3 metro
 trains of 6 carriages on the built-in line). Each writes ``DIR/records.h5`` (100 Hz),
@@ -66,6 +67,17 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-figures", action="store_true", help="no plots")
     ev.add_argument("--list", action="store_true", help="print the suites and the pretrained policies, and exit")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr = sub.add_parser("train", help="train a parameter-sharing policy (SB3 PPO/SAC) from a TOML config",
+                        description="Train from CONFIG.toml (see train/configs/); writes the model, its "
+                                    "VecNormalize statistics, the resolved config, TensorBoard logs, checkpoints "
+                                    "and evaluations into the config's out directory. Needs the train extra.")
+    tr.add_argument("config", help="training configuration (TOML)")
+    tr.add_argument("--resume", default=None, metavar="CHECKPOINT",
+                    help="continue from a checkpoint (.zip from OUT/checkpoints, or a run directory)")
+    tr.add_argument("--out", default=None, help="run directory (overrides the config's out)")
+    tr.add_argument("--seed", type=int, default=None, help="seed (overrides the config's)")
+    tr.add_argument("--total-timesteps", type=int, default=None, help="agent steps (overrides the config's)")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar or evaluation lines")
     return parser
 
 
@@ -152,9 +164,22 @@ def _evaluate(parser: argparse.ArgumentParser, args) -> int:
     return 0
 
 
+def _train(args) -> int:
+    from .training import train_from_file
+
+    over = {k: v for k, v in (("out", args.out), ("seed", args.seed), ("total_timesteps", args.total_timesteps))
+            if v is not None}
+    log = train_from_file(args.config, resume=args.resume, overrides=over, quiet=args.quiet)
+    json.dump({k: v for k, v in log.items() if k != "final_evaluation"}, sys.stdout, indent=2)
+    print()
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.command == "train":
+        return _train(args)
     if args.command == "evaluate":
         return _evaluate(parser, args)
     if not 0.0 <= args.actuator_lag <= 5.0:
