@@ -150,3 +150,42 @@ def test_a_policy_that_needs_env_settings_gets_an_env_with_them(monkeypatch):
     rows, _ = evaluate([sc], parse_policy_args(["model"]), 1, episode_length_s=0.5)
     assert [c.w_jerk for c in seen] == [0.02, 0.5]
     assert seen[-1].delay_s == sc.config["delay_s"] and len(rows) == 1
+
+
+def test_a_trained_model_path_is_evaluated_like_a_baseline(tmp_path):
+    """``platoon train`` (a tiny residual PPO) then ``platoon evaluate --policy LABEL=RUN_DIR``."""
+    pytest.importorskip("stable_baselines3")
+    from platoon_env.training import train_from_file
+
+    cfg = tmp_path / "tiny.toml"
+    run = tmp_path / "run"
+    cfg.write_text(f"""
+family = "car"
+algorithm = "PPO"
+seed = 1
+total_timesteps = 300
+n_platoons = 1
+out = "{run.as_posix()}"
+progress_bar = false
+[env]
+n_followers = 3
+episode_length_s = 1.0
+action_mode = "residual"
+[algo]
+n_steps = 50
+batch_size = 50
+n_epochs = 1
+[algo.policy_kwargs]
+net_arch = [4]
+""")
+    train_from_file(cfg, quiet=True)
+    out = tmp_path / "ev"
+    assert main(["evaluate", "--suite", "car-v2v", "--policy", f"tiny={run}", "--policy", "adaptive", "--episodes", "1",
+                 "--episode-length", "1", "--out", str(out), "--quiet", "--bootstrap-reps", "200",
+                 "--no-figures"]) == 0
+    rows = json.loads((out / "results.json").read_text())
+    tiny = [r for r in rows if r["policy"] == "tiny"]
+    assert len(tiny) == 6 and all(np.isfinite(r["spacing_rms_m"]) for r in tiny)
+    law = {r["scenario"]: r for r in rows if r["policy"] == "adaptive"}
+    # a residual policy (a correction of at most 1 m/s^2 on the law) stays near the law over 1 s
+    assert all(abs(r["spacing_max_m"] - law[r["scenario"]]["spacing_max_m"]) < 1.0 for r in tiny)
