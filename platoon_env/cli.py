@@ -128,6 +128,9 @@ def _evaluate(parser: argparse.ArgumentParser, args) -> int:
                      "pretrained:NAME, nor an existing model path")
     suites = [SUITES[n] for n in args.suite]
     scenarios = [sc for s in suites for sc in s.scenarios(args.split)]
+    most = min(len(sc.seeds) for sc in scenarios)
+    if args.episodes > most:
+        parser.error(f"argument --episodes: {args.episodes} is more than the {most} seeds of the {args.split} split")
     if args.route is not None:
         from .route import load_route
 

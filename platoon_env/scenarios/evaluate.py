@@ -133,6 +133,9 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ParameterError(f"episodes = {episodes!r} must be an integer >= 1")
     scenarios = list(scenarios)
+    for sc in scenarios:
+        if episodes > len(sc.seeds):
+            raise ParameterError(f"episodes = {episodes} is more than the {len(sc.seeds)} seeds of {sc.name}")
     rows, skipped = [], []
     bar = None
     if progress:

@@ -103,6 +103,7 @@ def _cli_error(capsys, argv):
     (["--suite", "car-nominal", "--policy", "pretrained:nonesuch"], "--policy"),
     (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "0"], "--episodes"),
     (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "two"], "--episodes"),
+    (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "21"], "--episodes"),
     (["--suite", "car-nominal", "--policy", "adaptive", "--split", "test"], "--split"),
     (["--suite", "car-nominal", "--policy", "adaptive", "--route", "no/such/route.json"], "--route"),
     (["--suite", "train-nominal", "--policy", "adaptive", "--route", "ROAD"], "--route"),
