@@ -17,7 +17,8 @@ per-step infos with :mod:`platoon_env.metrics`:
 Aggregates per suite and policy (and per scenario and policy): interquartile mean (IQM) with
 95 % stratified-bootstrap intervals over the episodes (and training seeds: policies given the
 same label) and scenarios, from ``rliable`` (Agarwal et al., NeurIPS 2021); the collision rate
-as a mean with its interval; ``min_gap_m`` and ``min_ttc_s`` as the worst case over episodes.
+as a mean with its interval; ``min_gap_m``, ``min_ttc_s`` and ``max_overspeed_mps`` also as the
+worst case over episodes.
 """
 from __future__ import annotations
 
@@ -252,6 +253,7 @@ def aggregate(rows: list[dict], *, by: str = "suite", reps: int = 2000, seed: in
         agg["min_gap_m_worst"] = float(min(r["min_gap_m"] for r in rs))
         ttc = [r["min_ttc_s"] for r in rs if r["min_ttc_s"] is not None]
         agg["min_ttc_s_worst"] = float(min(ttc)) if ttc else None
+        agg["max_overspeed_mps_worst"] = float(max(r["max_overspeed_mps"] for r in rs))
         agg["numerical_failures"] = int(sum(r["numerical_failure"] for r in rs))
         out.append(agg)
     return out
@@ -275,6 +277,7 @@ def markdown_table(aggregates: list[dict], by: str = "suite") -> str:
             "ISO 2631 Wk RMS [m/s^2] | energy [kJ] | collision rate | min gap [m] | min TTC [s] | "
             "max overspeed [m/s] |")
     lines = [head, "|" + "---|" * 2 + "---:|" * 10]
+    # overspeed: IQM [CI] of the episodes' maxima, then the worst episode
     for a in sorted(aggregates, key=lambda a: (a[by], a["policy"])):
         e = dict(a)
         for k in ("energy_j_iqm", "energy_j_ci95"):
@@ -285,7 +288,7 @@ def markdown_table(aggregates: list[dict], by: str = "suite") -> str:
                      f"{_fmt_ci(e, 'spacing_max_m', 'iqm', 3)} | {_fmt_ci(e, 'jerk_rms_mps3', 'iqm', 3)} | "
                      f"{_fmt_ci(e, 'iso2631_wk_rms_mps2', 'iqm', 3)} | {_fmt_ci(e, 'energy_j', 'iqm', 0)} | "
                      f"{_fmt_ci(e, 'collision', 'rate', 2)} | {a['min_gap_m_worst']:.2f} | {ttc} | "
-                     f"{_fmt_ci(e, 'max_overspeed_mps', 'iqm', 2)} |")
+                     f"{_fmt_ci(e, 'max_overspeed_mps', 'iqm', 2)}, worst {a['max_overspeed_mps_worst']:.2f} |")
     return "\n".join(lines) + "\n"
 
 
