@@ -1,4 +1,5 @@
-"""Command line: ``platoon simulate car|train|single-car``, ``platoon train CONFIG.toml`` and ``platoon evaluate``.
+"""Command line: ``platoon simulate car|train|single-car``, ``platoon train CONFIG.toml`` and
+``platoon evaluate``.
 
 ``car`` and ``train`` are the paper's two case studies (6 cars on the built-in road, 3 metro
 trains of 6 carriages on the built-in line). Each writes ``DIR/records.h5`` (100 Hz),
@@ -135,6 +136,9 @@ def _evaluate(parser: argparse.ArgumentParser, args) -> int:
                      "pretrained:NAME, nor an existing model path")
     suites = [SUITES[n] for n in args.suite]
     scenarios = [sc for s in suites for sc in s.scenarios(args.split)]
+    most = min(len(sc.seeds) for sc in scenarios)
+    if args.episodes > most:
+        parser.error(f"argument --episodes: {args.episodes} is more than the {most} seeds of the {args.split} split")
     if args.route is not None:
         from .route import load_route
 
@@ -185,6 +189,8 @@ def _train(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.command == "train":
+        return _train(args)
     if args.command == "evaluate":
         return _evaluate(parser, args)
     if args.command == "train":

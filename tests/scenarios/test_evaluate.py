@@ -68,13 +68,20 @@ def _fake_rows(values):
 
 
 def test_aggregates_are_the_interquartile_mean_with_a_bootstrap_interval():
+    from rliable.metrics import aggregate_iqm
     from scipy.stats import trim_mean
+
+    from platoon_env.scenarios.evaluate import _iqm_rows
 
     rng = np.random.default_rng(3)
     values = rng.lognormal(size=(3, 8))
     values[0, 0] = 1e3  # an outlier the IQM ignores
     (agg,) = aggregate(_fake_rows(values), reps=500)
     assert agg["spacing_rms_m_iqm"] == pytest.approx(trim_mean(values.ravel(), 0.25))
+    assert agg["spacing_rms_m_iqm"] == pytest.approx(aggregate_iqm(values.T))
+    for n in (5, 8, 9, 11):  # the vectorised IQM is rliable's for any count
+        x = rng.normal(size=(2, n))
+        np.testing.assert_allclose(_iqm_rows(x), [aggregate_iqm(x[0]), aggregate_iqm(x[1])], rtol=1e-12)
     lo, hi = agg["spacing_rms_m_ci95"]
     assert lo < agg["spacing_rms_m_iqm"] < hi < values.max()
     assert agg["collision_rate"] == pytest.approx(1 / 8)
@@ -96,6 +103,7 @@ def _cli_error(capsys, argv):
     (["--suite", "car-nominal", "--policy", "pretrained:nonesuch"], "--policy"),
     (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "0"], "--episodes"),
     (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "two"], "--episodes"),
+    (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "21"], "--episodes"),
     (["--suite", "car-nominal", "--policy", "adaptive", "--split", "test"], "--split"),
     (["--suite", "car-nominal", "--policy", "adaptive", "--route", "no/such/route.json"], "--route"),
     (["--suite", "train-nominal", "--policy", "adaptive", "--route", "ROAD"], "--route"),
@@ -143,3 +151,42 @@ def test_a_policy_that_needs_env_settings_gets_an_env_with_them(monkeypatch):
     rows, _ = evaluate([sc], parse_policy_args(["model"]), 1, episode_length_s=0.5)
     assert [c.w_jerk for c in seen] == [0.02, 0.5]
     assert seen[-1].delay_s == sc.config["delay_s"] and len(rows) == 1
+
+
+def test_a_trained_model_path_is_evaluated_like_a_baseline(tmp_path):
+    """``platoon train`` (a tiny residual PPO) then ``platoon evaluate --policy LABEL=RUN_DIR``."""
+    pytest.importorskip("stable_baselines3")
+    from platoon_env.training import train_from_file
+
+    cfg = tmp_path / "tiny.toml"
+    run = tmp_path / "run"
+    cfg.write_text(f"""
+family = "car"
+algorithm = "PPO"
+seed = 1
+total_timesteps = 300
+n_platoons = 1
+out = "{run.as_posix()}"
+progress_bar = false
+[env]
+n_followers = 3
+episode_length_s = 1.0
+action_mode = "residual"
+[algo]
+n_steps = 50
+batch_size = 50
+n_epochs = 1
+[algo.policy_kwargs]
+net_arch = [4]
+""")
+    train_from_file(cfg, quiet=True)
+    out = tmp_path / "ev"
+    assert main(["evaluate", "--suite", "car-v2v", "--policy", f"tiny={run}", "--policy", "adaptive", "--episodes", "1",
+                 "--episode-length", "1", "--out", str(out), "--quiet", "--bootstrap-reps", "200",
+                 "--no-figures"]) == 0
+    rows = json.loads((out / "results.json").read_text())
+    tiny = [r for r in rows if r["policy"] == "tiny"]
+    assert len(tiny) == 6 and all(np.isfinite(r["spacing_rms_m"]) for r in tiny)
+    law = {r["scenario"]: r for r in rows if r["policy"] == "adaptive"}
+    # a residual policy (a correction of at most 1 m/s^2 on the law) stays near the law over 1 s
+    assert all(abs(r["spacing_max_m"] - law[r["scenario"]]["spacing_max_m"]) < 1.0 for r in tiny)
