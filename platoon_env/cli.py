@@ -193,8 +193,6 @@ def main(argv: list[str] | None = None) -> int:
         return _train(args)
     if args.command == "evaluate":
         return _evaluate(parser, args)
-    if args.command == "train":
-        return _train(args)
     if args.parallel == "mpi":
         if args.case == "single-car":
             parser.error("--parallel applies to the car and train cases")
