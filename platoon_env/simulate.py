@@ -190,7 +190,7 @@ class EmergencyBrake:
     active: bool = False
 
     @classmethod
-    def checked(cls, kind: str | None, time_s: float | None, route: Route, margin_mps: float = 0.3):
+    def checked(cls, kind: str | None, time_s: float | None, route: Route, margin_mps: float):
         if kind is not None:
             check_choice("simulate", "leader_event", kind, LEADER_EVENTS)
         if time_s is not None:
@@ -386,7 +386,7 @@ def simulate_car_platoon(
     route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
                                              car_length_m, parallel, out_dir)
     events = _check_events(events, n_cars)
-    emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route)
+    emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route, cruise.mode.margin_mps)
     supervision = _supervision(supervision, cruise.mode)
     check_actuator_lag("simulate_car_platoon", actuator_lag_s)
     joiners = {e.vehicle for e in events if e.kind == "join"}

@@ -126,3 +126,14 @@ def test_path_cacc_needs_the_leader_link():
 
     with pytest.raises(ParameterError, match="must receive from the leader"):
         simulate_car_platoon(None, duration_s=1.0, controller="path", topology="PF", progress=False)
+
+
+def test_every_subcommand_prints_its_help(capsys):
+    from platoon_env.cli import main
+
+    for argv in (["--help"], ["simulate", "--help"], ["evaluate", "--help"], ["train", "--help"]):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "95 % intervals" in out and "--leader-event" in out and "--parallel" in out
