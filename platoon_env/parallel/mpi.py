@@ -434,8 +434,11 @@ class MPIPlatoonDynamics:
 
     def measure_exchange(self, repeats: int = 200, n_records: int = 1) -> float:
         """Median round trip [s] of one control step's messages with no integration: the force
-        packages out, every block's status, state and ``n_records`` records back."""
+        packages out, every block's status, state and ``n_records`` records back; 0 without
+        workers."""
         self._check_usable()
+        if not self._workers:
+            return 0.0
         sim = self._shadow
         n_b, n_state, n_ch = sim.n_platoons, sim.state.shape[0], len(self._kind.channels)
         samples = []

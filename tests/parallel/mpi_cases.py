@@ -61,7 +61,8 @@ def equivalence(out: Path) -> dict:
         same &= bool(np.array_equal(r1.data, r2.data) and np.array_equal(r1.time_s, r2.time_s))
         same &= bool(np.array_equal(serial.centre_of_mass_speed_mps(), proxy.centre_of_mass_speed_mps()))
         same &= bool(np.array_equal(serial.status, proxy.status))
-    result["batch"] = {"identical": same, "time_s": proxy.time_s, "assignment": proxy.assignment}
+    result["batch"] = {"identical": same, "time_s": proxy.time_s, "assignment": proxy.assignment,
+                       "steps": proxy.timings["steps"], "exchange_s": proxy.measure_exchange(repeats=20)}
     mpi.shutdown()  # releases the workers and drops the record streams the drivers' records replace
     result["streams_left"] = sorted(str(p.relative_to(out)) for p in out.rglob("records.partial.h5"))
     return result

@@ -60,6 +60,9 @@ def test_parallel_runs_equal_single_process_runs_bit_for_bit(tmp_path, n):
         assert result[case]["identical"], result[case]
         assert not result[case]["numerical_failure"]
     assert result["batch"]["identical"] and result["batch"]["time_s"] == pytest.approx(0.5)
+    assert result["batch"]["steps"] == 50
+    # a round trip of real messages with a worker; nothing to exchange without one
+    assert (0.0 < result["batch"]["exchange_s"] < 1.0) if n else result["batch"]["exchange_s"] == 0.0
     if n == 2:  # two platoons of five cars: the master takes the smaller block of every platoon
         assert result["batch"]["assignment"] == {"0": "cars 0-1 of every platoon", "1": "cars 2-4 of every platoon"}
     # the drivers wrote their records.h5, so the streams kept for a run that dies are gone
@@ -102,19 +105,29 @@ def test_dead_worker_is_named_by_the_master_when_the_job_survives_it(tmp_path):
     assert result["n_samples"] == 29 and "gave no reply" in result["failure"]["message"]
 
 
-def test_cli_parallel_train_run(tmp_path):
-    import h5py
+def test_cli_train_run_on_four_ranks_equals_the_one_process_run(tmp_path):
+    from platoon_env.cli import main
+    from platoon_env.io import read_run_hdf5
 
-    out = tmp_path / "train"
-    proc = _run([_mpiexec(), "-n", "2", str(BIN / "platoon"), "simulate", "train", "--parallel", "mpi",
-                 "--duration", "1", "--no-figures", "--no-compare", "--quiet", "--out", str(out)])
+    # 3 trains on 4 ranks on this 2-core machine: oversubscribed, and rank 3 idle
+    out = tmp_path / "mpi"
+    common = ["--duration", "1", "--no-figures", "--no-compare", "--quiet"]
+    proc = _run([_mpiexec(), "-n", "4", str(BIN / "platoon"), "simulate", "train", "--parallel", "mpi",
+                 "--out", str(out), *common])
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)  # only the master prints
     assert summary == json.loads((out / "summary.json").read_text()) and not summary["numerical_failure"]
-    assert "rank 0: train 0 (carriages 0-5); rank 1: trains 1-2 (carriages 6-17)" in proc.stderr
-    with h5py.File(out / "records.h5") as f:
-        assert f["time_s"].shape == (100,) and f["vehicle_17/x_m"].shape == (100,)
+    assert ("rank 0: train 0 (carriages 0-5); rank 1: train 1 (carriages 6-11); "
+            "rank 2: train 2 (carriages 12-17); rank 3: no vehicles") in proc.stderr
     assert not (out / "records.partial.h5").exists()
+    assert main(["simulate", "train", "--out", str(tmp_path / "serial"), *common]) == 0
+    time_mpi, groups_mpi, _ = read_run_hdf5(out / "records.h5")
+    time_one, groups_one, _ = read_run_hdf5(tmp_path / "serial" / "records.h5")
+    assert time_mpi.shape == (100,) and np.array_equal(time_mpi, time_one)
+    assert groups_mpi.keys() == groups_one.keys()
+    for group, channels in groups_one.items():
+        for name, values in channels.items():
+            assert np.array_equal(groups_mpi[group][name], values, equal_nan=True), f"{group}/{name}"
 
 
 def test_readme_mpi_example_runs_under_mpiexec(tmp_path):
