@@ -386,19 +386,27 @@ class MPIPlatoonDynamics:
             sl = self._slices[r]
             buf = np.concatenate(([float(duration_s)], fa[:, sl].ravel(), fb[:, sl].ravel()))
             sends.append((self._comm.Isend(buf, dest=r, tag=TAG_ADVANCE), buf))
+        t_end = self.time_s + float(duration_s)  # for the messages
         t0 = time.perf_counter()
-        local = self._local.advance(fa[:, self._slices[0]], fb[:, self._slices[0]], duration_s)
+        try:
+            local = self._local.advance(fa[:, self._slices[0]], fb[:, self._slices[0]], duration_s)
+            local_error = None
+        except Exception:
+            # the workers' replies are still collected, so that the messages stay in step
+            local, local_error = None, traceback.format_exc()
         t1 = time.perf_counter()
         replies, errors, dead = self._replies(self._workers, TAG_REPLY, self.reply_timeout_s)
         t2 = time.perf_counter()
         if not dead:
             self._MPI.Request.Waitall([req for req, _ in sends])
+        if local_error is not None:
+            errors = {0: local_error, **errors}
         if errors or dead:
-            parts = [f"MPI rank {r} ({self.assignment[r]}) raised in the control step to t = {self.time_s:.2f} s:\n{text}"
+            parts = [f"MPI rank {r} ({self.assignment[r]}) raised in the control step to t = {t_end:.2f} s:\n{text}"
                      for r, text in errors.items()]
             parts += [f"MPI rank {r} ({self.assignment[r]}) gave no reply within {self.reply_timeout_s:g} s "
-                      f"in the control step to t = {self.time_s:.2f} s (dead or hung)" for r in dead]
-            self._fail("\n".join(parts), dead=dead)
+                      f"in the control step to t = {t_end:.2f} s (dead or hung)" for r in dead]
+            self._fail("\n".join(parts), dead=dead, step_to_s=t_end)
 
         n_b, n_v = shape
         n_rec = local.data.shape[2]
@@ -506,11 +514,12 @@ class MPIPlatoonDynamics:
             self._fail("\n".join(parts), dead=dead)
         return acks
 
-    def _fail(self, message: str, dead) -> None:
+    def _fail(self, message: str, dead, step_to_s: float | None = None) -> None:
+        """Record the failure (in the stream too, with what it holds so far) and raise it."""
         self._failure = message
         _MASTER.dead.update(dead)
         if self._stream is not None:
-            self._stream.flush(failure={"message": message, "time_s": self.time_s if hasattr(self, "_local") else 0.0})
+            self._stream.flush(failure={"message": message, "control_step_to_s": step_to_s})
         raise WorkerError(message + (f"\nrecords up to the failure: {self._stream.path}" if self._stream else ""))
 
     def _check_usable(self) -> None:

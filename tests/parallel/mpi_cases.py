@@ -2,7 +2,8 @@
 
 ``python mpi_cases.py CASE OUT_DIR``: rank 0 writes ``OUT_DIR/result.json``; the other ranks
 serve. Cases: ``equivalence`` (both case studies, serial against parallel, and a two-platoon
-car batch), ``raise`` and ``die`` (rank 1 raises / exits on its 30th control step).
+car batch), ``raise`` and ``die`` (rank 1 raises / exits on its 30th control step), ``raise0``
+(rank 0's own block raises on its 30th).
 """
 from __future__ import annotations
 
@@ -103,6 +104,8 @@ def fault(out: Path) -> dict:
 
 def main() -> int:
     case, out = sys.argv[1], Path(sys.argv[2])
+    if case == "raise0" and mpi.rank() == 0:  # the master's own block
+        _inject("raise")
     if mpi.is_worker():
         if case in ("raise", "die") and mpi.rank() == 1:
             _inject(case)

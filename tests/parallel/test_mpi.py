@@ -69,16 +69,19 @@ def test_parallel_runs_equal_single_process_runs_bit_for_bit(tmp_path, n):
     assert result["streams_left"] == []
 
 
-def test_worker_that_raises_ends_the_run_naming_its_vehicles(tmp_path):
-    proc, result = _case(tmp_path, "raise")
+@pytest.mark.parametrize("case, who", [("raise", "MPI rank 1 (cars 3-5)"), ("raise0", "MPI rank 0 (cars 0-2)")],
+                         ids=["worker", "master's block"])
+def test_worker_that_raises_ends_the_run_naming_its_vehicles(tmp_path, case, who):
+    proc, result = _case(tmp_path, case)
     assert proc.returncode == 0, proc.stderr
     message = result["message"]
-    assert message.startswith("MPI rank 1 (cars 3-5) raised in the control step to t = 0.30 s")
+    assert message.startswith(f"{who} raised in the control step to t = 0.30 s")
     assert "RuntimeError: injected fault in the car kernel" in message
     # the 29 control steps before the fault, every car, readable from the stream
     assert result["n_samples"] == 29 and result["last_time_s"] == pytest.approx(0.29)
     assert result["x_m_shape"] == [1, 6, 29] and result["finite"]
     assert "injected fault" in result["failure"]["message"]
+    assert result["failure"]["control_step_to_s"] == pytest.approx(0.30)
 
 
 def test_worker_that_dies_leaves_the_streamed_records_readable(tmp_path):
