@@ -89,6 +89,11 @@ def _mpi():
     except ImportError as exc:
         raise ImportError("parallel='mpi' needs mpi4py: install the extra, pip install -e '.[mpi]' "
                           "(mpi4py and the MPICH wheel, which brings mpiexec)") from exc
+    if _MASTER.comm is None and MPI.COMM_WORLD.Get_rank() == 0:
+        # from the first contact on, rank 0 releases the workers however it exits (an error
+        # before any proxy is built would otherwise leave them, and the job, waiting for ever)
+        _MASTER.comm = MPI.COMM_WORLD
+        atexit.register(shutdown)
     return MPI
 
 
@@ -208,9 +213,7 @@ class _Master:
         self.stopped = False
 
     def register(self, proxy: "MPIPlatoonDynamics") -> None:
-        if self.comm is None:
-            self.comm = proxy._comm
-            atexit.register(shutdown)
+        self.comm = proxy._comm
         for old in self.proxies:
             old._discard_stream()
         self.proxies = [proxy]

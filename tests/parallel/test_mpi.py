@@ -147,3 +147,11 @@ def test_readme_mpi_example_runs_under_mpiexec(tmp_path):
     errors = json.loads(proc.stdout.replace("'", '"'))  # rank 0's print of the two followers' errors
     assert len(errors) == 2 and all(0.0 <= e < 0.1 for e in errors)
     assert (tmp_path / "runs" / "train_mpi" / "records.h5").exists()
+
+
+def test_an_error_on_rank_0_before_any_dynamics_releases_the_workers(tmp_path):
+    # the route fails to load on rank 0 before a proxy exists: the job must end, not wait for ever
+    proc = _run([_mpiexec(), "-n", "2", str(BIN / "platoon"), "simulate", "train", "--parallel", "mpi", "--quiet",
+                 "--out", str(tmp_path), "--route", str(tmp_path / "missing.json")], timeout=120)
+    assert proc.returncode == 1
+    assert "FileNotFoundError" in proc.stderr and "missing.json" in proc.stderr
