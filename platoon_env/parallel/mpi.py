@@ -33,8 +33,9 @@ is the code of the lowest-ranked failed block.
 
 Faults: a worker that raises ends the run on the master with a :class:`WorkerError` naming the
 rank and its vehicles and carrying the worker's traceback; a worker that stays silent for
-``reply_timeout_s`` (dead, or hung) does too. MPICH's ``mpiexec`` tears the whole job down
-with SIGKILL when a process dies, before the master can react, so the master streams the
+``reply_timeout_s`` (hung, or dead under ``mpiexec -disable-auto-cleanup``) does too. By
+default MPICH's ``mpiexec`` tears the whole job down with SIGKILL when a process dies, before
+the master can react (it prints the rank-to-vehicle map at the start), so the master streams the
 records to ``records.partial.h5`` (:class:`~platoon_env.io.stream.RecordStream`) at most once
 per second of wall time: what was written stays readable. The stream is removed once the
 driver has written its own ``records.h5``.
