@@ -33,8 +33,9 @@ is the code of the lowest-ranked failed block.
 
 Faults: a worker that raises ends the run on the master with a :class:`WorkerError` naming the
 rank and its vehicles and carrying the worker's traceback; a worker that stays silent for
-``reply_timeout_s`` (dead, or hung) does too. MPICH's ``mpiexec`` tears the whole job down
-with SIGKILL when a process dies, before the master can react, so the master streams the
+``reply_timeout_s`` (hung, or dead under ``mpiexec -disable-auto-cleanup``) does too. By
+default MPICH's ``mpiexec`` tears the whole job down with SIGKILL when a process dies, before
+the master can react (it prints the rank-to-vehicle map at the start), so the master streams the
 records to ``records.partial.h5`` (:class:`~platoon_env.io.stream.RecordStream`) at most once
 per second of wall time: what was written stays readable. The stream is removed once the
 driver has written its own ``records.h5``.
@@ -89,6 +90,11 @@ def _mpi():
     except ImportError as exc:
         raise ImportError("parallel='mpi' needs mpi4py: install the extra, pip install -e '.[mpi]' "
                           "(mpi4py and the MPICH wheel, which brings mpiexec)") from exc
+    if _MASTER.comm is None and MPI.COMM_WORLD.Get_rank() == 0:
+        # from the first contact on, rank 0 releases the workers however it exits (an error
+        # before any proxy is built would otherwise leave them, and the job, waiting for ever)
+        _MASTER.comm = MPI.COMM_WORLD
+        atexit.register(shutdown)
     return MPI
 
 
@@ -208,9 +214,7 @@ class _Master:
         self.stopped = False
 
     def register(self, proxy: "MPIPlatoonDynamics") -> None:
-        if self.comm is None:
-            self.comm = proxy._comm
-            atexit.register(shutdown)
+        self.comm = proxy._comm
         for old in self.proxies:
             old._discard_stream()
         self.proxies = [proxy]
@@ -386,19 +390,27 @@ class MPIPlatoonDynamics:
             sl = self._slices[r]
             buf = np.concatenate(([float(duration_s)], fa[:, sl].ravel(), fb[:, sl].ravel()))
             sends.append((self._comm.Isend(buf, dest=r, tag=TAG_ADVANCE), buf))
+        t_end = self.time_s + float(duration_s)  # for the messages
         t0 = time.perf_counter()
-        local = self._local.advance(fa[:, self._slices[0]], fb[:, self._slices[0]], duration_s)
+        try:
+            local = self._local.advance(fa[:, self._slices[0]], fb[:, self._slices[0]], duration_s)
+            local_error = None
+        except Exception:
+            # the workers' replies are still collected, so that the messages stay in step
+            local, local_error = None, traceback.format_exc()
         t1 = time.perf_counter()
         replies, errors, dead = self._replies(self._workers, TAG_REPLY, self.reply_timeout_s)
         t2 = time.perf_counter()
         if not dead:
             self._MPI.Request.Waitall([req for req, _ in sends])
+        if local_error is not None:
+            errors = {0: local_error, **errors}
         if errors or dead:
-            parts = [f"MPI rank {r} ({self.assignment[r]}) raised in the control step to t = {self.time_s:.2f} s:\n{text}"
+            parts = [f"MPI rank {r} ({self.assignment[r]}) raised in the control step to t = {t_end:.2f} s:\n{text}"
                      for r, text in errors.items()]
             parts += [f"MPI rank {r} ({self.assignment[r]}) gave no reply within {self.reply_timeout_s:g} s "
-                      f"in the control step to t = {self.time_s:.2f} s (dead or hung)" for r in dead]
-            self._fail("\n".join(parts), dead=dead)
+                      f"in the control step to t = {t_end:.2f} s (dead or hung)" for r in dead]
+            self._fail("\n".join(parts), dead=dead, step_to_s=t_end)
 
         n_b, n_v = shape
         n_rec = local.data.shape[2]
@@ -434,8 +446,11 @@ class MPIPlatoonDynamics:
 
     def measure_exchange(self, repeats: int = 200, n_records: int = 1) -> float:
         """Median round trip [s] of one control step's messages with no integration: the force
-        packages out, every block's status, state and ``n_records`` records back."""
+        packages out, every block's status, state and ``n_records`` records back; 0 without
+        workers."""
         self._check_usable()
+        if not self._workers:
+            return 0.0
         sim = self._shadow
         n_b, n_state, n_ch = sim.n_platoons, sim.state.shape[0], len(self._kind.channels)
         samples = []
@@ -503,11 +518,12 @@ class MPIPlatoonDynamics:
             self._fail("\n".join(parts), dead=dead)
         return acks
 
-    def _fail(self, message: str, dead) -> None:
+    def _fail(self, message: str, dead, step_to_s: float | None = None) -> None:
+        """Record the failure (in the stream too, with what it holds so far) and raise it."""
         self._failure = message
         _MASTER.dead.update(dead)
         if self._stream is not None:
-            self._stream.flush(failure={"message": message, "time_s": self.time_s if hasattr(self, "_local") else 0.0})
+            self._stream.flush(failure={"message": message, "control_step_to_s": step_to_s})
         raise WorkerError(message + (f"\nrecords up to the failure: {self._stream.path}" if self._stream else ""))
 
     def _check_usable(self) -> None:

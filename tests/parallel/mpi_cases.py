@@ -2,7 +2,8 @@
 
 ``python mpi_cases.py CASE OUT_DIR``: rank 0 writes ``OUT_DIR/result.json``; the other ranks
 serve. Cases: ``equivalence`` (both case studies, serial against parallel, and a two-platoon
-car batch), ``raise`` and ``die`` (rank 1 raises / exits on its 30th control step).
+car batch), ``raise`` and ``die`` (rank 1 raises / exits on its 30th control step), ``raise0``
+(rank 0's own block raises on its 30th).
 """
 from __future__ import annotations
 
@@ -61,7 +62,8 @@ def equivalence(out: Path) -> dict:
         same &= bool(np.array_equal(r1.data, r2.data) and np.array_equal(r1.time_s, r2.time_s))
         same &= bool(np.array_equal(serial.centre_of_mass_speed_mps(), proxy.centre_of_mass_speed_mps()))
         same &= bool(np.array_equal(serial.status, proxy.status))
-    result["batch"] = {"identical": same, "time_s": proxy.time_s, "assignment": proxy.assignment}
+    result["batch"] = {"identical": same, "time_s": proxy.time_s, "assignment": proxy.assignment,
+                       "steps": proxy.timings["steps"], "exchange_s": proxy.measure_exchange(repeats=20)}
     mpi.shutdown()  # releases the workers and drops the record streams the drivers' records replace
     result["streams_left"] = sorted(str(p.relative_to(out)) for p in out.rglob("records.partial.h5"))
     return result
@@ -102,6 +104,8 @@ def fault(out: Path) -> dict:
 
 def main() -> int:
     case, out = sys.argv[1], Path(sys.argv[2])
+    if case == "raise0" and mpi.rank() == 0:  # the master's own block
+        _inject("raise")
     if mpi.is_worker():
         if case in ("raise", "die") and mpi.rank() == 1:
             _inject(case)
