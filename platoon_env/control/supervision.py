@@ -68,23 +68,27 @@ class SpeedSupervision:
         gain 1 1/s."""
         return cls(decel_mps2=mode.planning_fraction * mode.max_decel_mps2)
 
-    def permitted_speed_mps(self, route: Route, rear_m, front_m):
+    def permitted_speed_mps(self, route: Route, rear_m, front_m, limit_scale=1.0):
         """Permitted speed [m/s] of vehicles occupying ``[rear_m, front_m]`` (arrays broadcast):
         the lowest limit over each vehicle and the braking curves to the next lower limits
-        ahead of its front."""
-        return permitted_speed_mps(route, rear_m, front_m, self.decel_mps2)
+        ahead of its front; ``limit_scale`` (broadcastable) scales the route's limits."""
+        return permitted_speed_mps(route, rear_m, front_m, self.decel_mps2, limit_scale)
 
-    def accel_cap_mps2(self, route: Route, rear_m, front_m, v_mps):
+    def accel_cap_mps2(self, route: Route, rear_m, front_m, v_mps, limit_scale=1.0):
         """Largest acceleration demand [m/s^2] each vehicle may make now."""
-        permitted = self.permitted_speed_mps(route, rear_m, front_m)
+        permitted = self.permitted_speed_mps(route, rear_m, front_m, limit_scale)
         return self.gain_per_s * (permitted + self.allowance_mps - np.asarray(v_mps, dtype=float))
 
 
-def permitted_speed_mps(route: Route, rear_m, front_m, decel_mps2: float):
+def permitted_speed_mps(route: Route, rear_m, front_m, decel_mps2: float, limit_scale=1.0):
     """Lowest limit over ``[rear_m, front_m]`` and braking curves at ``decel_mps2`` to the next
-    :data:`BRAKING_CURVE_LOOKAHEAD` limit changes ahead of ``front_m`` (vectorised)."""
+    :data:`BRAKING_CURVE_LOOKAHEAD` limit changes ahead of ``front_m`` (vectorised). The
+    route's limits times ``limit_scale`` (broadcastable, e.g. one factor per platoon as (B, 1)):
+    many platoons on one route with scaled limits in one call."""
     front = np.asarray(front_m, dtype=float)
-    v = np.asarray(route.speed_limit_over(rear_m, front), dtype=float)
+    scale = np.asarray(limit_scale, dtype=float)
+    v = np.asarray(route.speed_limit_over(rear_m, front), dtype=float) * scale
+    front = np.broadcast_to(front, v.shape)
     starts, limits = route.speed_limit_start_m, route.speed_limit_mps
     nxt = np.searchsorted(starts, front, side="right")
     for k in range(BRAKING_CURVE_LOOKAHEAD):
@@ -94,14 +98,16 @@ def permitted_speed_mps(route: Route, rear_m, front_m, decel_mps2: float):
             break
         jj = np.minimum(j, starts.size - 1)
         dist = np.maximum(starts[jj] - front, 0.0)
-        curve = np.sqrt(limits[jj] ** 2 + 2.0 * decel_mps2 * dist)
+        curve = np.sqrt((limits[jj] * scale) ** 2 + 2.0 * decel_mps2 * dist)
         v = np.where(ahead, np.minimum(v, curve), v)
     return v if v.ndim else float(v)
 
 
-def overspeed_mps(route: Route, rear_m, front_m, v_mps):
-    """How far each vehicle is above the lowest limit over its extent [m/s] (negative below)."""
-    return np.asarray(v_mps, dtype=float) - np.asarray(route.speed_limit_over(rear_m, front_m), dtype=float)
+def overspeed_mps(route: Route, rear_m, front_m, v_mps, limit_scale=1.0):
+    """How far each vehicle is above the lowest limit over its extent [m/s] (negative below);
+    ``limit_scale`` as in :func:`permitted_speed_mps`."""
+    limit = np.asarray(route.speed_limit_over(rear_m, front_m), dtype=float) * np.asarray(limit_scale, dtype=float)
+    return np.asarray(v_mps, dtype=float) - limit
 
 
 def violation_stats(overspeed: np.ndarray, sample_period_s: float) -> dict:

@@ -44,7 +44,7 @@ import numpy as np
 from .._validation import ParameterError
 from ..control import MULTIBODY_LAW_PARAMS, Received
 from ..control.actuators import actuate_acceleration, car_actuation_arrays
-from ..control.supervision import SpeedSupervision, grade_force_n, sustainable_accel_mps2
+from ..control.supervision import SpeedSupervision, grade_force_n, overspeed_mps, sustainable_accel_mps2
 from ..dynamics import car_kernel as ck
 from ..dynamics.rail_params import distribute_train_force
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
@@ -528,6 +528,7 @@ class PlatoonCore:
         self.collided = np.zeros((self.B, self.N), dtype=bool)
         self.emergency = np.zeros(self.B, dtype=bool)  # the leader's emergency brake is on
         self.overspeed = np.zeros((self.B, self.V))  # speed above the lowest limit over each vehicle [m/s]
+        self.limit_scale = np.ones(self.B)  # the speed-limit scaling of each platoon's episode
         self.terms = {k: np.zeros((self.B, self.N))
                       for k in ("spacing", "relative_speed", "jerk", "energy", "safety", "overspeed")}
         self.spacing_error = np.zeros((self.B, self.N))
@@ -677,6 +678,7 @@ class PlatoonCore:
         if scale != 1.0:
             route_l = dataclasses.replace(self.route, speed_limit_mps=self.route.speed_limit_mps * scale)
         self.leader_routes[b] = route_l
+        self.limit_scale[b] = scale
         # initial speed: a fraction of the lower of the limit at the last vehicle and the next one
         k_seg = int(np.searchsorted(route_l.speed_limit_start_m, x_last, "right")) - 1
         v0 = frac * float(np.min(route_l.speed_limit_mps[k_seg:k_seg + 2]))
@@ -749,8 +751,7 @@ class PlatoonCore:
         self.spacing_error[which] = err
         self.bumper_gap[which] = ahead_rear - own_body - (plant.L if self.train else cfg.vehicle_length_m)
         rear_m, front_m = (e[which] for e in plant.extent_m())
-        for k, b in enumerate(which):
-            self.overspeed[b] = v[k] - np.asarray(self.leader_routes[b].speed_limit_over(rear_m[k], front_m[k]))
+        self.overspeed[which] = overspeed_mps(self.route, rear_m, front_m, v, self.limit_scale[which, None])
         self.gap_rate[which] = gap_rate
         ps, vs, rvs, acs, ags = (cfg.position_scale_m, cfg.speed_scale_mps, cfg.relative_speed_scale_mps,
                                  cfg.accel_scale_mps2, cfg.age_scale_s)
@@ -845,8 +846,8 @@ class PlatoonCore:
         v = plant.speeds()
         leader_force = self._leader_forces(rear_m, front_m, v, skip)
         if self.supervision is not None:
-            cap = np.stack([self.supervision.accel_cap_mps2(self.leader_routes[b], rear_m[b], front_m[b], v[b])
-                            for b in range(self.B)])
+            # every platoon's route is the env's with its limits scaled (``leader_routes``)
+            cap = self.supervision.accel_cap_mps2(self.route, rear_m, front_m, v, self.limit_scale[:, None])
             demand = np.minimum(demand, cap[:, 1:])
             lead_cap = plant.m_eq[:, 0] * cap[:, 0] + plant.resistance_n(v)[:, 0] + plant.gravity_n()[:, 0]
             leader_force = np.where(self.emergency, leader_force, np.minimum(leader_force, lead_cap))
