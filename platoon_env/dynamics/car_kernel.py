@@ -29,9 +29,10 @@ speed and are treated so that they cannot chatter:
   implicitly (they stop the wheel exactly, instead of reversing it every substep).
 
 Anti-lock brakes and traction control (:mod:`.slip_control`) act here, per axle and substep: a
-modulation factor in [0, 1] per axle (state ``S_SLIP_CONTROL_F/R``) multiplies the axle's
-demanded drive and brake torques; after the spin update it dumps, holds or reapplies on the
-wheel's slip against the axle's speed. The demand's direction (drive or brake) is fixed per call,
+modulation factor in [0, 1] per axle (state ``S_SLIP_CONTROL_F/R``, the factor of the last
+substep) multiplies the axle's demanded drive and brake torques; at the start of each substep
+it dumps, holds or reapplies on the wheel's slip against the axle's speed as the previous
+substep left them. The demand's direction (drive or brake) is fixed per call,
 so the rule is two selects per axle and the loops stay SIMD. A wheel within adhesion keeps the
 factor at exactly 1 (the demand passes bit for bit); ``SlipControlParams.off()`` turns it off.
 
@@ -251,9 +252,8 @@ LANES = 4
  W_SZF, W_SZR, W_AX, W_AZ, W_ALPHA, W_TBAPP,
  # a packed tail's four tyres in one vector each, front tyres in the lower half of the lanes,
  # rear tyres in the upper half (see the module docstring): slip, load, force
- W_KAPP, W_FZP, W_FXP,
- W_TDAPP) = range(43)  # drive torque applied (after traction control), for the records
-N_WORK = 43
+ W_KAPP, W_FZP, W_FXP) = range(42)
+N_WORK = 42
 
 # Derived per-car constants of one call. The step and the step-to-inertia ratios are zero for a
 # car of a failed platoon (see _set_active).
@@ -606,9 +606,17 @@ def _spin_and_integrate(ws, q, n_points, packed):
     gr = select_max(1.0 - qr * qr, 0.0)
     fxf = ws[fx_at_f] + c_low * gf * gf * (wf * r_w - vxwf)
     fxr = ws[fx_at_r] + c_low * gr * gr * (wr * r_w - vxwr)
-    # wheel spin: drive torque explicit; brake and rolling resistance as implicit Coulomb torques;
-    # the slip controller's factor of each axle scales its demanded torques
-    lam_f = ws[q + L * S_SLIP_CONTROL_F]; lam_r = ws[q + L * S_SLIP_CONTROL_R]
+    # the slip controllers: each axle's factor for this substep from its wheel's slip speed
+    # against the axle's speed as the last substep left them (dump, hold or reapply); it scales
+    # the axle's demanded torques
+    sc_dir = ws[cst + L * C_SC_DIR]; sc_dump = ws[par + L * P_SC_DUMP]; sc_reapply = ws[par + L * P_SC_REAPPLY]
+    sc_floor = ws[par + L * P_SC_V_FLOOR]; sc_h_dump = ws[cst + L * C_SC_H_DUMP]; sc_h_reapply = ws[cst + L * C_SC_H_REAPPLY]
+    lam_f = slip_control_factor(ws[q + L * S_SLIP_CONTROL_F], wf * r_w - vxwf, vxwf, sc_dir, sc_dump, sc_reapply,
+                                sc_floor, sc_h_dump, sc_h_reapply)
+    lam_r = slip_control_factor(ws[q + L * S_SLIP_CONTROL_R], wr * r_w - vxwr, vxwr, sc_dir, sc_dump, sc_reapply,
+                                sc_floor, sc_h_dump, sc_h_reapply)
+    ws[q + L * S_SLIP_CONTROL_F] = lam_f; ws[q + L * S_SLIP_CONTROL_R] = lam_r
+    # wheel spin: drive torque explicit; brake and rolling resistance as implicit Coulomb torques
     t_df = lam_f * ws[cst + L * C_TDF]; t_dr = lam_r * ws[cst + L * C_TDR]
     t_bf = lam_f * ws[cst + L * C_TBF]; t_br = lam_r * ws[cst + L * C_TBR]
     roll = ws[cst + L * C_ROLL]
@@ -657,20 +665,9 @@ def _spin_and_integrate(ws, q, n_points, packed):
     inv_sigma = ws[cst + L * C_INV_SIGMA]
     ws[q + L * S_DEFL_F] = (ws[q + L * S_DEFL_F] + hj * (wf_new * r_w - vxwf)) / (1.0 + hj * abs(vxwf) * inv_sigma)
     ws[q + L * S_DEFL_R] = (ws[q + L * S_DEFL_R] + hj * (wr_new * r_w - vxwr)) / (1.0 + hj * abs(vxwr) * inv_sigma)
-    # the slip controllers see each wheel's slip speed against its axle's speed at the end of
-    # the substep and set the factor of the next one
-    ws[q + L * S_SLIP_CONTROL_F] = slip_control_factor(
-        lam_f, wf_new * r_w - vxwf, vxwf, ws[cst + L * C_SC_DIR], ws[par + L * P_SC_DUMP],
-        ws[par + L * P_SC_REAPPLY], ws[par + L * P_SC_V_FLOOR], ws[cst + L * C_SC_H_DUMP],
-        ws[cst + L * C_SC_H_REAPPLY])
-    ws[q + L * S_SLIP_CONTROL_R] = slip_control_factor(
-        lam_r, wr_new * r_w - vxwr, vxwr, ws[cst + L * C_SC_DIR], ws[par + L * P_SC_DUMP],
-        ws[par + L * P_SC_REAPPLY], ws[par + L * P_SC_V_FLOOR], ws[cst + L * C_SC_H_DUMP],
-        ws[cst + L * C_SC_H_REAPPLY])
     # kept for the records
     ws[fx_at_f] = fxf; ws[fx_at_r] = fxr
     ws[wk + L * W_AX] = ax; ws[wk + L * W_AZ] = az; ws[wk + L * W_ALPHA] = alpha; ws[wk + L * W_TBAPP] = tb_app
-    ws[wk + L * W_TDAPP] = t_df + t_dr
     return _locate_on_road(ws, q, n_points)
 
 
@@ -722,5 +719,8 @@ def _write_records(records, k_rec, ws, m, n_car, first_packed):
         R[R_SLIP_F] = ws[q + LANES * S_DEFL_F] * ws[cst + LANES * C_INV_SIGMA]
         R[R_SLIP_R] = ws[q + LANES * S_DEFL_R] * ws[cst + LANES * C_INV_SIGMA]
         R[R_OMEGA_F] = ws[q + LANES * S_OMEGA_F]; R[R_OMEGA_R] = ws[q + LANES * S_OMEGA_R]
-        R[R_DRIVE] = ws[wk + LANES * W_TDAPP]; R[R_BRAKE] = ws[wk + LANES * W_TBAPP]
+        # the drive torque applied: the demand times the factors of the substep just run
+        R[R_DRIVE] = (ws[q + LANES * S_SLIP_CONTROL_F] * ws[cst + LANES * C_TDF]
+                      + ws[q + LANES * S_SLIP_CONTROL_R] * ws[cst + LANES * C_TDR])
+        R[R_BRAKE] = ws[wk + LANES * W_TBAPP]
         R[R_SLIP_CONTROL_F] = ws[q + LANES * S_SLIP_CONTROL_F]; R[R_SLIP_CONTROL_R] = ws[q + LANES * S_SLIP_CONTROL_R]

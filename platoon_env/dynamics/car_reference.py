@@ -126,7 +126,13 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
         t_d = np.stack([t_df, t_dr])
         t_b = np.stack([t_bf, t_br])
         inertia = np.stack([P[ck.P_I_WF], P[ck.P_I_WR]])
-        lam = np.stack([S[ck.S_SLIP_CONTROL_F], S[ck.S_SLIP_CONTROL_R]])
+        # slip control: this substep's factor from the slip at its start (dump / hold / reapply)
+        excess = direction * (w * r_w - vxw)
+        ref = np.maximum(np.abs(vxw), P[ck.P_SC_V_FLOOR])
+        change = np.where(excess > P[ck.P_SC_DUMP] * ref, -h * P[ck.P_SC_DUMP_RATE],
+                          np.where(excess < P[ck.P_SC_REAPPLY] * ref, h * P[ck.P_SC_REAPPLY_RATE], 0.0))
+        lam = np.clip(np.stack([S[ck.S_SLIP_CONTROL_F], S[ck.S_SLIP_CONTROL_R]]) + change, 0.0, 1.0)
+        S[ck.S_SLIP_CONTROL_F], S[ck.S_SLIP_CONTROL_R] = lam
         t_d = lam * t_d
         t_b = lam * t_b
         w_new, tc = _coulomb(w, t_d - fx * r_w, t_b + rr, inertia, h)
@@ -150,12 +156,6 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
         S[ck.S_OMEGA_F], S[ck.S_OMEGA_R] = w_new
         u_n = (u + h * (w_new * r_w - vxw_n)) / (1.0 + h * np.abs(vxw_n) / P[ck.P_SIGMA])
         S[ck.S_DEFL_F], S[ck.S_DEFL_R] = u_n
-        # dump / hold / reapply on the slip speed in the demand's direction at the end of the step
-        excess = direction * (w_new * r_w - vxw_n)
-        ref = np.maximum(np.abs(vxw_n), P[ck.P_SC_V_FLOOR])
-        change = np.where(excess > P[ck.P_SC_DUMP] * ref, -h * P[ck.P_SC_DUMP_RATE],
-                          np.where(excess < P[ck.P_SC_REAPPLY] * ref, h * P[ck.P_SC_REAPPLY_RATE], 0.0))
-        S[ck.S_SLIP_CONTROL_F], S[ck.S_SLIP_CONTROL_R] = np.clip(lam + change, 0.0, 1.0)
         if (k + 1) % record_every == 0:
             kr = (k + 1) // record_every - 1
             R = recs[:, :, kr, :].reshape(m, ck.N_REC)

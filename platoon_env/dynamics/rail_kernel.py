@@ -17,9 +17,9 @@ Each carriage (2D: x, z and pitch for every body):
   resistance from the track curvature, gravity with the grade;
 - polymer draft-gear couplers between the carbody ends of coupled carriages.
 - wheel-slide protection and anti-slip control (:mod:`.slip_control`) per wheelset and substep:
-  a modulation factor in [0, 1] (state ``S_SLIP_CONTROL + j``) multiplies the wheelset's motor
-  torque (traction or dynamic brake) and friction-brake capacity, and dumps, holds or reapplies on
-  its slip speed after the spin update (branch-free; exactly 1 while the wheelset is within
+  a modulation factor in [0, 1] (state ``S_SLIP_CONTROL + j``, the factor of the last substep)
+  multiplies the wheelset's motor torque (traction or dynamic brake) and friction-brake capacity;
+  at the start of each substep it dumps, holds or reapplies on the slip speed the previous one left (branch-free; exactly 1 while the wheelset is within
   adhesion, so normal braking and traction are unchanged).
 
 Layout: ``state[S_*, b, i]`` (N_STATE, B, N); ``params[P_*, b, i]`` (N_PARAM, B, N) from
@@ -293,8 +293,7 @@ W_WHEEL = W_BOGIE + 2 * N_WB
 (WW_GRID, WW_SEG, WW_Z0, WW_DZ, WW_SL, WW_SG0, WW_DSG, WW_CG0, WW_DCG,
  WW_FN, WW_VREF, WW_H_OVER_VREF, WW_CREEP, WW_AX, WW_AZ, WW_FCR, WW_SLOPE, WW_FX) = range(18)
 N_WW = 18
-W_TRACTION = W_WHEEL + 4 * N_WW  # the motor force applied (after anti-slip / WSP), for the records
-N_WORK = W_TRACTION + 1
+N_WORK = W_WHEEL + 4 * N_WW
 
 # A block holds everything of LANES carriages, row by row: state, parameters, constants, scratch.
 _ROW_PARAM = N_STATE
@@ -418,9 +417,7 @@ def _advance_carriage(ws, q, implicit, n_points):
     hj = ws[q + LANES * (_ROW_CONST + C_STEP)]
     _advance_bogie(ws, q, 0, hj, t0 - m0, t1 - m1)
     _advance_bogie(ws, q, 1, hj, t2 - m2, t3 - m3)
-    inv_r = 1.0 / ws[q + LANES * (_ROW_PARAM + P_R_W)]
-    ws[q + LANES * (_ROW_WORK + W_BRAKE)] = (t0 + t1 + t2 + t3) * inv_r
-    ws[q + LANES * (_ROW_WORK + W_TRACTION)] = (m0 + m1 + m2 + m3) * inv_r
+    ws[q + LANES * (_ROW_WORK + W_BRAKE)] = (t0 + t1 + t2 + t3) / ws[q + LANES * (_ROW_PARAM + P_R_W)]
     moved = moved0 + moved1 + moved2 + moved3 + _advance_carbody(ws, q, n_points)
     ws[q + LANES * (_ROW_WORK + W_MOVED)] = moved
     return moved
@@ -811,8 +808,14 @@ def _advance_wheelset(ws, q, w, implicit, n_points, gain_roll, gain_lock):
     r_w = ws[par + L * P_R_W]
     inv_mw = ws[cst + L * C_INV_MW]
     h_iw = ws[cst + L * C_H_IW]
-    # the slip controller's factor scales the wheelset's motor torque and brake capacity
-    lam = ws[q + L * (S_SLIP_CONTROL + w)]
+    vxw0 = ws[sv + L * W_VX]
+    # the slip controller: the factor of this substep from the wheelset's slip speed as the last
+    # substep left it (dump, hold or reapply); it scales the motor torque and brake capacity
+    lam = slip_control_factor(
+        ws[q + L * (S_SLIP_CONTROL + w)], spin * r_w - vxw0, vxw0, ws[cst + L * C_SC_DIR], ws[par + L * P_SC_DUMP],
+        ws[par + L * P_SC_REAPPLY], ws[par + L * P_SC_V_FLOOR], ws[cst + L * C_SC_H_DUMP],
+        ws[cst + L * C_SC_H_REAPPLY])
+    ws[q + L * (S_SLIP_CONTROL + w)] = lam
     tm = lam * ws[cst + L * C_T_MOTOR]
     tb = lam * ws[cst + L * C_T_BRAKE]
     f_cr = ws[o + L * WW_FCR]
@@ -856,20 +859,14 @@ def _advance_wheelset(ws, q, w, implicit, n_points, gain_roll, gain_lock):
     ws[o + L * WW_FX] = f_new
     # a frozen (failed) carriage integrates with a zero step, branch-free so the loop stays SIMD
     hj = ws[cst + L * C_STEP]
-    vxw = ws[sv + L * W_VX] + hj * (a_x + f_new * inv_mw)
+    vxw = vxw0 + hj * (a_x + f_new * inv_mw)
     vzw = ws[sv + L * W_VZ] + hj * ws[o + L * WW_AZ]
     xw = ws[sv + L * W_X] + hj * vxw
     ws[sv + L * W_VX] = vxw
     ws[sv + L * W_VZ] = vzw
     ws[sv + L * W_X] = xw
     ws[sv + L * W_Z] += hj * vzw
-    spin_end = spin_new if ws[cst + L * C_ACTIVE] != 0.0 else spin
-    ws[sv + L * W_SPIN] = spin_end
-    # dump / hold / reapply on the wheelset's slip speed at the end of the substep
-    ws[q + L * (S_SLIP_CONTROL + w)] = slip_control_factor(
-        lam, spin_end * r_w - vxw, vxw, ws[cst + L * C_SC_DIR], ws[par + L * P_SC_DUMP],
-        ws[par + L * P_SC_REAPPLY], ws[par + L * P_SC_V_FLOOR], ws[cst + L * C_SC_H_DUMP],
-        ws[cst + L * C_SC_H_REAPPLY])
+    ws[sv + L * W_SPIN] = spin_new if ws[cst + L * C_ACTIVE] != 0.0 else spin
     return t_applied, tm, _moved(ws, o + L * WW_GRID, o + L * WW_SEG, xw, ws[cst + L * C_INV_DX], n_points)
 
 
@@ -998,7 +995,10 @@ def _write_records(records, k_rec, ws, m, n_car):
             R[R_S1 + w] = ws[wk + L * _wheel_row(w, WW_CREEP)]
         R[R_SEC1] = ws[wk + L * _bogie_row(0, WB_SEC_FZ)]
         R[R_SEC2] = ws[wk + L * _bogie_row(1, WB_SEC_FZ)]
-        R[R_TRACTION] = ws[wk + L * W_TRACTION]
         R[R_BRAKE] = ws[wk + L * W_BRAKE]
+        # the motor force applied: the demand times the factors of the substep just run
+        factors = 0.0
         for w in range(4):
             R[R_SC1 + w] = ws[q + L * (S_SLIP_CONTROL + w)]
+            factors += ws[q + L * (S_SLIP_CONTROL + w)]
+        R[R_TRACTION] = factors * ws[q + L * (_ROW_CONST + C_T_MOTOR)] / ws[q + L * (_ROW_PARAM + P_R_W)]

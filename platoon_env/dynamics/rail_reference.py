@@ -171,7 +171,14 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
         vxw = np.stack([S[o + rk.W_VX] for o in ow])
         vzw = np.stack([S[o + rk.W_VZ] for o in ow])
         spin = np.stack([S[o + rk.W_SPIN] for o in ow])
-        lam = np.stack([S[r] for r in sc_rows])
+        # slip control: this substep's factor from each wheelset's slip at its start
+        excess = sc_dir * (spin * r_w - vxw)
+        ref = np.maximum(np.abs(vxw), P[rk.P_SC_V_FLOOR])
+        change = np.where(excess > P[rk.P_SC_DUMP] * ref, -h * P[rk.P_SC_DUMP_RATE],
+                          np.where(excess < P[rk.P_SC_REAPPLY] * ref, h * P[rk.P_SC_REAPPLY_RATE], 0.0))
+        lam = np.clip(np.stack([S[r] for r in sc_rows]) + change, 0.0, 1.0)
+        for q, r in enumerate(sc_rows):
+            S[r] = lam[q]
         t_m = lam * t_m_demand  # per wheelset (4, m): the factor scales motor torque and brake
         t_b = lam * t_b_demand
 
@@ -289,13 +296,6 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
             S[o + rk.B_VX], S[o + rk.B_VZ], S[o + rk.B_OM] = vxb_n[kb], vzb_n[kb], omb_n[kb]
         S[rk.S_XC], S[rk.S_ZC], S[rk.S_THC] = xc + h * vxc_n, zc + h * vzc_n, thc + h * omc_n
         S[rk.S_VXC], S[rk.S_VZC], S[rk.S_OMC] = vxc_n, vzc_n, omc_n
-        # dump / hold / reapply on each wheelset's slip speed at the end of the substep
-        excess = sc_dir * (spin_new * r_w - vxw_n)
-        ref = np.maximum(np.abs(vxw_n), P[rk.P_SC_V_FLOOR])
-        change = np.where(excess > P[rk.P_SC_DUMP] * ref, -h * P[rk.P_SC_DUMP_RATE],
-                          np.where(excess < P[rk.P_SC_REAPPLY] * ref, h * P[rk.P_SC_REAPPLY_RATE], 0.0))
-        for q, r in enumerate(sc_rows):
-            S[r] = np.clip(lam[q] + change[q], 0.0, 1.0)
 
         if (k + 1) % record_every == 0:
             R = np.empty((m, rk.N_REC))
