@@ -32,8 +32,8 @@ Anti-lock brakes and traction control (:mod:`.slip_control`) act here, per axle 
 modulation factor in [0, 1] per axle (state ``S_SLIP_CONTROL_F/R``, the factor of the last
 substep) multiplies the axle's demanded drive and brake torques; at the start of each substep
 it dumps, holds or reapplies on the wheel's slip against the axle's speed as the previous
-substep left them. The demand's direction (drive or brake) is fixed per call,
-so the rule is two selects per axle and the loops stay SIMD. A wheel within adhesion keeps the
+substep left them. The demand's direction (drive or brake) is fixed per call, so the rule is
+two selects per axle and the loops stay SIMD. A wheel within adhesion keeps the
 factor at exactly 1 (the demand passes bit for bit); ``SlipControlParams.off()`` turns it off.
 
 Performance: the kernel copies the cars into a workspace of blocks of ``LANES`` cars

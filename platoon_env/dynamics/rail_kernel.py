@@ -19,8 +19,9 @@ Each carriage (2D: x, z and pitch for every body):
 - wheel-slide protection and anti-slip control (:mod:`.slip_control`) per wheelset and substep:
   a modulation factor in [0, 1] (state ``S_SLIP_CONTROL + j``, the factor of the last substep)
   multiplies the wheelset's motor torque (traction or dynamic brake) and friction-brake capacity;
-  at the start of each substep it dumps, holds or reapplies on the slip speed the previous one left (branch-free; exactly 1 while the wheelset is within
-  adhesion, so normal braking and traction are unchanged).
+  at the start of each substep it dumps, holds or reapplies on the slip speed the previous one
+  left (branch-free; exactly 1 while the wheelset is within adhesion, so normal braking and
+  traction are unchanged).
 
 Layout: ``state[S_*, b, i]`` (N_STATE, B, N); ``params[P_*, b, i]`` (N_PARAM, B, N) from
 :func:`rail_param_vector`; ``track[r, j, T_*]`` (R, n, N_TABLE) on a uniform grid of spacing
@@ -793,10 +794,10 @@ def _creep_gains(ws, q, w):
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
 def _advance_wheelset(ws, q, w, implicit, n_points, gain_roll, gain_lock):
-    """Stage 3 (SIMD): creep force (linearly implicit), brake, semi-implicit Euler step of
-    wheelset w of the carriage at ``ws[q]``, then its slip controller's factor for the next
-    substep. Returns the brake and motor torques applied and 1 if the wheelset moved onto
-    another track segment (else 0).
+    """Stage 3 (SIMD): the slip controller's factor of this substep, creep force (linearly
+    implicit), brake, semi-implicit Euler step of wheelset w of the carriage at ``ws[q]``.
+    Returns the brake and motor torques applied and 1 if the wheelset moved onto another track
+    segment (else 0).
 
     Branch-free: every candidate solution is evaluated and the brake logic selects one."""
     L = LANES
