@@ -48,7 +48,7 @@ class SlipControlParams:
     brakes: bool = True  #: modulate brake demands (ABS, WSP)
     traction: bool = True  #: modulate traction demands (TCS, anti-slip)
     #: dump above this slip (slip speed over the reference speed) [-]; beyond the tyre's peak
-    #: (0.11-0.16 for the MF 5.2 tyre, dry to wet), as production ABS works at 0.1-0.3
+    #: (0.11-0.16 for the MF 5.2 tyre, dry to wet); typical ABS slip targets are 0.1-0.2
     dump_slip: float = 0.20
     #: reapply below this slip [-]; between the two the factor holds
     reapply_slip: float = 0.10
