@@ -23,9 +23,8 @@ per control period. The physics pipeline per period is the one of
 Observation layout of one follower (all entries are physical value / documented scale,
 clipped to ``[-obs_clip, obs_clip]``); see :meth:`PlatoonCore.observation_names`:
 
-* own (7): speed, acceleration, spacing error, gap rate (range sensor), previous action,
-  rank / N, emergency (1 while the leader's emergency brake is on: action -1 is then the full
-  brake instead of the drive mode's deceleration);
+* own (6): speed, acceleration, spacing error, gap rate (range sensor), previous action,
+  rank / N;
 * leader slot (5): mask, leader position error ``p_0 - p_i - D_i``, leader speed minus own,
   leader acceleration, age of the leader's data; zeros and mask 0 unless pinned;
 * preview (4): mask, speed limit at the leader's front, next limit, distance of the next
@@ -33,7 +32,10 @@ clipped to ``[-obs_clip, obs_clip]``); see :meth:`PlatoonCore.observation_names`
 * one neighbour slot (5) per relative rank the topology uses (e.g. -1 = predecessor, -2, +1):
   mask, position error ``p_j - p_i - D_ij``, speed difference, the neighbour's acceleration,
   age; zeros and mask 0 where there is no such link (e.g. follower_1's predecessor is the
-  leader and sits in the leader slot).
+  leader and sits in the leader slot);
+* with ``observe_emergency``, a last entry ``emergency``: 1 while the leader's emergency brake
+  is on (action -1 is then the full brake instead of the drive mode's deceleration). Off by
+  default, so that the layout, and every policy trained on it, stays as it was.
 """
 from __future__ import annotations
 
@@ -49,7 +51,7 @@ from ..dynamics import car_kernel as ck
 from ..dynamics.rail_params import distribute_train_force
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
 
-OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank", "emergency")
+OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank")
 LEADER_NAMES = ("leader_mask", "leader_position_error", "leader_relative_speed", "leader_accel", "leader_age")
 PREVIEW_NAMES = ("preview_mask", "limit_now", "limit_next", "distance_to_next_limit")
 SLOT_FIELDS = ("mask", "position_error", "relative_speed", "accel", "age")
@@ -508,7 +510,8 @@ class PlatoonCore:
         adj = self.topology.adjacency.astype(bool)
         rows, cols = np.nonzero(adj)
         self.slot_offsets = tuple(sorted({int(c - r) for r, c in zip(rows, cols)}))
-        self.obs_dim = len(OWN_NAMES) + len(LEADER_NAMES) + len(PREVIEW_NAMES) + len(SLOT_FIELDS) * len(self.slot_offsets)
+        self.obs_dim = (len(OWN_NAMES) + len(LEADER_NAMES) + len(PREVIEW_NAMES) + len(SLOT_FIELDS) * len(self.slot_offsets)
+                        + int(cfg.observe_emergency))
         self.state_dim = 4 * self.V + 3
         # per-platoon episode state
         self.rngs: list = [None] * self.B
@@ -762,7 +765,8 @@ class PlatoonCore:
         o[:, :, 3] = gap_rate / rvs
         o[:, :, 4] = self.prev_action[which]
         o[:, :, 5] = self.rank / self.N
-        o[:, :, 6] = self.emergency[which, None]
+        if cfg.observe_emergency:
+            o[:, :, -1] = self.emergency[which, None]
         c = len(OWN_NAMES)
         pin = self.pinned
         lead = rx[:, :, 0, :]  # (b, N, 3) leader as received by each follower
@@ -807,7 +811,7 @@ class PlatoonCore:
         names = list(OWN_NAMES) + list(LEADER_NAMES) + list(PREVIEW_NAMES)
         for o in self.slot_offsets:
             names += [f"rank{o:+d}_{f}" for f in SLOT_FIELDS]
-        return names
+        return names + (["emergency"] if self.cfg.observe_emergency else [])
 
     # ------------------------------------------------------------------ law followers
     def law_accel(self, which=None) -> np.ndarray:

@@ -98,9 +98,13 @@ class PlatoonEnvConfig:
     #: the policy asks; the leader is platoon-aware either way
     speed_supervision: bool = True
     #: the leader brakes at its maximum from this episode time [s] to standstill (None: never); the
-    #: followers' deceleration limit is then their full brake (action -1 = full brake, observation
-    #: ``emergency`` = 1; the emergency message is taken to get through at once)
+    #: followers' deceleration limit is then their full brake (action -1 = full brake, info
+    #: ``emergency`` True, the observation ``emergency`` 1 with ``observe_emergency``; the
+    #: emergency message is taken to get through at once)
     leader_emergency_brake_s: float | None = None
+    #: append the observation entry ``emergency`` (1 while the leader's emergency brake is on);
+    #: off by default so that the observation layout of policies trained without it is kept
+    observe_emergency: bool = False
     #: first-order lag [s] from each follower's (limited) acceleration command to what its
     #: powertrain and brakes deliver (:func:`~platoon_env.control.actuators.actuate_acceleration`,
     #: the simulation driver's ``actuator_lag_s`` too). 0 (default): delivered at once, as before.
@@ -255,7 +259,8 @@ class PlatoonEnvConfig:
                                  "[1, 64] (integer)")
         object.__setattr__(self, "delay_range_s", _check_pair(o, "delay_range_s", self.delay_range_s, 0.0, 2.0, "s"))
         for name in ("randomize", "randomize_start", "randomize_speed_profile", "randomize_mass", "randomize_friction",
-                     "randomize_irregularity", "randomize_delay", "jerk_limit", "speed_supervision"):
+                     "randomize_irregularity", "randomize_delay", "jerk_limit", "speed_supervision",
+                     "observe_emergency"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{o}.{name} = {getattr(self, name)!r} must be True or False")
 

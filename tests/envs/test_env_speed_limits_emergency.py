@@ -40,7 +40,7 @@ def test_supervision_keeps_a_full_throttle_follower_within_its_limit():
 def test_leader_emergency_brake_in_the_env(kind):
     mod = car_platoon_v0 if kind == "car" else train_platoon_v0
     env = mod.parallel_env(n_followers=2, randomize=False, irregularity=None, episode_length_s=40.0,
-                           leader_emergency_brake_s=20.0, randomize_start=False)
+                           leader_emergency_brake_s=20.0, randomize_start=False, observe_emergency=True)
     policy = AdaptiveLawPolicy(env)
     obs, _ = env.reset(seed=0)
     policy.reset(0)
@@ -60,6 +60,13 @@ def test_leader_emergency_brake_in_the_env(kind):
     assert abs(speed_1[-1]) < 0.05  # the platoon stands
     mode_decel = 3.0 if kind == "car" else 0.8
     assert min(cmd) < -1.5 * mode_decel  # the followers brake beyond the service deceleration
+
+
+def test_emergency_observation_is_optional_and_last():
+    plain = car_platoon_v0.parallel_env(n_followers=2)
+    flagged = car_platoon_v0.parallel_env(n_followers=2, observe_emergency=True)
+    assert flagged.observation_names == plain.observation_names + ["emergency"]
+    assert flagged.observation_space("follower_1").shape == (len(plain.observation_names) + 1,)
 
 
 def test_emergency_action_minus_one_is_the_full_brake():
