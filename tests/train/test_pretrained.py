@@ -1,0 +1,32 @@
+"""The shipped trained policies load and reproduce their reference rollouts (spacing errors
+within 1e-6 m, actions within 1e-5)."""
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+ROOT = Path(__file__).resolve().parents[2] / "train" / "pretrained"
+NAMES = sorted(p.parent.name for p in ROOT.glob("*/model.zip"))
+
+
+def _reference_module():
+    spec = importlib.util.spec_from_file_location("pretrained_reference", ROOT / "reference.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_a_car_policy_is_shipped():
+    assert "car" in NAMES
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_pretrained_policy_reproduces_its_reference(name):
+    ref = json.loads((ROOT / name / "reference_rollout.json").read_text())
+    got = _reference_module().rollout(name)
+    assert got["scenario"] == ref["scenario"] and got["family"] == ref["family"]
+    np.testing.assert_allclose(got["actions"], ref["actions"], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(got["spacing_error_m"], ref["spacing_error_m"], rtol=0, atol=1e-6)
