@@ -178,3 +178,18 @@ def test_shipped_configs_resolve_and_round_trip(tmp_path):
         cfg = tc.load(f)
         tc.write(cfg, tmp_path / f.name)
         assert tc.load(tmp_path / f.name) == cfg
+
+
+def test_train_family_smoke_run(tmp_path):
+    """A train-platoon run (the rail model at a 0.5 ms step)."""
+    cfg = tmp_path / "rail.toml"
+    cfg.write_text(f'family = "train"\nn_platoons = 1\ntotal_timesteps = 120\nprogress_bar = false\n'
+                   f'out = "{(tmp_path / "rail").as_posix()}"\n'
+                   '[env]\nepisode_length_s = 1.0\naction_mode = "residual"\ndt_s = 5e-4\n'
+                   '[algo]\nn_steps = 20\nbatch_size = 40\nn_epochs = 1\n'
+                   '[eval]\nepisodes = 1\n[checkpoint]\nevery_steps = 0\n')
+    assert cli_main(["train", str(cfg), "--quiet"]) == 0
+    log = json.loads((tmp_path / "rail" / "train_log.json").read_text())
+    assert log["family"] == "train" and log["slots"] == 2 and log["agent_steps"] == 120
+    ev = log["final_evaluation"]["envs"]["default"]
+    assert ev["policy"]["collisions"] == 0 and np.isfinite(ev["policy"]["spacing_rms_m"])
