@@ -28,7 +28,9 @@ _COMMON_DOC = """
     ## Action space
 
     Per agent ``Box(-1, 1, (1,), float32)``: a normalised acceleration demand; +1 is the drive mode's
-    maximum acceleration, -1 its maximum deceleration. Values outside [-1, 1] are clipped; NaN or inf raises
+    maximum acceleration, -1 its maximum deceleration (``action_mode="absolute"``, the default). With
+    ``action_mode="residual"`` the demand is the adaptive spacing law's plus ``residual_scale_mps2``
+    times the action (the law runs for every follower every step; action 0 is the law). Values outside [-1, 1] are clipped; NaN or inf raises
     ``ValueError`` naming the agent. The demand is clipped to the mode's limits, optionally rate limited at
     its jerk limit (``jerk_limit``, off by default as in the simulation driver), becomes a force ``m_eq a + resistance(v) + m g sin(grade)`` (the feed-forward of the simulation driver)
     and goes through the vehicle's traction/brake blending and limits.

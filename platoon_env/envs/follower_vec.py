@@ -243,9 +243,6 @@ class FollowerVecEnv(_FollowerSlots, _sb3_vec_base()):
     def get_images(self):
         raise NotImplementedError(f"{type(self).__name__} does not render; render the parallel env instead")
 
-    def __getstate__(self):
-        return self.__dict__.copy()
-
 
 class CarFollowerVecEnv(FollowerVecEnv):
     """Car platoons, one slot per follower (SB3 ``VecEnv``)."""

@@ -60,7 +60,7 @@ def _scalars(run: Path) -> dict:
     return out
 
 
-def _obs_batch(run: Path):
+def _obs_batch():
     """Observations of a real rollout (one seeded parallel env reset), one row per follower."""
     from platoon_env import car_platoon_v0
 
@@ -70,7 +70,7 @@ def _obs_batch(run: Path):
 
 
 @pytest.mark.parametrize("algo", ["PPO", "SAC"])
-def test_train_smoke_run_writes_a_reloadable_model_with_finite_losses(tmp_path, algo, capsys):
+def test_train_smoke_run_writes_a_reloadable_model_with_finite_losses(tmp_path, algo):
     cfg_path = _write(tmp_path, algo)
     assert cli_main(["train", str(cfg_path), "--quiet"]) == 0
     run = tmp_path / algo
@@ -100,7 +100,7 @@ def test_train_smoke_run_writes_a_reloadable_model_with_finite_losses(tmp_path, 
     ckpt = sorted((run / "checkpoints").glob("model_*_steps.zip"))[-1]
     files = checkpoint_files(ckpt)
     assert files["vecnormalize"] is not None and (files["replay_buffer"] is not None) == (algo == "SAC")
-    env, obs = _obs_batch(run)
+    env, obs = _obs_batch()
     pol = load_trained_policy(ckpt, env)
     import pickle
 
@@ -130,10 +130,9 @@ def test_residual_policy_on_an_absolute_env_drives_as_on_the_residual_env(tmp_pa
     from platoon_env import car_platoon_v0
 
     cfg_path = _write(tmp_path, "PPO", steps=300)
-    over = ["--quiet"]
     if observe_law:
         cfg_path.write_text("observe_law_action = true\n" + cfg_path.read_text())
-    assert cli_main(["train", str(cfg_path), *over]) == 0
+    assert cli_main(["train", str(cfg_path), "--quiet"]) == 0
     kw = dict(n_followers=3, episode_length_s=2.0)
     res = car_platoon_v0.parallel_env(action_mode="residual", **kw)
     ab = car_platoon_v0.parallel_env(**kw)
