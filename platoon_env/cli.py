@@ -64,7 +64,13 @@ def _train(args) -> int:
 
     over = {k: v for k, v in (("out", args.out), ("seed", args.seed), ("total_timesteps", args.total_timesteps))
             if v is not None}
-    log = train_from_file(args.config, resume=args.resume, overrides=over, quiet=args.quiet)
+    from ._validation import ParameterError
+
+    try:
+        log = train_from_file(args.config, resume=args.resume, overrides=over, quiet=args.quiet)
+    except ParameterError as e:  # a bad config or checkpoint: the message names it, no traceback
+        print(f"platoon train: error: {e}", file=sys.stderr)
+        return 2
     json.dump({k: v for k, v in log.items() if k != "final_evaluation"}, sys.stdout, indent=2)
     print()
     return 0

@@ -148,7 +148,7 @@ def test_residual_policy_on_an_absolute_env_drives_as_on_the_residual_env(tmp_pa
                                [i_r[a]["spacing_error_m"] for a in res.possible_agents], atol=1e-6)
 
 
-def test_training_config_errors_are_named(tmp_path):
+def test_training_config_errors_are_named(tmp_path, capsys):
     with pytest.raises(ParameterError, match="unknown key.*'n_platons'.*allowed"):
         tc.resolve({"n_platons": 4})
     with pytest.raises(ParameterError, match=r"algorithm = 'DQN' is not one of the allowed values \('PPO', 'SAC'\)"):
@@ -167,6 +167,9 @@ def test_training_config_errors_are_named(tmp_path):
     bad.write_text("family = car\n")
     with pytest.raises(ParameterError, match="not valid TOML"):
         tc.load(bad)
+    # the command prints the named error (exit code 2), no traceback
+    assert cli_main(["train", str(bad)]) == 2
+    assert "platoon train: error: training config" in capsys.readouterr().err
 
 
 def test_shipped_configs_resolve_and_round_trip(tmp_path):
