@@ -60,7 +60,7 @@ def _scalars(run: Path) -> dict:
     return out
 
 
-def _obs_batch(run: Path):
+def _obs_batch():
     """Observations of a real rollout (one seeded parallel env reset), one row per follower."""
     from platoon_env import car_platoon_v0
 
@@ -70,7 +70,7 @@ def _obs_batch(run: Path):
 
 
 @pytest.mark.parametrize("algo", ["PPO", "SAC"])
-def test_train_smoke_run_writes_a_reloadable_model_with_finite_losses(tmp_path, algo, capsys):
+def test_train_smoke_run_writes_a_reloadable_model_with_finite_losses(tmp_path, algo):
     cfg_path = _write(tmp_path, algo)
     assert cli_main(["train", str(cfg_path), "--quiet"]) == 0
     run = tmp_path / algo
@@ -100,7 +100,7 @@ def test_train_smoke_run_writes_a_reloadable_model_with_finite_losses(tmp_path, 
     ckpt = sorted((run / "checkpoints").glob("model_*_steps.zip"))[-1]
     files = checkpoint_files(ckpt)
     assert files["vecnormalize"] is not None and (files["replay_buffer"] is not None) == (algo == "SAC")
-    env, obs = _obs_batch(run)
+    env, obs = _obs_batch()
     pol = load_trained_policy(ckpt, env)
     import pickle
 
@@ -130,10 +130,9 @@ def test_residual_policy_on_an_absolute_env_drives_as_on_the_residual_env(tmp_pa
     from platoon_env import car_platoon_v0
 
     cfg_path = _write(tmp_path, "PPO", steps=300)
-    over = ["--quiet"]
     if observe_law:
         cfg_path.write_text("observe_law_action = true\n" + cfg_path.read_text())
-    assert cli_main(["train", str(cfg_path), *over]) == 0
+    assert cli_main(["train", str(cfg_path), "--quiet"]) == 0
     kw = dict(n_followers=3, episode_length_s=2.0)
     res = car_platoon_v0.parallel_env(action_mode="residual", **kw)
     ab = car_platoon_v0.parallel_env(**kw)
@@ -149,7 +148,7 @@ def test_residual_policy_on_an_absolute_env_drives_as_on_the_residual_env(tmp_pa
                                [i_r[a]["spacing_error_m"] for a in res.possible_agents], atol=1e-6)
 
 
-def test_training_config_errors_are_named(tmp_path):
+def test_training_config_errors_are_named(tmp_path, capsys):
     with pytest.raises(ParameterError, match="unknown key.*'n_platons'.*allowed"):
         tc.resolve({"n_platons": 4})
     with pytest.raises(ParameterError, match=r"algorithm = 'DQN' is not one of the allowed values \('PPO', 'SAC'\)"):
@@ -168,6 +167,9 @@ def test_training_config_errors_are_named(tmp_path):
     bad.write_text("family = car\n")
     with pytest.raises(ParameterError, match="not valid TOML"):
         tc.load(bad)
+    # the command prints the named error (exit code 2), no traceback
+    assert cli_main(["train", str(bad)]) == 2
+    assert "platoon train: error: training config" in capsys.readouterr().err
 
 
 def test_shipped_configs_resolve_and_round_trip(tmp_path):
@@ -178,3 +180,18 @@ def test_shipped_configs_resolve_and_round_trip(tmp_path):
         cfg = tc.load(f)
         tc.write(cfg, tmp_path / f.name)
         assert tc.load(tmp_path / f.name) == cfg
+
+
+def test_train_family_smoke_run(tmp_path):
+    """A train-platoon run (the rail model at a 0.5 ms step)."""
+    cfg = tmp_path / "rail.toml"
+    cfg.write_text(f'family = "train"\nn_platoons = 1\ntotal_timesteps = 120\nprogress_bar = false\n'
+                   f'out = "{(tmp_path / "rail").as_posix()}"\n'
+                   '[env]\nepisode_length_s = 1.0\naction_mode = "residual"\ndt_s = 5e-4\n'
+                   '[algo]\nn_steps = 20\nbatch_size = 40\nn_epochs = 1\n'
+                   '[eval]\nepisodes = 1\n[checkpoint]\nevery_steps = 0\n')
+    assert cli_main(["train", str(cfg), "--quiet"]) == 0
+    log = json.loads((tmp_path / "rail" / "train_log.json").read_text())
+    assert log["family"] == "train" and log["slots"] == 2 and log["agent_steps"] == 120
+    ev = log["final_evaluation"]["envs"]["default"]
+    assert ev["policy"]["collisions"] == 0 and np.isfinite(ev["policy"]["spacing_rms_m"])
