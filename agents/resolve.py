@@ -42,8 +42,9 @@ def list_pretrained() -> list[str]:
     """Names usable as ``pretrained:NAME`` (sorted; empty if none is shipped)."""
     if not PRETRAINED_DIR.is_dir():
         return []
+    # a run directory (with its model.zip) or a model file
     return sorted({p.name.split(".", 1)[0] for p in PRETRAINED_DIR.iterdir()
-                   if not p.name.startswith((".", "_")) and p.name != "README.md"})
+                   if not p.name.startswith((".", "_")) and ((p / "model.zip").is_file() or p.suffix == ".zip")})
 
 
 def pretrained_path(name: str) -> Path:

@@ -8,19 +8,23 @@ import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
-ROOT = Path(__file__).resolve().parents[2] / "train" / "pretrained"
+ROOT = Path(__file__).resolve().parents[2] / "agents" / "pretrained"
+REFERENCE = Path(__file__).resolve().parents[2] / "train" / "pretrained_reference.py"
 NAMES = sorted(p.parent.name for p in ROOT.glob("*/model.zip"))
 
 
 def _reference_module():
-    spec = importlib.util.spec_from_file_location("pretrained_reference", ROOT / "reference.py")
+    spec = importlib.util.spec_from_file_location("pretrained_reference", REFERENCE)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
 
 
-def test_a_car_policy_is_shipped():
-    assert "car" in NAMES
+def test_a_car_policy_is_shipped_and_resolves_by_name():
+    from agents.resolve import list_pretrained, pretrained_path
+
+    assert "car" in NAMES and list_pretrained() == NAMES
+    assert pretrained_path("car") == ROOT / "car"
 
 
 @pytest.mark.parametrize("name", NAMES)

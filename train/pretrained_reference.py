@@ -1,6 +1,6 @@
-"""Reference rollouts of the shipped trained policies (``train/pretrained/<name>/``).
+"""Reference rollouts of the shipped trained policies (``agents/pretrained/<name>/``).
 
-``python train/pretrained/reference.py NAME`` writes ``NAME/reference_rollout.json``: the spacing
+``python train/pretrained_reference.py NAME`` writes ``NAME/reference_rollout.json``: the spacing
 errors and actions of the policy (:func:`agents.load_trained_policy`) driving the parallel env
 in absolute mode for a short seeded episode. ``tests/train/test_pretrained.py`` replays it: a
 shipped policy must load and reproduce its reference.
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[1] / "agents" / "pretrained"
 #: the reference scenario (short, so that the test is fast)
 SCENARIO = {"seed": 5, "episode_length_s": 3.0}
 
