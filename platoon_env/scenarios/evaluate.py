@@ -155,7 +155,15 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
         overrides = {"record_interval_s": COMFORT_RECORD_INTERVAL_S}
         if episode_length_s is not None:
             overrides["episode_length_s"] = float(episode_length_s)
-        env = sc.make_env(**overrides)
+        try:
+            env = sc.make_env(**overrides)
+        except ParameterError as e:  # e.g. a leader event after the shortened episode's end
+            for p in policies:
+                skipped.append({"scenario": sc.name, "policy": p.label, "policy_spec": p.spec,
+                                "reason": f"the scenario's env with {overrides}: {e}"})
+            if bar:
+                bar.update(len(policies) * episodes)
+            continue
         for p in policies:
             try:
                 policy = make_policy(p.spec, env)

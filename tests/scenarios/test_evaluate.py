@@ -190,3 +190,11 @@ net_arch = [4]
     law = {r["scenario"]: r for r in rows if r["policy"] == "adaptive"}
     # a residual policy (a correction of at most 1 m/s^2 on the law) stays near the law over 1 s
     assert all(abs(r["spacing_max_m"] - law[r["scenario"]]["spacing_max_m"]) < 1.0 for r in tiny)
+
+
+def test_a_scenario_that_cannot_be_shortened_is_listed_as_not_run():
+    late = [sc for sc in get_suite("car-emergency").scenarios("validation") if "40" in sc.condition][:1]
+    assert late, [sc.condition for sc in get_suite("car-emergency").scenarios("validation")]
+    rows, skipped = evaluate(late, parse_policy_args(["adaptive"]), 1, episode_length_s=30.0)
+    assert rows == [] and len(skipped) == 1
+    assert "leader_emergency_brake_s" in skipped[0]["reason"]
