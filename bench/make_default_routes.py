@@ -137,17 +137,15 @@ def describe(route: Route) -> str:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--check", action="store_true", help="compare with the shipped files instead of writing")
-    args = parser.parse_args(argv)
-    routes = {"default_road.json": make_default_road(), "default_metro_line.json": make_default_metro_line()}
+def write_or_check(routes: dict, data_dir: Path, comment: str, check: bool) -> int:
+    """Write ``routes`` (file name -> Route) as JSON into ``data_dir``, or with ``check`` compare
+    them with the files there; prints a line per route; returns 1 if a checked file differs."""
     status = 0
     with tempfile.TemporaryDirectory() as tmp:
         for filename, route in routes.items():
-            target = DATA_DIR / filename
-            out = save_route_json(route, (Path(tmp) if args.check else DATA_DIR) / filename, comment=COMMENT)
-            if args.check:
+            target = data_dir / filename
+            out = save_route_json(route, (Path(tmp) if check else data_dir) / filename, comment=comment)
+            if check:
                 same = target.is_file() and target.read_bytes() == out.read_bytes()
                 print(f"{filename}: {'up to date' if same else 'DIFFERS from the generator'}")
                 status |= 0 if same else 1
@@ -156,6 +154,14 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"wrote {out.relative_to(REPO)} ({out.stat().st_size / 1000:.1f} kB)")
             print("  " + describe(route))
     return status
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="compare with the shipped files instead of writing")
+    args = parser.parse_args(argv)
+    routes = {"default_road.json": make_default_road(), "default_metro_line.json": make_default_metro_line()}
+    return write_or_check(routes, DATA_DIR, COMMENT, args.check)
 
 
 if __name__ == "__main__":
