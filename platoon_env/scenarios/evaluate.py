@@ -143,14 +143,18 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
         from tqdm import tqdm
 
         bar = tqdm(total=len(scenarios) * len(policies) * episodes, unit="episode", desc="evaluating")
+
+    def skip_scenario(sc, reason: str) -> None:
+        """Every policy of ``sc`` listed as not run, with ``reason``."""
+        skipped.extend({"scenario": sc.name, "policy": p.label, "policy_spec": p.spec, "reason": reason}
+                       for p in policies)
+        if bar:
+            bar.update(len(policies) * episodes)
+
     for sc in scenarios:
         missing = sc.missing_fields()
         if missing:
-            for p in policies:
-                skipped.append({"scenario": sc.name, "policy": p.label, "policy_spec": p.spec,
-                                "reason": f"needs env config field(s) {', '.join(missing)}, not in this version"})
-            if bar:
-                bar.update(len(policies) * episodes)
+            skip_scenario(sc, f"needs env config field(s) {', '.join(missing)}, not in this version")
             continue
         overrides = {"record_interval_s": COMFORT_RECORD_INTERVAL_S}
         if episode_length_s is not None:
@@ -158,11 +162,7 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
         try:
             env = sc.make_env(**overrides)
         except ParameterError as e:  # e.g. a leader event after the shortened episode's end
-            for p in policies:
-                skipped.append({"scenario": sc.name, "policy": p.label, "policy_spec": p.spec,
-                                "reason": f"the scenario's env with {overrides}: {e}"})
-            if bar:
-                bar.update(len(policies) * episodes)
+            skip_scenario(sc, f"the scenario's env with {overrides}: {e}")
             continue
         for p in policies:
             try:
