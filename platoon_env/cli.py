@@ -23,6 +23,8 @@ def _parser() -> argparse.ArgumentParser:
     from .control import TOPOLOGY_NAMES
 
     parser = argparse.ArgumentParser(prog="platoon", description="Car and train platoon simulations.")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the Python traceback of an error instead of its one-line message")
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="run a case study and write records, figures and summary.json",
                          formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -193,8 +195,23 @@ def _train(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``platoon`` command. A bad input (an invalid option value or route file, an
+    infeasible route, a missing file) prints one line, ``platoon: error: ...`` naming the field
+    or file, and exits with status 2; ``platoon --debug ...`` shows the traceback instead."""
+    from ._validation import ParameterError
+
     parser = _parser()
     args = parser.parse_args(argv)
+    try:
+        return _run(parser, args)
+    except (ParameterError, OSError, json.JSONDecodeError) as e:
+        if args.debug:
+            raise
+        print(f"platoon: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(parser: argparse.ArgumentParser, args) -> int:
     if args.command == "train":
         return _train(args)
     if args.command == "evaluate":
@@ -207,6 +224,8 @@ def main(argv: list[str] | None = None) -> int:
         if mpi.is_worker():  # ranks >= 1 integrate vehicles for rank 0, which runs everything else
             mpi.serve()
             return 0
+    if args.duration is not None and not args.duration > 0.0:
+        parser.error(f"argument --duration: {args.duration:g} s must be > 0 (or left out: to the route end)")
     if not 0.0 <= args.actuator_lag <= 5.0:
         parser.error(f"argument --actuator-lag: {args.actuator_lag:g} s is outside the allowed range [0, 5] s")
 

@@ -137,3 +137,23 @@ def test_every_subcommand_prints_its_help(capsys):
         assert e.value.code == 0
     out = capsys.readouterr().out
     assert "95 % intervals" in out and "--leader-event" in out and "--parallel" in out
+
+
+def test_bad_input_is_one_line_naming_it_and_exit_2(tmp_path, capsys):
+    from platoon_env.cli import main
+
+    assert main(["simulate", "car", "--route", str(tmp_path / "missing.json"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("platoon: error:") and "missing.json" in err[0]
+    steep = tmp_path / "steep.json"
+    steep.write_text('{"name": "steep", "kind": "road", "friction": "ice", '
+                     '"elevation": {"distance_m": [0, 500, 1000], "elevation_m": [0, 0, 100]}, '
+                     '"speed_limits": [{"start_m": 0, "limit_kmh": 50}]}')
+    assert main(["simulate", "car", "--route", str(steep), "--quiet", "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert "platoon: error: simulate: route 'steep' is infeasible" in err and "station" in err
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "car", "--duration", "-5"])
+    assert e.value.code == 2 and "argument --duration" in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError):  # --debug: the traceback
+        main(["--debug", "simulate", "car", "--route", str(tmp_path / "missing.json")])
