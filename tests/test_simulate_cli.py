@@ -1,5 +1,6 @@
 """``platoon simulate car|train|single-car``: files written, summary content, figures, targets."""
 import json
+import re
 
 import h5py
 import numpy as np
@@ -25,16 +26,16 @@ def test_cli_single_car_short_run_writes_records_and_summary(tmp_path, capsys):
     assert "numba" in meta["versions"] and meta["car"]["mass_kg"] == 2200.0
 
 
-def test_cli_rejects_unknown_route_file(tmp_path):
-    with pytest.raises(FileNotFoundError):
-        main(["simulate", "car", "--out", str(tmp_path), "--route", str(tmp_path / "missing.json"), "--quiet"])
+def test_cli_rejects_unknown_route_file(tmp_path, capsys):
+    assert main(["simulate", "car", "--out", str(tmp_path), "--route", str(tmp_path / "missing.json"),
+                 "--quiet"]) == 2
+    assert "route file not found" in capsys.readouterr().err
 
 
-def test_cli_rejects_unknown_drive_mode(tmp_path):
-    from platoon_env._validation import ParameterError
-
-    with pytest.raises(ParameterError, match="drive_mode.*'eco', 'normal', 'sport'"):
-        main(["simulate", "car", "--out", str(tmp_path), "--drive-mode", "fast", "--duration", "1", "--quiet"])
+def test_cli_rejects_unknown_drive_mode(tmp_path, capsys):
+    assert main(["simulate", "car", "--out", str(tmp_path), "--drive-mode", "fast", "--duration", "1",
+                 "--quiet"]) == 2
+    assert re.search("drive_mode.*'eco', 'normal', 'sport'", capsys.readouterr().err)
 
 
 def test_cli_rejects_a_negative_actuator_lag(tmp_path, capsys):
