@@ -153,5 +153,6 @@ def test_an_error_on_rank_0_before_any_dynamics_releases_the_workers(tmp_path):
     # the route fails to load on rank 0 before a proxy exists: the job must end, not wait for ever
     proc = _run([_mpiexec(), "-n", "2", str(BIN / "platoon"), "simulate", "train", "--parallel", "mpi", "--quiet",
                  "--out", str(tmp_path), "--route", str(tmp_path / "missing.json")], timeout=120)
-    assert proc.returncode == 1
-    assert "FileNotFoundError" in proc.stderr and "missing.json" in proc.stderr
+    # the CLI reports the bad input in one line with exit status 2 (the workers exit 0)
+    assert proc.returncode == 2
+    assert "platoon: error: [Errno 2] route file not found" in proc.stderr and "missing.json" in proc.stderr
