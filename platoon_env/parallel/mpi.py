@@ -64,8 +64,10 @@ from ..dynamics import car_kernel, rail_kernel
 from ..dynamics.car_platoon import CarPlatoonDynamics, StepRecords
 from ..dynamics.platoon_base import checked_inputs, whole_multiple
 from ..dynamics.train_platoon import TrainPlatoonDynamics
+from .split import CarriageGroupDynamics, MPIOptions, SplitCarriages, split_layout
 
-TAG_BUILD, TAG_ACK, TAG_WARM, TAG_RESET, TAG_ADVANCE, TAG_REPLY, TAG_ERROR, TAG_PING, TAG_STOP = range(11, 20)
+(TAG_BUILD, TAG_ACK, TAG_WARM, TAG_RESET, TAG_ADVANCE, TAG_REPLY, TAG_ERROR, TAG_PING, TAG_STOP,
+ TAG_CUT_PING) = range(11, 21)
 
 #: Seconds the master waits for a worker's reply to a control step before it declares the
 #: worker dead (override with the environment variable PLATOON_MPI_REPLY_TIMEOUT_S).
@@ -155,12 +157,35 @@ class _Kind:
         return f"{what} (carriages {u0 * n}-{u1 * n - 1}" + (" of every platoon)" if sim.n_platoons > 1 else ")")
 
 
+class _CarriageKind(_Kind):
+    """Trains split into blocks of carriages (``MPIOptions(grouping="carriages")``)."""
+
+    def n_units(self, sim) -> int:
+        return sim.n_carriages
+
+    def per_unit(self, sim) -> int:
+        return 1
+
+    def block_args(self, sim, kwargs: dict, u0: int, u1: int) -> tuple[tuple, dict]:
+        return (sim.train,), {**kwargs, "n_trains": sim.n_trains, "first": u0, "stop": u1}
+
+    def describe(self, sim, u0: int, u1: int) -> str:
+        if u1 <= u0:
+            return "no vehicles"
+        n = sim.train.n_carriages
+        what = f"carriage {u0}" if u1 == u0 + 1 else f"carriages {u0}-{u1 - 1}"
+        trains = f"train {u0 // n}" if (u1 - 1) // n == u0 // n else f"trains {u0 // n}-{(u1 - 1) // n}"
+        return f"{what} ({trains}" + (", every platoon)" if sim.n_platoons > 1 else ")")
+
+
 _KINDS = {
     CarPlatoonDynamics: _Kind(CarPlatoonDynamics, "car", ("drive_torque_nm", "brake_torque_nm", "N m"),
                                  car_kernel.RECORD_NAMES),
     TrainPlatoonDynamics: _Kind(TrainPlatoonDynamics, "train", ("traction_force_n", "brake_force_n", "N"),
                                      rail_kernel.RECORD_NAMES),
 }
+_CARRIAGES = _CarriageKind(TrainPlatoonDynamics, "carriage", ("traction_force_n", "brake_force_n", "N"),
+                           rail_kernel.RECORD_NAMES)
 
 
 def assign_blocks(n_units: int, n_ranks: int) -> list[tuple[int, int]]:
@@ -177,12 +202,20 @@ def assign_blocks(n_units: int, n_ranks: int) -> list[tuple[int, int]]:
     return blocks
 
 
+def _owned_state(sim) -> np.ndarray:
+    """The state of the carriages (cars) a rank owns: a split block's ghosts are left out."""
+    return sim.owned_state if isinstance(sim, SplitCarriages) else sim.state
+
+
 def _table_hash(table: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(table).tobytes()).hexdigest()
 
 
 def _warm_up(sim) -> None:
     """Compile (or load from the cache) the kernel with one substep; :meth:`reset` follows."""
+    if isinstance(sim, SplitCarriages):
+        sim.warm_up()  # without the exchange: the ranks compile in turns
+        return
     shape = (sim.n_platoons, sim.state.shape[2])
     sim.advance(np.zeros(shape), np.zeros(shape), sim.dt_s)
 
@@ -275,7 +308,7 @@ class MPIPlatoonDynamics:
     })
 
     def __init__(self, cls, *args, comm=None, stream_path: str | Path | None = None,
-                 reply_timeout_s: float | None = None, **kwargs) -> None:
+                 reply_timeout_s: float | None = None, options: MPIOptions | None = None, **kwargs) -> None:
         if cls not in _KINDS:
             raise ParameterError(f"MPIPlatoonDynamics.cls = {cls!r} is not one of the allowed values "
                                  f"(CarPlatoonDynamics, TrainPlatoonDynamics)")
@@ -287,7 +320,14 @@ class MPIPlatoonDynamics:
                                "must run platoon_env.parallel.mpi.serve()")
         if _MASTER.stopped:
             raise RuntimeError("the MPI workers were shut down; no new parallel dynamics in this job")
-        self._kind = kind = _KINDS[cls]
+        self.options = options = options or MPIOptions()
+        if not isinstance(options, MPIOptions):
+            raise ParameterError(f"MPIPlatoonDynamics.options must be an MPIOptions, got {type(options).__name__}")
+        split = options.grouping == "carriages"
+        if split and cls is not TrainPlatoonDynamics:
+            raise ParameterError(f"MPIOptions.grouping = 'carriages' applies to trains; for {cls.__name__} "
+                                 "the allowed value is 'whole'")
+        self._kind = kind = _CARRIAGES if split else _KINDS[cls]
         if reply_timeout_s is None:
             reply_timeout_s = float(os.environ.get("PLATOON_MPI_REPLY_TIMEOUT_S", REPLY_TIMEOUT_S))
         self.reply_timeout_s = float(reply_timeout_s)
@@ -300,10 +340,15 @@ class MPIPlatoonDynamics:
         self._slices = [slice(u0 * per, u1 * per) for u0, u1 in self.blocks]
         self._workers = [r for r in range(1, n_ranks) if self.blocks[r][1] > self.blocks[r][0]]
         self.assignment = {r: kind.describe(sim, *self.blocks[r]) for r in range(n_ranks)}
+        # what each rank integrates: its own block, and with split trains the ghosts at its cuts
+        self.layout = split_layout(self.blocks, sim.coupled, options.exchange_every) if split else None
+        ext = self.layout.extended if split else [(s.start, s.stop) for s in self._slices]
+        self._ext = [slice(a, b) for a, b in ext]
         self._failure: str | None = None
         self._stream = None
         self.timings = {"steps": 0, "advance_s": 0.0, "master_compute_s": 0.0, "master_wait_s": 0.0,
-                        "worker_compute_s": {r: 0.0 for r in self._workers}}
+                        "master_exchange_s": 0.0, "worker_compute_s": {r: 0.0 for r in self._workers},
+                        "worker_exchange_s": {r: 0.0 for r in self._workers}}
         _MASTER.register(self)
         if n_ranks > 1:
             # the map from rank to vehicles (MPICH's message on a dead process names the rank)
@@ -314,10 +359,16 @@ class MPIPlatoonDynamics:
         for r in range(1, n_ranks):
             spec = None
             if r in self._workers:
-                spec = (cls, *kind.block_args(sim, kwargs, *self.blocks[r]))
+                build = CarriageGroupDynamics if split else cls
+                split_spec = (self.layout, self.reply_timeout_s, self.assignment) if split else None
+                spec = (build, *kind.block_args(sim, kwargs, *ext[r]), split_spec)
             self._comm.send(spec, dest=r, tag=TAG_BUILD)
-        b_args, b_kwargs = kind.block_args(sim, kwargs, *self.blocks[0])
-        self._local = cls(*b_args, **b_kwargs)
+        b_args, b_kwargs = kind.block_args(sim, kwargs, *ext[0])
+        if split:
+            self._local = SplitCarriages(CarriageGroupDynamics(*b_args, **b_kwargs), self.layout, 0, self._comm,
+                                         self.reply_timeout_s, describe=self.assignment.get)
+        else:
+            self._local = cls(*b_args, **b_kwargs)
         acks = self._acks(range(1, n_ranks), "building its vehicles")
         reference = _table_hash(kind.table(sim))
         for r in self._workers:
@@ -371,9 +422,9 @@ class MPIPlatoonDynamics:
     def _scatter_state(self) -> None:
         state = self._shadow.state
         for r in self._workers:
-            self._comm.Send(np.ascontiguousarray(state[:, :, self._slices[r]]), dest=r, tag=TAG_RESET)
+            self._comm.Send(np.ascontiguousarray(state[:, :, self._ext[r]]), dest=r, tag=TAG_RESET)
         self._local.reset()
-        self._local.state[...] = state[:, :, self._slices[0]]
+        self._local.state[...] = state[:, :, self._ext[0]]
 
     # ---- stepping ----
     def advance(self, a, b, duration_s: float) -> StepRecords:
@@ -387,13 +438,13 @@ class MPIPlatoonDynamics:
         whole_multiple(f"{kind.cls.__name__}.advance", "duration_s", duration_s, sim.dt_s)
         sends = []
         for r in self._workers:
-            sl = self._slices[r]
+            sl = self._ext[r]  # a split block's ghosts integrate with their own demands
             buf = np.concatenate(([float(duration_s)], fa[:, sl].ravel(), fb[:, sl].ravel()))
             sends.append((self._comm.Isend(buf, dest=r, tag=TAG_ADVANCE), buf))
         t_end = self.time_s + float(duration_s)  # for the messages
         t0 = time.perf_counter()
         try:
-            local = self._local.advance(fa[:, self._slices[0]], fb[:, self._slices[0]], duration_s)
+            local = self._local.advance(fa[:, self._ext[0]], fb[:, self._ext[0]], duration_s)
             local_error = None
         except Exception:
             # the workers' replies are still collected, so that the messages stay in step
@@ -419,13 +470,14 @@ class MPIPlatoonDynamics:
         data[:, self._slices[0]] = local.data
         status = self._local.status.copy()
         state = sim.state
-        state[:, :, self._slices[0]] = self._local.state
+        state[:, :, self._slices[0]] = _owned_state(self._local)
         for r in self._workers:
             sl = self._slices[r]
             n = sl.stop - sl.start
             reply = replies[r]
             self.timings["worker_compute_s"][r] += reply[1]
-            o = 2
+            self.timings["worker_exchange_s"][r] += reply[2]
+            o = 3
             worker_status = reply[o:o + n_b].astype(np.int64)
             o += n_b
             state[:, :, sl] = reply[o:o + n_state * n_b * n].reshape(n_state, n_b, n)
@@ -440,6 +492,7 @@ class MPIPlatoonDynamics:
         t = self.timings
         t["steps"] += 1
         t["master_compute_s"] += t1 - t0
+        t["master_exchange_s"] = getattr(self._local, "exchange_s", 0.0)
         t["master_wait_s"] += t2 - t1
         t["advance_s"] += time.perf_counter() - t_start
         return rec
@@ -460,7 +513,7 @@ class MPIPlatoonDynamics:
             for r in self._workers:
                 n = self._slices[r].stop - self._slices[r].start
                 buf = np.zeros(1 + 2 * n_b * n)
-                buf[0] = 2 + n_b + n_state * n_b * n + n_b * n * n_records * n_ch  # the reply's length
+                buf[0] = 3 + n_b + n_state * n_b * n + n_b * n * n_records * n_ch  # the reply's length
                 sends.append((self._comm.Isend(buf, dest=r, tag=TAG_PING), buf))
             replies, errors, dead = self._replies(self._workers, TAG_PING, self.reply_timeout_s)
             if errors or dead:
@@ -468,6 +521,24 @@ class MPIPlatoonDynamics:
             self._MPI.Request.Waitall([req for req, _ in sends])
             samples.append(time.perf_counter() - t0)
         return float(np.median(samples))
+
+    def measure_cut_exchange(self, repeats: int = 200) -> dict[int, float]:
+        """With split trains: median wall time [s] of one exchange at the cuts (every rank swaps
+        its states nearest the cuts with its neighbours, no integration), per rank with a cut;
+        {} without cuts."""
+        self._check_usable()
+        if self.layout is None or self.layout.n_cuts == 0:
+            return {}
+        linked = [r for r in range(self.n_ranks) if self.layout.front[r] is not None or self.layout.rear[r] is not None]
+        sends = [(self._comm.Isend(np.array([float(repeats)]), dest=r, tag=TAG_CUT_PING), r)
+                 for r in linked if r != 0]
+        result = {0: self._local.measure_exchange(repeats)} if 0 in linked else {}
+        replies, errors, dead = self._replies([r for r in linked if r != 0], TAG_CUT_PING, self.reply_timeout_s)
+        if errors or dead:
+            self._fail(f"MPI ranks {sorted(set(errors) | set(dead))} failed the cut exchange measurement", dead=dead)
+        self._MPI.Request.Waitall([req for req, _ in sends])
+        result.update({r: float(buf[1]) for r, buf in replies.items()})
+        return dict(sorted(result.items()))
 
     # ---- messages and failures ----
     def _replies(self, ranks, tag: int, timeout_s: float):
@@ -576,9 +647,12 @@ def serve(comm=None) -> None:
                     sim = None
                     table = None
                     if spec is not None:
-                        cls, args, kwargs = spec
+                        cls, args, kwargs, split = spec
                         sim = cls(*args, **kwargs)
-                        table = _table_hash(_KINDS[cls].table(sim))
+                        table = _table_hash(sim.track if isinstance(sim, TrainPlatoonDynamics) else sim.road)
+                        if split is not None:
+                            layout, timeout_s, assignment = split
+                            sim = SplitCarriages(sim, layout, me, comm, timeout_s, describe=assignment.get)
                     ack = (True, host, table)
                 else:
                     _warm_up(sim)
@@ -594,17 +668,26 @@ def serve(comm=None) -> None:
             sim.state[...] = buf.reshape(sim.state.shape)
         elif tag == TAG_PING:
             comm.Send(np.zeros(int(buf[0])), dest=0, tag=TAG_PING)
+        elif tag == TAG_CUT_PING:
+            try:
+                median = sim.measure_exchange(int(buf[0]))
+                comm.Send(np.array([0.0, median]), dest=0, tag=TAG_CUT_PING)
+            except Exception:
+                comm.Send(np.array([1.0, 0.0]), dest=0, tag=TAG_CUT_PING)
+                comm.send(traceback.format_exc(), dest=0, tag=TAG_ERROR)
         elif tag == TAG_ADVANCE:
             try:
                 shape = (sim.n_platoons, sim.state.shape[2])
                 n = shape[0] * shape[1]
                 t0 = time.perf_counter()
+                exchanged = getattr(sim, "exchange_s", 0.0)
                 rec = sim.advance(buf[1:1 + n].reshape(shape), buf[1 + n:].reshape(shape), float(buf[0]))
                 compute = time.perf_counter() - t0
-                reply = np.concatenate(([0.0, compute], sim.status.astype(float), sim.state.ravel(),
-                                        rec.data.ravel()))
+                exchange = getattr(sim, "exchange_s", 0.0) - exchanged
+                reply = np.concatenate(([0.0, compute, exchange], sim.status.astype(float),
+                                        _owned_state(sim).ravel(), rec.data.ravel()))
             except Exception:
-                comm.Send(np.array([1.0, 0.0]), dest=0, tag=TAG_REPLY)
+                comm.Send(np.array([1.0, 0.0, 0.0]), dest=0, tag=TAG_REPLY)
                 comm.send(traceback.format_exc(), dest=0, tag=TAG_ERROR)
                 continue
             comm.Send(reply, dest=0, tag=TAG_REPLY)
