@@ -59,6 +59,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.add_argument("--parallel", default=None, choices=["mpi"],
                      help="car and train: integrate the vehicles on MPI ranks (mpiexec -n K platoon simulate ...)")
+    sim.add_argument("--mpi-grouping", default="whole", choices=["whole", "carriages"],
+                     help="with --parallel mpi: whole cars or trains per rank (fewest exchanges), or train: "
+                          "blocks of carriages, trains split across ranks (exact; states swapped at each cut)")
+    sim.add_argument("--mpi-exchange-every", type=int, default=1, metavar="N",
+                     help="with --mpi-grouping carriages: substeps between two exchanges at a cut (= ghost "
+                          "carriages per cut side, 1-100)")
     ev = sub.add_parser("evaluate", help="run policies on a scenario suite; results, aggregates with 95 %% intervals, "
                                          "table and plots", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ev.add_argument("--suite", action="append", default=None, metavar="NAME",
@@ -224,6 +230,8 @@ def _run(parser: argparse.ArgumentParser, args) -> int:
         if mpi.is_worker():  # ranks >= 1 integrate vehicles for rank 0, which runs everything else
             mpi.serve()
             return 0
+    if not args.parallel and (args.mpi_grouping != "whole" or args.mpi_exchange_every != 1):
+        parser.error("--mpi-grouping and --mpi-exchange-every apply with --parallel mpi")
     if args.duration is not None and not args.duration > 0.0:
         parser.error(f"argument --duration: {args.duration:g} s must be > 0 (or left out: to the route end)")
     if not 0.0 <= args.actuator_lag <= 5.0:
@@ -249,7 +257,11 @@ def _run(parser: argparse.ArgumentParser, args) -> int:
                       supervision=None if args.no_supervision else "default",
                       actuator_lag_s=args.actuator_lag, jerk_limit=args.jerk_limit)
         if args.parallel:
-            common["parallel"] = args.parallel
+            from .parallel import MPIOptions
+
+            split = args.mpi_grouping != "whole" or args.mpi_exchange_every != 1
+            common["parallel"] = (MPIOptions(args.mpi_grouping, args.mpi_exchange_every) if split
+                                  else args.parallel)
         summary = run(out, irregularity=not args.no_irregularity, progress=not args.quiet, **common)
         smooth = None
         if not args.no_irregularity and not args.no_compare:

@@ -6,18 +6,22 @@ has the public interface of :class:`~platoon_env.dynamics.CarPlatoonDynamics` or
 :class:`~platoon_env.dynamics.train_platoon.TrainPlatoonDynamics`. Every other rank runs
 :func:`serve`: it owns a contiguous block of vehicles in its own dynamics object and, once per
 control period, receives their force package (car wheel torques; train traction/dynamic brake
-and friction brake per carriage), integrates them with the compiled kernel and returns their
-state (positions, speeds and everything else) and records.
+and friction brake per carriage, and with split trains those of the ghost carriages that carry
+the coupler at a cut, see :mod:`.split`), integrates them with the compiled kernel and returns
+their state (positions, speeds and everything else) and records.
 
-Grouping (the default, and the only one): cars are independent between two control steps, so a
-rank owns a contiguous block of cars; carriages of a train are coupled at every 0.1 ms substep,
-so a rank owns whole trains, and a control period costs one exchange per rank whatever the
-grouping. Splitting a train would need its coupler forces exchanged 100 times per control
-period; this backend does not do it. The blocks are as even as possible; the master, which
-also runs the controllers, integrates a block too (without it, two ranks on two cores would
-leave one core to the controllers alone) and gets the smaller one when they cannot be equal.
-Ranks beyond the number of cars (trains) stay idle. A singleton run (no ``mpiexec``) is the
-master alone and integrates everything.
+Grouping. The default, ``MPIOptions(grouping="whole")``, minimises the exchanges: cars are
+independent between two control steps, so a rank owns a contiguous block of cars; carriages of a
+train are coupled at every 0.1 ms substep, so a rank owns whole trains, and a control period
+costs one exchange per rank. ``MPIOptions(grouping="carriages")`` splits trains: a rank owns a
+contiguous block of carriages, and the neighbours across a cut inside a train swap the states
+nearest the cut every ``exchange_every`` substeps (:mod:`.split`: ghost carriages, exact by
+construction; it costs 100 / ``exchange_every`` messages per cut and control period, so it is
+never chosen on its own, not even when there are more ranks than trains). The blocks are as
+even as possible; the master, which also runs the controllers, integrates a block too (without
+it, two ranks on two cores would leave one core to the controllers alone) and gets the smaller
+one when they cannot be equal. Ranks beyond the number of blocks stay idle. A singleton run
+(no ``mpiexec``) is the master alone and integrates everything.
 
 Exactness: every rank runs the same compiled kernel on the same inputs (the workers rebuild
 the route tables from the same seeds; the master checks their hash), and the master
@@ -294,7 +298,10 @@ class MPIPlatoonDynamics:
         comm: the communicator (default COMM_WORLD).
         stream_path: where to stream the records during the run (None: no stream).
         reply_timeout_s: how long to wait for a worker's reply to a control step before
-            declaring it dead (default :data:`REPLY_TIMEOUT_S`, or PLATOON_MPI_REPLY_TIMEOUT_S).
+            declaring it dead (default :data:`REPLY_TIMEOUT_S`, or PLATOON_MPI_REPLY_TIMEOUT_S);
+            with split trains also how long a rank waits for its neighbour's states at a cut.
+        options: the grouping (:class:`~platoon_env.parallel.split.MPIOptions`; default whole
+            cars or trains per rank).
     """
 
     # the accessors of the wrapped class that only read its state
@@ -312,6 +319,13 @@ class MPIPlatoonDynamics:
         if cls not in _KINDS:
             raise ParameterError(f"MPIPlatoonDynamics.cls = {cls!r} is not one of the allowed values "
                                  f"(CarPlatoonDynamics, TrainPlatoonDynamics)")
+        self.options = options = options or MPIOptions()
+        if not isinstance(options, MPIOptions):
+            raise ParameterError(f"MPIPlatoonDynamics.options must be an MPIOptions, got {type(options).__name__}")
+        split = options.grouping == "carriages"
+        if split and cls is not TrainPlatoonDynamics:
+            raise ParameterError(f"MPIOptions.grouping = 'carriages' applies to trains; for {cls.__name__} "
+                                 "the allowed value is 'whole'")
         MPI = _mpi()
         self._MPI = MPI
         self._comm = comm or MPI.COMM_WORLD
@@ -320,13 +334,6 @@ class MPIPlatoonDynamics:
                                "must run platoon_env.parallel.mpi.serve()")
         if _MASTER.stopped:
             raise RuntimeError("the MPI workers were shut down; no new parallel dynamics in this job")
-        self.options = options = options or MPIOptions()
-        if not isinstance(options, MPIOptions):
-            raise ParameterError(f"MPIPlatoonDynamics.options must be an MPIOptions, got {type(options).__name__}")
-        split = options.grouping == "carriages"
-        if split and cls is not TrainPlatoonDynamics:
-            raise ParameterError(f"MPIOptions.grouping = 'carriages' applies to trains; for {cls.__name__} "
-                                 "the allowed value is 'whole'")
         self._kind = kind = _CARRIAGES if split else _KINDS[cls]
         if reply_timeout_s is None:
             reply_timeout_s = float(os.environ.get("PLATOON_MPI_REPLY_TIMEOUT_S", REPLY_TIMEOUT_S))
@@ -347,7 +354,7 @@ class MPIPlatoonDynamics:
         self._failure: str | None = None
         self._stream = None
         self.timings = {"steps": 0, "advance_s": 0.0, "master_compute_s": 0.0, "master_wait_s": 0.0,
-                        "master_exchange_s": 0.0, "worker_compute_s": {r: 0.0 for r in self._workers},
+                        "master_exchange_s": 0.0, "master_exchanges": 0, "worker_compute_s": {r: 0.0 for r in self._workers},
                         "worker_exchange_s": {r: 0.0 for r in self._workers}}
         _MASTER.register(self)
         if n_ranks > 1:
@@ -492,7 +499,9 @@ class MPIPlatoonDynamics:
         t = self.timings
         t["steps"] += 1
         t["master_compute_s"] += t1 - t0
+        # with split trains: the master's exchanges at its cuts so far, and their wall time
         t["master_exchange_s"] = getattr(self._local, "exchange_s", 0.0)
+        t["master_exchanges"] = getattr(self._local, "exchanges", 0)
         t["master_wait_s"] += t2 - t1
         t["advance_s"] += time.perf_counter() - t_start
         return rec

@@ -156,3 +156,61 @@ def test_an_error_on_rank_0_before_any_dynamics_releases_the_workers(tmp_path):
     # the CLI reports the bad input in one line with exit status 2 (the workers exit 0)
     assert proc.returncode == 2
     assert "platoon: error: [Errno 2] route file not found" in proc.stderr and "missing.json" in proc.stderr
+
+
+# ---- trains split across the ranks (platoon_env.parallel.split) ----
+@pytest.mark.parametrize("n", [2, 4])
+def test_split_train_equals_the_single_process_run_bit_for_bit(tmp_path, n):
+    proc, result = _case(tmp_path, "split", n=n)
+    assert proc.returncode == 0, proc.stderr
+    assert result["ranks"] == n
+    # the driver's train case (3 x 6 carriages), exchanging at the cuts every substep
+    assert result["train"]["identical"], result["train"]
+    assert not result["train"]["numerical_failure"]
+    if n == 2:  # 9 + 9 carriages: the cut is inside train 1
+        assert result["train"]["assignment"] == {"0": "carriages 0-8 (trains 0-1)", "1": "carriages 9-17 (trains 1-2)"}
+    # two platoons, varying traction and friction brake, exchanging every 3 substeps
+    batch = result["batch"]
+    assert batch["identical"] and batch["time_s"] == pytest.approx(0.2)
+    assert batch["every"] == 3 and batch["cuts"] == n - 1  # blocks 9/9 and 4/4/5/5: every cut inside a train
+    first = batch["extended"][0]
+    assert first == [0, 9 + 3] if n == 2 else first == [0, 4 + 3]  # the master's block and 3 ghosts
+    # 20 control steps of 100 substeps, an exchange after every call of 3 substeps (34 calls a step)
+    assert batch["exchanges"] == 20 * 34
+    assert set(batch["cut_exchange_s"]) == {str(r) for r in range(n)}
+    assert all(0.0 < t < 1.0 for t in batch["cut_exchange_s"].values())
+
+
+def test_split_train_block_that_raises_ends_the_run_naming_its_carriages(tmp_path):
+    # rank 1 raises; rank 0, its neighbour at the cut, gives up waiting for its states after 5 s
+    proc, result = _case(tmp_path, "split_raise", env={"PLATOON_MPI_REPLY_TIMEOUT_S": "5"})
+    assert proc.returncode == 0, proc.stderr
+    message = result["message"]
+    assert "MPI rank 1 (carriages 9-17 (trains 1-2)) raised in the control step to t = 0.06 s" in message
+    assert "RuntimeError: injected fault in a split train's block" in message
+    assert "no coupler-cut states from its neighbours (rank 1 (carriages 9-17 (trains 1-2)))" in message
+    # the five control steps before the fault, every carriage, readable from the stream
+    assert result["n_samples"] == 5 and result["x_m_shape"] == [1, 18, 5] and result["finite"]
+    assert result["assignment"]["1"] == "carriages 9-17 (trains 1-2)"
+
+
+def test_cli_split_train_on_two_ranks_equals_the_one_process_run(tmp_path):
+    from platoon_env.cli import main
+    from platoon_env.io import read_run_hdf5
+
+    common = ["--duration", "0.2", "--no-figures", "--no-compare", "--quiet"]
+    out = tmp_path / "mpi"
+    proc = _run([_mpiexec(), "-n", "2", str(BIN / "platoon"), "simulate", "train", "--parallel", "mpi",
+                 "--mpi-grouping", "carriages", "--mpi-exchange-every", "5", "--out", str(out), *common])
+    assert proc.returncode == 0, proc.stderr
+    assert "rank 0: carriages 0-8 (trains 0-1); rank 1: carriages 9-17 (trains 1-2)" in proc.stderr
+    assert main(["simulate", "train", "--out", str(tmp_path / "serial"), *common]) == 0
+    _, groups_mpi, _ = read_run_hdf5(out / "records.h5")
+    _, groups_one, _ = read_run_hdf5(tmp_path / "serial" / "records.h5")
+    for group, channels in groups_one.items():
+        for name, values in channels.items():
+            assert np.array_equal(groups_mpi[group][name], values, equal_nan=True), f"{group}/{name}"
+    # a car run has no carriages to split: a one-line error naming the option
+    proc = _run([_mpiexec(), "-n", "2", str(BIN / "platoon"), "simulate", "car", "--parallel", "mpi",
+                 "--mpi-grouping", "carriages", "--out", str(tmp_path / "car"), *common], timeout=120)
+    assert proc.returncode == 2 and "MPIOptions.grouping = 'carriages' applies to trains" in proc.stderr
