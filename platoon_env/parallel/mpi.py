@@ -27,7 +27,8 @@ Exactness: every rank runs the same compiled kernel on the same inputs (the work
 the route tables from the same seeds; the master checks their hash), and the master
 overwrites its full copy of the state with what the ranks return, so the drivers compute
 exactly what they compute in one process: both case studies, run to the route end on two
-ranks, gave bit-identical records (``bench/mpi_exactness.py``). The car kernel packs a last
+ranks, gave bit-identical records (``bench/mpi_exactness.py``); so do trains split across the
+ranks, by construction (:mod:`.split`). The car kernel packs a last
 block of at most two cars into a code path that may round a tyre force differently in the
 last bit (see :mod:`platoon_env.dynamics.car_kernel`), so a car that changes blocks could
 differ at that level; no such difference has appeared. One difference by design: a platoon
@@ -351,6 +352,7 @@ class MPIPlatoonDynamics:
         self.layout = split_layout(self.blocks, sim.coupled, options.exchange_every) if split else None
         ext = self.layout.extended if split else [(s.start, s.stop) for s in self._slices]
         self._ext = [slice(a, b) for a, b in ext]
+        built = self.layout.extended if split else self.blocks  # the blocks' ranges in the kind's units
         self._failure: str | None = None
         self._stream = None
         self.timings = {"steps": 0, "advance_s": 0.0, "master_compute_s": 0.0, "master_wait_s": 0.0,
@@ -368,9 +370,9 @@ class MPIPlatoonDynamics:
             if r in self._workers:
                 build = CarriageGroupDynamics if split else cls
                 split_spec = (self.layout, self.reply_timeout_s, self.assignment) if split else None
-                spec = (build, *kind.block_args(sim, kwargs, *ext[r]), split_spec)
+                spec = (build, *kind.block_args(sim, kwargs, *built[r]), split_spec)
             self._comm.send(spec, dest=r, tag=TAG_BUILD)
-        b_args, b_kwargs = kind.block_args(sim, kwargs, *ext[0])
+        b_args, b_kwargs = kind.block_args(sim, kwargs, *built[0])
         if split:
             self._local = SplitCarriages(CarriageGroupDynamics(*b_args, **b_kwargs), self.layout, 0, self._comm,
                                          self.reply_timeout_s, describe=self.assignment.get)
