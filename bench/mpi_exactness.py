@@ -1,11 +1,14 @@
 """The two case studies to the route end, in one process and on K MPI ranks: are the records equal?
 
     .venv-mpi/bin/python bench/mpi_exactness.py [--ranks 2] [--duration S] [--out runs/mpi_exactness]
+                                                [--split G] [--cases train]
 
 Runs ``platoon simulate car|train`` (PF, irregularity on, seed 2022, no smooth run, no figures)
 once without and once with ``mpiexec -n K ... --parallel mpi`` and compares every channel of the
 two ``records.h5`` files bit for bit; prints, per case, whether they are identical and else the
 largest difference relative to the channel's largest magnitude, and the two wall times.
+``--split G`` runs the train case with its trains split across the ranks
+(``--mpi-grouping carriages --mpi-exchange-every G``).
 """
 from __future__ import annotations
 
@@ -43,15 +46,20 @@ def main() -> None:
     parser.add_argument("--ranks", type=int, default=2)
     parser.add_argument("--duration", type=float, default=None, help="simulated time (default: to the route end)")
     parser.add_argument("--out", default="runs/mpi_exactness")
+    parser.add_argument("--split", type=int, default=None, metavar="G",
+                        help="train: split the trains across the ranks, exchanging at the cuts every G substeps")
+    parser.add_argument("--cases", nargs="+", default=["car", "train"], choices=["car", "train"])
     args = parser.parse_args()
     bin_dir = Path(sys.executable).parent
-    for case in ("car", "train"):
+    for case in args.cases:
         walls = []
         for label, prefix in (("serial", []), ("mpi", [str(bin_dir / "mpiexec"), "-n", str(args.ranks)])):
             out = Path(args.out) / f"{case}_{label}"
             cmd = prefix + [str(bin_dir / "platoon"), "simulate", case, "--out", str(out), "--no-compare",
                             "--no-figures", "--quiet"]
             cmd += ["--parallel", "mpi"] if label == "mpi" else []
+            if label == "mpi" and case == "train" and args.split is not None:
+                cmd += ["--mpi-grouping", "carriages", "--mpi-exchange-every", str(args.split)]
             cmd += ["--duration", str(args.duration)] if args.duration else []
             t0 = time.perf_counter()
             proc = subprocess.run(cmd, capture_output=True, text=True)

@@ -222,6 +222,16 @@ class TrainPlatoonDynamics:
         trac, fric = checked_inputs((self.n_platoons, self.n_carriages), traction_force_n, "traction_force_n",
                                     brake_force_n, "brake_force_n", "N")
         n = whole_multiple("TrainPlatoonDynamics.advance", "duration_s", duration_s, self.dt_s)
+        return self.integrate_substeps(trac, fric, n)
+
+    def integrate_substeps(self, traction_force_n: np.ndarray, brake_force_n: np.ndarray,
+                           n_substeps: int) -> StepRecords:
+        """:meth:`advance` for ``n_substeps`` steps of ``dt_s`` without its input checks: the
+        forces must be finite float64 arrays (B, N), the brake forces >= 0 (as :meth:`advance`
+        leaves them). For callers that advance checked inputs in many short calls (a train
+        split across MPI ranks, :mod:`platoon_env.parallel.split`), where the checks would cost
+        more than the integration."""
+        trac, fric, n = traction_force_n, brake_force_n, int(n_substeps)
         phase = self._substeps % self.record_every
         n_rec = (phase + n) // self.record_every
         records = np.zeros((self.n_platoons, self.n_carriages, n_rec, rk.N_REC))

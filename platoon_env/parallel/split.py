@@ -28,6 +28,7 @@ Python; ``bench/bench_mpi.py`` measures what that costs.
 """
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -35,7 +36,7 @@ import numpy as np
 
 from .._validation import ParameterError, check_choice
 from ..dynamics.car_platoon import StepRecords
-from ..dynamics.platoon_base import whole_multiple
+from ..dynamics.platoon_base import checked_inputs, whole_multiple
 from ..dynamics.train_platoon import TrainPlatoonDynamics
 
 #: "whole": a rank owns whole cars or whole trains (no exchange between two control steps, the
@@ -43,6 +44,16 @@ from ..dynamics.train_platoon import TrainPlatoonDynamics
 GROUPINGS = ("whole", "carriages")
 # message tag of the states swapped at a cut
 TAG_CUT = 31
+#: Seconds a rank polls without pause for its neighbours' states at a cut (a neighbour's call
+#: of a few substeps takes tens of microseconds) before it yields the core between polls.
+CUT_SPIN_S = 2e-4
+
+
+def _oversubscribed() -> bool:
+    """More ranks on this host (MPICH's Hydra tells each process) than cores for this process:
+    then a rank that spins keeps its neighbour, whose states it waits for, off the core."""
+    local = int(os.environ.get("MPI_LOCALNRANKS", "1"))
+    return local > len(os.sched_getaffinity(0))
 
 
 @dataclass(frozen=True)
@@ -164,6 +175,7 @@ class SplitCarriages:
         if layout.rear[rank] is not None:
             self._links.append((layout.rear[rank], slice(o1 - e0 - g, o1 - e0), slice(o1 - e0, o1 - e0 + g)))
         self._recv = [np.empty((n_state, n_b, g)) for _ in self._links]
+        self._spin_s = 0.0 if _oversubscribed() else CUT_SPIN_S
         self.exchange_s = 0.0  # wall time spent in exchanges (messages and waiting for the neighbours)
         self.exchanges = 0
 
@@ -206,12 +218,15 @@ class SplitCarriages:
         each followed by the exchange at the cuts. Returns the owned carriages' records."""
         part = self.part
         n = whole_multiple("SplitCarriages.advance", "duration_s", duration_s, part.dt_s)
+        # checked once per control step here; the short calls below skip the checks
+        trac, fric = checked_inputs((part.n_platoons, part.n_carriages), traction_force_n, "traction_force_n",
+                                    brake_force_n, "brake_force_n", "N")
         times, pieces = [], []
         done = 0
         while done < n:
             # a block without a cut needs no exchange: one call, as in one process
             k = min(self.layout.every, n - done) if self._links else n
-            rec = part.advance(traction_force_n, brake_force_n, k * part.dt_s)
+            rec = part.integrate_substeps(trac, fric, k)
             times.append(rec.time_s)
             pieces.append(rec.data[:, self.owned])
             self.exchange()
@@ -233,9 +248,14 @@ class SplitCarriages:
             sends.append(out)
             requests.append(self.comm.Isend(out, dest=peer, tag=TAG_CUT))
         deadline = time.monotonic() + self.timeout_s
-        spin_until = time.perf_counter() + 2e-3
+        spin_until = time.perf_counter() + self._spin_s
+        yield_until = spin_until + 2e-3
         while not MPI.Request.Testall(requests):
-            if time.perf_counter() > spin_until:
+            now = time.perf_counter()
+            if now > spin_until:
+                if now < yield_until:
+                    os.sched_yield()  # let a neighbour on this core run its substeps
+                    continue
                 if time.monotonic() > deadline:
                     for req in requests:
                         req.Cancel()

@@ -144,19 +144,20 @@ def split(out: Path) -> dict:
 
 
 def _inject_split(after_calls: int) -> None:
-    """On a worker: make its block of a split train raise in kernel call ``after_calls + 1``."""
+    """On a worker: make its block of a split train raise in kernel call ``after_calls + 1``
+    (the calls between two exchanges; the warm-up is not one of them)."""
     from platoon_env.parallel.split import CarriageGroupDynamics
 
     calls = {"n": 0}
-    original = CarriageGroupDynamics.advance
+    original = CarriageGroupDynamics.integrate_substeps
 
-    def advance(self, *args, **kwargs):
+    def integrate_substeps(self, *args, **kwargs):
         calls["n"] += 1
         if calls["n"] == after_calls + 1:
             raise RuntimeError("injected fault in a split train's block")
         return original(self, *args, **kwargs)
 
-    CarriageGroupDynamics.advance = advance
+    CarriageGroupDynamics.integrate_substeps = integrate_substeps
 
 
 def split_fault(out: Path) -> dict:
@@ -184,8 +185,8 @@ def main() -> int:
         if case in ("raise", "die") and mpi.rank() == 1:
             _inject(case)
         if case == "split_raise" and mpi.rank() == 1:
-            # call 1 is the warm-up; then 20 calls of 5 substeps per control step: 5 steps pass
-            _inject_split(1 + 5 * 20)
+            # 20 calls of 5 substeps per control step: 5 steps pass
+            _inject_split(5 * 20)
         mpi.serve()
         return 0
     out.mkdir(parents=True, exist_ok=True)
