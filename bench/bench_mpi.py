@@ -30,7 +30,8 @@ exchanges in sequence on every rank,
     T_split(K) = T(K) + n_x (t_call + t_cut),
 
 with t_call the cost of one more kernel call from Python (measured in one process: the
-integration in calls of g substeps against one call) and t_cut one exchange at a cut (median of
+integration in calls of g substeps, ``TrainPlatoonDynamics.integrate_substeps`` as the split
+train's blocks call it, against one call) and t_cut one exchange at a cut (median of
 ``MPIPlatoonDynamics.measure_cut_exchange`` at K = 2: the states of g carriages both ways, no
 integration). K = 4 on this 2-core machine oversubscribes the cores (MPICH allows it): its
 figures measure contention, not scaling.
@@ -110,6 +111,7 @@ def _dynamics_only(kind: str, kwargs: dict, n_steps: int, repeats: int, every: i
     """Median time per control step of the integration alone (held inputs, one process), in one
     kernel call per control step or (``every``) in calls of ``every`` substeps."""
     from platoon_env.dynamics import CarPlatoonDynamics
+    from platoon_env.dynamics.platoon_base import checked_inputs
     from platoon_env.dynamics.train_platoon import TrainPlatoonDynamics
 
     sim = CarPlatoonDynamics(**kwargs) if kind == "car" else TrainPlatoonDynamics(**kwargs)
@@ -122,11 +124,12 @@ def _dynamics_only(kind: str, kwargs: dict, n_steps: int, repeats: int, every: i
         for _ in range(n_steps):
             if every is None:
                 sim.advance(a, np.zeros(shape), 0.01)
-            else:
+            else:  # as a split train's block: inputs checked once, then calls without the checks
+                trac, fric = checked_inputs(shape, a, "traction_force_n", np.zeros(shape), "brake_force_n", "N")
                 done = 0
                 while done < 100:
                     k = min(every, 100 - done)
-                    sim.advance(a, np.zeros(shape), k * sim.dt_s)
+                    sim.integrate_substeps(trac, fric, k)
                     done += k
         samples.append((time.perf_counter() - t0) / n_steps)
     return float(np.median(samples))

@@ -568,3 +568,19 @@ def test_reset_settles_carriages_on_the_irregular_track():
     fz = np.stack([rec.channel(f"wr_fz_{j}_n")[0] for j in range(1, 5)])
     static = sim.train.carriage.static_wheelset_load_n
     assert np.abs(fz / static - 1.0).max() < 0.01
+
+
+def test_integrate_substeps_in_short_calls_equals_one_advance_bit_for_bit():
+    # what a train split across MPI ranks relies on: many short calls (record phase carried
+    # over between them) give the records and state of one call per control period
+    one, many = TrainPlatoonDynamics(n_trains=2), TrainPlatoonDynamics(n_trains=2)
+    for sim in (one, many):
+        sim.reset(v_mps=6.0)
+    trac = np.tile([0.0, 2e4, 2e4, 2e4, 2e4, 0.0], 2)[None, :]  # T-M-M-M-M-T
+    fric = np.zeros((1, 12))
+    ref = [one.advance(trac, fric, 0.01) for _ in range(3)]
+    parts = [many.integrate_substeps(trac, fric, k) for k in [7] * 42 + [6]]  # 300 substeps
+    assert np.array_equal(np.concatenate([r.data for r in ref], axis=2),
+                          np.concatenate([p.data for p in parts], axis=2))
+    assert np.array_equal(np.concatenate([r.time_s for r in ref]), np.concatenate([p.time_s for p in parts]))
+    assert np.array_equal(one.state, many.state) and many.time_s == pytest.approx(0.03)
