@@ -144,8 +144,7 @@ def split(out: Path) -> dict:
 
 
 def _inject_split(after_calls: int) -> None:
-    """On a worker: make its block of a split train raise in kernel call ``after_calls + 1``
-    (the calls between two exchanges; the warm-up is not one of them)."""
+    """On a worker: make its block of a split train raise in kernel call ``after_calls + 1``."""
     from platoon_env.parallel.split import CarriageGroupDynamics
 
     calls = {"n": 0}
@@ -185,8 +184,9 @@ def main() -> int:
         if case in ("raise", "die") and mpi.rank() == 1:
             _inject(case)
         if case == "split_raise" and mpi.rank() == 1:
-            # 20 calls of 5 substeps per control step: 5 steps pass
-            _inject_split(5 * 20)
+            # call 1 is the warm-up (advance calls integrate_substeps); then 20 calls of 5
+            # substeps per control step: 5 steps pass
+            _inject_split(1 + 5 * 20)
         mpi.serve()
         return 0
     out.mkdir(parents=True, exist_ok=True)
