@@ -10,14 +10,17 @@ PettingZoo environments are ``platoon_env.car_platoon_v0`` and ``platoon_env.tra
 
 __version__ = "0.1.0"
 
-#: registered Gymnasium ids -> (entry point class, vector entry point class) in platoon_env.envs
+from ._validation import ParameterError  # noqa: E402  (the error every bad input raises)
+
+#: registered Gymnasium ids -> (entry point class, vector entry point class in platoon_env.envs,
+#: keyword arguments): the single-follower variants are the same classes with one argument set
 GYM_ENV_IDS = {
-    "platoon_env/CarPlatoon-v0": ("gym_envs:CarPlatoonEnv", "vector:CarPlatoonVectorEnv"),
-    "platoon_env/TrainPlatoon-v0": ("gym_envs:TrainPlatoonEnv", "vector:TrainPlatoonVectorEnv"),
-    "platoon_env/CarPlatoonSingleFollower-v0": ("gym_envs:CarPlatoonSingleFollowerEnv",
-                                                "vector:CarPlatoonSingleFollowerVectorEnv"),
-    "platoon_env/TrainPlatoonSingleFollower-v0": ("gym_envs:TrainPlatoonSingleFollowerEnv",
-                                                  "vector:TrainPlatoonSingleFollowerVectorEnv"),
+    "platoon_env/CarPlatoon-v0": ("gym_envs:CarPlatoonEnv", "vector:CarPlatoonVectorEnv", {}),
+    "platoon_env/TrainPlatoon-v0": ("gym_envs:TrainPlatoonEnv", "vector:TrainPlatoonVectorEnv", {}),
+    "platoon_env/CarPlatoonSingleFollower-v0": ("gym_envs:CarPlatoonEnv", "vector:CarPlatoonVectorEnv",
+                                                {"learning_follower": 1}),
+    "platoon_env/TrainPlatoonSingleFollower-v0": ("gym_envs:TrainPlatoonEnv", "vector:TrainPlatoonVectorEnv",
+                                                  {"learning_follower": 1}),
 }
 
 
@@ -27,11 +30,13 @@ def _register_envs() -> None:
         from gymnasium.envs.registration import register, registry
     except ImportError:  # gymnasium is a dependency; tolerate its absence for the physics alone
         return
-    for env_id, (entry, vector_entry) in GYM_ENV_IDS.items():
+    for env_id, (entry, vector_entry, kwargs) in GYM_ENV_IDS.items():
         if env_id in registry:
             continue
         register(id=env_id, entry_point=f"platoon_env.envs.{entry}",
-                 vector_entry_point=f"platoon_env.envs.{vector_entry}")
+                 vector_entry_point=f"platoon_env.envs.{vector_entry}", kwargs=dict(kwargs))
 
 
 _register_envs()
+
+__all__ = ["GYM_ENV_IDS", "ParameterError", "__version__"]

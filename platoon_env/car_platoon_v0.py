@@ -1,25 +1,39 @@
 """``platoon_env.car_platoon_v0``: the car platoon environment, PettingZoo style.
 
-``parallel_env(**kwargs)`` gives the ParallelEnv, ``env(**kwargs)`` its AEC version (through
-``pettingzoo.utils.conversions.parallel_to_aec``), ``raw_env`` the class. See
-:class:`platoon_env.envs.car_platoon.CarPlatoonParallelEnv` for the arguments.
+The environment is parallel-native (every follower acts at every control step); PettingZoo's
+conventions for such a module:
+
+* ``parallel_env(**kwargs)``: the ParallelEnv (:class:`platoon_env.envs.car_platoon.CarPlatoonParallelEnv`,
+  whose docstring lists the arguments: the fields of :class:`CarPlatoonConfig` and ``render_mode``);
+* ``raw_env(**kwargs)``: the AEC environment, unwrapped (PettingZoo's ``parallel_to_aec_wrapper``:
+  agents act in turn, the platoon advances once all have acted);
+* ``env(**kwargs)``: ``raw_env`` inside PettingZoo's ``OrderEnforcingWrapper`` (the AEC
+  environment to use: it refuses a step before reset and similar misuse).
 """
 from __future__ import annotations
 
-from .envs.car_platoon import CarPlatoonParallelEnv as raw_env
+from .envs.car_platoon import CarPlatoonParallelEnv
 from .envs.config import CarPlatoonConfig
 
 
-def parallel_env(**kwargs) -> raw_env:
+def parallel_env(**kwargs) -> CarPlatoonParallelEnv:
     """The parallel environment (keyword arguments: the fields of CarPlatoonConfig, render_mode)."""
-    return raw_env(**kwargs)
+    return CarPlatoonParallelEnv(**kwargs)
+
+
+def raw_env(**kwargs):
+    """The AEC environment without PettingZoo's order-enforcing wrapper."""
+    from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
 
 
 def env(**kwargs):
-    """The AEC environment (agents act in turn; the platoon advances once all have acted)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
+    """The AEC environment (agents act in turn; the platoon advances once all have acted),
+    wrapped in PettingZoo's ``OrderEnforcingWrapper``."""
+    from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-    return parallel_to_aec(raw_env(**kwargs))
+    return OrderEnforcingWrapper(raw_env(**kwargs))
 
 
-__all__ = ["CarPlatoonConfig", "env", "parallel_env", "raw_env"]
+__all__ = ["CarPlatoonConfig", "CarPlatoonParallelEnv", "env", "parallel_env", "raw_env"]

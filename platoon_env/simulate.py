@@ -14,15 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from ._validation import ParameterError, check_choice, check_nonnegative
-from .control.actuators import actuate_acceleration, car_actuation, car_actuation_arrays, check_actuator_lag
+from .control.actuators import actuate_acceleration, car_actuation, check_actuator_lag
 from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
-from .control.supervision import (SpeedSupervision, grade_force_n, overspeed_mps, platoon_accel_ceiling_mps2,
-                                  violation_stats)
+from .control.supervision import SpeedSupervision, overspeed_mps, violation_stats
 from .dynamics.car_params import CarParams
 from .dynamics.car_platoon import CarPlatoonDynamics
 from .dynamics.feasibility import check_route_feasible
 from .io.records import software_versions, write_run_hdf5
 from .parallel import platoon_dynamics
+from .plant import CarPlant, TrainPlant
 from .route import Route, default_metro_line, default_road
 from .route.io import route_to_dict
 
@@ -46,7 +46,9 @@ def simulate_single_car(
     Runs until the car reaches the route end, or for ``duration_s``. Writes
     ``out_dir/records.h5`` and ``out_dir/summary.json``; returns the summary.
     """
-    route, car, sim, cruise = _car_run_setup(route, car, 1, irregularity, seed, dt_s, drive_mode, car_length_m)
+    route, car, plant, cruise = _car_run_setup(route, car, 1, irregularity, seed, dt_s, drive_mode, car_length_m,
+                                               control_period_s)
+    sim = plant.sim
     sim.reset()
     front_offset = car_length_m / 2.0  # the records' x is the CG: the front bumper is ahead of it
     n_steps = _n_control_steps(duration_s, control_period_s)
@@ -101,9 +103,9 @@ def simulate_single_car(
     return summary
 
 
-def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car_length_m, parallel=None,
-                   out_dir=None):
-    """Route (smoothed if asked), car, dynamics (``parallel``: backend, see
+def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car_length_m, control_period_s,
+                   parallel=None, out_dir=None):
+    """Route (smoothed if asked), car, the plant over the dynamics (``parallel``: backend, see
     :func:`platoon_env.parallel.platoon_dynamics`) and the leader's cruise control of a car run."""
     route = route or default_road()
     if not irregularity:
@@ -117,10 +119,8 @@ def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car
     sim = platoon_dynamics(parallel, CarPlatoonDynamics, car, n_cars=n_cars, routes=route, dt_s=dt_s,
                            record_interval_s=0.01, irregularity_seeds=seed if irregularity else None,
                            out_dir=out_dir)
-    cruise = LeaderCruiseControl(route, CAR_DRIVE_MODES[drive_mode], car.equivalent_mass_kg, car_length_m,
-                                 car.running_resistance_n, mass_kg=car.mass_kg, gravity_mps2=car.gravity_mps2,
-                                 traction_force_n=car.traction_limit_n)
-    return route, car, sim, cruise
+    plant = CarPlant(sim, car, control_period_s, car_length_m)
+    return route, car, plant, plant.leader_cruise(route, CAR_DRIVE_MODES[drive_mode])
 
 
 #: A car that will join starts this far behind its slot [m], so that the join is a transient.
@@ -383,8 +383,9 @@ def simulate_car_platoon(
     """
     from .control import Received, Topology
 
-    route, car, sim, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
-                                             car_length_m, parallel, out_dir)
+    route, car, plant, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
+                                               car_length_m, control_period_s, parallel, out_dir)
+    sim = plant.sim
     events = _check_events(events, n_cars)
     emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route, cruise.mode.margin_mps)
     supervision = _supervision(supervision, cruise.mode)
@@ -396,10 +397,8 @@ def simulate_car_platoon(
     topo = Topology.named(topology, len(members) - 1)
     headway_s, law, channel = _follower_control(controller, topo, spacing_m, headway_s, delay_s, packet_loss, seed)
     front = car_length_m / 2.0
-    adhesion_n = car.adhesion_force_limit_n()  # on the surface the tyres are set for
     n_steps = _n_control_steps(duration_s, control_period_s)
     chunks, predecessors = [], []
-    accel = np.zeros(n_cars)
     command, lag_state = np.zeros(n_cars - 1), np.zeros(n_cars - 1)  # the followers' actuators
     free_speed = {}  # cars outside the platoon (adjacent lane): target speed [m/s], None = the leader's
     for i in joiners:
@@ -412,9 +411,11 @@ def simulate_car_platoon(
         # the controllers feed back each car's centre of mass (its rigid-body mode: the carbody
         # alone carries the ~20 Hz fore-aft suspension mode); offset by a constant, the same
         # for identical cars, it stands for the carbody centre
-        body = sim.positions_m[0]
-        x = sim.centre_of_mass_m()[0]
-        v = sim.centre_of_mass_speed_mps()[0]
+        body = plant.body_positions()[0]
+        x = plant.ref_positions()[0]
+        v_all = plant.speeds()
+        v = v_all[0]
+        accel = plant.accel[0]  # what each car broadcasts: its centre of mass's mean over the last period
         if duration_s is None and (body[-1] >= route.length_m or emergency.all_stopped(v)):
             break
         while pending and pending[0].time_s <= t + 1e-9:
@@ -431,22 +432,19 @@ def simulate_car_platoon(
                 free_speed[ev.vehicle] = max(v[ev.vehicle] - ev.speed_drop_mps, 0.0)
         m = np.asarray(members)
         emergency.update(t, v[0])
-        grade = np.asarray(route.grade_at(x))
-        gravity = grade_force_n(car.mass_kg, car.gravity_mps2, grade)
-        resistance = car.running_resistance_n(v)
-        forces = np.empty(n_cars)
         if emergency.active:
-            forces[0] = -car.max_brake_force_n(v[0])
+            leader_force = -float(plant.max_brake_force_n(v_all)[0, 0])
         else:
             # platoon-aware leader: the limits from its front back to the last member's rear,
             # and the reserve of every member's traction on the worst grade along the platoon
             rear_m = body[m[-1]] - front
-            traction = np.minimum(car.traction_limit_n(v[m]), adhesion_n)
-            ceiling = platoon_accel_ceiling_mps2(route, rear_m, body[0] + front, max(v[0], 0.0) * mode.preview_s,
-                                                 traction, resistance[m], car.mass_kg, car.equivalent_mass_kg,
-                                                 car.gravity_mps2, cruise.traction_reserve)
-            forces[0] = cruise.force_demand(body[0] + front, v[0], control_period_s, rear_m=rear_m,
-                                            accel_ceiling_mps2=ceiling)
+            is_member = np.zeros((1, n_cars), dtype=bool)
+            is_member[0, m] = True
+            ceiling = float(plant.accel_ceiling_mps2(route, [rear_m], [body[0] + front],
+                                                     [max(v[0], 0.0) * mode.preview_s], v_all,
+                                                     cruise.traction_reserve, vehicles=is_member)[0])
+            leader_force = cruise.force_demand(body[0] + front, v[0], control_period_s, rear_m=rear_m,
+                                               accel_ceiling_mps2=ceiling)
         states = np.stack([x[m], v[m], accel[m]], axis=1)
         received = Received.from_platoon(states[0], states[1:], law.topology, channel=channel, t_s=t)
         a_demand = np.empty(n_cars)
@@ -461,23 +459,19 @@ def simulate_car_platoon(
             cap = supervision.accel_cap_mps2(route, body - front, body + front, v)
             a_demand = np.minimum(a_demand, cap[1:])
             if not emergency.active:
-                forces[0] = min(forces[0], car.equivalent_mass_kg * cap[0] + resistance[0] + gravity[0])
+                leader_force = min(leader_force, float(plant.feedforward_force_n(cap[None, :1], v_all, slice(0, 1))[0, 0]))
         # in an emergency the followers may brake as hard as their brakes allow, with no jerk limit
         command, a_demand, lag_state = actuate_acceleration(
             a_demand, command, lag_state, max_accel_mps2=mode.max_accel_mps2,
             max_decel_mps2=np.inf if emergency.active else mode.max_decel_mps2, period_s=control_period_s,
             max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit and not emergency.active else None,
             lag_s=actuator_lag_s)
-        forces[1:] = car.equivalent_mass_kg * a_demand + resistance[1:] + gravity[1:]
-        drive, brake, _, _, _ = car_actuation_arrays(car, forces, v)
-        rec = sim.advance(drive, brake, control_period_s)
+        plant.advance(np.array([leader_force]), a_demand[None, :])
+        rec = plant.last_records
         chunks.append(rec)
         pred = np.full(n_cars, -1)
         pred[m[1:]] = m[:-1]
         predecessors.append(np.broadcast_to(pred, (rec.time_s.size, n_cars)))
-        # what each car broadcasts as its acceleration: its centre of mass's mean over the last
-        # period (the carbody's instantaneous one carries the suspension vibrations)
-        accel = (sim.centre_of_mass_speed_mps()[0] - v) / control_period_s
         t += control_period_s
         bar.update(1)
         if sim.status[0] != 0:
@@ -635,24 +629,18 @@ def simulate_train_platoon(
         route = route.with_irregularity(None)
     check_route_feasible(route, train, traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
                          owner="simulate")
-    # the motor wheelsets' adhesion limit falls with speed (Polach): tabulated once for the run
-    adhesion_v = np.linspace(0.0, 1.2 * max(float(np.max(route.speed_limit_mps)), train.max_speed_mps), 13)
-    adhesion_n = np.array([train.adhesion_force_limit_n(route.friction, False, float(s)) for s in adhesion_v])
     sim = platoon_dynamics(parallel, TrainPlatoonDynamics, train, n_trains=n_trains, routes=route, dt_s=dt_s,
                            record_interval_s=0.01, irregularity_seeds=seed if irregularity else None,
                            out_dir=out_dir)
+    plant = TrainPlant(sim, control_period_s)
     gap = spacing_m - train.carriage.length_m
     sim.reset(gap_m=gap)
     n_per = train.n_carriages
     c = train.carriage
-    m_eq = n_per * c.equivalent_mass_kg
-    mass = train.mass_kg
-    davis = train.running_resistance_n
     check_choice("simulate", "drive_mode", drive_mode, tuple(TRAIN_DRIVE_MODES))
     mode = TRAIN_DRIVE_MODES[drive_mode]
     length = n_per * c.length_m
-    cruise = LeaderCruiseControl(route, mode, m_eq, length, davis, mass_kg=mass, gravity_mps2=c.gravity_mps2,
-                                 traction_force_n=train.traction_limit_n)
+    cruise = plant.leader_cruise(route, mode)
     emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route, mode.margin_mps)
     supervision = _supervision(supervision, mode)
     topo = Topology.named(topology, n_trains - 1)
@@ -665,7 +653,6 @@ def simulate_train_platoon(
     fronts = np.arange(n_trains) * n_per
     rears = fronts + n_per - 1
     half = 0.5 * c.length_m
-    accel = np.zeros(n_trains)
     command, lag_state = np.zeros(n_trains - 1), np.zeros(n_trains - 1)  # the followers' actuators
     chunks = []
     t = 0.0
@@ -674,27 +661,24 @@ def simulate_train_platoon(
     for _ in range(n_steps):
         # the controllers feed back each train's centre of mass (its rigid-body mode); offset
         # by the constant 2.5 carriage lengths it is the front carriage's nominal position
-        x = sim.train_centre_of_mass_m()[0] + 0.5 * (n_per - 1) * c.length_m
-        v = sim.train_centre_of_mass_speed_mps()[0]
-        carriage_x = sim.state[0, 0]
-        if duration_s is None and (carriage_x[-1] >= route.length_m or emergency.all_stopped(v)):
+        x = plant.ref_positions()[0]
+        v_all = plant.speeds()
+        v = v_all[0]
+        accel = plant.accel[0]  # the centre of mass's mean over the last period
+        rear_all, front_all = plant.extent_m()
+        train_front, train_rear = front_all[0], rear_all[0]
+        if duration_s is None and (train_rear[-1] + half >= route.length_m or emergency.all_stopped(v)):
             break
         emergency.update(t, v[0])
-        train_front, train_rear = carriage_x[fronts] + half, carriage_x[rears] - half
-        grade = np.asarray(route.grade_at(x - 0.5 * (n_per - 1) * c.length_m))  # at the centre of mass
-        gravity = grade_force_n(mass, c.gravity_mps2, grade)
-        resistance = np.array([davis(vk) for vk in v])
-        demand = np.empty(n_trains)
         if emergency.active:
-            demand[0] = -train.max_brake_force_n(v[0])
+            leader_force = -float(plant.max_brake_force_n(v_all)[0, 0])
         else:
             # platoon-aware leader (see simulate_car_platoon)
-            traction = np.minimum([train.traction_limit_n(vk) for vk in v], np.interp(np.abs(v), adhesion_v, adhesion_n))
-            ceiling = platoon_accel_ceiling_mps2(route, train_rear[-1], train_front[0],
-                                                 max(v[0], 0.0) * mode.preview_s, traction, resistance, mass, m_eq,
-                                                 c.gravity_mps2, cruise.traction_reserve)
-            demand[0] = cruise.force_demand(train_front[0], v[0], control_period_s, rear_m=train_rear[-1],
-                                            accel_ceiling_mps2=ceiling)
+            ceiling = float(plant.accel_ceiling_mps2(route, train_rear[-1:], train_front[:1],
+                                                     [max(v[0], 0.0) * mode.preview_s], v_all,
+                                                     cruise.traction_reserve)[0])
+            leader_force = cruise.force_demand(train_front[0], v[0], control_period_s, rear_m=train_rear[-1],
+                                               accel_ceiling_mps2=ceiling)
         states = np.stack([x, v, accel], axis=1)
         received = Received.from_platoon(states[0], states[1:], topo, channel=channel, t_s=t)
         a_demand = law.step(received, control_period_s)
@@ -702,19 +686,14 @@ def simulate_train_platoon(
             cap = supervision.accel_cap_mps2(route, train_rear, train_front, v)
             a_demand = np.minimum(a_demand, cap[1:])
             if not emergency.active:
-                demand[0] = min(demand[0], m_eq * cap[0] + resistance[0] + gravity[0])
+                leader_force = min(leader_force, float(plant.feedforward_force_n(cap[None, :1], v_all, slice(0, 1))[0, 0]))
         command, a_demand, lag_state = actuate_acceleration(
             a_demand, command, lag_state, max_accel_mps2=mode.max_accel_mps2,
             max_decel_mps2=np.inf if emergency.active else mode.max_decel_mps2, period_s=control_period_s,
             max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit and not emergency.active else None,
             lag_s=actuator_lag_s)
-        demand[1:] = m_eq * a_demand + resistance[1:] + gravity[1:]
-        if emergency.active:  # the blending caps a demand beyond the brakes at their maximum
-            demand = np.maximum(demand, -np.array([train.max_brake_force_n(vk) for vk in v]))
-        traction_n, brake_n, _ = sim.distribute(demand[None, :])
-        rec = sim.advance(traction_n, brake_n, control_period_s)
-        chunks.append(rec)
-        accel = (sim.train_centre_of_mass_speed_mps()[0] - v) / control_period_s  # mean over the period
+        plant.advance(np.array([leader_force]), a_demand[None, :])
+        chunks.append(plant.last_records)
         t += control_period_s
         bar.update(1)
         if sim.status[0] != 0:

@@ -1,25 +1,39 @@
 """``platoon_env.train_platoon_v0``: the train platoon environment, PettingZoo style.
 
-``parallel_env(**kwargs)`` gives the ParallelEnv, ``env(**kwargs)`` its AEC version (through
-``pettingzoo.utils.conversions.parallel_to_aec``), ``raw_env`` the class. See
-:class:`platoon_env.envs.train_platoon.TrainPlatoonParallelEnv` for the arguments.
+The environment is parallel-native (every follower acts at every control step); PettingZoo's
+conventions for such a module:
+
+* ``parallel_env(**kwargs)``: the ParallelEnv (:class:`platoon_env.envs.train_platoon.TrainPlatoonParallelEnv`,
+  whose docstring lists the arguments: the fields of :class:`TrainPlatoonConfig` and ``render_mode``);
+* ``raw_env(**kwargs)``: the AEC environment, unwrapped (PettingZoo's ``parallel_to_aec_wrapper``:
+  agents act in turn, the platoon advances once all have acted);
+* ``env(**kwargs)``: ``raw_env`` inside PettingZoo's ``OrderEnforcingWrapper`` (the AEC
+  environment to use: it refuses a step before reset and similar misuse).
 """
 from __future__ import annotations
 
+from .envs.train_platoon import TrainPlatoonParallelEnv
 from .envs.config import TrainPlatoonConfig
-from .envs.train_platoon import TrainPlatoonParallelEnv as raw_env
 
 
-def parallel_env(**kwargs) -> raw_env:
+def parallel_env(**kwargs) -> TrainPlatoonParallelEnv:
     """The parallel environment (keyword arguments: the fields of TrainPlatoonConfig, render_mode)."""
-    return raw_env(**kwargs)
+    return TrainPlatoonParallelEnv(**kwargs)
+
+
+def raw_env(**kwargs):
+    """The AEC environment without PettingZoo's order-enforcing wrapper."""
+    from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
 
 
 def env(**kwargs):
-    """The AEC environment (agents act in turn; the platoon advances once all have acted)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
+    """The AEC environment (agents act in turn; the platoon advances once all have acted),
+    wrapped in PettingZoo's ``OrderEnforcingWrapper``."""
+    from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-    return parallel_to_aec(raw_env(**kwargs))
+    return OrderEnforcingWrapper(raw_env(**kwargs))
 
 
-__all__ = ["TrainPlatoonConfig", "env", "parallel_env", "raw_env"]
+__all__ = ["TrainPlatoonConfig", "TrainPlatoonParallelEnv", "env", "parallel_env", "raw_env"]

@@ -298,7 +298,12 @@ class AdaptiveSpacingLaw:
         topology: Topology,
         policy: SpacingPolicy | None = None,
         params: AdaptiveLawParams | None = None,
+        n_platoons: int | None = None,
     ) -> None:
+        if n_platoons is not None and (isinstance(n_platoons, bool) or not isinstance(n_platoons, (int, np.integer))
+                                       or n_platoons < 1):
+            raise ParameterError(f"AdaptiveSpacingLaw.n_platoons = {n_platoons!r} must be None or an integer >= 1")
+        self.batch_shape = () if n_platoons is None else (int(n_platoons),)
         if not isinstance(topology, Topology):
             raise ParameterError(f"AdaptiveSpacingLaw.topology must be a Topology, got {type(topology).__name__}")
         if params is not None and not isinstance(params, AdaptiveLawParams):
@@ -318,12 +323,13 @@ class AdaptiveSpacingLaw:
         self._k = self.params.scaled_design()[1]
         self._set_topology(topology)
         n = topology.n_followers
-        self.c = np.full(n, self.params.c_initial)
-        self.beta = np.full(n, self.params.beta_initial_mps2)
+        shape = self.batch_shape + (n,)
+        self.c = np.full(shape, self.params.c_initial)
+        self.beta = np.full(shape, self.params.beta_initial_mps2)
         m = self.params.n_states
-        self.last_xi = np.zeros((n, m))
-        self.last_rho = np.zeros(n)
-        self.last_u = np.zeros(n)
+        self.last_xi = np.zeros(shape + (m,))
+        self.last_rho = np.zeros(shape)
+        self.last_u = np.zeros(shape)
 
     def _set_topology(self, topology: Topology) -> None:
         self.topology = topology
@@ -378,28 +384,40 @@ class AdaptiveSpacingLaw:
         _check_rows(own, np.arange(n), None, f"own {what}")
         _check_rows(nb, rows, cols, f"{what} received from")
         _check_rows(ld, lead, None, f"{what} received from the leader")
+        age_nb = age_ld = None
         if self.params.predict_received and received.age_s is not None:
             age_nb = received.age_s[rows, cols + 1]
             age_ld = received.age_s[lead, 0]
             _check_rows(age_nb[:, None], rows, cols, "age of the data received from")
             _check_rows(age_ld[:, None], lead, None, "age of the data received from the leader")
+        acc_nb = received.neighbours[rows, cols, ACC] if m == 2 else None
+        acc_ld = received.leader[lead, ACC] if m == 2 else None
+        return self._xi(own, nb, ld, age_nb, age_ld, acc_nb, acc_ld)
+
+    def _xi(self, own, nb, ld, age_nb, age_ld, acc_nb, acc_ld) -> np.ndarray:
+        """``xi`` (..., N, n) from the entries a follower reads, with any leading batch
+        dimensions: own (..., N, n), neighbours' (..., links, n), leader's (..., pinned, n), and
+        their ages (None: no prediction) and broadcast accelerations (n = 2 only)."""
+        m = self.params.n_states
+        rows, lead = self._rows, self._lead
+        if age_nb is not None:
             # without the lag model the broadcast acceleration, where the sender provides one,
             # still serves the prediction (constant acceleration; constant speed where it is NaN)
-            acc_nb = received.neighbours[rows, cols, ACC] if m == 2 else None
-            acc_ld = received.leader[lead, ACC] if m == 2 else None
             nb = _predict(nb, age_nb, acc_nb)
             ld = _predict(ld, age_ld, acc_ld)
-        v_rear = np.where(self._ahead, own[rows, VEL], nb[:, VEL])  # the pair's rear vehicle
-        diff = own[rows] - nb
-        diff[:, POS] += self.policy.pair_offset(self._n_gaps, v_rear)
-        lead_err = own[lead] - ld
-        lead_err[:, POS] += self.policy.offset_behind_leader(self._rank[lead], own[lead, VEL])
+        own_rows = own[..., rows, :]
+        v_rear = np.where(self._ahead, own_rows[..., VEL], nb[..., VEL])  # the pair's rear vehicle
+        diff = own_rows - nb
+        diff[..., POS] += self.policy.pair_offset(self._n_gaps, v_rear)
+        own_lead = own[..., lead, :]
+        lead_err = own_lead - ld
+        lead_err[..., POS] += self.policy.offset_behind_leader(self._rank[lead], own_lead[..., VEL])
         if m == 3 and self._cth:  # the offset's rate enters the speed error (CTH)
-            a_rear = np.where(self._ahead, own[rows, ACC], nb[:, ACC])
-            diff[:, VEL] += self.policy.pair_offset_rate(self._n_gaps, a_rear)
-            lead_err[:, VEL] += self.policy.pair_offset_rate(self._rank[lead], own[lead, ACC])
+            a_rear = np.where(self._ahead, own_rows[..., ACC], nb[..., ACC])
+            diff[..., VEL] += self.policy.pair_offset_rate(self._n_gaps, a_rear)
+            lead_err[..., VEL] += self.policy.pair_offset_rate(self._rank[lead], own_lead[..., ACC])
         xi = self._incidence @ diff
-        xi[lead] += lead_err
+        xi[..., lead, :] += lead_err
         return xi
 
     def gain_limit(self, dt: float) -> np.ndarray:
@@ -432,14 +450,40 @@ class AdaptiveSpacingLaw:
         over ``dt`` [s]."""
         if not (isinstance(dt, (int, float)) and 0.0 < dt < math.inf):
             dt = check_positive("AdaptiveSpacingLaw.step", "dt", dt, "s")
-        dt = float(dt)
+        if self.batch_shape:
+            raise ParameterError("AdaptiveSpacingLaw.step: a batched law (n_platoons given) steps with step_arrays()")
+        return self._step_xi(self.neighbourhood_error(received), float(dt))
+
+    def step_arrays(self, own, received_states, age_s, dt: float, active=None) -> np.ndarray:
+        """The law of a batched law (``n_platoons`` given) for B platoons at once: ``own``
+        (B, N, 3) each follower's own state, ``received_states`` (B, N, N + 1, 3) what each
+        follower holds from ``[leader, followers]`` (as :meth:`ChannelBatch.transmit
+        <platoon_env.control.communication.ChannelBatch.transmit>` returns it; only the linked
+        entries are read), ``age_s`` (B, N, N + 1) their ages. Returns the demands (B, N)
+        [m/s^2]; the gains advance where ``active`` (B,) bool (default: everywhere). No input
+        check (the caller's data come from the simulation): non-finite inputs give non-finite
+        demands in their platoon only."""
+        m = self.params.n_states
+        rows, cols, lead = self._rows, self._cols, self._lead
+        own = np.asarray(own, dtype=float)[..., :m]
+        nb = received_states[..., rows, cols + 1, :m]
+        ld = received_states[..., lead, 0, :m]
+        age_nb = age_ld = None
+        if self.params.predict_received:
+            age_nb = age_s[..., rows, cols + 1]
+            age_ld = age_s[..., lead, 0]
+        acc_nb = received_states[..., rows, cols + 1, ACC] if m == 2 else None
+        acc_ld = received_states[..., lead, 0, ACC] if m == 2 else None
+        xi = self._xi(own, nb, ld, age_nb, age_ld, acc_nb, acc_ld)
+        return self._step_xi(xi, float(dt), active)
+
+    def _step_xi(self, xi: np.ndarray, dt: float, active=None) -> np.ndarray:
         pr = self.params
         w = pr.bandwidth_rad_s
         ell = pr.error_scale_m
-        xi = self.neighbourhood_error(received)
         z = xi @ self._k  # K xi [m/s^2]
         xs = xi * self._s  # scaled error
-        rho = np.einsum("ni,ij,nj->n", xs, self._x_unit, xs)
+        rho = np.einsum("...ni,ij,...nj->...n", xs, self._x_unit, xs)
         mult = self.c + rho + self.beta / (np.abs(z) + pr.saturation_eps_mps2)
         if pr.sampled_gain_limit is not None:
             mult = np.minimum(mult, self.gain_limit(dt))
@@ -452,9 +496,14 @@ class AdaptiveSpacingLaw:
         )
         c = np.maximum(c, pr.c_initial)
         b = np.maximum(b, pr.beta_initial_mps2)
-        self.c = c if pr.c_max is None else np.minimum(c, pr.c_max)
-        self.beta = b if pr.beta_max_mps2 is None else np.minimum(b, pr.beta_max_mps2)
-        self.last_xi, self.last_rho, self.last_u = xi, rho, u
+        c = c if pr.c_max is None else np.minimum(c, pr.c_max)
+        b = b if pr.beta_max_mps2 is None else np.minimum(b, pr.beta_max_mps2)
+        if active is None:
+            self.c, self.beta = c, b
+            self.last_xi, self.last_rho, self.last_u = xi, rho, u
+        else:
+            self.c[active], self.beta[active] = c[active], b[active]
+            self.last_xi[active], self.last_rho[active], self.last_u[active] = xi[active], rho[active], u[active]
         return u
 
     # ------------------------------------------------------------------ joining / leaving
@@ -462,7 +511,9 @@ class AdaptiveSpacingLaw:
         """A follower joins at ``index`` (``0 .. N``) with fresh gains ``c_0, beta_0``; the
         topology becomes ``topology`` or, by default, ``self.topology.with_follower_inserted(index)``.
         Every other follower keeps its ``c, beta``."""
-        i = Topology._check_index("index", index, self.n_followers)
+        if self.batch_shape:
+            raise ParameterError("AdaptiveSpacingLaw.insert_follower: not available on a batched law (n_platoons given)")
+        i = Topology.check_index("index", index, self.n_followers)
         new = topology if topology is not None else self.topology.with_follower_inserted(i)
         if new.n_followers != self.n_followers + 1:
             raise ParameterError(
@@ -478,7 +529,9 @@ class AdaptiveSpacingLaw:
 
     def remove_follower(self, index: int, topology: Topology | None = None) -> None:
         """The follower at ``index`` leaves; every other follower keeps its ``c, beta``."""
-        i = Topology._check_index("index", index, self.n_followers - 1)
+        if self.batch_shape:
+            raise ParameterError("AdaptiveSpacingLaw.remove_follower: not available on a batched law (n_platoons given)")
+        i = Topology.check_index("index", index, self.n_followers - 1)
         new = topology if topology is not None else self.topology.with_follower_removed(i)
         if new.n_followers != self.n_followers - 1:
             raise ParameterError(
@@ -492,23 +545,30 @@ class AdaptiveSpacingLaw:
         self.last_rho = np.delete(self.last_rho, i)
         self.last_u = np.delete(self.last_u, i)
 
-    def reset(self) -> None:
-        """Gains back to their initial values."""
-        self.c = np.full(self.n_followers, self.params.c_initial)
-        self.beta = np.full(self.n_followers, self.params.beta_initial_mps2)
+    def reset(self, platoon: int | None = None) -> None:
+        """Gains back to their initial values (of one platoon of a batched law, or all)."""
+        if platoon is None:
+            self.c = np.full(self.batch_shape + (self.n_followers,), self.params.c_initial)
+            self.beta = np.full(self.batch_shape + (self.n_followers,), self.params.beta_initial_mps2)
+        else:
+            self.c[platoon] = self.params.c_initial
+            self.beta[platoon] = self.params.beta_initial_mps2
 
 
 def _predict(x: np.ndarray, age: np.ndarray, accel=None) -> np.ndarray:
-    """Extrapolate received states ``(L, n)`` over their ages ``(L,)`` (the receiver's delay/hold
-    compensation): constant acceleration with ``n = 3``; with ``n = 2`` constant acceleration
-    where ``accel`` (the broadcast accelerations, ``(L,)``) is finite, else constant speed."""
+    """Extrapolate received states ``(..., L, n)`` over their ages ``(..., L)`` (the receiver's
+    delay/hold compensation): constant acceleration with ``n = 3``; with ``n = 2`` constant
+    acceleration where ``accel`` (the broadcast accelerations, ``(..., L)``) is finite, else
+    constant speed."""
     if not age.any():
         return x
     out = x.copy()
-    a = x[:, 2] if x.shape[1] == 3 else (np.zeros(len(x)) if accel is None else np.nan_to_num(accel, nan=0.0,
-                                                                                            posinf=0.0, neginf=0.0))
-    out[:, POS] += x[:, VEL] * age + 0.5 * a * age * age
-    out[:, VEL] += a * age
+    if x.shape[-1] == 3:
+        a = x[..., 2]
+    else:
+        a = np.zeros(x.shape[:-1]) if accel is None else np.nan_to_num(accel, nan=0.0, posinf=0.0, neginf=0.0)
+    out[..., POS] += x[..., VEL] * age + 0.5 * a * age * age
+    out[..., VEL] += a * age
     return out
 
 

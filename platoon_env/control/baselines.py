@@ -108,7 +108,7 @@ class _Follower:
     def insert_follower(self, index: int, topology: Topology | None = None) -> None:
         """A follower joins at ``index``; the topology becomes ``topology`` or, by default,
         ``self.topology.with_follower_inserted(index)``."""
-        i = Topology._check_index("index", index, self.n_followers)
+        i = Topology.check_index("index", index, self.n_followers)
         new = topology if topology is not None else self.topology.with_follower_inserted(i)
         if new.n_followers != self.n_followers + 1:
             raise ParameterError(f"{self.name}.insert_follower: the new topology must have {self.n_followers + 1} followers")
@@ -117,7 +117,7 @@ class _Follower:
 
     def remove_follower(self, index: int, topology: Topology | None = None) -> None:
         """The follower at ``index`` leaves."""
-        i = Topology._check_index("index", index, self.n_followers - 1)
+        i = Topology.check_index("index", index, self.n_followers - 1)
         new = topology if topology is not None else self.topology.with_follower_removed(i)
         if new.n_followers != self.n_followers - 1:
             raise ParameterError(f"{self.name}.remove_follower: the new topology must have {self.n_followers - 1} followers")

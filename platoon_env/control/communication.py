@@ -246,6 +246,131 @@ class CommunicationChannel:
         )
 
 
+class ChannelBatch:
+    """B independent :class:`CommunicationChannel` s of one link pattern, one array operation
+    per call for all of them.
+
+    Platoon ``b``'s channel behaves exactly as ``CommunicationChannel(sample_period_s,
+    delay_s[b], packet_loss, seed[b])`` called at the same times (tested): the same priming, the
+    same broadcast instants, the same loss draws from the same per-platoon stream (drawn ahead in
+    blocks, which reads the stream in the same order), the same
+    hold. Pending packets sit in a ring buffer per platoon: with a constant delay and at most
+    one broadcast per call, at most one packet arrives per call, so the buffer never holds more
+    than ``ceil(max_delay_s / min_call_interval_s) + 2`` packets.
+
+    Args:
+        n_platoons: B.
+        links: ``(R, S)`` bool, the same for every platoon.
+        n_fields: F, fields per sender (position, speed, acceleration).
+        sample_period_s, packet_loss: as :class:`CommunicationChannel`.
+        max_delay_s: the largest delay any platoon will get [s].
+        min_call_interval_s: the shortest time between two calls [s] (the control period).
+    """
+
+    DRAW_BLOCK = 256
+
+    def __init__(self, n_platoons: int, links: np.ndarray, n_fields: int = N_FIELDS, *, sample_period_s: float = 0.0,
+                 packet_loss: float = 0.0, max_delay_s: float = 0.0, min_call_interval_s: float,
+                 draw_block: int = DRAW_BLOCK) -> None:
+        o = type(self).__name__
+        self.draw_block = int(draw_block)
+        self.sample_period_s = check_nonnegative(o, "sample_period_s", sample_period_s, "s")
+        self.packet_loss = check_range(o, "packet_loss", packet_loss, 0.0, 1.0, hi_open=True)
+        check_nonnegative(o, "max_delay_s", max_delay_s, "s")
+        self.links = np.asarray(links, dtype=bool)
+        b, (r, s_), f = int(n_platoons), self.links.shape, int(n_fields)
+        self.shape = (b, r, s_, f)
+        self.capacity = int(math.ceil(max_delay_s / min_call_interval_s + _T_EPS)) + 2
+        h = self.capacity
+        self.delay_s = np.zeros(b)
+        self.held = np.full((b, r, s_, f), np.nan)
+        self.held_t = np.full((b, r, s_), -np.inf)
+        self._t0 = np.full(b, np.nan)
+        self._next_k = np.zeros(b, dtype=np.int64)
+        self._ring_t = np.full((b, h), np.inf)
+        self._ring_payload = np.zeros((b, h, s_, f))
+        self._ring_mask = np.zeros((b, h, r, s_), dtype=bool)
+        self._head = np.zeros(b, dtype=np.int64)
+        self._count = np.zeros(b, dtype=np.int64)
+        self._rngs: list = [None] * b
+        self._draws = np.zeros((b, self.draw_block, r, s_))
+        self._draw_pos = np.full(b, self.draw_block, dtype=np.int64)
+        self._rows = np.arange(b)
+
+    def reset_platoon(self, b: int, delay_s: float, seed: int | None) -> None:
+        """Platoon ``b``'s channel starts afresh with ``delay_s`` and the loss stream of ``seed``."""
+        check_nonnegative(type(self).__name__, "delay_s", delay_s, "s")
+        self.delay_s[b] = delay_s
+        self.held[b] = np.nan
+        self.held_t[b] = -np.inf
+        self._t0[b] = np.nan
+        self._next_k[b] = 0
+        self._ring_t[b] = np.inf
+        self._head[b] = 0
+        self._count[b] = 0
+        self._rngs[b] = np.random.default_rng(seed)
+        self._draw_pos[b] = self.draw_block
+
+    def _loss_draws(self, due: np.ndarray) -> np.ndarray:
+        """(B, R, S) uniform draws for the platoons broadcasting now (zeros elsewhere)."""
+        empty = due & (self._draw_pos >= self.draw_block)
+        for b in np.flatnonzero(empty):  # once every DRAW_BLOCK broadcasts of a platoon
+            self._draws[b] = self._rngs[b].random(self._draws.shape[1:])
+            self._draw_pos[b] = 0
+        out = self._draws[self._rows, np.minimum(self._draw_pos, self.draw_block - 1)]
+        self._draw_pos += due
+        return out
+
+    def transmit(self, t_s: np.ndarray, payload: np.ndarray, active: np.ndarray | None = None):
+        """Broadcast ``payload`` (B, S, F) at the platoons' times ``t_s`` (B,) and return what
+        every receiver holds now: ``(states (B, R, S, F), age_s (B, R, S))``, NaN where there is
+        no link. ``active`` (B,) bool: the platoons that call now (the others keep their state;
+        their outputs are meaningless)."""
+        t = np.asarray(t_s, dtype=float)
+        act = np.ones(t.shape, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        links = self.links
+        # priming of links that never delivered anything
+        fresh = links & ~np.isfinite(self.held_t) & act[:, None, None]
+        self._deliver(fresh, payload[:, None, :, :], t[:, None, None])
+        # broadcast instants
+        first = act & np.isnan(self._t0)
+        self._t0[first] = t[first]
+        if self.sample_period_s > 0.0:
+            due = act & (t >= self._t0 + self._next_k * self.sample_period_s - _T_EPS)
+            k = np.floor((t - self._t0) / self.sample_period_s + _T_EPS).astype(np.int64) + 1
+            self._next_k = np.where(due, k, self._next_k)
+        else:
+            due = act
+        if due.any():
+            draw = self._loss_draws(due) if self.packet_loss > 0.0 else None
+            delivered = links if draw is None else links & (draw >= self.packet_loss)
+            slot = (self._head + self._count) % self.capacity
+            b = np.flatnonzero(due)
+            self._ring_t[b, slot[b]] = t[b]
+            self._ring_payload[b, slot[b]] = payload[b]
+            self._ring_mask[b, slot[b]] = np.broadcast_to(delivered, (len(self.delay_s),) + links.shape)[b]
+            self._count += due
+        # arrivals, oldest first (constant delay: arrival order = sending order)
+        for _ in range(self.capacity):
+            head_t = self._ring_t[self._rows, self._head]
+            arrive = act & (self._count > 0) & (head_t + self.delay_s <= t + _T_EPS)
+            if not arrive.any():
+                break
+            mask = self._ring_mask[self._rows, self._head] & links & arrive[:, None, None]
+            self._deliver(mask, self._ring_payload[self._rows, self._head][:, None, :, :], head_t[:, None, None])
+            self._ring_t[self._rows[arrive], self._head[arrive]] = np.inf
+            self._head = np.where(arrive, (self._head + 1) % self.capacity, self._head)
+            self._count -= arrive
+        states = np.where(links[None, :, :, None], self.held, np.nan)
+        age = np.where(links[None], t[:, None, None] - self.held_t, np.nan)
+        return states, age
+
+    def _deliver(self, mask: np.ndarray, payload: np.ndarray, t_send: np.ndarray) -> None:
+        if mask.any():
+            self.held = np.where(mask[..., None], payload, self.held)
+            self.held_t = np.where(mask, t_send, self.held_t)
+
+
 def platoon_links(topology: Topology) -> np.ndarray:
     """``(N, N + 1)`` link mask ``[pinning | adjacency]`` for senders ``[leader, followers]``."""
     return np.concatenate([topology.pinning[:, None], topology.adjacency], axis=1).astype(bool)

@@ -21,13 +21,16 @@ A drive mode sets the acceleration and jerk limits and the PID gains. Each contr
 """
 from __future__ import annotations
 
-import bisect
+import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Callable
+
+import numpy as np
 
 from .._validation import check_nonnegative, check_positive, check_range
 from ..route import Route
-from .supervision import grade_force_n, sustainable_accel_mps2
+from .supervision import grade_force_n, permitted_speed_mps, sustainable_accel_mps2
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,59 @@ TRAIN_DRIVE_MODES = {
 }
 
 
+#: The followers keep a quarter of their traction to close gaps (see ``LeaderCruiseControl``).
+DEFAULT_TRACTION_RESERVE = 0.75
+
+#: DriveMode fields that the cruise law reads, as per-platoon arrays in :class:`LeaderCruiseBatch`.
+_MODE_FIELDS = ("max_accel_mps2", "max_decel_mps2", "max_jerk_mps3", "kp_per_s", "ki_per_s2", "kd", "margin_mps",
+                "preview_s", "planning_fraction", "integral_term_limit_mps2")
+
+
+def reference_speed_mps(route: Route, mode, front_m, v_mps, rear_m, limit_scale=1.0):
+    """Speed the leader may run at now [m/s] (vectorised over platoons): the lowest limit over
+    ``[rear_m, front_m]`` minus the mode's margin, with the braking curves at its planning
+    deceleration to the lower limits ahead, referred to the preview point ``v preview_s`` ahead
+    of the front. ``mode``: a :class:`DriveMode` or an object with the same fields as arrays."""
+    return permitted_speed_mps(route, rear_m, front_m, mode.planning_fraction * mode.max_decel_mps2, limit_scale,
+                               margin_mps=mode.margin_mps, view_ahead_m=np.maximum(v_mps, 0.0) * mode.preview_s)
+
+
+def cruise_law_step(state: dict, mode, v_ref, v_mps, dt_s: float, ceiling_mps2, active=None) -> np.ndarray:
+    """One control period of the cruise law for arrays of leaders: S-curve command, PID with
+    conditional integration, value, traction-ceiling and jerk limits. ``state``: arrays
+    ``integral``, ``v_command`` (NaN before the first period), ``accel``, ``previous_error``,
+    updated in place where ``active`` (default: everywhere). Returns the acceleration demand
+    [m/s^2]. The one implementation: :class:`LeaderCruiseControl` (one vehicle) and
+    :class:`LeaderCruiseBatch` (B platoons) both call it."""
+    m = mode
+    v = np.asarray(v_mps, dtype=float)
+    previous = np.where(np.isnan(state["v_command"]), v, state["v_command"])
+    # rise along an S-curve whose acceleration fades at the jerk limit as the reference
+    # nears, so the vehicle does not overshoot the limit while its acceleration winds down
+    rise = np.minimum(0.8 * m.max_accel_mps2, np.sqrt(1.6 * m.max_jerk_mps3 * np.maximum(v_ref - previous, 0.0)))
+    command = np.minimum(v_ref, previous + rise * dt_s)
+    err = command - v
+    derivative = (err - state["previous_error"]) / dt_s
+    accel_ff = (command - previous) / dt_s
+    wanted = accel_ff + m.kp_per_s * err + m.ki_per_s2 * state["integral"] + m.kd * derivative
+    upper = np.minimum(m.max_accel_mps2, np.maximum(ceiling_mps2, -m.max_decel_mps2))
+    limited = np.minimum(np.maximum(wanted, -m.max_decel_mps2), upper)
+    step = m.max_jerk_mps3 * dt_s
+    accel = np.minimum(np.maximum(limited, state["accel"] - step), state["accel"] + step)
+    # conditional integration: no wind-up while a limit is active
+    bound = m.integral_term_limit_mps2 / np.maximum(m.ki_per_s2, 1e-9)
+    integral = np.where(accel == wanted, np.clip(state["integral"] + err * dt_s, -bound, bound), state["integral"])
+    sel = ... if active is None else active
+    for key, value in (("v_command", command), ("previous_error", err), ("integral", integral), ("accel", accel)):
+        state[key][sel] = np.broadcast_to(value, state[key].shape)[sel]
+    return accel
+
+
+def _cruise_state(shape) -> dict:
+    return {"integral": np.zeros(shape), "v_command": np.full(shape, np.nan), "accel": np.zeros(shape),
+            "previous_error": np.zeros(shape)}
+
+
 class LeaderCruiseControl:
     """Cruise control of a platoon leader on a route.
 
@@ -87,7 +143,7 @@ class LeaderCruiseControl:
     """
 
     #: The followers keep a quarter of their traction to close gaps (see ``traction_reserve``).
-    DEFAULT_TRACTION_RESERVE = 0.75
+    DEFAULT_TRACTION_RESERVE = DEFAULT_TRACTION_RESERVE
 
     def __init__(self, route: Route, mode: DriveMode, equivalent_mass_kg: float, vehicle_length_m: float,
                  resistance_n: Callable[[float], float], mass_kg: float | None = None,
@@ -102,15 +158,23 @@ class LeaderCruiseControl:
         self.traction_force_n = traction_force_n
         self.traction_reserve = check_range("LeaderCruiseControl", "traction_reserve", traction_reserve, 0.0, 1.0,
                                             lo_open=True)
-        self._starts = [float(v) for v in route.speed_limit_start_m]
-        self._limits = [float(v) for v in route.speed_limit_mps]
         self.reset()
 
     def reset(self) -> None:
-        self.integral = 0.0
-        self.v_command: float | None = None
-        self.accel = 0.0
-        self.previous_error = 0.0
+        self._state = _cruise_state(())
+
+    @property
+    def integral(self) -> float:
+        return float(self._state["integral"])
+
+    @property
+    def v_command(self) -> float | None:
+        v = float(self._state["v_command"])
+        return None if math.isnan(v) else v
+
+    @property
+    def accel(self) -> float:
+        return float(self._state["accel"])
 
     def limit_over_vehicle(self, front_m: float, rear_m: float | None = None) -> float:
         """Lowest speed limit between ``rear_m`` (default: the leader's own rear) and the front [m/s]."""
@@ -118,20 +182,14 @@ class LeaderCruiseControl:
         return float(self.route.speed_limit_over(rear, front_m))
 
     def reference_speed(self, front_m: float, v_mps: float, rear_m: float | None = None) -> float:
-        """Speed the leader may run at now, with the braking curves to the lower limits ahead.
+        """Speed the leader may run at now, with the braking curves to the lower limits ahead
+        (:func:`reference_speed_mps`).
 
         ``rear_m``: the rear of the stretch whose limits bind the leader; a platoon-aware leader
         passes the rear of its last vehicle, so that it takes a higher limit only once the whole
         platoon has cleared the lower one (default: its own rear)."""
-        m = self.mode
-        k = max(bisect.bisect_right(self._starts, front_m) - 1, 0)
-        v_ref = self.limit_over_vehicle(front_m, rear_m) - m.margin_mps
-        decel = m.planning_fraction * m.max_decel_mps2
-        x_view = front_m + max(v_mps, 0.0) * m.preview_s
-        for j in range(k + 1, min(k + 6, len(self._starts))):
-            dist = max(self._starts[j] - x_view, 0.0)
-            v_ref = min(v_ref, (max(self._limits[j] - m.margin_mps, 0.0) ** 2 + 2.0 * decel * dist) ** 0.5)
-        return max(v_ref, 0.0)
+        rear = front_m - self.length_m if rear_m is None else rear_m
+        return float(reference_speed_mps(self.route, self.mode, front_m, v_mps, rear))
 
     def own_accel_ceiling_mps2(self, front_m: float, v_mps: float) -> float:
         """What ``traction_reserve`` of the leader's own envelope sustains on its own grade."""
@@ -153,31 +211,71 @@ class LeaderCruiseControl:
         are the leader's own. A ceiling below zero (the platoon cannot hold its speed on a
         climb with the reserve) makes the leader slow down, at most at the mode's deceleration.
         """
-        m = self.mode
-        previous = v_mps if self.v_command is None else self.v_command
         v_ref = self.reference_speed(front_m, v_mps, rear_m)
-        # rise along an S-curve whose acceleration fades at the jerk limit as the reference
-        # nears, so the vehicle does not overshoot the limit while its acceleration winds down
-        rise = min(0.8 * m.max_accel_mps2, (1.6 * m.max_jerk_mps3 * max(v_ref - previous, 0.0)) ** 0.5)
-        command = min(v_ref, previous + rise * dt_s)
-        self.v_command = command
-        err = command - v_mps
-        derivative = (err - self.previous_error) / dt_s
-        self.previous_error = err
-        accel_ff = (command - previous) / dt_s
-        wanted = accel_ff + m.kp_per_s * err + m.ki_per_s2 * self.integral + m.kd * derivative
-        grade = float(self.route.grade_at(front_m - 0.5 * self.length_m))
-        gravity = float(grade_force_n(self.mass_kg, self.gravity_mps2, grade))
-        resistance = self.resistance_n(v_mps)
         ceiling = self.own_accel_ceiling_mps2(front_m, v_mps) if accel_ceiling_mps2 is None else accel_ceiling_mps2
         if accel_ceiling_mps2 is None and self.traction_force_n is not None:
             ceiling = max(ceiling, 0.0)  # alone, a leader at its envelope holds its speed
-        upper = min(m.max_accel_mps2, max(ceiling, -m.max_decel_mps2))
-        limited = min(max(wanted, -m.max_decel_mps2), upper)
-        step = m.max_jerk_mps3 * dt_s
-        accel = min(max(limited, self.accel - step), self.accel + step)
-        if accel == wanted:  # conditional integration: no wind-up while a limit is active
-            bound = m.integral_term_limit_mps2 / max(m.ki_per_s2, 1e-9)
-            self.integral = min(max(self.integral + err * dt_s, -bound), bound)
-        self.accel = accel
-        return self.equivalent_mass_kg * accel + resistance + gravity
+        accel = float(cruise_law_step(self._state, self.mode, v_ref, v_mps, dt_s, ceiling))
+        grade = float(self.route.grade_at(front_m - 0.5 * self.length_m))
+        gravity = float(grade_force_n(self.mass_kg, self.gravity_mps2, grade))
+        return self.equivalent_mass_kg * accel + self.resistance_n(v_mps) + gravity
+
+
+class LeaderCruiseBatch:
+    """The cruise control of B platoon leaders on one route, one array operation per period.
+
+    Each platoon has its own drive mode, speed-limit scaling (its episode's limits: the route's
+    times ``limit_scale``), masses and state; the law is :func:`cruise_law_step`, the reference
+    speed :func:`reference_speed_mps`, as in :class:`LeaderCruiseControl`. Platoon-aware only:
+    the caller gives the rear of each platoon's last vehicle and the acceleration ceiling.
+
+    Args:
+        route: the route (unscaled limits).
+        n_platoons: B.
+        vehicle_length_m: the leader's length (front to rear) [m].
+        gravity_mps2: for the grade feed-forward.
+    """
+
+    def __init__(self, route: Route, n_platoons: int, vehicle_length_m: float, gravity_mps2: float = 9.81,
+                 traction_reserve: float = DEFAULT_TRACTION_RESERVE) -> None:
+        self.route = route
+        self.n_platoons = int(n_platoons)
+        self.length_m = check_nonnegative("LeaderCruiseBatch", "vehicle_length_m", vehicle_length_m, "m")
+        self.gravity_mps2 = gravity_mps2
+        self.traction_reserve = check_range("LeaderCruiseBatch", "traction_reserve", traction_reserve, 0.0, 1.0,
+                                            lo_open=True)
+        b = self.n_platoons
+        self.mode = SimpleNamespace(**{f: np.zeros(b) for f in _MODE_FIELDS})
+        self.modes: list[DriveMode | None] = [None] * b
+        self.limit_scale = np.ones(b)
+        self.equivalent_mass_kg = np.ones(b)
+        self.mass_kg = np.ones(b)
+        self.state = _cruise_state(b)
+
+    def reset_platoon(self, b: int, mode: DriveMode, *, equivalent_mass_kg: float, mass_kg: float,
+                      limit_scale: float = 1.0) -> None:
+        """Platoon ``b`` starts an episode: its leader's drive mode, masses and limit scaling."""
+        self.modes[b] = mode
+        for f in _MODE_FIELDS:
+            getattr(self.mode, f)[b] = getattr(mode, f)
+        self.limit_scale[b] = limit_scale
+        self.equivalent_mass_kg[b] = equivalent_mass_kg
+        self.mass_kg[b] = mass_kg
+        for value in self.state.values():
+            value[b] = np.nan if value is self.state["v_command"] else 0.0
+
+    def preview_m(self, v_mps) -> np.ndarray:
+        """(B,) distance ahead of each leader that its braking curves are referred to [m]."""
+        return np.maximum(v_mps, 0.0) * self.mode.preview_s
+
+    def force_demand(self, front_m, v_mps, dt_s: float, *, rear_m, accel_ceiling_mps2, resistance_n,
+                     active=None) -> np.ndarray:
+        """(B,) T/B force requests [N] of the leaders at ``front_m``, ``v_mps`` (B,), with the
+        rears of the platoons ``rear_m``, their acceleration ceilings and the leaders' running
+        resistances ``resistance_n`` (B,); the state advances where ``active`` (B,) bool."""
+        v_ref = reference_speed_mps(self.route, self.mode, front_m, v_mps, rear_m, self.limit_scale)
+        accel = cruise_law_step(self.state, self.mode, v_ref, v_mps, dt_s, accel_ceiling_mps2, active)
+        grade = np.asarray(self.route.grade_at(np.asarray(front_m) - 0.5 * self.length_m))
+        return self.equivalent_mass_kg * accel + resistance_n + grade_force_n(self.mass_kg, self.gravity_mps2, grade)
+
+

@@ -80,26 +80,34 @@ class SpeedSupervision:
         return self.gain_per_s * (permitted + self.allowance_mps - np.asarray(v_mps, dtype=float))
 
 
-def permitted_speed_mps(route: Route, rear_m, front_m, decel_mps2: float, limit_scale=1.0):
+def permitted_speed_mps(route: Route, rear_m, front_m, decel_mps2, limit_scale=1.0, *, margin_mps=0.0,
+                        view_ahead_m=0.0):
     """Lowest limit over ``[rear_m, front_m]`` and braking curves at ``decel_mps2`` to the next
     :data:`BRAKING_CURVE_LOOKAHEAD` limit changes ahead of ``front_m`` (vectorised). The
     route's limits times ``limit_scale`` (broadcastable, e.g. one factor per platoon as (B, 1)):
-    many platoons on one route with scaled limits in one call."""
+    many platoons on one route with scaled limits in one call.
+
+    The one braking-curve formula of the project: the leader's cruise control uses it too, with
+    its ``margin_mps`` below every limit (the result is then at least 0) and the curves'
+    distances measured from a preview point ``view_ahead_m`` ahead of the front (broadcastable,
+    like ``decel_mps2``)."""
     front = np.asarray(front_m, dtype=float)
     scale = np.asarray(limit_scale, dtype=float)
-    v = np.asarray(route.speed_limit_over(rear_m, front), dtype=float) * scale
+    margin = np.asarray(margin_mps, dtype=float)
+    v = np.asarray(route.speed_limit_over(rear_m, front), dtype=float) * scale - margin
     front = np.broadcast_to(front, v.shape)
+    view = front + view_ahead_m
     starts, limits = route.speed_limit_start_m, route.speed_limit_mps
     nxt = np.searchsorted(starts, front, side="right")
-    for k in range(BRAKING_CURVE_LOOKAHEAD):
-        j = nxt + k
-        ahead = j < starts.size
-        if not np.any(ahead):
-            break
-        jj = np.minimum(j, starts.size - 1)
-        dist = np.maximum(starts[jj] - front, 0.0)
-        curve = np.sqrt((limits[jj] * scale) ** 2 + 2.0 * decel_mps2 * dist)
-        v = np.where(ahead, np.minimum(v, curve), v)
+    # the next limit changes ahead, (..., BRAKING_CURVE_LOOKAHEAD) at once; those past the last
+    # segment are at an infinite distance (no curve)
+    j = nxt[..., None] + np.arange(BRAKING_CURVE_LOOKAHEAD)
+    ahead = j < starts.size
+    jj = np.minimum(j, starts.size - 1)
+    dist = np.where(ahead, np.maximum(starts[jj] - view[..., None], 0.0), np.inf)
+    target = np.maximum(limits[jj] * scale[..., None] - margin[..., None], 0.0)
+    curve = np.sqrt(target * target + 2.0 * np.asarray(decel_mps2, dtype=float)[..., None] * dist)
+    v = np.maximum(np.minimum(v, curve.min(axis=-1)), 0.0)
     return v if v.ndim else float(v)
 
 

@@ -163,12 +163,12 @@ class Topology:
 
     def neighbours(self, i: int) -> tuple[int, ...]:
         """Indices ``j`` of the followers that follower ``i`` receives from (``a[i, j] = 1``)."""
-        i = self._check_index("i", i, self.n_followers - 1)
+        i = self.check_index("i", i, self.n_followers - 1)
         return tuple(int(j) for j in np.flatnonzero(self.adjacency[i]))
 
     def receives_from_leader(self, i: int) -> bool:
         """``pinning[i] == 1``."""
-        i = self._check_index("i", i, self.n_followers - 1)
+        i = self.check_index("i", i, self.n_followers - 1)
         return bool(self.pinning[i])
 
     def laplacian(self) -> np.ndarray:
@@ -195,7 +195,7 @@ class Topology:
         for the new follower's links: pass ``name`` (one of :data:`TOPOLOGY_NAMES`) to switch
         to that named topology, or build the new matrix with :meth:`custom`.
         """
-        self._check_index("index", index, self.n_followers)
+        self.check_index("index", index, self.n_followers)
         if name is None:
             if not self.is_named:
                 raise ParameterError(
@@ -210,7 +210,7 @@ class Topology:
         """The topology after the follower at ``index`` leaves (followers behind move up one
         rank). Named: rebuilt for ``N - 1``; custom: row and column ``index`` deleted (which
         can leave a follower unreachable: that is an error naming it)."""
-        index = self._check_index("index", index, self.n_followers - 1)
+        index = self.check_index("index", index, self.n_followers - 1)
         if self.n_followers == 1:
             raise ParameterError("Topology.with_follower_removed: the last follower cannot leave (N would be 0)")
         if self.is_named:
@@ -221,7 +221,10 @@ class Topology:
 
     # ---------------------------------------------------------------- misc
     @staticmethod
-    def _check_index(field: str, index: int, hi: int) -> int:
+    def check_index(field: str, index: int, hi: int) -> int:
+        """``index`` as an int in ``[0, hi]``, or a :class:`ParameterError` naming ``field`` and
+        the allowed range (the check of every follower index given to a topology, a law or a
+        channel)."""
         try:
             k = int(index)
         except (TypeError, ValueError):

@@ -16,7 +16,7 @@ from .._validation import ParameterError, check_positive, check_range
 from ..route import Route, RouteSamples, default_road
 from . import car_kernel as ck
 from .car_params import CarParams
-from .platoon_base import checked_inputs, profile_height_m, route_tables, whole_multiple
+from .platoon_base import TablePoolMixin, checked_inputs, masked_status, profile_height_m, route_tables, whole_multiple
 
 
 def road_table(samples: RouteSamples) -> np.ndarray:
@@ -49,7 +49,7 @@ class StepRecords:
             raise KeyError(f"unknown record channel {name!r}; channels: {self.channels}") from None
 
 
-class CarPlatoonDynamics:
+class CarPlatoonDynamics(TablePoolMixin):
     """``n_platoons`` independent platoons of ``n_cars`` 2D cars, each platoon on its own route.
 
     Args:
@@ -67,6 +67,9 @@ class CarPlatoonDynamics:
         irregularity_seeds: seed of each platoon's irregularity realisation (None: the
             route's own seed); an int gives platoon b the seed ``seed + b``.
     """
+
+    _table_attrs = ("road", "road_dx", "road_index")
+    _table_of = staticmethod(road_table)
 
     def __init__(
         self,
@@ -166,23 +169,36 @@ class CarPlatoonDynamics:
         v_mps = np.broadcast_to(np.asarray(v_mps, dtype=float), (self.n_platoons, self.n_cars))
         if not (np.all(np.isfinite(x_m)) and np.all(np.isfinite(v_mps))):
             raise ParameterError("CarPlatoonDynamics.reset: x_m and v_mps must be finite")
-        for b, row in enumerate(self.cars):
-            table, dx = self.road[self.road_index[b]], float(self.road_dx[self.road_index[b]])
-            for i, p in enumerate(row):
-                s = ck.car_rest_state(p, x_m=x_m[b, i], v_mps=v_mps[b, i])
-                # settle the car on the irregular road: wheels on the profile, the carbody on the
-                # line through them (a rigid-body displacement of the static equilibrium); at
-                # level-road heights the first substeps would bounce every car
-                z_f, z_r = profile_height_m(table, dx, [s[ck.S_XWF], s[ck.S_XWR]], ck.T_Z)
-                pitch = -(z_f - z_r) / p.wheelbase_m  # pitch is positive nose-down
-                s[ck.S_ZWF], s[ck.S_ZWR] = z_f, z_r
-                s[ck.S_PITCH] = pitch
-                s[ck.S_Z] = z_f + p.sprung_cg_to_front_axle_m * pitch
-                self.state[:, b, i] = s
-                self.state[ck.S_DEFL_F, b, i], self.state[ck.S_DEFL_R, b, i] = p.free_rolling_deflection_m()
+        for b in range(self.n_platoons):
+            self._settle(b, x_m[b], v_mps[b])
         self.status[:] = ck.STATUS_OK
         self.time_s = 0.0
         self._substeps = 0
+
+    def reset_platoon(self, b: int, x_m, v_mps=0.0) -> None:
+        """Put the cars of platoon ``b`` alone at static equilibrium on its road (CG positions
+        ``x_m`` (N,), speeds ``v_mps``); the other platoons and the clock are untouched."""
+        x = np.broadcast_to(np.asarray(x_m, dtype=float), (self.n_cars,))
+        v = np.broadcast_to(np.asarray(v_mps, dtype=float), (self.n_cars,))
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            raise ParameterError("CarPlatoonDynamics.reset_platoon: x_m and v_mps must be finite")
+        self._settle(b, x, v)
+        self.status[b] = ck.STATUS_OK
+
+    def _settle(self, b: int, x_m: np.ndarray, v_mps: np.ndarray) -> None:
+        table, dx = self.road[self.road_index[b]], float(self.road_dx[self.road_index[b]])
+        for i, p in enumerate(self.cars[b]):
+            s = ck.car_rest_state(p, x_m=x_m[i], v_mps=v_mps[i])
+            # settle the car on the irregular road: wheels on the profile, the carbody on the
+            # line through them (a rigid-body displacement of the static equilibrium); at
+            # level-road heights the first substeps would bounce every car
+            z_f, z_r = profile_height_m(table, dx, [s[ck.S_XWF], s[ck.S_XWR]], ck.T_Z)
+            pitch = -(z_f - z_r) / p.wheelbase_m  # pitch is positive nose-down
+            s[ck.S_ZWF], s[ck.S_ZWR] = z_f, z_r
+            s[ck.S_PITCH] = pitch
+            s[ck.S_Z] = z_f + p.sprung_cg_to_front_axle_m * pitch
+            self.state[:, b, i] = s
+            self.state[ck.S_DEFL_F, b, i], self.state[ck.S_DEFL_R, b, i] = p.free_rolling_deflection_m()
 
     @property
     def positions_m(self) -> np.ndarray:
@@ -209,13 +225,15 @@ class CarPlatoonDynamics:
         return ck.STATUS_MESSAGES.get(int(self.status[b]), "unknown status")
 
     # ---- stepping ----
-    def advance(self, drive_torque_nm, brake_torque_nm, duration_s: float) -> StepRecords:
+    def advance(self, drive_torque_nm, brake_torque_nm, duration_s: float, active=None) -> StepRecords:
         """Hold the wheel torques for ``duration_s`` (a whole number of steps) and integrate.
 
         ``drive_torque_nm`` (any sign: negative drives backwards) and ``brake_torque_nm`` (>= 0)
         are totals at the wheels per car, broadcastable to (B, N); they are split over the axles
         by ``front_drive_share`` and ``front_brake_share``. Returns the records of the call.
-        A platoon whose state blows up is frozen and flagged in :attr:`status`.
+        A platoon whose state blows up is frozen and flagged in :attr:`status`. ``active``
+        (B,) bool: only these platoons advance (the others are skipped inside the compiled
+        call: their state does not change, their records repeat it).
         """
         drive, brake = checked_inputs((self.n_platoons, self.n_cars), drive_torque_nm, "drive_torque_nm",
                                       brake_torque_nm, "brake_torque_nm", "N m")
@@ -223,9 +241,11 @@ class CarPlatoonDynamics:
         phase = self._substeps % self.record_every
         n_rec = (phase + n) // self.record_every
         records = np.zeros((self.n_platoons, self.n_cars, n_rec, ck.N_REC))
+        status, restore = masked_status(self.status, active)
         written = ck.advance_car_platoons(self.state, self.params, self.road, self.road_dx, self.road_index,
                                           drive, brake, n, self.dt_s, self.record_every, phase, records,
-                                          self.status)
+                                          status)
+        restore(status)
         first = self._substeps // self.record_every + 1
         time_s = (first + np.arange(n_rec)) * self.record_every * self.dt_s
         self._substeps += n

@@ -75,3 +75,68 @@ def profile_height_m(table: np.ndarray, dx_m: float, x_m, column: int = 0) -> np
     interpolated linearly as the kernels do (clamped at the ends)."""
     grid = np.arange(table.shape[0]) * dx_m
     return np.interp(np.asarray(x_m, dtype=float), grid, table[:, column])
+
+
+class TablePoolMixin:
+    """Public handling of a front's stack of route tables (``_table_attrs``: names of the
+    stack ``(R, n, columns)``, its grid steps ``(R,)`` and the platoons' table index ``(B,)``).
+
+    The environments keep a pool of irregularity realisations on one route and give each
+    episode one of them: :meth:`reserve_tables` makes room, :meth:`set_table` fills an entry
+    from a sampled route, :meth:`use_table` points a platoon at an entry."""
+
+    _table_attrs: tuple[str, str, str]
+    _table_of: Callable
+
+    def reserve_tables(self, n_tables: int) -> None:
+        """Room for ``n_tables`` tables of the current length; entries beyond the current ones
+        are copies of the first until :meth:`set_table` fills them."""
+        tab_name, dx_name, _ = self._table_attrs
+        tab, dx = getattr(self, tab_name), getattr(self, dx_name)
+        new = np.empty((int(n_tables),) + tab.shape[1:])
+        keep = min(tab.shape[0], new.shape[0])
+        new[:keep] = tab[:keep]
+        new[keep:] = tab[0]
+        setattr(self, tab_name, new)
+        setattr(self, dx_name, np.concatenate([dx[:keep], np.full(new.shape[0] - keep, dx[0])]))
+
+    def set_table(self, k: int, samples: RouteSamples) -> None:
+        """Table ``k`` from a sampled route (the same length and grid as the stack's)."""
+        tab_name, dx_name, _ = self._table_attrs
+        tab = getattr(self, tab_name)
+        table = type(self)._table_of(samples)
+        if table.shape[0] > tab.shape[1] or samples.dx_m != getattr(self, dx_name)[k]:
+            raise ParameterError(f"{type(self).__name__}.set_table: the samples ({table.shape[0]} points at "
+                                 f"{samples.dx_m} m) do not fit the stack ({tab.shape[1]} points)")
+        tab[k, :table.shape[0]] = table
+        tab[k, table.shape[0]:] = table[-1]
+
+    def use_table(self, b: int, k: int) -> None:
+        """Platoon ``b`` runs on table ``k`` from its next reset / advance."""
+        tab_name, _, index_name = self._table_attrs
+        if not 0 <= int(k) < getattr(self, tab_name).shape[0]:
+            raise ParameterError(f"{type(self).__name__}.use_table: k = {k} is outside the stack "
+                                 f"[0, {getattr(self, tab_name).shape[0] - 1}]")
+        getattr(self, index_name)[b] = int(k)
+
+
+#: Status a platoon carries during a kernel call that skips it (any non-OK status freezes a
+#: platoon in the kernels); never left in a front's ``status``.
+STATUS_SKIPPED = 99
+
+
+def masked_status(status: np.ndarray, active, skipped_code: int = STATUS_SKIPPED):
+    """The status array a kernel call gets: skipped platoons (``active`` False) carry
+    ``skipped_code``, which the kernels treat as any non-OK status (frozen, not integrated).
+    Returns ``(array for the call, restore)``; ``restore(array)`` writes the call's statuses
+    of the active platoons back."""
+    if active is None:
+        return status, lambda out: None
+    act = np.asarray(active, dtype=bool)
+    call = status.copy()
+    call[~act & (status == 0)] = skipped_code
+
+    def restore(out):
+        status[act] = out[act]
+
+    return call, restore

@@ -134,14 +134,16 @@ class TractionEnvelope:
             check_range(o, "cutoff_speed_mps", self.cutoff_speed_mps, self.base_speed_mps, None, unit="m/s")
         check_range(o, "fade_speed_mps", self.fade_speed_mps, 0.0, self.base_speed_mps, unit="m/s")
 
-    def force_n(self, speed_mps: float) -> float:
-        v = abs(float(speed_mps))
-        if v > self.cutoff_speed_mps:
-            return 0.0
-        f = self.max_force_n if v <= self.base_speed_mps else self.max_force_n * self.base_speed_mps / v
-        if self.fade_speed_mps > 0.0 and v < self.fade_speed_mps:
-            f *= v / self.fade_speed_mps
-        return f
+    def force_n(self, speed_mps):
+        """Force [N] at ``speed_mps`` (a float, or an array of speeds: vectorised)."""
+        v = np.abs(np.asarray(speed_mps, dtype=float))
+        # constant power above the base speed (the max keeps the unused branch finite at v = 0)
+        f = np.where(v <= self.base_speed_mps, self.max_force_n,
+                     self.max_force_n * self.base_speed_mps / np.maximum(v, self.base_speed_mps))
+        if self.fade_speed_mps > 0.0:
+            f = np.where(v < self.fade_speed_mps, f * v / self.fade_speed_mps, f)
+        f = np.where(v > self.cutoff_speed_mps, 0.0, f)
+        return float(f) if f.ndim == 0 else f
 
 
 #: Metro defaults (models.md section 7): 6 cars of 53.3 t, 4 motored, 1.0 m/s^2 at starting
@@ -209,24 +211,31 @@ class TrainParams:
     def mass_kg(self) -> float:
         return self.n_carriages * self.carriage.mass_kg
 
-    def running_resistance_n(self, speed_mps: float) -> float:
+    def running_resistance_n(self, speed_mps):
         """Davis resistance of the whole train [N] (magnitude): the lead carriage with its C
-        multiplier, the others plain (curving resistance and grade are not included)."""
-        v_kmh = 3.6 * abs(speed_mps)
+        multiplier, the others plain (curving resistance and grade are not included).
+        Vectorised over arrays of speeds."""
+        v_kmh = 3.6 * np.abs(np.asarray(speed_mps, dtype=float))
         c = self.carriage.davis
         lead, trail = c.coefficients(lead_car=True), c.coefficients(lead_car=False)
-        return sum(a + v_kmh * (b + cc * v_kmh) for (a, b, cc) in [lead] + [trail] * (self.n_carriages - 1))
+        total = 0.0
+        for a, b, cc in [lead] + [trail] * (self.n_carriages - 1):
+            total = total + (a + v_kmh * (b + cc * v_kmh))
+        return float(total) if np.ndim(total) == 0 else total
 
-    def traction_limit_n(self, speed_mps: float) -> float:
-        """Largest traction force of the whole train at ``speed_mps`` [N]: motors x their envelope."""
+    def traction_limit_n(self, speed_mps):
+        """Largest traction force of the whole train at ``speed_mps`` [N]: motors x their
+        envelope. Vectorised."""
         return self.n_motor * self.traction.force_n(speed_mps)
 
-    def max_brake_force_n(self, speed_mps: float) -> float:
+    def max_brake_force_n(self, speed_mps, carriage_mass_kg=None):
         """Largest brake force of the whole train at ``speed_mps`` [N] (magnitude): the dynamic
         brake of every motor carriage within its envelope plus every carriage's friction brake
-        at its load-weighed limit (what :func:`distribute_train_force` gives a full demand)."""
+        at its load-weighed limit (what :func:`distribute_train_force` gives a full demand).
+        Vectorised; ``carriage_mass_kg`` (broadcastable) overrides the carriage's mass."""
+        mass = self.carriage.mass_kg if carriage_mass_kg is None else np.asarray(carriage_mass_kg, dtype=float)
         return (self.n_motor * self.dynamic_brake.force_n(speed_mps)
-                + self.n_carriages * self.friction_brake_max_decel_mps2 * self.carriage.mass_kg)
+                + self.n_carriages * self.friction_brake_max_decel_mps2 * mass)
 
     @property
     def polach(self) -> PolachParams:
@@ -294,40 +303,49 @@ class ForceSplit:
     achieved_n: float
 
 
-def distribute_train_force(train: TrainParams, demand_n: float, speed_mps: float) -> ForceSplit:
-    """Split a whole-train traction (> 0) or brake (< 0) demand [N] over the carriages.
+def distribute_train_force_arrays(train: TrainParams, demand_n, speed_mps, carriage_mass_kg=None):
+    """Split whole-train traction (> 0) or brake (< 0) demands [N] over the carriages, for
+    arrays of trains of one layout at once.
 
     Traction and dynamic brake go equally over the motor carriages, each within its envelope at
     ``speed_mps``; a brake demand takes the dynamic brake first and the friction brake for the
-    rest, shared by carriage mass and capped by each carriage's load-weighed limit. This is the
-    function the controllers call every control period.
+    rest, shared by carriage mass and capped by each carriage's load-weighed limit
+    (``carriage_mass_kg``, broadcastable to the demands: default the carriage's mass).
+    ``demand_n`` and ``speed_mps`` broadcast to (...); returns ``(traction, dynamic_brake,
+    friction_brake)``, each (..., n_carriages) [N] (brakes as magnitudes >= 0). The one
+    implementation of the blending: :func:`distribute_train_force` is its scalar form.
     """
-    n = train.n_carriages
-    motors = [k for k, c in enumerate(train.layout) if c == "M"]
-    traction = [0.0] * n
-    dyn = [0.0] * n
-    fric = [0.0] * n
+    d = np.asarray(demand_n, dtype=float)
+    v = np.asarray(speed_mps, dtype=float)
+    d, v = np.broadcast_arrays(d, v)
+    motors = np.array([c == "M" for c in train.layout])
+    n, n_m = train.n_carriages, max(train.n_motor, 1)
+    traction_side = d >= 0.0
+    per_motor_t = np.minimum(d / n_m, train.traction.force_n(v))
+    need = -d
+    per_motor_b = np.minimum(need / n_m, train.dynamic_brake.force_n(v))
+    has_motor = train.n_motor > 0
+    traction = np.where((traction_side[..., None] & motors) & has_motor, per_motor_t[..., None], 0.0)
+    dynamic = np.where((~traction_side[..., None] & motors) & has_motor, per_motor_b[..., None], 0.0)
+    rest = need - dynamic.sum(axis=-1)
+    # identical carriages: share by mass = share equally, capped by the load-weighed limit
+    mass = train.carriage.mass_kg if carriage_mass_kg is None else np.asarray(carriage_mass_kg, dtype=float)
+    cap = train.friction_brake_max_decel_mps2 * mass
+    per_fb = np.where(~traction_side & (rest > 0.0), np.minimum(rest / n, cap), 0.0)
+    friction = np.broadcast_to(per_fb[..., None], traction.shape)
+    return traction, dynamic, friction
+
+
+def distribute_train_force(train: TrainParams, demand_n: float, speed_mps: float) -> ForceSplit:
+    """Split a whole-train traction (> 0) or brake (< 0) demand [N] over the carriages
+    (:func:`distribute_train_force_arrays` for one train). This is the function the
+    controllers call every control period."""
     if not math.isfinite(demand_n):
         raise ValueError(f"distribute_train_force: demand_n = {demand_n} is not finite")
-    if demand_n >= 0.0:
-        if motors:
-            per = min(demand_n / len(motors), train.traction.force_n(speed_mps))
-            for k in motors:
-                traction[k] = per
-        achieved = sum(traction)
-    else:
-        need = -demand_n
-        if motors:
-            per = min(need / len(motors), train.dynamic_brake.force_n(speed_mps))
-            for k in motors:
-                dyn[k] = per
-        rest = need - sum(dyn)
-        # identical carriages: share by mass = share equally, capped by the load-weighed limit
-        cap = train.friction_brake_max_decel_mps2 * train.carriage.mass_kg
-        per_fb = min(rest / n, cap) if rest > 0.0 else 0.0
-        fric = [per_fb] * n
-        achieved = -(sum(dyn) + sum(fric))
-    return ForceSplit(tuple(traction), tuple(dyn), tuple(fric), achieved)
+    traction, dynamic, friction = distribute_train_force_arrays(train, demand_n, speed_mps)
+    achieved = float(traction.sum()) if demand_n >= 0.0 else -(float(dynamic.sum()) + float(friction.sum()))
+    return ForceSplit(tuple(float(x) for x in traction), tuple(float(x) for x in dynamic),
+                      tuple(float(x) for x in friction), achieved)
 
 
 def carriage_step_bound_s(carriage: RailCarriageParams, coupler: DraftGearParams) -> tuple[float, str]:

@@ -16,8 +16,8 @@ from .._validation import ParameterError, check_positive, check_range
 from ..route import Route, RouteSamples, default_metro_line
 from . import rail_kernel as rk
 from .car_platoon import StepRecords
-from .platoon_base import checked_inputs, profile_height_m, route_tables, whole_multiple
-from .rail_params import ForceSplit, TrainParams, check_rail_step, distribute_train_force
+from .platoon_base import TablePoolMixin, checked_inputs, masked_status, profile_height_m, route_tables, whole_multiple
+from .rail_params import TrainParams, check_rail_step, distribute_train_force_arrays
 
 
 def track_table(samples: RouteSamples) -> np.ndarray:
@@ -31,7 +31,7 @@ def track_table(samples: RouteSamples) -> np.ndarray:
     return table
 
 
-class TrainPlatoonDynamics:
+class TrainPlatoonDynamics(TablePoolMixin):
     """``n_platoons`` platoons of ``n_trains`` identical trains on tracks.
 
     Args:
@@ -46,6 +46,9 @@ class TrainPlatoonDynamics:
         rail: "dry" or "wet" Polach set; default: the route's friction.
         implicit_creep: linearly implicit creep (default); False gives the explicit law (tests).
     """
+
+    _table_attrs = ("track", "track_dx", "track_index")
+    _table_of = staticmethod(track_table)
 
     def __init__(
         self,
@@ -93,18 +96,52 @@ class TrainPlatoonDynamics:
         n_per = self.train.n_carriages
         self.params = np.zeros((rk.N_PARAM, self.n_platoons, self.n_carriages))
         self.coupled = np.zeros((self.n_platoons, self.n_carriages), dtype=np.bool_)
+        #: the parameters of every train (platoon b, train t): :meth:`set_train` changes one
+        self.trains = [[self.train] * self.n_trains for _ in range(self.n_platoons)]
+        # body masses of every carriage (carbody, bogie, wheelset, total), for the centres of mass
+        self._body_mass = np.zeros((4, self.n_platoons, self.n_carriages))
         for b in range(self.n_platoons):
-            for i in range(self.n_carriages):
-                pos = i % n_per
-                self.params[:, b, i] = rk.rail_param_vector(self.train.carriage, self.train.layout[pos] == "M",
-                                                            pos == 0, self.train, rail=self.rail[b])
-                self.coupled[b, i] = pos < n_per - 1
+            for t in range(self.n_trains):
+                self._write_train_params(b, t)
+            self.coupled[b] = np.arange(self.n_carriages) % n_per < n_per - 1
         self.set_irregularity_seeds(irregularity_seeds)
         self.state = np.zeros((rk.N_STATE, self.n_platoons, self.n_carriages))
         self.status = np.zeros(self.n_platoons, dtype=np.int64)
         self.time_s = 0.0
         self._substeps = 0
         self.reset()
+
+    def _write_train_params(self, b: int, t: int) -> None:
+        train = self.trains[b][t]
+        n_per = train.n_carriages
+        c = train.carriage
+        self._body_mass[:, b, t * n_per:(t + 1) * n_per] = np.array(
+            [c.carbody_mass_kg, c.bogie_mass_kg, c.wheelset_mass_kg, c.mass_kg])[:, None]
+        for q in range(n_per):
+            self.params[:, b, t * n_per + q] = rk.rail_param_vector(train.carriage, train.layout[q] == "M", q == 0,
+                                                                    train, rail=self.rail[b])
+
+    def set_train(self, b: int, t: int, train: TrainParams) -> None:
+        """Give train ``t`` of platoon ``b`` the parameters ``train`` (the same layout and
+        carriage geometry: masses, suspension, equipment may differ), checked against the step;
+        the kernel uses them from the next :meth:`advance`."""
+        if not isinstance(train, TrainParams):
+            raise ParameterError(f"TrainPlatoonDynamics.set_train: train must be a TrainParams, got {type(train).__name__}")
+        if train.layout != self.train.layout or train.carriage.length_m != self.train.carriage.length_m:
+            raise ParameterError("TrainPlatoonDynamics.set_train: the layout and carriage length must stay "
+                                 f"{self.train.layout!r} / {self.train.carriage.length_m} m")
+        check_rail_step(train, self.dt_s)
+        self.trains[b][t] = train
+        self._write_train_params(b, t)
+
+    def set_rail(self, b: int, rail: str) -> None:
+        """Platoon ``b`` runs on ``"dry"`` or ``"wet"`` rail (Polach's parameter set) from the next advance."""
+        if rail not in ("dry", "wet"):
+            raise ParameterError(f"TrainPlatoonDynamics.set_rail: rail = {rail!r} is not one of the allowed values "
+                                 "('dry', 'wet')")
+        self.rail[b] = rail
+        for t in range(self.n_trains):
+            self._write_train_params(b, t)
 
     def set_irregularity_seeds(self, seeds) -> None:
         """(Re)build the track tables with new irregularity realisations (one seed per platoon)."""
@@ -130,32 +167,46 @@ class TrainPlatoonDynamics:
         v_mps = np.broadcast_to(np.asarray(v_mps, dtype=float), (self.n_platoons, self.n_carriages))
         if not (np.all(np.isfinite(x_m)) and np.all(np.isfinite(v_mps))):
             raise ParameterError("TrainPlatoonDynamics.reset: x_m and v_mps must be finite")
-        c = self.train.carriage
-        hb, hw = 0.5 * c.bogie_centre_spacing_m, 0.5 * c.wheelset_spacing_m
         for b in range(self.n_platoons):
-            table, dx = self.track[self.track_index[b]], float(self.track_dx[self.track_index[b]])
-            for i in range(self.n_carriages):
-                s = rk.carriage_rest_state(c, x_m=x_m[b, i], v_mps=v_mps[b, i])
-                # settle the carriage on the irregular track: wheelsets on the rail profile, each
-                # bogie and the carbody on the line through what carries them (a rigid-body
-                # displacement of the static equilibrium). At level-track heights an 80 MN/m
-                # contact turns a millimetre of irregularity into a 300 kN wheel-load spike
-                z_w = profile_height_m(table, dx, [s[rk.S_WHEELSET + 5 * j + rk.W_X] for j in range(4)], rk.T_Z)
-                z_b = []
-                for k in range(2):
-                    o = rk.S_BOGIE + 6 * k
-                    zf, zr = z_w[2 * k], z_w[2 * k + 1]
-                    s[o + rk.B_Z] = 0.5 * (zf + zr)
-                    s[o + rk.B_TH] = -(zf - zr) / (2.0 * hw)  # pitch is positive nose-down
-                    z_b.append(s[o + rk.B_Z])
-                for j in range(4):
-                    s[rk.S_WHEELSET + 5 * j + rk.W_Z] = z_w[j]
-                s[rk.S_ZC] = 0.5 * (z_b[0] + z_b[1])
-                s[rk.S_THC] = -(z_b[0] - z_b[1]) / (2.0 * hb)
-                self.state[:, b, i] = s
+            self._settle(b, x_m[b], v_mps[b])
         self.status[:] = rk.STATUS_OK
         self.time_s = 0.0
         self._substeps = 0
+
+    def reset_platoon(self, b: int, x_m, v_mps=0.0) -> None:
+        """Put the carriages of platoon ``b`` alone at static equilibrium on its track (carbody
+        centres ``x_m`` (n_carriages,), speeds ``v_mps``); the other platoons and the clock are
+        untouched."""
+        x = np.broadcast_to(np.asarray(x_m, dtype=float), (self.n_carriages,))
+        v = np.broadcast_to(np.asarray(v_mps, dtype=float), (self.n_carriages,))
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(v))):
+            raise ParameterError("TrainPlatoonDynamics.reset_platoon: x_m and v_mps must be finite")
+        self._settle(b, x, v)
+        self.status[b] = rk.STATUS_OK
+
+    def _settle(self, b: int, x_m: np.ndarray, v_mps: np.ndarray) -> None:
+        c = self.train.carriage  # the geometry (the same for every train)
+        hb, hw = 0.5 * c.bogie_centre_spacing_m, 0.5 * c.wheelset_spacing_m
+        table, dx = self.track[self.track_index[b]], float(self.track_dx[self.track_index[b]])
+        for i in range(self.n_carriages):
+            s = rk.carriage_rest_state(c, x_m=x_m[i], v_mps=v_mps[i])
+            # settle the carriage on the irregular track: wheelsets on the rail profile, each
+            # bogie and the carbody on the line through what carries them (a rigid-body
+            # displacement of the static equilibrium). At level-track heights an 80 MN/m
+            # contact turns a millimetre of irregularity into a 300 kN wheel-load spike
+            z_w = profile_height_m(table, dx, [s[rk.S_WHEELSET + 5 * j + rk.W_X] for j in range(4)], rk.T_Z)
+            z_b = []
+            for k in range(2):
+                o = rk.S_BOGIE + 6 * k
+                zf, zr = z_w[2 * k], z_w[2 * k + 1]
+                s[o + rk.B_Z] = 0.5 * (zf + zr)
+                s[o + rk.B_TH] = -(zf - zr) / (2.0 * hw)  # pitch is positive nose-down
+                z_b.append(s[o + rk.B_Z])
+            for j in range(4):
+                s[rk.S_WHEELSET + 5 * j + rk.W_Z] = z_w[j]
+            s[rk.S_ZC] = 0.5 * (z_b[0] + z_b[1])
+            s[rk.S_THC] = -(z_b[0] - z_b[1]) / (2.0 * hb)
+            self.state[:, b, i] = s
 
     @property
     def positions_m(self) -> np.ndarray:
@@ -170,13 +221,13 @@ class TrainPlatoonDynamics:
         return self.state[rk.S_VXC].reshape(self.n_platoons, self.n_trains, -1).mean(axis=2)
 
     def _train_mean(self, carbody: int, bogie: int, wheelset: int) -> np.ndarray:
-        c = self.train.carriage
-        m = c.mass_kg
-        total = c.carbody_mass_kg * self.state[carbody]
+        mc, mb, mw, m = self._body_mass
+        st = self.state
+        total = mc * st[carbody]
         for k in range(2):
-            total = total + c.bogie_mass_kg * self.state[rk.S_BOGIE + 6 * k + bogie]
+            total = total + mb * st[rk.S_BOGIE + 6 * k + bogie]
         for j in range(4):
-            total = total + c.wheelset_mass_kg * self.state[rk.S_WHEELSET + 5 * j + wheelset]
+            total = total + mw * st[rk.S_WHEELSET + 5 * j + wheelset]
         return (total / m).reshape(self.n_platoons, self.n_trains, -1).mean(axis=2)
 
     def train_centre_of_mass_m(self) -> np.ndarray:
@@ -194,30 +245,29 @@ class TrainPlatoonDynamics:
     def failure_message(self, b: int) -> str:
         return rk.STATUS_MESSAGES.get(int(self.status[b]), "unknown status")
 
-    def distribute(self, demand_n) -> tuple[np.ndarray, np.ndarray, list[list[ForceSplit]]]:
-        """Per-carriage (traction - dynamic brake, friction brake) forces from train demands (B, n_trains) [N]."""
-        demand = np.broadcast_to(np.asarray(demand_n, dtype=float), (self.n_platoons, self.n_trains))
-        speeds = self.train_speeds_mps()
-        n_per = self.train.n_carriages
-        trac = np.zeros((self.n_platoons, self.n_carriages))
-        fric = np.zeros((self.n_platoons, self.n_carriages))
-        splits = []
-        for b in range(self.n_platoons):
-            row = []
-            for t in range(self.n_trains):
-                s = distribute_train_force(self.train, float(demand[b, t]), float(speeds[b, t]))
-                sl = slice(t * n_per, (t + 1) * n_per)
-                trac[b, sl] = np.asarray(s.traction_n) - np.asarray(s.dynamic_brake_n)
-                fric[b, sl] = s.friction_brake_n
-                row.append(s)
-            splits.append(row)
-        return trac, fric, splits
+    def carriage_masses_kg(self) -> np.ndarray:
+        """(B, n_trains) mass of one carriage of each train [kg] (its friction brake's load)."""
+        return np.array([[train.carriage.mass_kg for train in row] for row in self.trains])
 
-    def advance(self, traction_force_n, brake_force_n, duration_s: float) -> StepRecords:
+    def distribute(self, demand_n, speed_mps=None, carriage_mass_kg=None) -> tuple[np.ndarray, np.ndarray]:
+        """Per-carriage (traction - dynamic brake, friction brake) forces (B, n_carriages) [N]
+        from train demands (B, n_trains) [N], in one array operation
+        (:func:`~platoon_env.dynamics.rail_params.distribute_train_force_arrays`); ``speed_mps``
+        (default: each train's centre-of-mass speed) and ``carriage_mass_kg`` (default:
+        :meth:`carriage_masses_kg`) may be given by a caller that has them."""
+        demand = np.broadcast_to(np.asarray(demand_n, dtype=float), (self.n_platoons, self.n_trains))
+        speeds = self.train_speeds_mps() if speed_mps is None else speed_mps
+        mass = self.carriage_masses_kg() if carriage_mass_kg is None else carriage_mass_kg
+        traction, dynamic, friction = distribute_train_force_arrays(self.train, demand, speeds, mass)
+        shape = (self.n_platoons, self.n_carriages)
+        return (traction - dynamic).reshape(shape), np.ascontiguousarray(friction).reshape(shape)
+
+    def advance(self, traction_force_n, brake_force_n, duration_s: float, active=None) -> StepRecords:
         """Hold per-carriage forces at the rail for ``duration_s`` and integrate.
 
         ``traction_force_n`` (B, N): traction (> 0) or dynamic brake (< 0) of motor carriages
-        (ignored on trailers); ``brake_force_n`` (B, N, >= 0): friction brake.
+        (ignored on trailers); ``brake_force_n`` (B, N, >= 0): friction brake. ``active`` (B,)
+        bool: only these platoons advance (the others are skipped inside the compiled call).
         """
         trac, fric = checked_inputs((self.n_platoons, self.n_carriages), traction_force_n, "traction_force_n",
                                     brake_force_n, "brake_force_n", "N")
@@ -225,9 +275,11 @@ class TrainPlatoonDynamics:
         phase = self._substeps % self.record_every
         n_rec = (phase + n) // self.record_every
         records = np.zeros((self.n_platoons, self.n_carriages, n_rec, rk.N_REC))
+        status, restore = masked_status(self.status, active)
         written = rk.advance_train_platoons(self.state, self.params, self.track, self.track_dx, self.track_index,
                                             self.coupled, trac, fric, n, self.dt_s, self.record_every, phase,
-                                            1 if self.implicit_creep else 0, records, self.status)
+                                            1 if self.implicit_creep else 0, records, status)
+        restore(status)
         first = self._substeps // self.record_every + 1
         time_s = (first + np.arange(n_rec)) * self.record_interval_s
         self._substeps += n

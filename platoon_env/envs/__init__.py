@@ -1,5 +1,5 @@
 """RL environments: PettingZoo parallel platoons (each follower an agent), Gymnasium
-environments and batched vector environments, all on one batched core (:mod:`._core`).
+environments and batched vector environments, all on one batched core (:mod:`.core`).
 
 Names are imported lazily (the compiled kernels load on first use).
 """
@@ -9,12 +9,10 @@ import importlib
 
 _NAMES = {
     "CarPlatoonConfig": "config", "TrainPlatoonConfig": "config", "PlatoonEnvConfig": "config",
-    "PlatoonCore": "_core",
+    "PlatoonCore": "core",
     "CarPlatoonParallelEnv": "car_platoon", "TrainPlatoonParallelEnv": "train_platoon",
-    "CarPlatoonEnv": "gym_envs", "TrainPlatoonEnv": "gym_envs", "CarPlatoonSingleFollowerEnv": "gym_envs",
-    "TrainPlatoonSingleFollowerEnv": "gym_envs",
+    "CarPlatoonEnv": "gym_envs", "TrainPlatoonEnv": "gym_envs",
     "PlatoonVectorEnv": "vector", "CarPlatoonVectorEnv": "vector", "TrainPlatoonVectorEnv": "vector",
-    "CarPlatoonSingleFollowerVectorEnv": "vector", "TrainPlatoonSingleFollowerVectorEnv": "vector",
     "PlatoonRenderer": "rendering",
     "FollowerVecEnv": "follower_vec", "CarFollowerVecEnv": "follower_vec", "TrainFollowerVecEnv": "follower_vec",
     "FollowerGymVectorEnv": "follower_vec", "CarFollowerGymVectorEnv": "follower_vec",
@@ -31,8 +29,6 @@ __all__ = [  # noqa: RUF022  (the names of _NAMES)
     "CarPlatoonConfig",
     "CarPlatoonEnv",
     "CarPlatoonParallelEnv",
-    "CarPlatoonSingleFollowerEnv",
-    "CarPlatoonSingleFollowerVectorEnv",
     "CarPlatoonVectorEnv",
     "PlatoonCore",
     "PlatoonEnvConfig",
@@ -41,8 +37,6 @@ __all__ = [  # noqa: RUF022  (the names of _NAMES)
     "TrainPlatoonConfig",
     "TrainPlatoonEnv",
     "TrainPlatoonParallelEnv",
-    "TrainPlatoonSingleFollowerEnv",
-    "TrainPlatoonSingleFollowerVectorEnv",
     "TrainPlatoonVectorEnv",
 ]
 assert sorted(__all__) == sorted(_NAMES)

@@ -8,7 +8,7 @@ from pettingzoo import ParallelEnv
 
 from .._validation import ParameterError, check_choice
 from ..control import follower_name
-from ._core import PlatoonCore, check_actions
+from .core import PlatoonCore, check_actions
 from .config import PlatoonEnvConfig
 
 RENDER_MODES = ("human", "rgb_array")

@@ -3,7 +3,7 @@
 ``B`` platoons of ``N`` followers give ``B * N`` slots, each with one follower's observation
 (the per-agent observation of the PettingZoo env, ``(D,)``) and one action (``(1,)``), so that ONE
 shared network drives every follower, as the PettingZoo design intends. All ``B`` platoons advance
-in ONE compiled dynamics call per control step (:class:`~platoon_env.envs._core.PlatoonCore`, as
+in ONE compiled dynamics call per control step (:class:`~platoon_env.envs.core.PlatoonCore`, as
 the batched Gymnasium vector env). Slot ``b * N + i`` is follower ``i + 1`` of platoon ``b``.
 
 Two fronts share the step:
@@ -39,7 +39,7 @@ from gymnasium.utils import seeding
 
 from .._validation import ParameterError
 from ..control import follower_name
-from ._core import PlatoonCore, check_actions
+from .core import PlatoonCore, check_actions
 from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
 from .gym_envs import _config
 

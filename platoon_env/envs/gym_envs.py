@@ -13,7 +13,7 @@ from gymnasium import spaces
 
 from .._validation import ParameterError, check_choice, check_range
 from ..control import follower_name
-from ._core import PlatoonCore, check_actions
+from .core import PlatoonCore, check_actions
 from .car_platoon import _COMMON_DOC
 from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
 
@@ -180,13 +180,6 @@ _GYM_DOC = """
 """
 
 
-def _no_learner(owner: str, kwargs: dict) -> None:
-    if "learning_follower" in kwargs:
-        raise ParameterError(f"{owner}: learning_follower is an argument of the single-follower ids "
-                             f"(platoon_env/CarPlatoonSingleFollower-v0, platoon_env/TrainPlatoonSingleFollower-v0); "
-                             f"this one drives every follower")
-
-
 class CarPlatoonEnv(_PlatoonGymEnv):
     __doc__ = """Car platoon, one policy for all followers (``platoon_env/CarPlatoon-v0``).
 
@@ -194,13 +187,15 @@ class CarPlatoonEnv(_PlatoonGymEnv):
 
     The car platoon of :class:`~platoon_env.envs.car_platoon.CarPlatoonParallelEnv` (leader under cruise
     control on the built-in road, 5 multibody followers 12 m apart, 0.1 s control period, 60 s episodes)
-    as a single-agent Gymnasium environment.
+    as a single-agent Gymnasium environment. ``platoon_env/CarPlatoonSingleFollower-v0`` is this class
+    registered with ``learning_follower=1``: only the follower of that rank is the policy's, the others
+    run the adaptive spacing law.
 """ + _GYM_DOC + _COMMON_DOC
     config_class = CarPlatoonConfig
 
-    def __init__(self, render_mode: str | None = None, config: CarPlatoonConfig | None = None, **kwargs) -> None:
-        _no_learner(type(self).__name__, kwargs)
-        super().__init__(render_mode=render_mode, config=config, **kwargs)
+    def __init__(self, render_mode: str | None = None, config: CarPlatoonConfig | None = None,
+                 learning_follower: int | None = None, **kwargs) -> None:
+        super().__init__(render_mode=render_mode, config=config, learning_follower=learning_follower, **kwargs)
 
 
 class TrainPlatoonEnv(_PlatoonGymEnv):
@@ -210,43 +205,14 @@ class TrainPlatoonEnv(_PlatoonGymEnv):
 
     The train platoon of :class:`~platoon_env.envs.train_platoon.TrainPlatoonParallelEnv` (leader metro
     train under cruise control, 2 follower trains of 6 carriages, 49 m carriage-centre spacing) as a
-    single-agent Gymnasium environment.
-""" + _GYM_DOC + _COMMON_DOC
-    config_class = TrainPlatoonConfig
-
-    def __init__(self, render_mode: str | None = None, config: TrainPlatoonConfig | None = None, **kwargs) -> None:
-        _no_learner(type(self).__name__, kwargs)
-        super().__init__(render_mode=render_mode, config=config, **kwargs)
-
-
-class CarPlatoonSingleFollowerEnv(_PlatoonGymEnv):
-    __doc__ = """Car platoon with one learning follower (``platoon_env/CarPlatoonSingleFollower-v0``).
-
-    ## Description
-
-    As ``CarPlatoon-v0``, but only the follower of rank ``learning_follower`` (default 1) is controlled
-    by the policy; the others run the adaptive spacing law.
-""" + _GYM_DOC + _COMMON_DOC
-    config_class = CarPlatoonConfig
-
-    def __init__(self, render_mode: str | None = None, config: CarPlatoonConfig | None = None,
-                 learning_follower: int = 1, **kwargs) -> None:
-        super().__init__(render_mode=render_mode, config=config, learning_follower=learning_follower, **kwargs)
-
-
-class TrainPlatoonSingleFollowerEnv(_PlatoonGymEnv):
-    __doc__ = """Train platoon with one learning follower train (``platoon_env/TrainPlatoonSingleFollower-v0``).
-
-    ## Description
-
-    As ``TrainPlatoon-v0``, but only the follower of rank ``learning_follower`` (default 1) is controlled
-    by the policy; the others run the adaptive spacing law.
+    single-agent Gymnasium environment. ``platoon_env/TrainPlatoonSingleFollower-v0`` is this class
+    registered with ``learning_follower=1``.
 """ + _GYM_DOC + _COMMON_DOC
     config_class = TrainPlatoonConfig
 
     def __init__(self, render_mode: str | None = None, config: TrainPlatoonConfig | None = None,
-                 learning_follower: int = 1, **kwargs) -> None:
+                 learning_follower: int | None = None, **kwargs) -> None:
         super().__init__(render_mode=render_mode, config=config, learning_follower=learning_follower, **kwargs)
 
 
-__all__ = ["CarPlatoonEnv", "CarPlatoonSingleFollowerEnv", "TrainPlatoonEnv", "TrainPlatoonSingleFollowerEnv"]
+__all__ = ["CarPlatoonEnv", "TrainPlatoonEnv"]

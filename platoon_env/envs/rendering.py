@@ -73,7 +73,7 @@ class PlatoonRenderer:
         ax1.set_ylabel("elevation [m]")
         v0 = float(np.nan_to_num(plant.speeds()[b, 0]))
         ax1.set_title(f"t = {core.t[b]:.1f} s   leader {v0 * 3.6:.0f} km/h   "
-                      f"limit {float(core.leader_routes[b].speed_limit_at(x[0] + plant.front_offset_m)) * 3.6:.0f} km/h",
+                      f"limit {float(core.leader_route(b).speed_limit_at(x[0] + plant.front_offset_m)) * 3.6:.0f} km/h",
                       fontsize=9)
         if self.t:
             t = np.asarray(self.t)

@@ -16,7 +16,7 @@ from gymnasium.vector.utils import batch_space
 
 from .._validation import ParameterError
 from ..control import follower_name
-from ._core import PlatoonCore, check_actions
+from .core import PlatoonCore, check_actions
 from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
 from .gym_envs import _config, learner_index, single_platoon_spaces
 
@@ -185,28 +185,8 @@ class TrainPlatoonVectorEnv(PlatoonVectorEnv):
     config_class = TrainPlatoonConfig
 
 
-class CarPlatoonSingleFollowerVectorEnv(PlatoonVectorEnv):
-    """Batched ``platoon_env/CarPlatoonSingleFollower-v0``."""
-
-    config_class = CarPlatoonConfig
-
-    def __init__(self, num_envs: int = 1, *, learning_follower: int = 1, **kwargs) -> None:
-        super().__init__(num_envs, learning_follower=learning_follower, **kwargs)
-
-
-class TrainPlatoonSingleFollowerVectorEnv(PlatoonVectorEnv):
-    """Batched ``platoon_env/TrainPlatoonSingleFollower-v0``."""
-
-    config_class = TrainPlatoonConfig
-
-    def __init__(self, num_envs: int = 1, *, learning_follower: int = 1, **kwargs) -> None:
-        super().__init__(num_envs, learning_follower=learning_follower, **kwargs)
-
-
 __all__ = [
-    "CarPlatoonSingleFollowerVectorEnv",
     "CarPlatoonVectorEnv",
     "PlatoonVectorEnv",
-    "TrainPlatoonSingleFollowerVectorEnv",
     "TrainPlatoonVectorEnv",
 ]

@@ -42,28 +42,32 @@ def _zero_segment() -> np.ndarray:
     return np.zeros(1)
 
 
-def _sparse_table(values: np.ndarray, op) -> tuple:
-    """Levels ``t[j][i] = op(values[i : i + 2**j])`` for O(1) range queries (op idempotent)."""
-    levels = [np.asarray(values, dtype=float)]
+def _sparse_table(values: np.ndarray, op) -> np.ndarray:
+    """Levels ``t[j, i] = op(values[i : i + 2**j])`` for O(1) range queries (op idempotent),
+    stacked into one ``(levels, n)`` array (a level's tail, which no query reads, repeats its
+    last entry) so that a query of any span is two fancy-indexed reads, whatever the levels."""
+    values = np.asarray(values, dtype=float)
+    levels = [values]
     while 2 * levels[-1].size > values.size and levels[-1].size > 1:
         prev, half = levels[-1], 1 << (len(levels) - 1)
         levels.append(op(prev[:-half], prev[half:]))
-    return tuple(levels)
+    table = np.empty((len(levels), values.size))
+    for j, level in enumerate(levels):
+        table[j, :level.size] = level
+        if level.size:
+            table[j, level.size:] = level[-1]
+    table.setflags(write=False)
+    return table
 
 
-def _range_query(table: tuple, lo, hi, op):
+def _range_query(table: np.ndarray, lo, hi, op):
     """``op`` over ``values[lo..hi]`` (inclusive, ``lo <= hi``) for arrays of index pairs."""
     lo = np.asarray(lo)
     hi = np.asarray(hi)
-    span = hi - lo + 1
-    j = np.minimum(np.floor(np.log2(np.maximum(span, 1))).astype(np.int64), len(table) - 1)
-    out = np.empty(np.broadcast(lo, hi).shape)
-    for level in np.unique(j):  # at most log2(n) distinct levels
-        sel = j == level
-        t = table[int(level)]
-        w = 1 << int(level)
-        out[sel] = op(t[np.broadcast_to(lo, out.shape)[sel]], t[np.broadcast_to(hi, out.shape)[sel] - w + 1])
-    return out
+    span = np.maximum(hi - lo + 1, 1)
+    # floor(log2(span)) exactly, for integers: the bit length minus one
+    j = np.minimum(np.frexp(span)[1] - 1, table.shape[0] - 1)
+    return op(table[j, lo], table[j, hi - (1 << j) + 1])
 
 
 def _scalar_if_0d(value):
@@ -150,8 +154,8 @@ class Route:
     _station_grade: np.ndarray = field(init=False, repr=False)
     # Range-extremum tables of the speed limits (minimum) and station grades (maximum), so
     # that the limit or the worst grade over a stretch costs O(1) for arrays of stretches.
-    _limit_table: tuple = field(init=False, repr=False)
-    _grade_table: tuple = field(init=False, repr=False)
+    _limit_table: np.ndarray = field(init=False, repr=False)
+    _grade_table: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         owner = "Route"

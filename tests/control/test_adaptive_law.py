@@ -412,3 +412,40 @@ def test_cth_policy_and_double_integrator_variant_converge():
     mx = np.abs(np.array(errs)).max(axis=0)
     print(f"\ndouble-integrator variant (models.md K): max {np.round(mx, 3)}")
     assert np.abs(errs[-1]).max() < 0.05
+
+
+@pytest.mark.parametrize("topology_name", ["PF", "BD", "TPLF"])
+def test_batched_law_equals_independent_laws(topology_name):
+    """step_arrays over B platoons gives each platoon what its own law's step gives, and the
+    platoons it does not advance keep their gains."""
+    from platoon_env.control import Received
+
+    n, b_count = 4, 3
+    topo = Topology.named(topology_name, n)
+    policy = ConstantSpacing(12.0)
+    batched = AdaptiveSpacingLaw(topo, policy, n_platoons=b_count)
+    singles = [AdaptiveSpacingLaw(topo, policy) for _ in range(b_count)]
+    rng = np.random.default_rng(3)
+    links = np.concatenate([topo.pinning[:, None], topo.adjacency], axis=1).astype(bool)
+    for step in range(25):
+        x = -12.0 * np.arange(n + 1)[None, :] + rng.normal(0.0, 0.3, (b_count, n + 1))
+        v = 20.0 + rng.normal(0.0, 0.5, (b_count, n + 1))
+        a = rng.normal(0.0, 0.5, (b_count, n + 1))
+        states = np.stack([x, v, a], axis=2)
+        rx = np.broadcast_to(states[:, None], (b_count, n, n + 1, 3)).copy()
+        age = np.where(links, rng.uniform(0.0, 0.2, (b_count, n, n + 1)), 0.0)
+        active = np.array([True, step % 3 != 0, True])
+        got = batched.step_arrays(states[:, 1:], rx, age, 0.1, active)
+        for b in range(b_count):
+            if not active[b]:
+                continue
+            rec = Received(own=states[b, 1:], neighbours=np.where(links[:, 1:, None], rx[b, :, 1:], np.nan),
+                           leader=np.where(links[:, :1], rx[b, :, 0], np.nan), gap_m=x[b, :-1] - x[b, 1:],
+                           gap_rate_mps=v[b, :-1] - v[b, 1:], age_s=np.where(links, age[b], np.nan))
+            want = singles[b].step(rec, 0.1)
+            np.testing.assert_allclose(got[b], want, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(batched.c[b], singles[b].c, rtol=1e-12)
+            np.testing.assert_allclose(batched.beta[b], singles[b].beta, rtol=1e-12)
+    assert not np.allclose(batched.c, AdaptiveLawParams().c_initial)  # the gains did adapt
+    with pytest.raises(ParameterError, match="step_arrays"):
+        batched.step(Received.from_platoon(states[0, 0], states[0, 1:], topo), 0.1)

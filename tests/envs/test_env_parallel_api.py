@@ -57,3 +57,18 @@ def test_topology_masks():
     obs, _ = env.reset(seed=0)
     col = {k: i for i, k in enumerate(env.observation_names)}
     assert all(obs[a][col["leader_mask"]] == 1.0 and obs[a][col["preview_mask"]] == 1.0 for a in env.agents)
+
+
+@pytest.mark.parametrize("module", [car_platoon_v0, train_platoon_v0])
+def test_module_follows_pettingzoo_conventions(module):
+    """``raw_env`` is the unwrapped AEC env, ``env`` the same inside the order-enforcing wrapper."""
+    from pettingzoo import AECEnv
+    from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+    from pettingzoo.utils.wrappers import OrderEnforcingWrapper
+
+    raw = module.raw_env(episode_length_s=1.0)
+    assert isinstance(raw, parallel_to_aec_wrapper) and isinstance(raw, AECEnv)
+    wrapped = module.env(episode_length_s=1.0)
+    assert isinstance(wrapped, OrderEnforcingWrapper) and isinstance(wrapped.env, parallel_to_aec_wrapper)
+    with pytest.raises(Exception, match="reset"):  # the wrapper refuses a step before reset
+        wrapped.step(np.zeros(1, dtype=np.float32))

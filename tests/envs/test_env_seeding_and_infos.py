@@ -44,8 +44,14 @@ def test_single_follower_info_keeps_the_platoon_arrays_and_adds_the_learner():
     obs, r, term, trunc, info = env.step(env.action_space.sample())
     assert np.shape(info["spacing_error_m"]) == (5,) and np.shape(info["gap_m"]) == (5,)
     assert info["learner"]["spacing_error_m"] == pytest.approx(info["spacing_error_m"][1])
-    with pytest.raises(ParameterError, match="learning_follower is an argument of the single-follower ids"):
-        gym.make("platoon_env/CarPlatoon-v0", learning_follower=2)
+    # the single-follower id is the platoon id with learning_follower set: the same class, registered with kwargs
+    spec = gym.spec("platoon_env/CarPlatoonSingleFollower-v0")
+    assert spec.kwargs == {"learning_follower": 1}
+    assert spec.entry_point == gym.spec("platoon_env/CarPlatoon-v0").entry_point
+    same = gym.make("platoon_env/CarPlatoon-v0", learning_follower=2, **SHORT)
+    assert same.observation_space == env.observation_space and same.action_space == env.action_space
+    with pytest.raises(ParameterError, match=r"learning_follower = 9 is outside the allowed range \[1, 5\]"):
+        gym.make("platoon_env/CarPlatoon-v0", learning_follower=9)
 
 
 def test_baseline_action_does_not_advance_the_law_twice():
@@ -56,8 +62,8 @@ def test_baseline_action_does_not_advance_the_law_twice():
             for _ in range(calls_per_step):
                 a = env.unwrapped.baseline_action()
             env.step(a)
-        law = env.unwrapped.core.laws[0]
-        return law.c.copy(), law.beta.copy()
+        law = env.unwrapped.core.law  # the batched law of the env's platoons
+        return law.c[0].copy(), law.beta[0].copy()
 
     c1, b1 = gains(1)
     c3, b3 = gains(3)

@@ -1,0 +1,168 @@
+"""Where an env step's time goes: the platoon envs against their kernel-only bound and against
+Gymnasium's MuJoCo ``Ant-v5``, in one run (issue 11's targets).
+
+Rows (medians of ``--repeats`` timed runs of ``--steps`` steps after a warm-up):
+
+* car parallel env, B = 1 (PettingZoo, 5 followers, random actions) at the paper's 0.1 ms step
+  and, when the env accepts it, at the validated training step (``dt_s="training"``);
+* the same platoon's dynamics alone (one ``advance`` of the kernel per control period, zero
+  inputs): the kernel-only bound of the env step;
+* car vector env, B = 64 (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``),
+  against its kernel-only bound;
+* train parallel env, B = 1 (2 followers x 6 carriages), against its kernel-only bound;
+* ``gymnasium.make_vec("platoon_env/CarPlatoon-v0", num_envs=2)`` with ``"async"`` (two worker
+  processes) against ``"sync"``;
+* ``Ant-v5`` (random actions) when MuJoCo is installed (``pip install "gymnasium[mujoco]"``).
+
+Ratios are printed from this one run: the machine is shared, so absolute rates vary between
+runs, their ratios much less.
+
+    .venv/bin/python bench/bench_env_step.py [--steps 200] [--repeats 5] [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+
+def _median_rate(run, repeats: int) -> float:
+    rates = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        n = run()
+        rates.append(n / (time.perf_counter() - t))
+    return statistics.median(rates)
+
+
+def parallel_env_rate(module, steps: int, repeats: int, **kwargs) -> tuple[float, float]:
+    """(env steps/s, kernel-only steps/s) of a PettingZoo parallel env at B = 1."""
+    env = module.parallel_env(**kwargs)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = [{a: rng.uniform(-1, 1, 1).astype(np.float32) for a in env.possible_agents} for _ in range(64)]
+
+    def run():
+        for k in range(steps):
+            if not env.agents:
+                env.reset()
+            env.step(actions[k % 64])
+        return steps
+
+    run()
+    rate = _median_rate(run, repeats)
+    return rate, kernel_rate(env.unwrapped.core, steps, repeats)
+
+
+def kernel_rate(core, steps: int, repeats: int) -> float:
+    """Control periods per second of the core's dynamics alone (zero inputs, all platoons)."""
+    sim = core.plant.sim
+    zeros = np.zeros(sim.state.shape[1:])
+
+    def run():
+        for _ in range(steps):
+            sim.advance(zeros, zeros, core.dt)
+        return steps
+
+    run()
+    return _median_rate(run, repeats)
+
+
+def vector_env_rate(env_id: str, num_envs: int, steps: int, repeats: int, mode: str = "vector_entry_point",
+                    with_kernel: bool = True) -> tuple[float, float | None]:
+    """(platoon steps/s, kernel-only platoon steps/s) of a Gymnasium vector env."""
+    import gymnasium as gym
+
+    env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    acts = [env.action_space.sample() for _ in range(16)]
+
+    def run():
+        for k in range(steps):
+            env.step(acts[k % 16])
+        return steps * num_envs
+
+    run()
+    rate = _median_rate(run, repeats)
+    bound = kernel_rate(env.unwrapped.core, steps, repeats) * num_envs if with_kernel else None
+    env.close()
+    return rate, bound
+
+
+def ant_rate(steps: int, repeats: int) -> float | None:
+    try:
+        import gymnasium as gym
+        import mujoco  # noqa: F401
+
+        env = gym.make("Ant-v5")
+    except Exception as e:  # noqa: BLE001  (any reason MuJoCo is unavailable)
+        print(f"skipping Ant-v5: {e}")
+        return None
+    env.reset(seed=0)
+    env.action_space.seed(0)
+
+    def run():
+        for _ in range(steps):
+            _, _, term, trunc, _ = env.step(env.action_space.sample())
+            if term or trunc:
+                env.reset()
+        return steps
+
+    run()
+    return _median_rate(run, repeats)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="a few steps only (smoke test of the script)")
+    args = ap.parse_args(argv)
+    steps, repeats = (4, 1) if args.quick else (args.steps, args.repeats)
+
+    import platoon_env  # noqa: F401  registers the ids
+    from platoon_env import car_platoon_v0, train_platoon_v0
+    from platoon_env._validation import ParameterError
+
+    rows = []
+    ant = ant_rate(steps * 5, repeats)
+    car, car_kernel = parallel_env_rate(car_platoon_v0, steps, repeats)
+    rows.append(("car parallel env B=1, 0.1 ms", car, car_kernel))
+    try:
+        car_t, car_t_kernel = parallel_env_rate(car_platoon_v0, steps, repeats, dt_s="training")
+        rows.append(("car parallel env B=1, training step", car_t, car_t_kernel))
+    except (ParameterError, TypeError, ValueError) as e:
+        print(f"no training step row: {e}")
+        car_t = None
+    vec, vec_kernel = vector_env_rate("platoon_env/CarPlatoon-v0", 64, max(2, steps // 8), repeats)
+    rows.append(("car vector env B=64 (platoon steps/s)", vec, vec_kernel))
+    train, train_kernel = parallel_env_rate(train_platoon_v0, max(2, steps // 4), repeats)
+    rows.append(("train parallel env B=1", train, train_kernel))
+    sync, _ = vector_env_rate("platoon_env/CarPlatoon-v0", 2, steps, repeats, "sync", with_kernel=False)
+    asyn, _ = vector_env_rate("platoon_env/CarPlatoon-v0", 2, steps, repeats, "async", with_kernel=False)
+    rows.append(("CarPlatoon-v0 make_vec sync, 2 envs", sync, None))
+    rows.append(("CarPlatoon-v0 make_vec async, 2 processes", asyn, None))
+    if ant is not None:
+        rows.append(("Gymnasium MuJoCo Ant-v5", ant, None))
+
+    width = max(len(r[0]) for r in rows)
+    print(f"\n{'':<{width}}  {'steps/s':>9}  {'kernel-only':>11}  {'env / kernel':>12}")
+    for label, rate, bound in rows:
+        b = f"{bound:11.0f}" if bound else f"{'-':>11}"
+        r = f"{rate / bound:12.2f}" if bound else f"{'-':>12}"
+        print(f"{label:<{width}}  {rate:9.0f}  {b}  {r}")
+    print("\nratios from this run:")
+    if ant is not None:
+        print(f"  car parallel env B=1 / Ant-v5: {car / ant:.2f} at 0.1 ms (target >= 1)"
+              + (f", {car_t / ant:.2f} at the training step (target >= 3)" if car_t else ""))
+    print(f"  car vector env B=64 / its kernel-only bound: {vec / vec_kernel:.2f} (target >= 0.85)")
+    print(f"  async / sync make_vec on 2 processes: {asyn / sync:.2f} (target >= 1.7)")
+    print(f"  train parallel env B=1: {train:.0f} env steps/s (issue 11 measured 462 before the rework)")
+    print(f"medians of {repeats} runs of {steps} steps; one env step = 0.1 s of simulated time")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,411 @@
+"""The plant layer: B platoons of V vehicles as a controller sees them, over a dynamics front.
+
+One layer between the control (leader cruise control, spacing laws, supervision) and the
+multibody dynamics (:class:`~platoon_env.dynamics.CarPlatoonDynamics`,
+:class:`~platoon_env.dynamics.train_platoon.TrainPlatoonDynamics`, or their MPI proxy), used by
+the simulation drivers (:mod:`platoon_env.simulate`) and by the environments
+(:mod:`platoon_env.envs.core`) alike, so that every formula between a controller's
+acceleration demand and the kernel's inputs exists once:
+
+* the controller coordinate of a vehicle (:meth:`~CarPlant.ref_positions`: a car's centre of
+  mass; a train's centre of mass plus 2.5 carriage lengths, its front carriage's nominal centre)
+  and its speed, and the extent (rear, front) that a speed limit binds;
+* the loads: running resistance, grade force at the centre of mass, traction envelope within
+  adhesion, full brake (all ``(B, V)`` arrays, one array operation each);
+* the feed-forward force ``m_eq a + resistance(v) + m g sin(grade)`` of an acceleration demand
+  (:meth:`~CarPlant.feedforward_force_n`);
+* the platoon-wide acceleration ceiling the leader may ask for (:meth:`~CarPlant.accel_ceiling_mps2`);
+* the actuation (cars: wheel torques through the brake blending; trains: per-carriage traction,
+  dynamic and friction brake), one kernel call for all platoons, skipped platoons masked inside
+  it, and the period-mean acceleration of each centre of mass (what a vehicle broadcasts: the
+  carbody's instantaneous one carries the suspension vibrations);
+* per-platoon episode setup for the environments (:meth:`~CarPlant.reset_platoon`: masses,
+  surface, irregularity realisation from a pool, positions at static equilibrium).
+
+The kernels' conventions (forces at the wheels / rail, positions of the carbody CG / carriage
+centres) stay inside; the documentation of the models is in ``docs/models/``.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ._validation import ParameterError
+from .control.actuators import car_actuation_arrays
+from .control.cruise import DEFAULT_TRACTION_RESERVE, LeaderCruiseBatch, LeaderCruiseControl
+from .control.supervision import grade_force_n, sustainable_accel_mps2
+
+
+def finite(a, nan: float = 0.0, posinf: float | None = None, neginf: float | None = None):
+    """``np.nan_to_num`` without its cost on the usual all-finite array (returned as is)."""
+    a = np.asarray(a)
+    if np.isfinite(a).all():
+        return a
+    return np.nan_to_num(a, nan=nan, posinf=posinf, neginf=neginf)
+
+
+def _zero_nonfinite(a):
+    return finite(a, nan=0.0, posinf=0.0, neginf=0.0)
+
+
+class _Plant:
+    """What the car and train plants share."""
+
+    road: bool
+    sim: object
+    B: int
+    n_veh: int
+    dt: float
+    m_eq: np.ndarray
+    mass: np.ndarray
+    g: float
+    length_m: float
+    front_offset_m: float
+
+    def _init_outputs(self) -> None:
+        shape = (self.B, self.n_veh)
+        self.accel = np.zeros(shape)  #: period-mean acceleration of each centre of mass [m/s^2]
+        self.traction_power = np.zeros(shape)  #: traction power of the last period [W]
+        self.force = np.zeros(shape)  #: the T/B force demands of the last period [N]
+        self.last_records = None  #: the dynamics records of the last period
+
+    @property
+    def status(self) -> np.ndarray:
+        return self.sim.status
+
+    def failure_message(self, b: int) -> str:
+        return self.sim.failure_message(b)
+
+    def extent_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rear, front) positions [m] of every vehicle, each (B, V): what a speed limit binds."""
+        return self.rear_positions() - self.front_offset_m, self.body_positions() + self.front_offset_m
+
+    def feedforward_force_n(self, accel_mps2, v_mps=None, vehicles=slice(None)) -> np.ndarray:
+        """T/B force [N] that gives the vehicles ``vehicles`` (a column selection of (B, V)) the
+        acceleration ``accel_mps2``: ``m_eq a + resistance(v) + m g sin(grade)``."""
+        v = self.speeds() if v_mps is None else v_mps
+        return (self.m_eq[:, vehicles] * accel_mps2 + self.resistance_n(v)[:, vehicles]
+                + self.gravity_n()[:, vehicles])
+
+    def accel_ceiling_mps2(self, route, rear_m, front_m, lookahead_m, v_mps, reserve=DEFAULT_TRACTION_RESERVE,
+                           vehicles=None) -> np.ndarray:
+        """(B,) acceleration every vehicle of each platoon can follow with ``reserve`` of its
+        traction on the steepest grade between ``rear_m`` and ``lookahead_m`` ahead of
+        ``front_m`` (each (B,)): the platoon-aware leader's ceiling. ``vehicles`` (B, V) bool:
+        the members (default: all)."""
+        grade = np.asarray(route.max_grade_over(rear_m, np.asarray(front_m) + lookahead_m))
+        each = sustainable_accel_mps2(self.traction_limit_n(v_mps), self.resistance_n(v_mps),
+                                      grade_force_n(self.mass, self.g, np.reshape(grade, (-1, 1))), self.m_eq,
+                                      np.reshape(reserve, (-1, 1)))
+        if vehicles is not None:
+            each = np.where(vehicles, each, np.inf)
+        return each.min(axis=1)
+
+    def leader_cruise_batch(self, route) -> LeaderCruiseBatch:
+        """The cruise control of the B leaders (:meth:`reset_leader` sets each platoon's)."""
+        return LeaderCruiseBatch(route, self.B, self.length_m, gravity_mps2=self.g)
+
+    def reset_leader(self, cruise: LeaderCruiseBatch, b: int, mode, limit_scale: float = 1.0) -> None:
+        """Platoon ``b``'s leader in ``cruise`` starts an episode in ``mode``, with its masses."""
+        cruise.reset_platoon(b, mode, equivalent_mass_kg=float(self.m_eq[b, 0]), mass_kg=float(self.mass[b, 0]),
+                             limit_scale=limit_scale)
+
+    def _finish_advance(self, v_before: np.ndarray, records, active) -> None:
+        self.last_records = records
+        # acceleration (observed, broadcast): the centre of mass's mean over the period
+        accel = finite((self.speeds() - v_before) / self.dt)
+        if active is None:
+            self.accel = accel
+        else:
+            self.accel[active] = accel[active]
+
+    def advance(self, leader_force_n, follower_accel_mps2, active=None) -> None:
+        """One control period: the leaders' T/B forces (B,), the followers' delivered
+        accelerations (B, V - 1) through :meth:`feedforward_force_n`, actuation, one kernel call
+        (``active`` (B,) bool: the platoons that advance; None: all)."""
+        v = self.speeds()
+        forces = np.empty_like(v)
+        forces[:, 0] = leader_force_n
+        forces[:, 1:] = self.feedforward_force_n(follower_accel_mps2, v, slice(1, None))
+        # a platoon whose state blew up gets zero forces (it is frozen and flagged by the kernel)
+        forces = finite(forces, nan=0.0, posinf=0.0, neginf=0.0)
+        self._actuate(forces, v, active)
+        self._finish_advance(v, self.last_records, active)
+
+
+class CarPlant(_Plant):
+    """B platoons of V cars over a car dynamics front; the controller coordinate of a car is its
+    centre of mass.
+
+    Args:
+        sim: a :class:`~platoon_env.dynamics.CarPlatoonDynamics` (or its MPI proxy).
+        base: the cars' :class:`~platoon_env.dynamics.CarParams` (per-car masses and surfaces
+            come from :meth:`reset_platoon`).
+        control_period_s: the period of :meth:`advance`.
+        vehicle_length_m: bumper to bumper [m].
+    """
+
+    road = True
+
+    def __init__(self, sim, base, control_period_s: float, vehicle_length_m: float) -> None:
+        from .dynamics import CarParams
+
+        if not isinstance(base, CarParams):
+            raise ParameterError(f"CarPlant.base must be a CarParams, got {type(base).__name__}")
+        self.sim, self.base = sim, base
+        self.B, self.n_veh = sim.n_platoons, sim.n_cars
+        self.dt = control_period_s
+        self.length_m = vehicle_length_m
+        self.front_offset_m = 0.5 * vehicle_length_m
+        self.L = vehicle_length_m
+        shape = (self.B, self.n_veh)
+        p = base
+        self.m_eq = np.full(shape, p.equivalent_mass_kg)
+        self.mass = np.full(shape, p.mass_kg)
+        self.roll = np.full(shape, p.rolling_resistance_coeff * p.mass_kg * p.gravity_mps2)
+        self.aero = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2
+        self.g = p.gravity_mps2
+        self.adhesion_n = np.full(shape, p.adhesion_force_limit_n())
+        self.route = sim.routes[0]
+        self.pool_seeds: list = [None]
+        self._filled = [True]
+        self._init_outputs()
+
+    # ------------------------------------------------------------------ episodes (environments)
+    def use_irregularity_pool(self, seeds) -> None:
+        """Keep one road table per seed of ``seeds`` (filled on first use) for
+        :meth:`reset_platoon` to choose from; table 0 is the front's current one."""
+        self.pool_seeds = list(seeds)
+        self._filled = [True] + [False] * (len(self.pool_seeds) - 1)
+        self.sim.reserve_tables(len(self.pool_seeds))
+
+    def _use_table(self, b: int, k: int) -> None:
+        if not self._filled[k]:
+            self.sim.set_table(k, self.route.sample(self.sim.road_grid_m, seed=self.pool_seeds[k]))
+            self._filled[k] = True
+        self.sim.use_table(b, k)
+
+    def reset_platoon(self, b: int, x_ref, v0: float, mass_factor, wet: bool, pool_k: int) -> None:
+        """Platoon ``b`` starts an episode: cars ``mass_factor`` (V,) times the base mass, on a wet
+        or dry road, on irregularity realisation ``pool_k``, at rest on the road at CG positions
+        ``x_ref`` (V,) with speed ``v0``."""
+        from .dynamics.tyre import SIMPLE_SURFACE_BCDE
+
+        self._use_table(b, pool_k)
+        # wet road: the tyre's friction scaled by the wet/dry peak ratio, as CarParams.on_surface
+        ratio = SIMPLE_SURFACE_BCDE["wet"][2] / SIMPLE_SURFACE_BCDE["dry"][2]
+        wet_tyres = dataclasses.replace(self.base.tyre, friction_scale=self.base.tyre.friction_scale * ratio)
+        for i in range(self.n_veh):
+            p = self.base
+            if mass_factor[i] != 1.0 or wet:
+                p = dataclasses.replace(p, mass_kg=p.mass_kg * float(mass_factor[i]), tyre=wet_tyres if wet else p.tyre)
+            self.sim.set_car(b, i, p)
+            self.m_eq[b, i] = p.equivalent_mass_kg
+            self.mass[b, i] = p.mass_kg
+            self.roll[b, i] = p.rolling_resistance_coeff * p.mass_kg * p.gravity_mps2
+            self.adhesion_n[b, i] = p.adhesion_force_limit_n()
+        self.sim.reset_platoon(b, x_ref, v0)
+        self.accel[b] = 0.0
+        self.traction_power[b] = 0.0
+        self.force[b] = 0.0
+
+    def comfort_bodies(self) -> np.ndarray:
+        """Record index of each follower's carbody for ride comfort (cars: the car itself)."""
+        return np.arange(1, self.n_veh)
+
+    # ------------------------------------------------------------------ what controllers see
+    def ref_positions(self) -> np.ndarray:
+        """(B, V) controller coordinate: each car's centre of mass (carbody and axles); the
+        carbody alone carries the ~20 Hz fore-aft suspension mode."""
+        return self.sim.centre_of_mass_m()
+
+    def speeds(self) -> np.ndarray:
+        """(B, V) speed of each car's centre of mass."""
+        return self.sim.centre_of_mass_speed_mps()
+
+    def body_positions(self) -> np.ndarray:
+        """(B, V) carbody CG positions (the records' x; the front bumper is ``front_offset_m`` ahead)."""
+        return self.sim.positions_m
+
+    rear_positions = body_positions
+
+    def resistance_n(self, v) -> np.ndarray:
+        """(B, V) running resistance [N] at the speeds ``v`` (B, V): rolling plus aerodynamic
+        (:meth:`CarParams.running_resistance_n <platoon_env.dynamics.CarParams.running_resistance_n>`
+        with each car's mass)."""
+        return self.roll + self.aero * v * np.abs(v)
+
+    def gravity_n(self) -> np.ndarray:
+        """(B, V) grade force [N] at each car's centre of mass (positive uphill)."""
+        return grade_force_n(self.mass, self.g, np.asarray(self.route.grade_at(self.ref_positions())))
+
+    def traction_limit_n(self, v) -> np.ndarray:
+        """(B, V) largest traction [N]: the powertrain envelope within the driven axles' adhesion."""
+        return np.minimum(self.base.traction_limit_n(v), self.adhesion_n)
+
+    def max_brake_force_n(self, v) -> np.ndarray:
+        """(B, V) full brake [N] (magnitude)."""
+        return np.broadcast_to(self.base.max_brake_force_n(v), np.shape(v))
+
+    def leader_cruise(self, route, mode, b: int = 0) -> LeaderCruiseControl:
+        """The cruise control of platoon ``b``'s leader alone (the simulation driver's)."""
+        p = self.base
+        return LeaderCruiseControl(route, mode, float(self.m_eq[b, 0]), self.length_m, p.running_resistance_n,
+                                   mass_kg=float(self.mass[b, 0]), gravity_mps2=self.g,
+                                   traction_force_n=p.traction_limit_n)
+
+    # ------------------------------------------------------------------ actuation
+    def _actuate(self, forces: np.ndarray, v: np.ndarray, active) -> None:
+        drive, brake, traction, _, _ = car_actuation_arrays(self.base, forces, v)
+        self.force = forces
+        self.traction_power = traction * np.abs(v)
+        kw = {} if active is None else {"active": active}
+        # a platoon whose state blew up (NaN speeds) gets zero torques: frozen and flagged by the kernel
+        self.last_records = self.sim.advance(_zero_nonfinite(drive), _zero_nonfinite(brake), self.dt, **kw)
+
+
+class TrainPlant(_Plant):
+    """B platoons of V trains over a train dynamics front; the controller coordinate of a train
+    is its centre of mass plus 2.5 carriage lengths (its front carriage's nominal centre).
+
+    Args:
+        sim: a :class:`~platoon_env.dynamics.train_platoon.TrainPlatoonDynamics` (or its MPI proxy).
+        control_period_s: the period of :meth:`advance`.
+    """
+
+    road = False
+
+    def __init__(self, sim, control_period_s: float) -> None:
+        self.sim = sim
+        self.base = sim.train
+        self.B, self.n_veh = sim.n_platoons, sim.n_trains
+        self.dt = control_period_s
+        self.n_per = self.base.n_carriages
+        self.L = self.base.carriage.length_m
+        self.length_m = self.n_per * self.L
+        self.front_offset_m = 0.5 * self.L
+        self.fronts = np.arange(self.n_veh) * self.n_per
+        self.rears = self.fronts + self.n_per - 1
+        shape = (self.B, self.n_veh)
+        c = self.base.carriage
+        self.m_eq = np.full(shape, self.n_per * c.equivalent_mass_kg)
+        self.mass = np.full(shape, self.base.mass_kg)
+        self.carriage_mass = np.full(shape, c.mass_kg)
+        self.g = c.gravity_mps2
+        self.route = sim.routes[0]
+        # the motor wheelsets' adhesion falls with speed (Polach): per unit of train weight, on a
+        # speed grid, for each rail condition (tabulated once)
+        top = 1.2 * max(float(np.max(self.route.speed_limit_mps)), self.base.max_speed_mps)
+        self.adhesion_v = np.linspace(0.0, top, 13)
+        weight = self.base.mass_kg * c.gravity_mps2
+        self.adhesion_per_weight = {r: np.array([self.base.adhesion_force_limit_n(r, False, float(s)) / weight
+                                                 for s in self.adhesion_v]) for r in ("dry", "wet")}
+        self.wet = np.array([r == "wet" for r in sim.rail])
+        self.pool_seeds: list = [None]
+        self._filled = [True]
+        self._init_outputs()
+
+    # ------------------------------------------------------------------ episodes (environments)
+    def use_irregularity_pool(self, seeds) -> None:
+        """As :meth:`CarPlant.use_irregularity_pool`."""
+        self.pool_seeds = list(seeds)
+        self._filled = [True] + [False] * (len(self.pool_seeds) - 1)
+        self.sim.reserve_tables(len(self.pool_seeds))
+
+    def _use_table(self, b: int, k: int) -> None:
+        if not self._filled[k]:
+            self.sim.set_table(k, self.route.sample(self.sim.track_grid_m, seed=self.pool_seeds[k]))
+            self._filled[k] = True
+        self.sim.use_table(b, k)
+
+    def reset_platoon(self, b: int, x_ref, v0: float, mass_factor, wet: bool, pool_k: int) -> None:
+        """Platoon ``b`` starts an episode: each train's carbodies ``mass_factor`` (V,) times the
+        base mass, on wet or dry rail, on irregularity realisation ``pool_k``, at rest on the
+        track with front carriages at ``x_ref`` (V,), speed ``v0``."""
+        self._use_table(b, pool_k)
+        self.sim.set_rail(b, "wet" if wet else "dry")
+        self.wet[b] = wet
+        for t in range(self.n_veh):
+            train = self.base
+            if mass_factor[t] != 1.0:
+                c = train.carriage
+                c = dataclasses.replace(c, carbody_mass_kg=c.carbody_mass_kg * float(mass_factor[t]))
+                train = dataclasses.replace(train, carriage=c)
+            self.sim.set_train(b, t, train)
+            c = train.carriage
+            self.m_eq[b, t] = self.n_per * c.equivalent_mass_kg
+            self.mass[b, t] = train.mass_kg
+            self.carriage_mass[b, t] = c.mass_kg
+        # carriage centres: the front carriage at x_ref, the others one carriage length apart behind it
+        # (the carriage geometry does not depend on the randomised masses)
+        x_carr = (np.asarray(x_ref, dtype=float)[:, None] - self.L * np.arange(self.n_per)[None, :]).reshape(-1)
+        self.sim.reset_platoon(b, x_carr, v0)
+        self.accel[b] = 0.0
+        self.traction_power[b] = 0.0
+        self.force[b] = 0.0
+
+    def comfort_bodies(self) -> np.ndarray:
+        """Record index of each follower train's carbody for ride comfort: its carriage 3, as
+        the simulation driver's comfort figures."""
+        return self.fronts[1:] + min(2, self.n_per - 1)
+
+    # ------------------------------------------------------------------ what controllers see
+    def ref_positions(self) -> np.ndarray:
+        """(B, V) controller coordinate: each train's centre of mass (all bodies) plus 2.5 carriage
+        lengths, i.e. its front carriage's nominal centre."""
+        return self.sim.train_centre_of_mass_m() + 0.5 * (self.n_per - 1) * self.L
+
+    def speeds(self) -> np.ndarray:
+        """(B, V) speed of each train's centre of mass."""
+        return self.sim.train_centre_of_mass_speed_mps()
+
+    def body_positions(self) -> np.ndarray:
+        """(B, V) carbody centre of each train's front carriage."""
+        return self.sim.state[0][:, self.fronts]
+
+    def rear_positions(self) -> np.ndarray:
+        """(B, V) carbody centre of each train's rear carriage."""
+        return self.sim.state[0][:, self.rears]
+
+    def resistance_n(self, v) -> np.ndarray:
+        """(B, V) Davis resistance [N] of each train at the speeds ``v`` (B, V)."""
+        return self.base.running_resistance_n(v)
+
+    def gravity_n(self) -> np.ndarray:
+        """(B, V) grade force [N] at each train's centre of mass (positive uphill)."""
+        grade = np.asarray(self.route.grade_at(self.ref_positions() - 0.5 * (self.n_per - 1) * self.L))
+        return grade_force_n(self.mass, self.g, grade)
+
+    def traction_limit_n(self, v) -> np.ndarray:
+        """(B, V) largest traction [N]: the motors' envelope within their wheelsets' adhesion."""
+        speed = np.abs(v)
+        per_weight = np.where(self.wet[:, None], np.interp(speed, self.adhesion_v, self.adhesion_per_weight["wet"]),
+                              np.interp(speed, self.adhesion_v, self.adhesion_per_weight["dry"]))
+        return np.minimum(self.base.traction_limit_n(v), per_weight * self.mass * self.g)
+
+    def max_brake_force_n(self, v) -> np.ndarray:
+        """(B, V) full brake [N] (magnitude) of each train."""
+        return self.base.max_brake_force_n(v, self.carriage_mass)
+
+    def leader_cruise(self, route, mode, b: int = 0) -> LeaderCruiseControl:
+        """The cruise control of platoon ``b``'s leader alone (the simulation driver's)."""
+        train = self.base
+        return LeaderCruiseControl(route, mode, float(self.m_eq[b, 0]), self.length_m, train.running_resistance_n,
+                                   mass_kg=float(self.mass[b, 0]), gravity_mps2=self.g,
+                                   traction_force_n=train.traction_limit_n)
+
+    # ------------------------------------------------------------------ actuation
+    def _actuate(self, forces: np.ndarray, v: np.ndarray, active) -> None:
+        # the blending caps a demand beyond the brakes at their maximum
+        forces = np.maximum(forces, -self.max_brake_force_n(v))
+        trac, fric = self.sim.distribute(forces, v, self.carriage_mass)
+        motor_traction = np.maximum(forces, 0.0)  # within the envelope: what distribute gives the motors
+        self.force = forces
+        self.traction_power = np.minimum(motor_traction, self.base.traction_limit_n(v)) * np.abs(v)
+        kw = {} if active is None else {"active": active}
+        # a platoon whose state blew up (NaN speeds) gets zero forces: frozen and flagged by the kernel
+        self.last_records = self.sim.advance(_zero_nonfinite(trac), _zero_nonfinite(fric), self.dt, **kw)
+
+
+__all__ = ["CarPlant", "TrainPlant", "finite"]

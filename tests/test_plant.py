@@ -1,0 +1,78 @@
+"""The plant layer between the controllers and the dynamics (platoon_env.plant)."""
+import numpy as np
+import pytest
+
+from platoon_env.control.supervision import grade_force_n, platoon_accel_ceiling_mps2
+from platoon_env.dynamics import CarParams, CarPlatoonDynamics
+from platoon_env.dynamics.rail_params import TrainParams, distribute_train_force
+from platoon_env.dynamics.train_platoon import TrainPlatoonDynamics
+from platoon_env.plant import CarPlant, TrainPlant
+from platoon_env.route import Route
+
+
+def _ramp():
+    return Route(name="ramp", kind="road", distance_m=np.array([0.0, 300.0, 2000.0]),
+                 elevation_m=np.array([0.0, 0.0, 85.0]), speed_limit_start_m=np.array([0.0, 800.0]),
+                 speed_limit_mps=np.array([20.0, 12.0]))
+
+
+def _car_plant(n_platoons=2):
+    car = CarParams()
+    sim = CarPlatoonDynamics(car, n_cars=3, n_platoons=n_platoons, routes=_ramp(), dt_s=1e-4, record_interval_s=0.1)
+    sim.reset(x_m=np.array([[290.0, 278.0, 266.0]] * n_platoons), v_mps=10.0)
+    return CarPlant(sim, car, 0.1, 4.9), car
+
+
+def test_feedforward_force_is_mass_times_accel_plus_loads():
+    plant, car = _car_plant()
+    v = plant.speeds()
+    grade = np.asarray(plant.route.grade_at(plant.ref_positions()))
+    want = (car.equivalent_mass_kg * 0.7 + car.running_resistance_n(v)
+            + grade_force_n(car.mass_kg, car.gravity_mps2, grade))
+    np.testing.assert_allclose(plant.feedforward_force_n(0.7), want, rtol=1e-12)
+    assert (grade[:, 0] > 0).all()  # the leader is on the ramp: the grade term counts
+
+
+def test_accel_ceiling_equals_the_single_platoon_formula():
+    plant, car = _car_plant()
+    v = plant.speeds()
+    rear, front = plant.extent_m()
+    got = plant.accel_ceiling_mps2(plant.route, rear[:, -1], front[:, 0], np.array([15.0, 15.0]), v, 0.75)
+    for b in range(2):
+        traction = np.minimum(car.traction_limit_n(v[b]), car.adhesion_force_limit_n())
+        want = platoon_accel_ceiling_mps2(plant.route, rear[b, -1], front[b, 0], 15.0, traction,
+                                          car.running_resistance_n(v[b]), car.mass_kg, car.equivalent_mass_kg,
+                                          car.gravity_mps2, 0.75)
+        assert got[b] == pytest.approx(want, rel=1e-12)
+    members = np.array([[True, True, False], [True, True, True]])
+    assert plant.accel_ceiling_mps2(plant.route, rear[:, -1], front[:, 0], 15.0, v, 0.75, members)[1] == \
+        pytest.approx(got[1])
+
+
+def test_skipped_platoon_is_frozen_inside_the_kernel_call():
+    plant, _ = _car_plant()
+    before = plant.sim.state.copy()
+    plant.advance(np.array([3000.0, 3000.0]), np.full((2, 2), 0.5), active=np.array([True, False]))
+    after = plant.sim.state
+    assert not np.allclose(after[:, 0], before[:, 0])  # platoon 0 moved
+    np.testing.assert_array_equal(after[:, 1], before[:, 1])  # platoon 1 did not
+    assert (plant.status == 0).all()  # the skip leaves no status behind
+    assert plant.accel[1].tolist() == [0.0, 0.0, 0.0] and abs(plant.accel[0, 0]) > 0.01
+
+
+def test_train_plant_blends_as_the_scalar_function():
+    train = TrainParams()
+    sim = TrainPlatoonDynamics(train, n_trains=2, n_platoons=1, dt_s=5e-4, record_interval_s=0.1)
+    plant = TrainPlant(sim, 0.1)
+    v = np.array([[3.0, 15.0]])
+    for demand in (250e3, -180e3, -2e6):
+        trac, fric = sim.distribute(np.array([[demand, demand]]), v, plant.carriage_mass)
+        for t in range(2):
+            s = distribute_train_force(train, demand, float(v[0, t]))
+            sl = slice(6 * t, 6 * t + 6)
+            np.testing.assert_allclose(trac[0, sl], np.subtract(s.traction_n, s.dynamic_brake_n), rtol=1e-12)
+            np.testing.assert_allclose(fric[0, sl], s.friction_brake_n, rtol=1e-12)
+    # the full brake is what the blending gives a demand beyond it
+    full = plant.max_brake_force_n(v)
+    _, dyn_fric = sim.distribute(-full * 3.0, v, plant.carriage_mass)
+    assert dyn_fric.sum() > 0
