@@ -16,4 +16,17 @@ from .policies import (
 from .policies import __all__ as _policies_all
 from .trained import TrainedPolicy, load_trained_policy
 
-__all__ = [*_policies_all, "TrainedPolicy", "load_trained_policy"]
+__all__ = [
+    "ACCPolicy",
+    "AdaptiveLawPolicy",
+    "PathCACCPolicy",
+    "PloegCACCPolicy",
+    "Policy",
+    "RandomPolicy",
+    "received_from_observations",
+    "TrainedPolicy",
+    "load_trained_policy",
+]
+# the re-exports above are the policies module's public names, no more, no fewer
+assert __all__[: len(_policies_all)] == list(_policies_all), "agents.__all__ is out of date with agents.policies"
+

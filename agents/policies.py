@@ -158,7 +158,8 @@ class _ControllerPolicy(Policy):
 class AdaptiveLawPolicy(_ControllerPolicy):
     """The paper's fully distributed adaptive spacing law
     (:class:`~platoon_env.control.AdaptiveSpacingLaw`, with the gains the simulation driver uses
-    for the multibody vehicles, ``platoon_env.control.MULTIBODY_LAW_PARAMS``: double-integrator design) on the env's topology and spacing policy. Its adaptive
+    for the multibody vehicles, ``platoon_env.control.MULTIBODY_LAW_PARAMS``: double-integrator
+    design) on the env's topology and spacing policy. Its adaptive
     gains ``c_i, beta_i`` are the policy's state (``reset`` restores them). Reads, per follower,
     its own speed, the leader slot (if pinned) and the neighbour slots the topology links, with
     their ages (delay compensation). Driving the env with it reproduces

@@ -82,7 +82,7 @@ def main(argv=None) -> None:
                 errs, coll, t_end = _env_run(kind, lag, jerk, args.duration)
                 wall = time.perf_counter() - t
                 print(f"| {kind} | 0.1 s (env) | {lag:g} | {'on' if jerk else 'off'} | {np.abs(errs).max():.3f} | "
-                      f"{np.sqrt(np.mean(errs ** 2)):.3f} | {'yes, at %.1f s' % t_end if coll else 'no'} | "
+                      f"{np.sqrt(np.mean(errs ** 2)):.3f} | {f'yes, at {t_end:.1f} s' if coll else 'no'} | "
                       f"{wall:.1f} |", flush=True)
 
 

@@ -80,7 +80,6 @@ def train_brake(rail: str, protected: bool, v0: float = 20.0, friction_brake_n: 
     sim.reset(v_mps=v0)
     x0 = sim.state[0, 0].mean()
     locked_s, t, min_creep = 0.0, 0.0, 0.0
-    r_w = tp.carriage.wheel_radius_m
     while sim.train_speeds_mps()[0, 0] > 0.05 and t < 60.0:
         if friction_brake_n is None:
             trac, fric, _ = sim.distribute(-1e9)

@@ -59,9 +59,8 @@ def rank_run(case: str, parallel: str | None, duration_s: float, repeats: int) -
             mpi.serve()
             return
     run = _driver(kind)
-    walls, steps = [], []
+    walls = []
     master_compute, master_wait, worker_compute = [], [], []
-    exchange = None
     for _ in range(repeats):
         summary = run(None, duration_s=duration_s, progress=False, parallel=parallel, **kwargs)
         n = int(round(summary["sim_time_s"] / 0.01))

@@ -60,7 +60,8 @@ def main() -> None:
                                 safe = f"{h}"
                                 break
                     ev = s["leader_event"]
-                    print(f"| {family} | {topology} | {friction} | {v2v} | {ev.get('leader_mean_decel_mps2', float('nan')):.2f} "
+                    print(f"| {family} | {topology} | {friction} | {v2v} "
+                          f"| {ev.get('leader_mean_decel_mps2', float('nan')):.2f} "
                           f"| {min(s['min_gap_m']):.2f} | {'yes' if collided else 'no'} | {safe} |", flush=True)
 
 

@@ -97,8 +97,8 @@ def matrix_pencil(signal, dt, order):
     """Poles s_k (1/s) of a sum of damped exponentials fitted to ``signal`` (Hua and Sarkar 1990)."""
     y = np.asarray(signal, dtype=float)
     n = len(y)
-    l = n // 3
-    hankel = np.array([y[i:i + l + 1] for i in range(n - l)])
+    pencil = n // 3  # the pencil parameter L, n/3 being Hua and Sarkar's choice for noisy data
+    hankel = np.array([y[i:i + pencil + 1] for i in range(n - pencil)])
     _, _, vt = np.linalg.svd(hankel, full_matrices=False)
     v = vt[:order].T
     z = np.linalg.eigvals(np.linalg.pinv(v[:-1]) @ v[1:])
@@ -118,8 +118,10 @@ def main() -> None:
     c0 = undamped(base)
     print("Vertical bounce modes of the default metro carriage (symmetric motion, half carriage = 3-mass chain)")
     print(f"  masses: half carbody {0.5 * base.carbody_mass_kg:.0f} kg, bogie {base.bogie_mass_kg:.0f} kg, "
-          f"2 wheelsets {2 * base.wheelset_mass_kg:.0f} kg; springs: secondary {base.secondary_vertical_stiffness_npm:.3g}, "
-          f"2 x primary {2 * base.primary_vertical_stiffness_npm:.3g}, 2 x contact {2 * base.contact_stiffness_npm:.3g} N/m")
+          f"2 wheelsets {2 * base.wheelset_mass_kg:.0f} kg; "
+          f"springs: secondary {base.secondary_vertical_stiffness_npm:.3g}, "
+          f"2 x primary {2 * base.primary_vertical_stiffness_npm:.3g}, "
+          f"2 x contact {2 * base.contact_stiffness_npm:.3g} N/m")
     exact = [f for f, _ in chain_modes(c0)]
     est = closed_form(c0)
     r = free_decay(c0, 40.0, 1e-3, bounce=True)
@@ -128,8 +130,9 @@ def main() -> None:
              fft_peak(r.channel("wr_fz_1_n")[0, 0], 1000.0, 20.0, 80.0))
     names = ("carbody bounce", "bogie bounce", "wheelset on contact")
     print("\n  undamped            chain [Hz]  closed form [Hz] (err)   simulated FFT [Hz] (vs chain)")
-    for name, fe, fc, fs in zip(names, exact, est, sim_f):
-        print(f"  {name:20s} {fe:9.4f}   {fc:9.4f} ({100 * (fc / fe - 1):+5.2f} %)   {fs:9.4f} ({100 * (fs / fe - 1):+5.2f} %)")
+    for name, fe, fc, fs in zip(names, exact, est, sim_f, strict=True):
+        print(f"  {name:20s} {fe:9.4f}   {fc:9.4f} ({100 * (fc / fe - 1):+5.2f} %)   "
+              f"{fs:9.4f} ({100 * (fs / fe - 1):+5.2f} %)")
     print("  closed forms: carbody = half carbody on secondary + primary + contact in series;"
           "\n                bogie   = bogie on secondary (carbody held) + primary in series with contact;"
           "\n                wheelset = one wheelset on contact + primary (bogie held)")
@@ -143,7 +146,7 @@ def main() -> None:
             damped_estimate(sec[::10][:1500], 10 * DT, damped[1][0]),  # 1.5 s at 1 kHz
             damped_estimate(fz[:1500], DT, damped[2][0]))  # 0.15 s at 10 kHz
     print("\n  default damping      chain f_d [Hz]  zeta     simulated (matrix pencil) f_d [Hz]  zeta")
-    for name, (fd, zd), (fs, zs) in zip(names, damped, fits):
+    for name, (fd, zd), (fs, zs) in zip(names, damped, fits, strict=True):
         print(f"  {name:20s} {fd:10.4f}   {zd:7.4f}          {fs:10.4f}               {zs:7.4f}")
 
     print("\nPitch modes (undamped; antisymmetric disturbance)")

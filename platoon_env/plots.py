@@ -347,7 +347,7 @@ def _psd_axis(ax, x, fs, name: str, unit: str, smooth_x=None, smooth_fs=None, sm
         pk = np.interp(peaks, f, pxx)
         ax.plot(peaks, pk, "v", color="C3", ms=7, mec="k", mew=0.5,
                 label="peaks: " + ", ".join(f"{fp:.1f}" for fp in peaks) + " Hz")
-        for rank, (fp, pp) in enumerate(zip(peaks, pk), start=1):
+        for rank, (fp, pp) in enumerate(zip(peaks, pk, strict=True), start=1):
             ax.annotate(str(rank), (fp, pp), textcoords="offset points", xytext=(0, 7), ha="center",
                         fontsize=8, color="C3")
     # the range of the main spectrum decides the axis: a smooth-run overlay decades below it

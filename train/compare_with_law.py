@@ -79,9 +79,11 @@ def main(argv: list[str] | None = None) -> dict:
         result["envs"][e["name"]] = row
         p, b = row["policy"], row["adaptive_law"]
         print(f"{e['name']}: spacing RMS policy {p['spacing_rms_mean_m']:.3f} m {np.round(p['spacing_rms_ci95_m'], 3)} "
-              f"law {b['spacing_rms_mean_m']:.3f} m {np.round(b['spacing_rms_ci95_m'], 3)} (ratio {row['spacing_ratio']:.2f}); "
+              f"law {b['spacing_rms_mean_m']:.3f} m {np.round(b['spacing_rms_ci95_m'], 3)} "
+              f"(ratio {row['spacing_ratio']:.2f}); "
               f"jerk RMS policy {p['jerk_rms_mean_mps3']:.2f} {np.round(p['jerk_rms_ci95_mps3'], 2)} "
-              f"law {b['jerk_rms_mean_mps3']:.2f} {np.round(b['jerk_rms_ci95_mps3'], 2)} (ratio {row['jerk_ratio']:.2f}); "
+              f"law {b['jerk_rms_mean_mps3']:.2f} {np.round(b['jerk_rms_ci95_mps3'], 2)} "
+              f"(ratio {row['jerk_ratio']:.2f}); "
               f"max |e| {max(p['spacing_max_m']):.2f} / {max(b['spacing_max_m']):.2f} m; "
               f"collisions {p['collisions']} / {b['collisions']} of {args.episodes}", flush=True)
     out = Path(args.out) if args.out else files["model"].with_name(files["model"].stem + "_vs_law.json")

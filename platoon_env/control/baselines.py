@@ -79,7 +79,8 @@ class _Follower:
             raise ParameterError(f"{self.name}: received must be a Received, got {type(received).__name__}")
         if received.n_followers != self.n_followers:
             raise ParameterError(
-                f"{self.name}: received data for {received.n_followers} followers, the controller has {self.n_followers}"
+                f"{self.name}: received data for {received.n_followers} followers, "
+                f"the controller has {self.n_followers}"
             )
         return received
 
@@ -241,7 +242,8 @@ class PathCACC(_Follower):
         if missing.size:
             raise ParameterError(
                 f"PathCACC: {follower_name(missing[0])} must receive from the leader (PathCACC feeds the leader's "
-                f"speed and acceleration forward); topology {topology.name!r} does not provide it (use PLF, BDL or TPLF)"
+                f"speed and acceleration forward); topology {topology.name!r} does not provide it "
+                "(use PLF, BDL or TPLF)"
             )
 
     def step(self, received: Received, dt: float) -> np.ndarray:

@@ -42,7 +42,7 @@ behind):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, Union, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -54,7 +54,7 @@ CAR_SPACING_M = 12.0
 #: of adjacent trains [m] (a 30 m gap for 19 m carriages)
 TRAIN_CARRIAGE_SPACING_M = 49.0
 
-ArrayLike = Union[float, np.ndarray]
+ArrayLike = float | np.ndarray
 
 
 @runtime_checkable

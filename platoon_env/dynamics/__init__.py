@@ -3,7 +3,7 @@ from ._cache_guard import refresh_kernel_cache
 
 refresh_kernel_cache()
 
-# the guard must run before any kernel module is imported  # noqa: E402
+# the guard must run before any kernel module is imported (E402 ignored for this file in pyproject.toml)
 from .car_params import CarParams
 from .car_platoon import CarPlatoonDynamics, StepRecords, road_table
 from .slip_control import SlipControlParams

@@ -373,7 +373,7 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
     n_rec_max = records.shape[2]
     to_record = record_every - phase
     k_rec = 0
-    for k in range(n_substeps):
+    for _substep in range(n_substeps):
         # ---- stages 1-3 for one block of LANES cars after the other, each a SIMD loop ----
         moved = 0
         for blk in range(n_single):

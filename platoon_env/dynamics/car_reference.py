@@ -76,7 +76,7 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
     P = params.reshape(params.shape[0], m)
     plat = np.repeat(np.arange(n_plat), n_car)
     tables = [road[road_index[b]] for b in range(n_plat)]
-    limit = np.array([load_dependence_limit(a, b, c) for a, b, c in zip(P[ck.P_PDX1], P[ck.P_PDX2], P[ck.P_PKX3])])
+    limit = np.array([load_dependence_limit(a, b, c) for a, b, c in zip(P[ck.P_PDX1], P[ck.P_PDX2], P[ck.P_PKX3], strict=True)])
     dxs = road_dx[road_index[plat]]
     td = drive_torque_nm.reshape(m)
     tb = brake_torque_nm.reshape(m)

@@ -36,7 +36,7 @@ def route_tables(routes: Sequence[Route], seeds, grid_m: float,
     keys: dict = {}
     tables, samples = [], []
     index = np.zeros(n, dtype=np.int64)
-    for b, (route, seed) in enumerate(zip(routes, seeds)):
+    for b, (route, seed) in enumerate(zip(routes, seeds, strict=True)):
         key = (id(route), seed)
         if key not in keys:
             keys[key] = len(tables)

@@ -341,7 +341,7 @@ def advance_train_platoons(state, params, track, track_dx, track_index, coupled,
     n_rec_max = records.shape[2]
     to_record = record_every - phase
     k_rec = 0
-    for k in range(n_substeps):
+    for _substep in range(n_substeps):
         # one block of LANES carriages after the other, each stage a SIMD loop over the lanes
         for blk in range(n_blk):
             q0 = blk * BLOCK

@@ -258,14 +258,14 @@ def _readable(value: float, forward: Callable[[float], float], inverse: Callable
 def route_to_dict(route: Route) -> dict[str, Any]:
     """The JSON-schema dictionary of ``route``; :func:`route_from_dict` rebuilds an equal Route."""
     speed_limits = []
-    for start, mps in zip(route.speed_limit_start_m.tolist(), route.speed_limit_mps.tolist()):
+    for start, mps in zip(route.speed_limit_start_m.tolist(), route.speed_limit_mps.tolist(), strict=True):
         kmh = _readable(mps, lambda v: v * KMH_PER_MPS, lambda c: c / KMH_PER_MPS)
         if kmh is not None:
             speed_limits.append({"start_m": _plain(start), "limit_kmh": kmh})
         else:
             speed_limits.append({"start_m": _plain(start), "limit_mps": mps})
     curvature = []
-    for start, k in zip(route.curvature_start_m.tolist(), route.curvature_1pm.tolist()):
+    for start, k in zip(route.curvature_start_m.tolist(), route.curvature_1pm.tolist(), strict=True):
         if k == 0.0:
             curvature.append({"start_m": _plain(start), "radius_m": None})
             continue
@@ -368,7 +368,7 @@ def _route_from_csv(path: Path, name: str | None, kind: str, friction: str) -> R
                     f"{fname} row {row}: expected {len(columns)} fields ({','.join(columns)}), got {len(cells)}"
                 )
             where = f"{fname} row {row}"
-            for col, cell in zip(columns, cells):
+            for col, cell in zip(columns, cells, strict=True):
                 cell = cell.strip()
                 if col == "radius_m":
                     value = None if cell == "" or cell.lower() in ("inf", "+inf") else _to_number(cell, where, col)

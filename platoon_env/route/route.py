@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Union
 
 import numpy as np
 
@@ -35,7 +34,7 @@ MAX_SPEED_LIMIT_MPS = 150.0
 # typed where a curvature was expected; tighter limits belong to the resistance models.
 MAX_ABS_CURVATURE_1PM = 0.1
 
-Irregularity = Union[IrregularitySpec, IrregularityTable, None]
+Irregularity = IrregularitySpec | IrregularityTable | None
 
 
 def _zero_segment() -> np.ndarray:

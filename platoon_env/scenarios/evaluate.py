@@ -313,7 +313,7 @@ def _plots(out: Path, aggregates: list[dict]) -> list[Path]:
     for suite in suites:
         rs = sorted((a for a in aggregates if a["suite"] == suite), key=lambda a: a["policy"])
         fig, axes = plt.subplots(1, len(panels), figsize=(4.0 * len(panels), 3.2), constrained_layout=True)
-        for ax, (metric, label) in zip(axes, panels):
+        for ax, (metric, label) in zip(axes, panels, strict=True):
             names = [a["policy"] for a in rs if a.get(f"{metric}_iqm") is not None]
             vals = np.array([a[f"{metric}_iqm"] for a in rs if a.get(f"{metric}_iqm") is not None])
             ci = np.array([a[f"{metric}_ci95"] for a in rs if a.get(f"{metric}_iqm") is not None]).reshape(-1, 2)

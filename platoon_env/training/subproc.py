@@ -92,7 +92,8 @@ class SubprocFollowerVecEnv(VecEnv):
 
     def seed(self, seed: int | None = None) -> list:
         if seed is None:
-            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+            # as SB3's VecEnv.seed: from NumPy's global state, which SB3's set_random_seed seeds
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))  # noqa: NPY002
         for k, r in enumerate(self.remotes):
             r.send(("seed", int(seed) + k * self.per))
         return [s for r in self.remotes for s in r.recv()]

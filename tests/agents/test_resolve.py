@@ -32,5 +32,5 @@ def test_unknown_specs_are_clear_errors(tmp_path):
         with pytest.raises(PolicySpecError, match="load_trained_policy is not available"):
             make_policy(str(model), env)
     else:  # the loader is installed: a file that is no model must not load silently
-        with pytest.raises(Exception):
+        with pytest.raises(Exception):  # noqa: B017  (whatever SB3's loader raises for a non-model file)
             make_policy(str(model), env)

@@ -38,7 +38,7 @@ def test_acceleration_and_jerk_limits_hold():
         f = c.force_demand(10.0, 0.0, 0.01)
         accel.append(f / 2300.0)
     assert max(accel) <= m.max_accel_mps2 + 1e-12
-    jerk = max(abs(b - a) / 0.01 for a, b in zip(accel, accel[1:]))
+    jerk = max(abs(b - a) / 0.01 for a, b in zip(accel, accel[1:], strict=False))
     assert jerk <= m.max_jerk_mps3 + 1e-9
     assert accel[-1] > 0.5 * m.max_accel_mps2
 

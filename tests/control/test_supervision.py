@@ -23,7 +23,7 @@ def test_speed_limit_over_a_stretch_is_the_lowest_it_touches():
     a = rng.uniform(0, 3000, 500)
     b = a + rng.uniform(0, 800, 500)
     brute = [min(ROUTE.speed_limit_mps[(ROUTE.speed_limit_start_m <= y) & (np.r_[ROUTE.speed_limit_start_m[1:], 1e9] > x)])
-             for x, y in zip(a, b)]
+             for x, y in zip(a, b, strict=True)]
     np.testing.assert_array_equal(ROUTE.speed_limit_over(a, b), brute)
 
 
@@ -74,7 +74,7 @@ def test_platoon_ceiling_is_the_weakest_vehicle_on_the_steepest_grade():
     c = platoon_accel_ceiling_mps2(ROUTE, 900.0, 990.0, 20.0, trac, res, m, meq, g, 0.75)
     grade = float(ROUTE.max_grade_over(900.0, 1010.0))
     assert grade > 0.01
-    want = min((0.75 * 3000.0 - 100.0 - mi * g * grade / np.sqrt(1 + grade ** 2)) / mq for mi, mq in zip(m, meq))
+    want = min((0.75 * 3000.0 - 100.0 - mi * g * grade / np.sqrt(1 + grade ** 2)) / mq for mi, mq in zip(m, meq, strict=True))
     assert c == pytest.approx(want)
     assert sustainable_accel_mps2(1000.0, 900.0, 200.0, 100.0, 1.0) == pytest.approx(-1.0)
 

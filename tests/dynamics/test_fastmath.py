@@ -59,7 +59,7 @@ def test_atan_ratio_every_range():
     rng = np.random.default_rng(0)
     y = np.abs(rng.standard_normal(4000) * np.exp(rng.uniform(-8, 8, 4000)))
     d = np.abs(rng.standard_normal(4000) * np.exp(rng.uniform(-8, 8, 4000)))
-    got = np.array([atan_ratio_nonnegative(a, b) for a, b in zip(y, d)])
+    got = np.array([atan_ratio_nonnegative(a, b) for a, b in zip(y, d, strict=True)])
     np.testing.assert_allclose(got, np.arctan(y / d), rtol=0, atol=4e-9)
     # the range boundaries and infinity
     for t in (math.tan(math.pi / 8), math.tan(3 * math.pi / 8), 1.0, math.inf):

@@ -384,7 +384,7 @@ def test_peak_matches_independent_maximisation_and_has_zero_slope(p):
     for v in (2.0, 20.0):
         s_grid, f_grid = _grid_peak(v, p)
         res = minimize_scalar(
-            lambda s: -float(polach_creep_force_reference(s, s * v, Q, A_M, B_M, C11, *p.kernel_args())),
+            lambda s, v=v: -float(polach_creep_force_reference(s, s * v, Q, A_M, B_M, C11, *p.kernel_args())),
             bounds=(1e-5, 1.0), method="bounded", options={"xatol": 1e-12})
         assert f_grid == pytest.approx(-res.fun, rel=1e-9)
         assert s_grid == pytest.approx(res.x, rel=2e-3)
@@ -394,7 +394,7 @@ def test_peak_matches_independent_maximisation_and_has_zero_slope(p):
 
 def test_peak_falls_with_speed_towards_mu0_at_standstill():
     peaks = [_grid_peak(v, POLACH_DRY)[1] / Q for v in (0.2, 1.0, 5.0, 20.0, 40.0)]
-    assert all(x > y for x, y in zip(peaks, peaks[1:]))
+    assert all(x > y for x, y in zip(peaks, peaks[1:], strict=False))
     assert 0.52 < peaks[0] < POLACH_DRY.mu0 and 0.39 < peaks[3] < 0.42
 
 

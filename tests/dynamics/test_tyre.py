@@ -83,7 +83,7 @@ def test_fast_kernel_formula_within_1e_minus_6_of_exact_everywhere():
     for p in sets + [MagicFormulaParams.simple(s) for s in SIMPLE_SURFACE_BCDE]:
         kappa = np.concatenate([rng.uniform(-1, 1, 3000), rng.normal(0, 0.02, 3000)])
         fz = rng.uniform(50.0, 50000.0, kappa.size)
-        fast = np.array([magic_formula_fx_scalar(k, f, p) for k, f in zip(kappa, fz)])
+        fast = np.array([magic_formula_fx_scalar(k, f, p) for k, f in zip(kappa, fz, strict=True)])
         exact = magic_formula_fx_reference(kappa, fz, p)
         peak = p.pdx1 * fz * p.friction_scale * 1.2
         assert np.max(np.abs(fast - exact) / peak) < 1e-6

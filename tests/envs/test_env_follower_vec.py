@@ -48,11 +48,11 @@ def test_sb3_follower_vec_env_equals_the_parallel_env_step_for_step(action_mode)
         first, ref = _parallel_rollout(car_platoon_v0.parallel_env, seed + b, actions[:, sl], n,
                                        action_mode=action_mode, **KW)
         np.testing.assert_array_equal(obs0[sl], first)
-        for (obs, rew, dones, infos), (r_obs, r_rew, r_done, r_trunc, r_last) in zip(steps, ref):
+        for (obs, rew, dones, infos), (r_obs, r_rew, r_done, r_trunc, r_last) in zip(steps, ref, strict=True):
             np.testing.assert_array_equal(obs[sl], r_obs)
             np.testing.assert_allclose(rew[sl], r_rew.astype(np.float32), rtol=1e-6)
             assert (dones[sl] == r_done).all()
-            for k, info in zip(range(sl.start, sl.stop), infos[sl]):
+            for k, info in zip(range(sl.start, sl.stop), infos[sl], strict=True):
                 assert info["platoon"] == b
                 assert ("terminal_observation" in info) == r_done
                 assert info["TimeLimit.truncated"] == r_trunc
@@ -70,7 +70,7 @@ def test_train_follower_vec_env_equals_the_parallel_env():
     steps = [vec.step(a) for a in actions]
     first, ref = _parallel_rollout(train_platoon_v0.parallel_env, 3, actions, 2, **kw)
     np.testing.assert_array_equal(obs0, first)
-    for (obs, rew, dones, infos), (r_obs, r_rew, r_done, _, r_last) in zip(steps, ref):
+    for (obs, rew, dones, infos), (r_obs, r_rew, r_done, _, r_last) in zip(steps, ref, strict=True):
         np.testing.assert_array_equal(obs, r_obs)
         np.testing.assert_allclose(rew, r_rew.astype(np.float32), rtol=1e-6)
         assert (dones == r_done).all()

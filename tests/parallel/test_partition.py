@@ -12,7 +12,7 @@ def test_blocks_are_contiguous_even_and_cover_every_vehicle_once(n_units, n_rank
     blocks = assign_blocks(n_units, n_ranks)
     assert len(blocks) == n_ranks
     sizes = [u1 - u0 for u0, u1 in blocks]
-    assert blocks[0][0] == 0 and all(b[1] == a[0] for b, a in zip(blocks, blocks[1:]))  # contiguous, in order
+    assert blocks[0][0] == 0 and all(b[1] == a[0] for b, a in zip(blocks, blocks[1:], strict=False))  # contiguous, in order
     assert sum(sizes) == n_units
     active = sizes[:min(n_ranks, n_units)]
     assert max(active) - min(active) <= 1 and min(active) >= 1

@@ -53,7 +53,7 @@ def test_iso8608_psd_slope_and_level_per_class(index, road_class):
 
 def test_iso8608_classes_are_a_factor_four_apart_in_psd():
     n = np.array([0.05, 0.1, 1.0])
-    for lower, upper in zip("ABCD", "BCDE"):
+    for lower, upper in zip("ABCD", "BCDE", strict=True):
         np.testing.assert_allclose(iso8608_psd(n, upper) / iso8608_psd(n, lower), 4.0)
 
 

@@ -21,7 +21,7 @@ def test_two_processes_equal_one():
             np.testing.assert_array_equal(r1, r2)
             np.testing.assert_array_equal(d1, d2)
             assert [i["platoon"] for i in i1] == [i["platoon"] for i in i2]
-            for x, y in zip(i1, i2):
+            for x, y in zip(i1, i2, strict=True):
                 assert ("terminal_observation" in x) == ("terminal_observation" in y)
                 if "terminal_observation" in x:
                     np.testing.assert_array_equal(x["terminal_observation"], y["terminal_observation"])
