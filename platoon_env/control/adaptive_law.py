@@ -25,7 +25,7 @@ class AdaptiveLawParams:
     """
 
     #: tau, the nominal first-order actuator lag the design model includes [s]. ``None``:
-    #: the double-integrator model of models.md (observer on position and speed only). Set
+    #: the double-integrator model (observer on position and speed only; docs/models/control.md). Set
     #: it to the vehicle's acceleration response time constant or somewhat below: a design
     #: lag 2x the true one still works (0.3 s on 0.15 s); 4x or more (0.2 s on 0.05 s, 0.05 s
     #: on 0.02 s) makes the own-acceleration loop chatter at a 10 ms control period. For an
@@ -35,7 +35,7 @@ class AdaptiveLawParams:
     bandwidth_rad_s: float = 2.0
     #: diagonal of Q~ in the ARE  A~' X + X A~ - 2 X B~ B~' X + Q~ = 0  of the scaled model
     #: (position, speed[, acceleration] weights). ``None``: (1, 20, 20) with the lag; without it
-    #: the models.md matrix P^-1 = [[sqrt 3, 1], [1, sqrt 3]], K = [1, sqrt 3] (the ARE
+    #: the matrix P^-1 = [[sqrt 3, 1], [1, sqrt 3]], K = [1, sqrt 3] (the ARE
     #: solution for Q~ = [[2, sqrt 3], [sqrt 3, 4]])
     state_weights: tuple[float, ...] | None = None
     #: l, the error length scale [m] that makes rho and the c update dimensionless
@@ -176,13 +176,13 @@ class AdaptiveSpacingLaw:
     et al. 2016, whose six topologies the paper uses): ``x = [p, v, a]``,
     ``A = [[0, 1, 0], [0, 0, 1], [0, 0, -1/tau]]``, ``B = [0, 0, 1/tau]'``, ``u`` the
     acceleration demand. ``actuator_lag_s=None`` selects the double integrator
-    ``x = [p, v]`` of models.md section 8. The lag model is the default because, with a 0.3 s
+    ``x = [p, v]`` (docs/models/control.md#adaptive-spacing-law). The lag model is the default because, with a 0.3 s
     actuator lag, the double-integrator design amplifies the maximum spacing error along a PF
     platoon by a factor 1.6 to 2.7 per vehicle in the point-mass tests (peak of the linear
     predecessor-to-follower transfer 2.1 at c = 1, 3.0 at c = 3), while the lag-aware design
     stays within 0.4 % per vehicle (peak 1.037 at c = 1, 1.013 at c = 3).
 
-    **Observer** (position-based local neighbourhood error, models.md section 8). For follower
+    **Observer** (position-based local neighbourhood error, docs/models/control.md#adaptive-spacing-law). For follower
     ``i`` of platoon rank ``k_i = i + 1``, leader 0, desired offset ``D_i`` behind the leader and
     ``e_i = [p_i + D_i - p_0, v_i - v_0(, a_i - a_0)]``:
 
@@ -244,7 +244,7 @@ class AdaptiveSpacingLaw:
     double integrator ``A~ = A, B~ = B`` (time scaling is exact); with the lag the scaled lag
     becomes ``omega tau``. ``X~ = P~^-1`` solves ``A~' X + X A~ - 2 X B~ B~' X + Q~ = 0`` (so
     ``A~ P~ + P~ A~' - 2 B~ B~' = -P~ Q~ P~ < 0``; without the lag and ``state_weights=None`` it
-    is the models.md ``[[sqrt 3, 1], [1, sqrt 3]]``). Multiplying the scaled inequality by
+    is ``[[sqrt 3, 1], [1, sqrt 3]]``). Multiplying the scaled inequality by
     ``omega S^-1 (.) S^-1 / (l^2 omega^3)`` shows that the physical
     ``P_w = S^-1 P~ S^-1 / (l^2 omega^3)`` satisfies ``A P_w + P_w A' - 2 B B' < 0`` for the
     physical ``(A, B)``: the inequality survives the scaling, and ``K_w = B' P_w^-1 =

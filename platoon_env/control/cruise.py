@@ -61,7 +61,7 @@ CAR_DRIVE_MODES = {
     "normal": DriveMode("normal", 1.5, 3.0, 2.0),
     "sport": DriveMode("sport", 2.0, 3.5, 2.5, kp_per_s=1.0, ki_per_s2=0.1),
 }
-#: Metro drive modes (models.md section 7: about 1.0 m/s^2, jerk <= 0.75 m/s^3).
+#: Metro drive modes (about 1.0 m/s^2, jerk <= 0.75 m/s^3; docs/models/control.md#leader-cruise-control).
 TRAIN_DRIVE_MODES = {
     "normal": DriveMode("normal", 0.8, 0.8, 0.5, kp_per_s=0.5, ki_per_s2=0.04, preview_s=3.0, planning_fraction=0.7),
     "fast": DriveMode("fast", 1.0, 1.0, 0.75, kp_per_s=0.6, ki_per_s2=0.05, preview_s=2.5, planning_fraction=0.75),

@@ -9,7 +9,7 @@ Indexing: the leader is outside the arrays; followers are indexed ``0 .. N-1`` a
 The six named topologies are those of Zheng, Li, Wang, Cao and Li, "Stability margin
 improvement of vehicular platoon considering undirected topology and asymmetric control",
 IEEE Trans. Control Systems Technology 24(4), 2016 (their Fig. 2), with the links of the
-table in ``models.md`` section 8 (``k`` = platoon rank ``1..N``; a link to rank 0 is a
+table in ``docs/models/control.md#topologies`` (``k`` = platoon rank ``1..N``; a link to rank 0 is a
 link to the leader):
 
 ======  ======================  ==========================

@@ -1,7 +1,8 @@
 """Parameters of the 2D car (longitudinal-vertical-pitch half car): one source of truth.
 
-Every field is SI and named with its unit. Defaults are those of ``shared/reference/models.md``
-section 6 (a 2.2 t car, wheelbase 2.85 m) unless the field's comment names another source.
+Every field is SI and named with its unit. Defaults: the paper's 2.2 t car with a 2.85 m wheelbase
+and typical passenger-car values, tabulated with their sources in docs/models/car.md#parameters;
+a field's comment names its source where it has one of its own.
 The 2D model lumps the two tyres of an axle into one "wheel": stiffnesses, dampings and spin
 inertias are **per axle** unless the name says ``per_tyre``.
 """
@@ -230,7 +231,7 @@ class CarParams:
         if braking:
             return mu[0] * loads[0] + mu[1] * loads[1]
         shares = (self.front_drive_share, 1.0 - self.front_drive_share)
-        return sum(m * f for m, f, s in zip(mu, loads, shares) if s > 0.0)
+        return sum(m * f for m, f, s in zip(mu, loads, shares, strict=True) if s > 0.0)
 
     def running_resistance_n(self, speed_mps):
         """Rolling plus aerodynamic resistance on a level road [N] (magnitude; array-friendly)."""

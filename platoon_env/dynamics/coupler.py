@@ -3,8 +3,8 @@
 Model after the draft-gear work of Cole, Spiryagin and Wu (C. Cole, "Longitudinal train
 dynamics", in Handbook of Railway Vehicle Dynamics, CRC 2006; Wu, Spiryagin, Cole, "Advanced
 dynamic modelling for friction draft gears", VSD 53 (2015); Spiryagin et al., Design and
-Simulation of Rail Vehicles, CRC 2014, ch. 5), reduced to the smooth, memoryless form of
-models.md section 4 so that a compiled kernel can evaluate it at every substep.
+Simulation of Rail Vehicles, CRC 2014, ch. 5), reduced to a smooth, memoryless form
+(docs/models/rail.md#couplers) so that a compiled kernel can evaluate it at every substep.
 
 Sign convention (quote this one)
 --------------------------------
@@ -32,7 +32,7 @@ Choices and why:
 
 - **Loading curve.** The cubic hardening polynomial is parametrised by its value at the end of
   travel ``force_at_travel_n`` (default 0.8 MN, inside the 0.6-1 MN capacity of a metro polymer
-  gear) and the initial stiffness k0 (default 5 MN/m, models.md: 2-10 MN/m). Defaults:
+  gear) and the initial stiffness k0 (default 5 MN/m, typical 2-10 MN/m). Defaults:
   x_t = 59.5 mm, k3 = 2.386e9 N/m^3, f_L(x_t) = 0.800 MN, tangent at the end of travel
   3 F_t / x_t - 2 k0 = 30.3 MN/m, below the lock-up stiffness 80 MN/m. A polynomial needs no
   transcendental function in the kernel's inner loop; ``force_at_travel_n >= k0 x_t`` is enforced
@@ -82,7 +82,7 @@ from .._validation import ParameterError, check_nonnegative, check_positive, che
 class DraftGearParams:
     """Polymer draft gear of one coupler (SI units; defaults: metro tight-lock coupler).
 
-    Ranges validated (and typical values, models.md section 4):
+    Ranges validated (and typical values, docs/models/rail.md#couplers):
 
     - ``slack_m`` total free play s, [0, 0.05] m (tight-lock 0-2 mm; the wide upper limit admits
       freight auto-couplers, about 25 mm). Default 1 mm.

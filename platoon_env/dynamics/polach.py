@@ -65,14 +65,14 @@ from numba import njit
 from .._validation import ParameterError, check_choice, check_positive, check_range
 from .fastmath import _TAN_3PI_8, _TAN_PI_8, ATAN_REDUCED_COEFFS, select_max
 
-#: Shear modulus of wheel and rail steel [Pa] (models.md section 3).
+#: Shear modulus of wheel and rail steel [Pa] (docs/models/rail.md#polach-creep).
 STEEL_SHEAR_MODULUS_PA = 8.4e10
 #: Poisson's ratio of wheel and rail steel [-].
 STEEL_POISSON = 0.28
-#: Documented constant contact semi-axis [m] (models.md section 3, [D]): a = b = 6 mm, the order
+#: Documented constant contact semi-axis [m] (a typical value, docs/models/rail.md#polach-creep): a = b = 6 mm, the order
 #: of the Hertz solution for a metro wheel (about 65 kN on a 0.42 m wheel and a 0.3 m rail crown).
 CONSTANT_SEMI_AXIS_M = 0.006
-#: Metro wheel rolling radius [m] (models.md section 6).
+#: Metro wheel rolling radius [m] (docs/models/rail.md#parameters).
 DEFAULT_WHEEL_RADIUS_M = 0.42
 #: Rail head crown (transverse profile) radius [m]: 300 mm is the crown radius of the UIC 60 / 60E1
 #: rail head, the one that governs a contact on the running band.
@@ -131,7 +131,9 @@ class PolachParams:
         return np.array([getattr(self, name) for name in POLACH_KERNEL_FIELDS], dtype=np.float64)
 
     def kernel_args(self) -> tuple:
-        """Same as :meth:`as_array` as a tuple of floats: ``polach_creep_force(s, w, Q, a, b, c11, *p.kernel_args())``."""
+        """Same as :meth:`as_array` as a tuple of floats.
+
+        Use: ``polach_creep_force(s, w, Q, a, b, c11, *p.kernel_args())``."""
         return tuple(float(getattr(self, name)) for name in POLACH_KERNEL_FIELDS)
 
 
@@ -622,7 +624,8 @@ def contact_patch(wheel_load_n: float, params: PolachParams, model: str = "hertz
     """``(a, b, c11)`` for one wheel: semi-axes by ``model`` and c11 by ``c11_source``.
 
     ``c11_source``: "table" (default: :func:`kalker_c11_table` at ``params.poisson``, Kalker's
-    own values) or "fit" (:func:`kalker_c11`, the models.md fit, which stands for nu ~ 0.3). ``geometry``: the radius keywords of
+    own values) or "fit" (:func:`kalker_c11`, the quadratic fit of docs/models/rail.md#polach-creep,
+    which stands for nu ~ 0.3). ``geometry``: the radius keywords of
     :func:`contact_semi_axes`. For Q <= 0 the semi-axes are (0, 0) and c11 is that of a circle.
     """
     check_choice("contact_patch", "c11_source", c11_source, ("fit", "table"))

@@ -1,9 +1,9 @@
 """Parameters of metro carriages and trains (2D: x, z, pitch for every body): one source of truth.
 
-SI units in every field name. Defaults follow ``shared/reference/models.md`` (sections 1, 5-7):
-the paper's 53.3 t carriage (length 19 m, bogie centres 12.6 m, wheelset spacing 2.2 m, wheel
-radius 0.42 m) with the mass split and suspension of section 6. Where models.md is silent the
-field's comment names the source or the reasoning. The 2D model lumps the two wheels of a
+SI units in every field name. Defaults (tabulated with their sources in
+docs/models/rail.md#parameters): the paper's 53.3 t carriage (length 19 m, bogie centres 12.6 m,
+wheelset spacing 2.2 m) with a wheel radius of 0.42 m and a typical metro mass split and
+suspension. Where a field has a source of its own, its comment names it or the reasoning. The 2D model lumps the two wheels of a
 wheelset: contact stiffness and creep forces are **per wheelset**, Polach is evaluated for one
 wheel with half the wheelset load and doubled.
 """
@@ -30,7 +30,7 @@ class RailCarriageParams:
     bogie_centre_spacing_m: float = 12.6  #: (paper)
     wheelset_spacing_m: float = 2.2  #: within a bogie (paper)
     wheel_radius_m: float = 0.42  #: (paper)
-    carbody_mass_kg: float = 40700.0  #: 53.3 t in service = 40.7 + 2 x 3.3 + 4 x 1.5 (models.md)
+    carbody_mass_kg: float = 40700.0  #: 53.3 t in service = 40.7 + 2 x 3.3 + 4 x 1.5 (docs/models/rail.md#parameters)
     carbody_pitch_inertia_kgm2: float = 1.5e6
     bogie_mass_kg: float = 3300.0
     bogie_pitch_inertia_kgm2: float = 1800.0
@@ -42,13 +42,13 @@ class RailCarriageParams:
     bogie_cg_height_m: float = 0.60
     secondary_height_m: float = 0.90  #: air-spring / traction-rod level above the rail
     coupler_height_m: float = 0.72  #: coupler centre line above the rail (metro automatic couplers)
-    primary_vertical_stiffness_npm: float = 2.0e6  #: per wheelset (models.md)
+    primary_vertical_stiffness_npm: float = 2.0e6  #: per wheelset (typical, docs/models/rail.md#parameters)
     primary_vertical_damping_nspm: float = 17e3
     #: Axlebox longitudinal guidance per wheelset; 10-20 MN/m is typical for a metro bogie
     #: (Iwnicki, Handbook of Railway Vehicle Dynamics, ch. 4).
     primary_longitudinal_stiffness_npm: float = 12e6
     primary_longitudinal_damping_nspm: float = 20e3
-    secondary_vertical_stiffness_npm: float = 0.6e6  #: per bogie (models.md)
+    secondary_vertical_stiffness_npm: float = 0.6e6  #: per bogie (typical, docs/models/rail.md#parameters)
     secondary_vertical_damping_nspm: float = 44e3
     #: Traction rod (bogie-carbody longitudinal link) with its rubber bushes, per bogie.
     secondary_longitudinal_stiffness_npm: float = 5e6
@@ -144,7 +144,7 @@ class TractionEnvelope:
         return f
 
 
-#: Metro defaults (models.md section 7): 6 cars of 53.3 t, 4 motored, 1.0 m/s^2 at starting
+#: Metro defaults (docs/models/rail.md#traction-and-brakes): 6 cars of 53.3 t, 4 motored, 1.0 m/s^2 at starting
 #: including a rotating-mass factor of 1.08: 1.08 * 6 * 53.3 t / 4 = 86.3 kN per motor car,
 #: constant up to 38 km/h, constant power above, top speed 80 km/h.
 METRO_TRACTION = TractionEnvelope(max_force_n=86.3e3, base_speed_mps=38.0 / 3.6, cutoff_speed_mps=82.0 / 3.6)

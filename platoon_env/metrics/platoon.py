@@ -3,8 +3,8 @@
 After the metrics reviewed by Feng, Zhang, Li, Zheng and Li, "String stability for vehicular
 platoon control: Definitions and analysis methods", *Annual Reviews in Control* 47 (2019)
 81-97 (string stability as non-amplification of the spacing error along the string, in the
-L2 and Linf signal norms), plus the comfort, energy and safety measures listed in
-``models.md`` section 10.
+L2 and Linf signal norms), plus the comfort, energy and safety measures of
+``docs/models/metrics.md``.
 
 Array conventions (all SI units, samples at a fixed rate ``fs_hz``, time along the last axis):
 

@@ -1,6 +1,7 @@
 """Vertical road and track irregularity: spectra, profile synthesis and PSD estimation.
 
-Two spectra are provided (background: ``models.md`` section 9):
+Two spectra are provided (background: docs/models/route.md#road-irregularity-iso-8608 and
+docs/models/route.md#track-irregularity):
 
 * **ISO 8608 road profile** (displacement PSD in spatial frequency ``n``, cycle/m):
   ``Gd(n) = Gd(n0) * (n / n0) ** -w`` with ``n0 = 0.1`` cycle/m, waviness ``w = 2`` and the
@@ -336,14 +337,16 @@ class IrregularitySpec:
             object.__setattr__(self, "waviness", w)
         else:
             if self.road_class is not None:
-                raise ParameterError(f"{owner}.road_class = {self.road_class!r} is only used by kind 'iso8608'; leave it None for kind 'track'")
+                raise ParameterError(f"{owner}.road_class = {self.road_class!r} is only used by kind 'iso8608'; "
+                                     "leave it None for kind 'track'")
             check_choice(owner, "level", self.level, GERMAN_LEVELS)
             n_min = 1.0 / TRACK_WAVELENGTH_MAX_M if self.n_min_cpm is None else self.n_min_cpm
             n_max = 1.0 / TRACK_WAVELENGTH_MIN_M if self.n_max_cpm is None else self.n_max_cpm
             n_min = check_range(owner, "n_min_cpm", n_min, 0.0, None, lo_open=True, unit="cycle/m")
             n_max = check_range(owner, "n_max_cpm", n_max, n_min, None, lo_open=True, unit="cycle/m")
             if self.waviness != 2.0:
-                raise ParameterError(f"{owner}.waviness = {self.waviness!r} is only used by kind 'iso8608'; leave it 2.0 for kind 'track'")
+                raise ParameterError(f"{owner}.waviness = {self.waviness!r} is only used by kind 'iso8608'; "
+                                     "leave it 2.0 for kind 'track'")
         object.__setattr__(self, "n_min_cpm", n_min)
         object.__setattr__(self, "n_max_cpm", n_max)
 

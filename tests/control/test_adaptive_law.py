@@ -140,7 +140,7 @@ def test_scaled_design_satisfies_the_riccati_inequality(lag, omega):
     assert np.linalg.eigvalsh(0.5 * (m + m.T)).max() < 0.0
     assert np.linalg.eigvalsh(p_w).min() > 0.0
     np.testing.assert_allclose(k_w, (b.T @ np.linalg.inv(p_w)).ravel())
-    if lag is None:  # models.md: K = [1, sqrt 3] scaled to omega
+    if lag is None:  # docs/models/control.md#adaptive-spacing-law: K = [1, sqrt 3] scaled to omega
         np.testing.assert_allclose(k_w, [omega**2, np.sqrt(3.0) * omega])
     # the closed loop of one follower on a fixed reference is stable for every c >= 1
     for c in (1.0, 3.0, 30.0):
@@ -352,7 +352,7 @@ def test_reads_only_the_allowed_entries(name, lag):
     np.testing.assert_array_equal(u_full, u_masked)
     assert np.isfinite(u_masked).all()
     if lag is None:
-        # the models.md observer uses position and speed only; a received acceleration serves
+        # the double-integrator observer uses position and speed only; a received acceleration serves
         # only the prediction over the data's age, and where it is NaN that prediction is at
         # constant speed
         own = rx.own.copy()
@@ -406,9 +406,9 @@ def test_cth_policy_and_double_integrator_variant_converge():
     mx = np.abs(np.array(errs)).max(axis=0)
     print(f"\nCTH (7 m + 0.6 s) PF: max {np.round(mx, 3)} final {np.round(np.abs(errs[-1]), 3)}")
     assert np.abs(errs[-1]).max() < 0.05 and mx.max() < 0.3
-    # models.md double-integrator variant: stable, converges, but amplifies along the platoon
+    # double-integrator variant (docs/models/control.md#adaptive-spacing-law): stable, converges, but amplifies along the platoon
     di = AdaptiveSpacingLaw(top, params=AdaptiveLawParams(actuator_lag_s=None))
     _, errs, _, _ = simulate(di, t_end=40.0, dt=0.02, changes=((5.0, 5.0),))
     mx = np.abs(np.array(errs)).max(axis=0)
-    print(f"\ndouble-integrator variant (models.md K): max {np.round(mx, 3)}")
+    print(f"\ndouble-integrator variant (K = [w^2, sqrt 3 w]): max {np.round(mx, 3)}")
     assert np.abs(errs[-1]).max() < 0.05

@@ -5,7 +5,7 @@ import pytest
 from platoon_env._validation import ParameterError
 from platoon_env.control.topology import TOPOLOGY_NAMES, Topology, follower_name
 
-# links per topology for N = 6 as (receiver rank, sender rank), rank 0 = the leader (models.md s. 8)
+# links per topology for N = 6 as (receiver rank, sender rank), rank 0 = the leader (docs/models/control.md#topologies)
 N6 = 6
 
 
