@@ -69,8 +69,9 @@ from .fastmath import _TAN_3PI_8, _TAN_PI_8, ATAN_REDUCED_COEFFS, select_max
 STEEL_SHEAR_MODULUS_PA = 8.4e10
 #: Poisson's ratio of wheel and rail steel [-].
 STEEL_POISSON = 0.28
-#: Documented constant contact semi-axis [m] (a typical value, docs/models/rail.md#polach-creep): a = b = 6 mm, the order
-#: of the Hertz solution for a metro wheel (about 65 kN on a 0.42 m wheel and a 0.3 m rail crown).
+#: Documented constant contact semi-axis [m] (a typical value, docs/models/rail.md#polach-creep):
+#: a = b = 6 mm, the order of the Hertz solution for a metro wheel (about 65 kN on a 0.42 m wheel
+#: and a 0.3 m rail crown).
 CONSTANT_SEMI_AXIS_M = 0.006
 #: Metro wheel rolling radius [m] (docs/models/rail.md#parameters).
 DEFAULT_WHEEL_RADIUS_M = 0.42

@@ -3,9 +3,9 @@
 SI units in every field name. Defaults (tabulated with their sources in
 docs/models/rail.md#parameters): the paper's 53.3 t carriage (length 19 m, bogie centres 12.6 m,
 wheelset spacing 2.2 m) with a wheel radius of 0.42 m and a typical metro mass split and
-suspension. Where a field has a source of its own, its comment names it or the reasoning. The 2D model lumps the two wheels of a
-wheelset: contact stiffness and creep forces are **per wheelset**, Polach is evaluated for one
-wheel with half the wheelset load and doubled.
+suspension. Where a field has a source of its own, its comment names it or the reasoning.
+The 2D model lumps the two wheels of a wheelset: contact stiffness and creep forces are
+**per wheelset**, Polach is evaluated for one wheel with half the wheelset load and doubled.
 """
 from __future__ import annotations
 

@@ -14,9 +14,9 @@ push a stopped train backwards either; inside the band a train on a grade with r
 creeps at a few mm/s instead of being held by A.
 
 Davis: R = A + B v + C v^2 (v in km/h). Metro defaults for a 53.3 t 4-axle carriage
-(docs/models/rail.md#running-resistance): A = 514 N, B = 1.63 N/(km/h), C = 0.120 N/(km/h)^2, 1.41 kN at 80 km/h; the lead
-car's aerodynamic term is 2.5 C. These are the modified Davis formula (AREA; Hay, Railroad
-Engineering, 2nd ed., Wiley 1982), R [lbf/short ton] = 0.6 + 20/w + 0.01 V + K V^2 / (w n),
+(docs/models/rail.md#running-resistance): A = 514 N, B = 1.63 N/(km/h), C = 0.120 N/(km/h)^2,
+1.41 kN at 80 km/h; the lead car's aerodynamic term is 2.5 C. These are the modified Davis
+formula (AREA; Hay, Railroad Engineering, 2nd ed., Wiley 1982), R [lbf/short ton] = 0.6 + 20/w + 0.01 V + K V^2 / (w n),
 w short tons per axle, n axles, V mph, K = 0.07 (conventional equipment), converted to SI for
 W = 58.75 short tons, n = 4: A = 512.7 N, B = 1.624 N/(km/h), C = 0.1202 N/(km/h)^2
 (:meth:`DavisParams.modified_davis` reproduces them for any mass and axle count).
@@ -134,7 +134,8 @@ class DavisParams:
 
     Defaults: metro carriage of 53.3 t on 4 axles (see the module docstring for their
     modified-Davis origin). ``lead_car_c_multiplier`` scales C for the leading car of a train
-    (nose pressure; 2-3x is usual, docs/models/rail.md#running-resistance), validated in [1, 5]. ``static_band_mps`` is the band of
+    (nose pressure; 2-3x is usual, docs/models/rail.md#running-resistance), validated in [1, 5].
+    ``static_band_mps`` is the band of
     :func:`davis_resistance_force_n`, [0, 0.5] m/s.
     """
 

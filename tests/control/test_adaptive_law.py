@@ -406,7 +406,8 @@ def test_cth_policy_and_double_integrator_variant_converge():
     mx = np.abs(np.array(errs)).max(axis=0)
     print(f"\nCTH (7 m + 0.6 s) PF: max {np.round(mx, 3)} final {np.round(np.abs(errs[-1]), 3)}")
     assert np.abs(errs[-1]).max() < 0.05 and mx.max() < 0.3
-    # double-integrator variant (docs/models/control.md#adaptive-spacing-law): stable, converges, but amplifies along the platoon
+    # double-integrator variant (docs/models/control.md#adaptive-spacing-law): stable, converges, but
+    # amplifies along the platoon
     di = AdaptiveSpacingLaw(top, params=AdaptiveLawParams(actuator_lag_s=None))
     _, errs, _, _ = simulate(di, t_end=40.0, dt=0.02, changes=((5.0, 5.0),))
     mx = np.abs(np.array(errs)).max(axis=0)
