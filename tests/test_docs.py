@@ -77,16 +77,38 @@ def test_markdown_links_resolve():
 
 
 def test_nothing_cites_the_external_models_file():
-    offenders = [str(p.relative_to(ROOT)) for p in _tracked_text_files()
-                 if re.search(r"(?<![\w/])models\.md", p.read_text(encoding="utf-8"))]
+    offenders = [
+        str(p.relative_to(ROOT))
+        for p in _tracked_text_files()
+        if re.search(r"(?<![\w/])models\.md", p.read_text(encoding="utf-8"))
+    ]
     assert offenders == []
 
 
 #: units the parameter tables use, to SI
 UNITS = {
-    "": 1.0, "kg": 1.0, "t": 1e3, "m": 1.0, "mm": 1e-3, "kg m²": 1.0, "N": 1.0, "kN": 1e3, "MN": 1e6,
-    "N/m": 1.0, "kN/m": 1e3, "MN/m": 1e6, "N s/m": 1.0, "kN s/m": 1e3, "W": 1.0, "kW": 1e3,
-    "m/s": 1.0, "mm/s": 1e-3, "km/h": 1.0 / 3.6, "m/s²": 1.0, "s": 1.0, "rad/s": 1.0,
+    "": 1.0,
+    "kg": 1.0,
+    "t": 1e3,
+    "m": 1.0,
+    "mm": 1e-3,
+    "kg m²": 1.0,
+    "N": 1.0,
+    "kN": 1e3,
+    "MN": 1e6,
+    "N/m": 1.0,
+    "kN/m": 1e3,
+    "MN/m": 1e6,
+    "N s/m": 1.0,
+    "kN s/m": 1e3,
+    "W": 1.0,
+    "kW": 1e3,
+    "m/s": 1.0,
+    "mm/s": 1e-3,
+    "km/h": 1.0 / 3.6,
+    "m/s²": 1.0,
+    "s": 1.0,
+    "rad/s": 1.0,
 }
 _ROW = re.compile(r"^\|\s*`(\w+)`[^|`]*\|\s*([-+0-9.eE]+)\s*([^|]*?)\s*\|", re.M)
 
