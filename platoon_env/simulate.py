@@ -319,6 +319,76 @@ def make_spacing_controller(name: str, topology, policy):
     return PloegCACC(topology, policy)
 
 
+def _apply_membership_events(pending: list, t: float, x, v, members: list, law, free_speed: dict) -> None:
+    """Apply the joins and leaves due at ``t`` (car driver): the platoon order ``members``, the
+    followers' law and the cars outside the platoon change in place."""
+    while pending and pending[0].time_s <= t + 1e-9:
+        ev = pending.pop(0)
+        if ev.kind == "join":
+            # its rank is where it is: behind the members that are ahead of it
+            rank = sum(1 for m in members if x[m] > x[ev.vehicle])
+            members.insert(rank, ev.vehicle)
+            law.insert_follower(rank - 1)
+            free_speed.pop(ev.vehicle)
+        else:
+            law.remove_follower(members.index(ev.vehicle) - 1)
+            members.remove(ev.vehicle)
+            free_speed[ev.vehicle] = max(v[ev.vehicle] - ev.speed_drop_mps, 0.0)
+
+
+def _follower_demands(law, channel, x, v, accel, m, members: list, free_speed: dict, spacing_m: float, t: float,
+                      control_period_s: float) -> np.ndarray:
+    """Acceleration demands (V - 1,) of the car driver's followers: the spacing law for the
+    members (what they receive through the channel), a speed loop for the cars outside."""
+    from .control import Received
+
+    states = np.stack([x[m], v[m], accel[m]], axis=1)
+    received = Received.from_platoon(states[0], states[1:], law.topology, channel=channel, t_s=t)
+    a_demand = np.empty(len(x))
+    a_demand[m[1:]] = law.step(received, control_period_s)
+    for i, target in free_speed.items():  # cars in the adjacent lane: a speed loop, 0.5 1/s
+        if target is None:  # a joiner approaches its slot: the leader's speed + 0.2 1/s x slot error
+            ahead = min((mm for mm in members if x[mm] > x[i]), key=lambda mm: x[mm], default=0)
+            target = v[0] + float(np.clip(0.2 * (x[ahead] - spacing_m - x[i]), -2.0, 2.0))
+        a_demand[i] = 0.5 * (target - v[i])
+    return a_demand[1:]
+
+
+def _leader_force(plant, cruise, route, emergency, rear_m: float, front_m: float, v_all: np.ndarray,
+                  control_period_s: float, members=None) -> float:
+    """The leader's T/B force [N] of one control period (both drivers): its full brake during an
+    emergency brake, else the platoon-aware cruise control (the limits from its front back to the
+    platoon's rear ``rear_m``, the acceleration every member can follow with its traction reserve
+    on the worst grade along the platoon; ``members`` (V,) bool, default all)."""
+    v0 = float(v_all[0, 0])
+    if emergency.active:
+        return -float(plant.max_brake_force_n(v_all)[0, 0])
+    ceiling = float(plant.accel_ceiling_mps2(route, [rear_m], [front_m], [max(v0, 0.0) * cruise.mode.preview_s], v_all,
+                                             cruise.traction_reserve,
+                                             vehicles=None if members is None else members[None, :])[0])
+    return cruise.force_demand(front_m, v0, control_period_s, rear_m=rear_m, accel_ceiling_mps2=ceiling)
+
+
+def _supervised_actuation(plant, supervision, route, emergency, mode, leader_force: float, a_demand, rear_m, front_m,
+                          v_all, actuator, control_period_s: float, jerk_limit: bool, actuator_lag_s: float):
+    """Speed supervision of every vehicle, then the followers' actuators (both drivers): caps the
+    followers' demands and the leader's force below each vehicle's permitted speed, rate limits
+    (``jerk_limit``) and lags (``actuator_lag_s``) the followers' commands (``actuator``: their
+    ``[command, lag state]``, updated in place). Returns ``(leader_force, delivered (V - 1,))``.
+    In an emergency the followers may brake as hard as their brakes allow, with no jerk limit."""
+    if supervision is not None:
+        cap = supervision.accel_cap_mps2(route, rear_m, front_m, v_all[0])
+        a_demand = np.minimum(a_demand, cap[1:])
+        if not emergency.active:
+            leader_force = min(leader_force, float(plant.feedforward_force_n(cap[None, :1], v_all, slice(0, 1))[0, 0]))
+    actuator[0], delivered, actuator[1] = actuate_acceleration(
+        a_demand, actuator[0], actuator[1], max_accel_mps2=mode.max_accel_mps2,
+        max_decel_mps2=np.inf if emergency.active else mode.max_decel_mps2, period_s=control_period_s,
+        max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit and not emergency.active else None,
+        lag_s=actuator_lag_s)
+    return leader_force, delivered
+
+
 def simulate_car_platoon(
     out_dir: str | Path | None = "runs/car_platoon",
     *,
@@ -381,7 +451,7 @@ def simulate_car_platoon(
     mode's jerk) act on every follower through
     :func:`~platoon_env.control.actuators.actuate_acceleration`, as in the environments.
     """
-    from .control import Received, Topology
+    from .control import Topology
 
     route, car, plant, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
                                                car_length_m, control_period_s, parallel, out_dir)
@@ -399,7 +469,7 @@ def simulate_car_platoon(
     front = car_length_m / 2.0
     n_steps = _n_control_steps(duration_s, control_period_s)
     chunks, predecessors = [], []
-    command, lag_state = np.zeros(n_cars - 1), np.zeros(n_cars - 1)  # the followers' actuators
+    actuator = [np.zeros(n_cars - 1), np.zeros(n_cars - 1)]  # the followers' command and lag state
     free_speed = {}  # cars outside the platoon (adjacent lane): target speed [m/s], None = the leader's
     for i in joiners:
         free_speed[i] = None
@@ -418,54 +488,18 @@ def simulate_car_platoon(
         accel = plant.accel[0]  # what each car broadcasts: its centre of mass's mean over the last period
         if duration_s is None and (body[-1] >= route.length_m or emergency.all_stopped(v)):
             break
-        while pending and pending[0].time_s <= t + 1e-9:
-            ev = pending.pop(0)
-            if ev.kind == "join":
-                # its rank is where it is: behind the members that are ahead of it
-                rank = sum(1 for m in members if x[m] > x[ev.vehicle])
-                members.insert(rank, ev.vehicle)
-                law.insert_follower(rank - 1)
-                free_speed.pop(ev.vehicle)
-            else:
-                law.remove_follower(members.index(ev.vehicle) - 1)
-                members.remove(ev.vehicle)
-                free_speed[ev.vehicle] = max(v[ev.vehicle] - ev.speed_drop_mps, 0.0)
+        _apply_membership_events(pending, t, x, v, members, law, free_speed)
         m = np.asarray(members)
         emergency.update(t, v[0])
-        if emergency.active:
-            leader_force = -float(plant.max_brake_force_n(v_all)[0, 0])
-        else:
-            # platoon-aware leader: the limits from its front back to the last member's rear,
-            # and the reserve of every member's traction on the worst grade along the platoon
-            rear_m = body[m[-1]] - front
-            is_member = np.zeros((1, n_cars), dtype=bool)
-            is_member[0, m] = True
-            ceiling = float(plant.accel_ceiling_mps2(route, [rear_m], [body[0] + front],
-                                                     [max(v[0], 0.0) * mode.preview_s], v_all,
-                                                     cruise.traction_reserve, vehicles=is_member)[0])
-            leader_force = cruise.force_demand(body[0] + front, v[0], control_period_s, rear_m=rear_m,
-                                               accel_ceiling_mps2=ceiling)
-        states = np.stack([x[m], v[m], accel[m]], axis=1)
-        received = Received.from_platoon(states[0], states[1:], law.topology, channel=channel, t_s=t)
-        a_demand = np.empty(n_cars)
-        a_demand[m[1:]] = law.step(received, control_period_s)
-        for i, target in free_speed.items():  # cars in the adjacent lane: a speed loop, 0.5 1/s
-            if target is None:  # a joiner approaches its slot: the leader's speed + 0.2 1/s x slot error
-                ahead = min((mm for mm in members if x[mm] > x[i]), key=lambda mm: x[mm], default=0)
-                target = v[0] + float(np.clip(0.2 * (x[ahead] - spacing_m - x[i]), -2.0, 2.0))
-            a_demand[i] = 0.5 * (target - v[i])
-        a_demand = a_demand[1:]
-        if supervision is not None:
-            cap = supervision.accel_cap_mps2(route, body - front, body + front, v)
-            a_demand = np.minimum(a_demand, cap[1:])
-            if not emergency.active:
-                leader_force = min(leader_force, float(plant.feedforward_force_n(cap[None, :1], v_all, slice(0, 1))[0, 0]))
-        # in an emergency the followers may brake as hard as their brakes allow, with no jerk limit
-        command, a_demand, lag_state = actuate_acceleration(
-            a_demand, command, lag_state, max_accel_mps2=mode.max_accel_mps2,
-            max_decel_mps2=np.inf if emergency.active else mode.max_decel_mps2, period_s=control_period_s,
-            max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit and not emergency.active else None,
-            lag_s=actuator_lag_s)
+        is_member = np.zeros(n_cars, dtype=bool)
+        is_member[m] = True
+        leader_force = _leader_force(plant, cruise, route, emergency, body[m[-1]] - front, body[0] + front, v_all,
+                                     control_period_s, is_member)
+        a_demand = _follower_demands(law, channel, x, v, accel, m, members, free_speed, spacing_m, t,
+                                     control_period_s)
+        leader_force, a_demand = _supervised_actuation(plant, supervision, route, emergency, mode, leader_force,
+                                                       a_demand, body - front, body + front, v_all, actuator,
+                                                       control_period_s, jerk_limit, actuator_lag_s)
         plant.advance(np.array([leader_force]), a_demand[None, :])
         rec = plant.last_records
         chunks.append(rec)
@@ -653,7 +687,7 @@ def simulate_train_platoon(
     fronts = np.arange(n_trains) * n_per
     rears = fronts + n_per - 1
     half = 0.5 * c.length_m
-    command, lag_state = np.zeros(n_trains - 1), np.zeros(n_trains - 1)  # the followers' actuators
+    actuator = [np.zeros(n_trains - 1), np.zeros(n_trains - 1)]  # the followers' command and lag state
     chunks = []
     t = 0.0
     t_wall = time.perf_counter()
@@ -670,28 +704,14 @@ def simulate_train_platoon(
         if duration_s is None and (train_rear[-1] + half >= route.length_m or emergency.all_stopped(v)):
             break
         emergency.update(t, v[0])
-        if emergency.active:
-            leader_force = -float(plant.max_brake_force_n(v_all)[0, 0])
-        else:
-            # platoon-aware leader (see simulate_car_platoon)
-            ceiling = float(plant.accel_ceiling_mps2(route, train_rear[-1:], train_front[:1],
-                                                     [max(v[0], 0.0) * mode.preview_s], v_all,
-                                                     cruise.traction_reserve)[0])
-            leader_force = cruise.force_demand(train_front[0], v[0], control_period_s, rear_m=train_rear[-1],
-                                               accel_ceiling_mps2=ceiling)
+        leader_force = _leader_force(plant, cruise, route, emergency, train_rear[-1], train_front[0], v_all,
+                                     control_period_s)
         states = np.stack([x, v, accel], axis=1)
         received = Received.from_platoon(states[0], states[1:], topo, channel=channel, t_s=t)
         a_demand = law.step(received, control_period_s)
-        if supervision is not None:
-            cap = supervision.accel_cap_mps2(route, train_rear, train_front, v)
-            a_demand = np.minimum(a_demand, cap[1:])
-            if not emergency.active:
-                leader_force = min(leader_force, float(plant.feedforward_force_n(cap[None, :1], v_all, slice(0, 1))[0, 0]))
-        command, a_demand, lag_state = actuate_acceleration(
-            a_demand, command, lag_state, max_accel_mps2=mode.max_accel_mps2,
-            max_decel_mps2=np.inf if emergency.active else mode.max_decel_mps2, period_s=control_period_s,
-            max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit and not emergency.active else None,
-            lag_s=actuator_lag_s)
+        leader_force, a_demand = _supervised_actuation(plant, supervision, route, emergency, mode, leader_force,
+                                                       a_demand, train_rear, train_front, v_all, actuator,
+                                                       control_period_s, jerk_limit, actuator_lag_s)
         plant.advance(np.array([leader_force]), a_demand[None, :])
         chunks.append(plant.last_records)
         t += control_period_s

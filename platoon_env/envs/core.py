@@ -315,9 +315,20 @@ class PlatoonCore:
 
     # ------------------------------------------------------------------ reset
     def reset_platoon(self, b: int, rng: np.random.Generator) -> None:
-        """Start a new episode in platoon ``b`` with the randomisation drawn from ``rng``."""
-        cfg, N, V = self.cfg, self.N, self.V
+        """Start a new episode in platoon ``b`` with the randomisation drawn from ``rng``: draw the
+        episode's conditions, place the vehicles, start the controllers, clear the episode state,
+        observe."""
         self.rngs[b] = rng
+        episode = self._draw_episode(rng)
+        self._place_platoon(b, episode)
+        self._clear_episode_state(b)
+        self._observe(np.array([b]))
+
+    def _draw_episode(self, rng: np.random.Generator) -> dict:
+        """The conditions of one episode drawn from ``rng`` (start, leader drive mode and limit
+        scaling, initial speed and spacing errors, masses, surface, irregularity realisation, V2V
+        delay and loss seed)."""
+        cfg, N, V = self.cfg, self.N, self.V
         plant = self.plant
         L = self.route.length_m
         rear_margin = 10.0 if self.train else 5.0
@@ -353,24 +364,40 @@ class PlatoonCore:
         wet = bool(u_wet < cfg.wet_probability) if cfg.rand("friction") else cfg.friction == "wet"
         k_pool = k_pool_draw
         delay = u_delay if cfg.rand("delay") else cfg.delay_s
-        self.limit_scale[b] = scale
         # initial speed: a fraction of the lower of the limit at the last vehicle and the next one
         k_seg = int(np.searchsorted(self.route.speed_limit_start_m, x_last, "right")) - 1
         v0 = frac * float(np.min(self.route.speed_limit_mps[k_seg:k_seg + 2] * scale))
+        return {"start_m": x_last, "leader_drive_mode": mode_name, "speed_limit_scale": scale,
+                "initial_speed_mps": v0, "initial_spacing_error_m": err0, "mass_factor": mass_f,
+                "friction": "wet" if wet else "dry", "irregularity_index": k_pool, "delay_s": delay,
+                "channel_seed": channel_seed}
+
+    def _place_platoon(self, b: int, ep: dict) -> None:
+        """Platoon ``b``'s vehicles at their start (the last one first, each behind the one
+        ahead at the desired gap plus its initial error), its leader's cruise control, V2V channel
+        and spacing law started afresh."""
+        N, V = self.N, self.V
+        v0, err0 = ep["initial_speed_mps"], ep["initial_spacing_error_m"]
         # carbody positions (trains: front carriages), the last vehicle first, then forwards
         x = np.empty(V)
-        x[-1] = x_last
+        x[-1] = ep["start_m"]
         for i in range(N - 1, -1, -1):  # follower index i has the vehicle ahead at reference index i
-            gap = float(self.policy.desired_gap(v0)) + float(err0[i])
-            x[i] = x[i + 1] + gap
-        plant.reset_platoon(b, x, v0, mass_f, wet, k_pool)
-        plant.reset_leader(self.cruise, b, self.modes[mode_name], limit_scale=scale)
+            x[i] = x[i + 1] + float(self.policy.desired_gap(v0)) + float(err0[i])
+        self.limit_scale[b] = ep["speed_limit_scale"]
+        self.plant.reset_platoon(b, x, v0, ep["mass_factor"], ep["friction"] == "wet", ep["irregularity_index"])
+        self.plant.reset_leader(self.cruise, b, self.modes[ep["leader_drive_mode"]],
+                                limit_scale=ep["speed_limit_scale"])
         if self.channel is not None:
-            self.channel.reset_platoon(b, delay, channel_seed)
+            self.channel.reset_platoon(b, ep["delay_s"], ep["channel_seed"])
         self.law.reset(b)
-        self.episode[b] = {"start_m": x_last, "leader_drive_mode": mode_name, "speed_limit_scale": scale,
-                           "initial_speed_mps": v0, "mass_factor": mass_f.tolist(), "friction": "wet" if wet else "dry",
-                           "irregularity_seed": plant.pool_seeds[k_pool], "delay_s": delay}
+        self.episode[b] = {"start_m": ep["start_m"], "leader_drive_mode": ep["leader_drive_mode"],
+                           "speed_limit_scale": ep["speed_limit_scale"], "initial_speed_mps": v0,
+                           "mass_factor": ep["mass_factor"].tolist(), "friction": ep["friction"],
+                           "irregularity_seed": self.plant.pool_seeds[ep["irregularity_index"]],
+                           "delay_s": ep["delay_s"]}
+
+    def _clear_episode_state(self, b: int) -> None:
+        """Platoon ``b``'s clock, actuators, rewards and flags at the start of an episode."""
         self.t[b] = 0.0
         self.steps[b] = 0
         self.prev_cmd[b] = 0.0
@@ -388,20 +415,25 @@ class PlatoonCore:
         self._update_emergency(np.array([b]))
         for v in self.terms.values():
             v[b] = 0.0
-        self._observe(np.array([b]))
 
     # ------------------------------------------------------------------ observation
     def _observe(self, which: np.ndarray) -> None:
-        """Update observations, spacing errors and gaps of the platoons ``which`` (indices):
-        array operations over them, the V2V channel of all B platoons in one call."""
-        cfg = self.cfg
+        """Update what the platoons ``which`` (indices) receive, their spacing errors, gaps and
+        overspeeds, and their observations: array operations over them, the V2V channel of all B
+        platoons in one call."""
         plant = self.plant
         x = plant.ref_positions()[which]
-        body = plant.body_positions()[which]
-        rear = plant.rear_positions()[which]
         v = plant.speeds()[which]
         a = plant.accel[which]
         states = np.stack([x, v, a], axis=2)  # (b, V, 3)
+        rx, age = self._receive(which, states)
+        self._measure(which, v)
+        self._write_observation(which, x, v, a, rx, age)
+
+    def _receive(self, which: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What each follower of the platoons ``which`` holds from every vehicle ``(b, N, V, 3)``
+        and its age ``(b, N, V)``: the channel's output on the topology's links, the true
+        states elsewhere (own sensors); kept for the law (:meth:`law_accel`)."""
         nb = len(which)
         rx = np.broadcast_to(states[:, None, :, :], (nb, self.N, self.V, 3))
         if self.channel is not None:
@@ -418,17 +450,28 @@ class PlatoonCore:
             age = np.zeros((nb, self.N, self.V))
         self._rx[which] = rx
         self._age[which] = age
-        own_x, own_v, own_a = x[:, 1:], v[:, 1:], a[:, 1:]
-        ahead_rear, ahead_v = rear[:, :-1], v[:, :-1]
-        own_body = body[:, 1:]
-        err = ahead_rear - own_body - self.gap_policy.desired_gap(own_v)
-        gap_rate = ahead_v - own_v
-        self.spacing_error[which] = err
-        self.bumper_gap[which] = ahead_rear - own_body - (plant.L if self.train else cfg.vehicle_length_m)
+        return rx, age
+
+    def _measure(self, which: np.ndarray, v: np.ndarray) -> None:
+        """Spacing errors, bumper gaps, gap rates (range sensor) and overspeeds of the platoons ``which``."""
+        plant = self.plant
+        body = plant.body_positions()[which]
+        rear = plant.rear_positions()[which]
+        own_v = v[:, 1:]
+        self.spacing_error[which] = rear[:, :-1] - body[:, 1:] - self.gap_policy.desired_gap(own_v)
+        self.bumper_gap[which] = rear[:, :-1] - body[:, 1:] - (plant.L if self.train else self.cfg.vehicle_length_m)
+        self.gap_rate[which] = v[:, :-1] - own_v
         rear_m, front_m = (e[which] for e in plant.extent_m())
+        self.overspeed[which] = overspeed_mps(self.route, rear_m, front_m, v, self.limit_scale[which, None])
+
+    def _write_observation(self, which: np.ndarray, x, v, a, rx, age) -> None:
+        """The observation rows of the platoons ``which``, column by column of :attr:`layout`."""
+        cfg = self.cfg
+        plant = self.plant
+        nb = len(which)
+        own_x, own_v, own_a = x[:, 1:], v[:, 1:], a[:, 1:]
+        err, gap_rate = self.spacing_error[which], self.gap_rate[which]
         scale = self.limit_scale[which, None]
-        self.overspeed[which] = overspeed_mps(self.route, rear_m, front_m, v, scale)
-        self.gap_rate[which] = gap_rate
         ps, vs, rvs, acs, ags = (cfg.position_scale_m, cfg.speed_scale_mps, cfg.relative_speed_scale_mps,
                                  cfg.accel_scale_mps2, cfg.age_scale_s)
         col = self._column
@@ -567,9 +610,26 @@ class PlatoonCore:
         return np.where(self.emergency, -plant.max_brake_force_n(v)[:, 0], forces)
 
     def _rewards(self, which: np.ndarray) -> None:
+        """Rewards, collisions and episode ends of the platoons ``which`` after a step."""
+        failed = self.plant.status[which] != 0
+        terms, collided = self._reward_terms(which, failed)
+        reward = -sum(terms.values())
+        # a collision costs its penalty plus every remaining step at the largest per-step cost,
+        # so that ending an episode by crashing never pays more than driving it to its end
+        cfg = self.cfg
+        remaining = np.maximum(self.max_steps - self.steps[which], 0)[:, None]
+        reward = reward - (cfg.collision_penalty + remaining * cfg.max_step_cost) * collided
+        self.rewards[which] = np.where(failed[:, None], 0.0, reward)
+        for k, val in terms.items():
+            self.terms[k][which] = val
+        self.collided[which] = collided
+        self._episode_ends(which, collided, failed)
+
+    def _reward_terms(self, which: np.ndarray, failed: np.ndarray) -> tuple[dict, np.ndarray]:
+        """The weighted per-step cost terms (each (b, N), >= 0) and the collisions of the platoons ``which``."""
         cfg = self.cfg
         # a healthy platoon (the kernel's health check passed) has finite values: sanitise the others only
-        clean = (lambda a, **kw: a) if self._healthy(which) else _finite
+        clean = (lambda a, **kw: a) if not failed.any() else _finite
         err = clean(self.spacing_error[which])
         gap = clean(self.bumper_gap[which], nan=-1.0)
         rel = clean(self.gap_rate[which])
@@ -584,22 +644,15 @@ class PlatoonCore:
             "overspeed": cfg.w_overspeed * np.minimum(
                 (np.maximum(clean(self.overspeed[which, 1:]), 0.0) / cfg.overspeed_scale_mps) ** 2, 100.0),
         }
-        reward = -sum(terms.values())
-        failed = self.plant.status[which] != 0
         # a failed platoon's gaps are not physical (NaN reads as -1): no collision there
         collided = (gap < cfg.min_gap_m) & ~failed[:, None]
-        # a collision costs its penalty plus every remaining step at the largest per-step cost,
-        # so that ending an episode by crashing never pays more than driving it to its end
-        remaining = np.maximum(self.max_steps - self.steps[which], 0)[:, None]
-        reward = reward - (cfg.collision_penalty + remaining * cfg.max_step_cost) * collided
-        reward = np.where(failed[:, None], 0.0, reward)
-        for k, val in terms.items():
-            self.terms[k][which] = val
-        self.rewards[which] = reward
-        self.collided[which] = collided
+        return terms, collided
+
+    def _episode_ends(self, which: np.ndarray, collided: np.ndarray, failed: np.ndarray) -> None:
+        """Termination (a collision) and truncation (time, route end, or a solver failure, which
+        is not an end of the task: flagged in infos) of the platoons ``which``."""
         lead_front = self.plant.body_positions()[which, 0] + self.plant.front_offset_m
         at_end = lead_front >= self.route.length_m - 1.0
-        # a solver failure is not an end of the task: the episode is truncated (flagged in infos)
         term = collided.any(axis=1)
         self.terminated[which] = term
         self.truncated[which] = ~term & ((self.steps[which] >= self.max_steps) | at_end | failed)
