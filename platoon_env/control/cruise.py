@@ -113,9 +113,8 @@ def cruise_law_step(state: dict, mode, v_ref, v_mps, dt_s: float, ceiling_mps2, 
     # conditional integration: no wind-up while a limit is active
     bound = m.integral_term_limit_mps2 / np.maximum(m.ki_per_s2, 1e-9)
     integral = np.where(accel == wanted, np.clip(state["integral"] + err * dt_s, -bound, bound), state["integral"])
-    sel = ... if active is None else active
     for key, value in (("v_command", command), ("previous_error", err), ("integral", integral), ("accel", accel)):
-        state[key][sel] = np.broadcast_to(value, state[key].shape)[sel]
+        np.copyto(state[key], value, where=True if active is None else active)
     return accel
 
 
