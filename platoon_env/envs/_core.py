@@ -980,6 +980,20 @@ class PlatoonCore:
         rear = plant.rear_positions()[b, 1:] - plant.front_offset_m
         return np.minimum(np.asarray(self.route.speed_limit_at(front)), np.asarray(self.route.speed_limit_at(rear)))
 
+    def render_snapshot(self, b: int):
+        """What the renderer draws of platoon ``b`` (:class:`~platoon_env.envs.rendering.RenderSnapshot`):
+        time, each vehicle's extent and speed, the followers' spacing errors, gaps and collisions,
+        the route and the leader's (scaled) limits."""
+        from .rendering import RenderSnapshot
+
+        rear, front = self.plant.extent_m()
+        return RenderSnapshot(
+            time_s=float(self.t[b]), rear_m=_finite(rear[b]).copy(), front_m=_finite(front[b]).copy(),
+            speed_mps=_finite(self.plant.speeds()[b]).copy(), spacing_error_m=_finite(self.spacing_error[b]).copy(),
+            gap_m=_finite(self.bumper_gap[b]).copy(), collided=self.collided[b].copy(), route=self.route,
+            leader_route=self.leader_routes[b], vehicle_height_m=3.5 if self.train else 1.5,
+            numerical_failure=bool(self.plant.status[b] != 0))
+
     # ------------------------------------------------------------------ global state / infos
     def global_state(self, b: int) -> np.ndarray:
         """Centralised-critic state of platoon ``b``: per vehicle (leader first) position relative

@@ -56,19 +56,21 @@ def test_vectorised_car_actuation_equals_scalar():
         assert tuple(float(g[k]) for g in got) == want
 
 
-def test_human_rendering_headless(monkeypatch):
+def test_human_rendering_headless():
     import warnings
 
     import matplotlib
     import matplotlib.pyplot as plt
 
     matplotlib.use("Agg")  # no display here: the human mode draws into a non-interactive figure
-    monkeypatch.setattr(plt, "pause", lambda s: None)
+    plt.close("all")
     env = car_platoon_v0.parallel_env(n_followers=2, episode_length_s=0.5, render_mode="human")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         env.reset(seed=0)
         while env.agents:
             env.step({a: np.zeros(1) for a in env.agents})
-    assert len(env._renderer.t) == 6  # the reset and five steps were recorded
+        frame = env.render()
+    assert frame is None and plt.get_fignums()  # drawn into a pyplot figure, nothing returned
     env.close()
+    assert not plt.get_fignums()
