@@ -43,7 +43,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--delay", type=float, default=0.0, help="V2V communication delay [s]")
     sim.add_argument("--packet-loss", type=float, default=0.0, help="V2V packet-loss probability [0, 1)")
     sim.add_argument("--control-period", type=float, default=0.01, help="control period [s]")
-    sim.add_argument("--dt", type=float, default=1e-4, help="integration step [s]")
+    sim.add_argument("--dt", default="paper",
+                     help="integration step [s], or paper (the paper's 0.1 ms) or training (the family's "
+                          "validated larger step, platoon_env.dynamics.steps)")
     sim.add_argument("--drive-mode", default="normal",
                      help="leader drive mode (cars: eco, normal, sport; trains: normal, fast)")
     sim.add_argument("--actuator-lag", type=float, default=0.0, metavar="S",
@@ -228,6 +230,14 @@ def _run(parser: argparse.ArgumentParser, args) -> int:
         parser.error(f"argument --duration: {args.duration:g} s must be > 0 (or left out: to the route end)")
     if not 0.0 <= args.actuator_lag <= 5.0:
         parser.error(f"argument --actuator-lag: {args.actuator_lag:g} s is outside the allowed range [0, 5] s")
+    from ._validation import ParameterError
+    from .dynamics.steps import resolve_step_s
+
+    try:
+        dt = args.dt if args.dt in ("paper", "training") else float(args.dt)
+        args.dt = resolve_step_s("platoon simulate", "--dt", dt, "train" if args.case == "train" else "car")
+    except (ValueError, ParameterError):
+        parser.error(f"argument --dt: {args.dt!r} is not a step in s, paper or training")
 
     from pathlib import Path
 

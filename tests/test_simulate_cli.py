@@ -158,3 +158,30 @@ def test_bad_input_is_one_line_naming_it_and_exit_2(tmp_path, capsys):
     assert e.value.code == 2 and "argument --duration" in capsys.readouterr().err
     with pytest.raises(FileNotFoundError):  # --debug: the traceback
         main(["--debug", "simulate", "car", "--route", str(tmp_path / "missing.json")])
+
+
+@pytest.mark.parametrize("case, dt, want", [("car", "paper", 1e-4), ("car", "training", "car"),
+                                            ("train", "training", "train"), ("car", "2.5e-4", 2.5e-4)])
+def test_cli_dt_accepts_a_step_or_a_named_one(monkeypatch, tmp_path, case, dt, want):
+    import platoon_env.simulate as simulate
+    from platoon_env.cli import main
+    from platoon_env.dynamics.steps import NAMED_STEPS_S
+
+    seen = {}
+
+    def fake_run(out, **kw):  # the driver itself is tested elsewhere: only what --dt resolves to
+        seen["dt_s"] = kw["dt_s"]
+        raise SystemExit(0)
+
+    monkeypatch.setattr(simulate, f"simulate_{case}_platoon", fake_run)
+    with pytest.raises(SystemExit):
+        main(["simulate", case, "--dt", dt, "--quiet", "--out", str(tmp_path)])
+    assert seen["dt_s"] == (NAMED_STEPS_S[want]["training"] if isinstance(want, str) else want)
+
+
+def test_cli_dt_rejects_other_names(capsys):
+    from platoon_env.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "car", "--dt", "fast"])
+    assert e.value.code == 2 and "argument --dt: 'fast'" in capsys.readouterr().err

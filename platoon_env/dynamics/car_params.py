@@ -16,6 +16,14 @@ from .._validation import ParameterError, check_choice, check_nonnegative, check
 from .slip_control import SlipControlParams
 from .tyre import SURFACES, SIMPLE_SURFACE_BCDE, MagicFormulaParams, slip_stiffness_n
 
+#: the paper's integration step for cars [s] (the simulation driver's default)
+CAR_PAPER_STEP_S = 1e-4
+#: validated training step for cars [s]: the largest step that divides the control period and keeps
+#: the paper's car case (default CarParams, PF, built-in road) within 2 % of the 0.1 ms run on max
+#: and RMS spacing error and on every tyre's RMS longitudinal force (``bench/car_step_validation.py``,
+#: the README's car step table). ``dt_s="training"`` in the env configs.
+CAR_TRAINING_STEP_S = 1.25e-3
+
 
 @dataclass(frozen=True)
 class CarParams:

@@ -360,6 +360,13 @@ def carriage_step_bound_s(carriage: RailCarriageParams, coupler: DraftGearParams
     return best
 
 
+#: the paper's integration step for trains [s] (the simulation driver's default)
+RAIL_PAPER_STEP_S = 1e-4
+#: validated training step for trains [s]: within 2 % of the 0.1 ms run on the train case
+#: (``bench/rail_step_validation.py``, the README's rail step paragraph). ``dt_s="training"``.
+RAIL_TRAINING_STEP_S = 6.25e-4
+
+
 def check_rail_step(train: TrainParams, dt_s: float) -> None:
     bound, mode = carriage_step_bound_s(train.carriage, train.coupler)
     if not (0.0 < dt_s <= bound):
@@ -369,5 +376,6 @@ def check_rail_step(train: TrainParams, dt_s: float) -> None:
 
 
 __all__ = ["RailCarriageParams", "TractionEnvelope", "TrainParams", "ForceSplit", "distribute_train_force",
-           "contact_constants", "carriage_step_bound_s", "check_rail_step", "METRO_TRACTION",
+           "contact_constants", "carriage_step_bound_s", "check_rail_step", "METRO_TRACTION", "RAIL_PAPER_STEP_S",
+           "RAIL_TRAINING_STEP_S",
            "METRO_DYNAMIC_BRAKE", "polach_initial_slope_n"]

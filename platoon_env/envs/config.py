@@ -68,8 +68,10 @@ class PlatoonEnvConfig:
     #: control period of the agents [s]; the RL default is 0.1 s (10 Hz, the rate of typical
     #: CACC implementations and of PPO-friendly horizons); the simulation driver uses 0.01 s
     control_period_s: float = 0.1
-    #: dynamics integration step [s] (0.1 ms: the stiff tyre/contact modes need it)
-    dt_s: float = 1e-4
+    #: dynamics integration step [s], or "paper" (0.1 ms, the paper's step) or "training" (the
+    #: family's validated larger step: cars ``CAR_TRAINING_STEP_S``, trains 0.625 ms
+    #: ``RAIL_TRAINING_STEP_S``); a name is resolved to its number at construction
+    dt_s: Any = 1e-4
     #: sampling interval of the dynamics records of a step [s] (None: one per control period);
     #: evaluation sets 0.01 s for ride comfort (``PlatoonCore.vertical_accel_last_step``)
     record_interval_s: float | None = None
@@ -200,7 +202,10 @@ class PlatoonEnvConfig:
         check_range(o, "delay_s", self.delay_s, 0.0, 2.0, unit="s")
         check_range(o, "packet_loss", self.packet_loss, 0.0, 1.0, hi_open=True)
         check_range(o, "beacon_period_s", self.beacon_period_s, 0.0, 2.0, unit="s")
-        check_range(o, "dt_s", self.dt_s, 1e-6, 1e-3, unit="s")
+        from ..dynamics.steps import resolve_step_s
+
+        object.__setattr__(self, "dt_s", resolve_step_s(o, "dt_s", self.dt_s, "car" if self._ROAD else "train"))
+        check_range(o, "dt_s", self.dt_s, 1e-6, self._max_step_s(), unit="s")
         from ..control.actuators import check_actuator_lag
 
         check_actuator_lag(o, self.actuator_lag_s)
@@ -264,6 +269,10 @@ class PlatoonEnvConfig:
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{o}.{name} = {getattr(self, name)!r} must be True or False")
 
+    def _max_step_s(self) -> float:
+        """Upper end of the allowed ``dt_s`` [s]; each vehicle's own stability check follows."""
+        return 1e-3
+
     @property
     def max_step_cost(self) -> float:
         """The largest cost one follower can get in one step: every term at its cap (100 after
@@ -293,6 +302,14 @@ class CarPlatoonConfig(PlatoonEnvConfig):
 
     #: the car (None: CarParams())
     car: Any = None
+
+    def _max_step_s(self) -> float:
+        # the car's explicit stability bound (1.6 ms for the default car); a car that is not a
+        # CarParams is reported when the env builds its plant
+        from ..dynamics import CarParams
+
+        car = self.car if isinstance(self.car, CarParams) else CarParams()
+        return car.stability_step_bound_s()[0]
 
 
 @dataclass(frozen=True)
