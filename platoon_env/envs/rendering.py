@@ -152,6 +152,11 @@ class PlatoonRenderer:
         self._err_range = 0.5
         self._window = None
         self._background = None
+        # every full draw (ours, or a GUI window's after a resize) refreshes the cached background
+        fig.canvas.mpl_connect("draw_event", self._capture_background)
+
+    def _capture_background(self, _event) -> None:
+        self._background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
 
     def _choose_view(self, snap: RenderSnapshot, v_max_mps: float) -> None:
         """Fix the axes' limits for the coming frames and redraw the cached background."""
@@ -167,8 +172,7 @@ class PlatoonRenderer:
         ax_speed.set_xlim(lo, hi)
         ax_speed.set_ylim(0.0, 1.15 * v_max_mps * 3.6)
         ax_err.set_ylim(-self._err_range, self._err_range)
-        self.fig.canvas.draw()
-        self._background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
+        self.fig.canvas.draw()  # the draw event caches the background
 
     def render(self, env):
         snap = env.core.render_snapshot(self.platoon)
