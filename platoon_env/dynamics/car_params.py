@@ -21,7 +21,9 @@ CAR_PAPER_STEP_S = 1e-4
 #: validated training step for cars [s]: the largest step that divides the control period and keeps
 #: the paper's car case (default CarParams, PF, built-in road) within 2 % of the 0.1 ms run on max
 #: and RMS spacing error and on every tyre's RMS longitudinal force (``bench/car_step_validation.py``,
-#: the README's car step table). ``dt_s="training"`` in the env configs.
+#: the README's car step table), also wet and on the hard example road. PF only: with the other
+#: topologies the last cars' rear-tyre force RMS departs by more than 2 % (PLF already at 0.2 ms,
+#: the others measured at 1.25 ms; the README's figures). ``dt_s="training"`` in the env configs.
 CAR_TRAINING_STEP_S = 1.25e-3
 
 

@@ -69,8 +69,8 @@ class PlatoonEnvConfig:
     #: CACC implementations and of PPO-friendly horizons); the simulation driver uses 0.01 s
     control_period_s: float = 0.1
     #: dynamics integration step [s], or "paper" (0.1 ms, the paper's step) or "training" (the
-    #: family's validated larger step: cars ``CAR_TRAINING_STEP_S``, trains 0.625 ms
-    #: ``RAIL_TRAINING_STEP_S``); a name is resolved to its number at construction
+    #: family's validated larger step: cars ``CAR_TRAINING_STEP_S``, validated for the PF topology
+    #: only, trains ``RAIL_TRAINING_STEP_S``); a name is resolved to its number at construction
     dt_s: Any = 1e-4
     #: sampling interval of the dynamics records of a step [s] (None: one per control period);
     #: evaluation sets 0.01 s for ride comfort (``PlatoonCore.vertical_accel_last_step``)

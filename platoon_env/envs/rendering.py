@@ -7,8 +7,8 @@ platoon's own frame (positions relative to the leader's front, elevations relati
 under it, the last ``history_s`` seconds of spacing error), so that the axes, ticks and labels
 stay fixed: they are drawn once into a cached background, and each frame only restores that
 background and redraws the moving artists (vehicles, road, limit profile, traces, labels) on the
-Agg canvas (blitting). ``bench/bench_render.py`` measures it: about 5 ms per 800 x 500 frame
-against about 200 ms for a full redraw (the README's benchmark table has the figures). The
+Agg canvas (blitting). ``bench/bench_render.py`` measures it: 3-6 ms of CPU per 800 x 500 frame
+against 150-180 ms for a full redraw (the README's rendering table has the figures). The
 background is redrawn only when the view must change (a vehicle leaves the window, a spacing
 error leaves the error axis' range).
 
@@ -218,7 +218,7 @@ class PlatoonRenderer:
             labels.append((f"{'L' if k == 0 else k} {snap.speed_mps[k] * 3.6:.0f} km/h", 0.5 * (rear[k] + front[k]),
                            max(z_r[k], z_f[k]) + 1.3 * hgt, "bottom", _BLACK))
         for i in range(snap.gap_m.size):
-            labels.append((f"{snap.gap_m[i]:.1f}m", 0.5 * (front[i + 1] + rear[i]), min(z_r[i], z_f[i + 1]) - 0.5,
+            labels.append((f"{snap.gap_m[i]:.1f} m", 0.5 * (front[i + 1] + rear[i]), min(z_r[i], z_f[i + 1]) - 0.5,
                            "top", _GREY))
         grade = float(route.grade_at(lead)) * 100.0
         limit = float(snap.leader_route.speed_limit_at(lead)) * 3.6
@@ -240,8 +240,9 @@ class PlatoonRenderer:
 
         for a in self._animated:
             self.fig.draw_artist(a)
-        # the labels change every frame: Agg lays out and rasterises a matplotlib text artist
-        # anew each time (about 1 ms each), so they are stamped from a glyph atlas instead
+        # the labels change every frame: as matplotlib text artists Agg lays each out and
+        # rasterises it anew (most of a frame's time in the profile), so they are stamped from
+        # a glyph atlas instead
         buf = np.asarray(canvas.buffer_rgba())
         ax_side = self.axes[0]
         clip = _pixel_box(ax_side, buf.shape[0])
