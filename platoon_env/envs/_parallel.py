@@ -9,12 +9,13 @@ from pettingzoo import ParallelEnv
 from .._validation import ParameterError, check_choice
 from ..control import follower_name
 from .core import PlatoonCore, check_actions
+from .rendering import RenderingMixin
 from .config import PlatoonEnvConfig
 
 RENDER_MODES = ("human", "rgb_array")
 
 
-class PlatoonParallelEnv(ParallelEnv):
+class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
     """Common implementation; see :class:`~platoon_env.envs.car_platoon.CarPlatoonParallelEnv`."""
 
     config_class: type[PlatoonEnvConfig] = PlatoonEnvConfig
@@ -44,11 +45,7 @@ class PlatoonParallelEnv(ParallelEnv):
         self.state_space = spaces.Box(-clip, clip, (self.core.state_dim,), np.float32)
         self._np_random: np.random.Generator | None = None
         self._np_random_seed = None
-        self._renderer = None
-        if render_mode is not None:
-            from .rendering import PlatoonRenderer
-
-            self._renderer = PlatoonRenderer(render_mode)
+        self._init_rendering(render_mode)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -80,10 +77,7 @@ class PlatoonParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         obs = self._obs()
         infos = dict(zip(self.agents, self.core.agent_infos(0)))
-        if self._renderer is not None:
-            self._renderer.reset(self)
-        if self.render_mode == "human":
-            self.render()
+        self._render_reset()
         return obs, infos
 
     def _obs(self) -> dict:
@@ -124,10 +118,7 @@ class PlatoonParallelEnv(ParallelEnv):
         truncations = {a: trunc for a in self.agents}
         all_infos = core.agent_infos(0)
         infos = {a: all_infos[self._index[a]] for a in self.agents}
-        if self._renderer is not None:
-            self._renderer.record(self)
-        if self.render_mode == "human":
-            self.render()
+        self._render_step()
         if term or trunc:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
@@ -136,25 +127,3 @@ class PlatoonParallelEnv(ParallelEnv):
         """Global state for centralised critics (see :meth:`PlatoonCore.global_state`)."""
         return self.core.global_state(0)
 
-    def render(self):
-        if self.render_mode is None:
-            return None
-        from .rendering import PlatoonRenderer
-
-        if self._renderer is None:
-            self._renderer = PlatoonRenderer(self.render_mode)
-            self._renderer.reset(self)
-        return self._renderer.render(self)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-    def __getstate__(self):
-        d = self.__dict__.copy()
-        if d.get("_renderer") is not None:
-            from .rendering import PlatoonRenderer
-
-            d["_renderer"] = PlatoonRenderer(self.render_mode)  # figures are not pickled; history restarts
-        return d

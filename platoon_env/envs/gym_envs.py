@@ -14,6 +14,7 @@ from gymnasium import spaces
 from .._validation import ParameterError, check_choice, check_range
 from ..control import follower_name
 from .core import PlatoonCore, check_actions
+from .rendering import RenderingMixin
 from .car_platoon import _COMMON_DOC
 from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
 
@@ -47,7 +48,7 @@ def single_platoon_spaces(core: PlatoonCore, obs_clip: float, learner: int | Non
             spaces.Box(-1.0, 1.0, (n,), np.float32))
 
 
-class _PlatoonGymEnv(gym.Env):
+class _PlatoonGymEnv(RenderingMixin, gym.Env):
     config_class: type[PlatoonEnvConfig] = PlatoonEnvConfig
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
@@ -67,11 +68,7 @@ class _PlatoonGymEnv(gym.Env):
         self.learner = None if learning_follower is None else learner_index(owner, learning_follower, n)
         self.observation_space, self.action_space = single_platoon_spaces(
             self.core, float(self.config.obs_clip), self.learner)
-        self._renderer = None
-        if render_mode is not None:
-            from .rendering import PlatoonRenderer
-
-            self._renderer = PlatoonRenderer(render_mode)
+        self._init_rendering(render_mode)
 
     @property
     def observation_names(self) -> list[str]:
@@ -95,8 +92,7 @@ class _PlatoonGymEnv(gym.Env):
         super().reset(seed=seed)
         self._law_cache = None
         self.core.reset_platoon(0, self.np_random)
-        if self._renderer is not None:
-            self._renderer.reset(self)
+        self._render_reset()
         if self.render_mode == "human":
             self.render()
         return self._obs(), self._info()
@@ -118,8 +114,7 @@ class _PlatoonGymEnv(gym.Env):
                 acts[self.learner] = a[0]
         core.step(demand[None, :], actions=acts[None, :])
         reward = float(core.rewards[0].sum() if self.learner is None else core.rewards[0, self.learner])
-        if self._renderer is not None:
-            self._renderer.record(self)
+        self._render_step()
         if self.render_mode == "human":
             self.render()
         return self._obs(), reward, bool(core.terminated[0]), bool(core.truncated[0]), self._info()
@@ -147,22 +142,6 @@ class _PlatoonGymEnv(gym.Env):
     def state(self) -> np.ndarray:
         return self.core.global_state(0)
 
-    def render(self):
-        if self._renderer is None:
-            return None
-        return self._renderer.render(self)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-
-    def __getstate__(self):
-        d = self.__dict__.copy()
-        if d.get("_renderer") is not None:
-            from .rendering import PlatoonRenderer
-
-            d["_renderer"] = PlatoonRenderer(self.render_mode)
-        return d
 
 
 _GYM_DOC = """

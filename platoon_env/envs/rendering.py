@@ -277,6 +277,58 @@ def _pixel_box(ax, height_px: int) -> tuple[int, int, int, int]:
     return int(b.x0), int(height_px - b.y1), int(np.ceil(b.x1)), int(np.ceil(height_px - b.y0))
 
 
+class RenderingMixin:
+    """The one render / close / pickle implementation of the three front ends (the PettingZoo
+    parallel env, the Gymnasium env and the batched vector env): a :class:`PlatoonRenderer`
+    built lazily in ``render_mode`` (the vector env renders sub-environment 0 as ``rgb_array``),
+    reset with each episode, fed each step, closed with the env; figures are not pickled (a
+    copy gets a fresh renderer whose history restarts)."""
+
+    render_mode: str | None
+    _renderer: PlatoonRenderer | None = None
+    #: the mode the renderer draws in (None: the env's render_mode)
+    _renderer_mode: str | None = None
+
+    def _init_rendering(self, render_mode: str | None, renderer_mode: str | None = None, eager: bool = True) -> None:
+        self._renderer = None
+        self._renderer_mode = renderer_mode
+        if render_mode is not None and eager:
+            self._renderer = PlatoonRenderer(renderer_mode or render_mode)
+
+    def _render_reset(self) -> None:
+        if self._renderer is not None:
+            self._renderer.reset(self)
+        if self.render_mode == "human":
+            self.render()
+
+    def _render_step(self) -> None:
+        if self._renderer is not None:
+            self._renderer.record(self)
+        if self.render_mode == "human":
+            self.render()
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            self._renderer = PlatoonRenderer(self._renderer_mode or self.render_mode)
+            self._renderer.reset(self)
+        return self._renderer.render(self)
+
+    def _close_rendering(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def close(self) -> None:
+        self._close_rendering()
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d["_renderer"] = None  # figures are not pickled; render() builds a fresh one
+        return d
+
+
 class _GlyphAtlas:
     """Monospaced glyphs rasterised once by matplotlib (DejaVu Sans Mono, bundled with it),
     stamped into an RGBA buffer by alpha blending: a label costs tens of microseconds."""

@@ -17,6 +17,7 @@ from gymnasium.vector.utils import batch_space
 from .._validation import ParameterError
 from ..control import follower_name
 from .core import PlatoonCore, check_actions
+from .rendering import RenderingMixin
 from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
 from .gym_envs import _config, learner_index, single_platoon_spaces
 
@@ -24,7 +25,7 @@ from .gym_envs import _config, learner_index, single_platoon_spaces
 INFO_KEYS = ("spacing_error_m", "gap_m")
 
 
-class PlatoonVectorEnv(VectorEnv):
+class PlatoonVectorEnv(RenderingMixin, VectorEnv):
     """B platoons stepped together; see the module docstring.
 
     Args:
@@ -63,7 +64,8 @@ class PlatoonVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._renderer = None
+        # the vector env renders sub-environment 0, as an rgb_array (built on the first render())
+        self._init_rendering(render_mode, renderer_mode="rgb_array", eager=False)
 
     # ------------------------------------------------------------------
     def _obs(self) -> np.ndarray:
@@ -104,8 +106,7 @@ class PlatoonVectorEnv(VectorEnv):
                 self._rngs[b], _ = seeding.np_random(seeds[b])
             self.core.reset_platoon(int(b), self._rngs[b])
         self._autoreset[mask] = False
-        if self._renderer is not None:
-            self._renderer.reset(self)
+        self._render_reset()
         return self._obs(), self._infos()
 
     def step(self, actions):
@@ -150,27 +151,14 @@ class PlatoonVectorEnv(VectorEnv):
         terminated[restart] = False
         truncated[restart] = False
         self._autoreset = terminated | truncated
-        if self._renderer is not None:
-            self._renderer.record(self)
+        self._render_step()
         return self._obs(), rewards.astype(np.float64), terminated, truncated, self._infos()
 
-    def render(self):
-        if self.render_mode is None:
-            return None
-        from .rendering import PlatoonRenderer
-
-        if self._renderer is None:
-            self._renderer = PlatoonRenderer("rgb_array")
-            self._renderer.reset(self)
-        return self._renderer.render(self)
+    # Gymnasium's close (which calls close_extras), not the mixin's
+    close = VectorEnv.close
 
     def close_extras(self, **kwargs) -> None:
-        self._renderer = None
-
-    def __getstate__(self):
-        d = self.__dict__.copy()
-        d["_renderer"] = None
-        return d
+        self._close_rendering()
 
 
 class CarPlatoonVectorEnv(PlatoonVectorEnv):
