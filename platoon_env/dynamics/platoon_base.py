@@ -72,9 +72,17 @@ def checked_inputs(shape: tuple[int, int], signed, signed_name: str, nonnegative
 
 def profile_height_m(table: np.ndarray, dx_m: float, x_m, column: int = 0) -> np.ndarray:
     """Height of a kernel road/track table's irregularity column at route positions ``x_m``,
-    interpolated linearly as the kernels do (clamped at the ends)."""
-    grid = np.arange(table.shape[0]) * dx_m
-    return np.interp(np.asarray(x_m, dtype=float), grid, table[:, column])
+    interpolated linearly as the kernels do (clamped at the ends). Reads two rows per position
+    (no grid of the whole table is built: a reset touches a few points of a 10 km table)."""
+    x = np.asarray(x_m, dtype=float)
+    n = table.shape[0]
+    u = np.clip(x / dx_m, 0.0, n - 1.0)
+    i = np.minimum(np.floor(u).astype(np.int64), n - 2) if n > 1 else np.zeros(u.shape, dtype=np.int64)
+    w = u - i
+    col = table[:, column]
+    if n == 1:
+        return np.broadcast_to(col[0], x.shape).astype(float)
+    return col[i] * (1.0 - w) + col[i + 1] * w
 
 
 class TablePoolMixin:
