@@ -13,6 +13,7 @@ import time
 
 from platoon_env.control import TOPOLOGY_NAMES
 from platoon_env.route.examples import hard_road, hard_track
+from platoon_env.dynamics.rail_params import RAIL_TRAINING_STEP_S
 from platoon_env.simulate import simulate_car_platoon, simulate_train_platoon
 
 
@@ -34,7 +35,7 @@ def main() -> None:
                 s = simulate_car_platoon(None, route=route, topology=topology, seed=7, supervision=sup, progress=False)
             else:
                 route = hard_track()
-                s = simulate_train_platoon(None, route=route, topology=topology, seed=7, dt_s=6.25e-4,
+                s = simulate_train_platoon(None, route=route, topology=topology, seed=7, dt_s=RAIL_TRAINING_STEP_S,
                                            supervision=sup, progress=False)
             over = " ".join(f"{o:.2f}" for o in s["max_overspeed_mps"])
             print(f"| {family} | {route.name} | {topology} | {over} | {max(s['max_abs_spacing_error_m']):.3f} | "
