@@ -77,7 +77,7 @@ def rank_run(case: str, parallel: str | None, duration_s: float, repeats: int) -
         if every is not None:
             parallel = MPIOptions("carriages", every)
     run = _driver(kind)
-    walls, steps = [], []
+    walls = []
     master_compute, master_wait, worker_compute, master_exchange = [], [], [], []
     for _ in range(repeats):
         summary = run(None, duration_s=duration_s, progress=False, parallel=parallel, **kwargs)

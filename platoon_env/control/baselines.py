@@ -79,7 +79,8 @@ class _Follower:
             raise ParameterError(f"{self.name}: received must be a Received, got {type(received).__name__}")
         if received.n_followers != self.n_followers:
             raise ParameterError(
-                f"{self.name}: received data for {received.n_followers} followers, the controller has {self.n_followers}"
+                f"{self.name}: received data for {received.n_followers} followers, "
+                f"the controller has {self.n_followers}"
             )
         return received
 
@@ -108,7 +109,7 @@ class _Follower:
     def insert_follower(self, index: int, topology: Topology | None = None) -> None:
         """A follower joins at ``index``; the topology becomes ``topology`` or, by default,
         ``self.topology.with_follower_inserted(index)``."""
-        i = Topology._check_index("index", index, self.n_followers)
+        i = Topology.check_index("index", index, self.n_followers)
         new = topology if topology is not None else self.topology.with_follower_inserted(i)
         if new.n_followers != self.n_followers + 1:
             raise ParameterError(f"{self.name}.insert_follower: the new topology must have {self.n_followers + 1} followers")
@@ -117,7 +118,7 @@ class _Follower:
 
     def remove_follower(self, index: int, topology: Topology | None = None) -> None:
         """The follower at ``index`` leaves."""
-        i = Topology._check_index("index", index, self.n_followers - 1)
+        i = Topology.check_index("index", index, self.n_followers - 1)
         new = topology if topology is not None else self.topology.with_follower_removed(i)
         if new.n_followers != self.n_followers - 1:
             raise ParameterError(f"{self.name}.remove_follower: the new topology must have {self.n_followers - 1} followers")
@@ -241,7 +242,8 @@ class PathCACC(_Follower):
         if missing.size:
             raise ParameterError(
                 f"PathCACC: {follower_name(missing[0])} must receive from the leader (PathCACC feeds the leader's "
-                f"speed and acceleration forward); topology {topology.name!r} does not provide it (use PLF, BDL or TPLF)"
+                f"speed and acceleration forward); topology {topology.name!r} does not provide it "
+                "(use PLF, BDL or TPLF)"
             )
 
     def step(self, received: Received, dt: float) -> np.ndarray:

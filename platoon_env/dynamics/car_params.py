@@ -1,7 +1,8 @@
 """Parameters of the 2D car (longitudinal-vertical-pitch half car): one source of truth.
 
-Every field is SI and named with its unit. Defaults are those of ``shared/reference/models.md``
-section 6 (a 2.2 t car, wheelbase 2.85 m) unless the field's comment names another source.
+Every field is SI and named with its unit. Defaults: the paper's 2.2 t car with a 2.85 m wheelbase
+and typical passenger-car values, tabulated with their sources in docs/models/car.md#parameters;
+a field's comment names its source where it has one of its own.
 The 2D model lumps the two tyres of an axle into one "wheel": stiffnesses, dampings and spin
 inertias are **per axle** unless the name says ``per_tyre``.
 """
@@ -15,6 +16,16 @@ import numpy as np
 from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
 from .slip_control import SlipControlParams
 from .tyre import SURFACES, SIMPLE_SURFACE_BCDE, MagicFormulaParams, slip_stiffness_n
+
+#: the paper's integration step for cars [s] (the simulation driver's default)
+CAR_PAPER_STEP_S = 1e-4
+#: validated training step for cars [s]: the largest step that divides the control period and keeps
+#: the paper's car case (default CarParams, PF, built-in road) within 2 % of the 0.1 ms run on max
+#: and RMS spacing error and on every tyre's RMS longitudinal force (``bench/car_step_validation.py``,
+#: the README's car step table), also wet and on the hard example road. PF only: with the other
+#: topologies the last cars' rear-tyre force RMS departs by more than 2 % (PLF already at 0.2 ms,
+#: the others measured at 1.25 ms; the README's figures). ``dt_s="training"`` in the env configs.
+CAR_TRAINING_STEP_S = 1.25e-3
 
 
 @dataclass(frozen=True)
@@ -230,7 +241,7 @@ class CarParams:
         if braking:
             return mu[0] * loads[0] + mu[1] * loads[1]
         shares = (self.front_drive_share, 1.0 - self.front_drive_share)
-        return sum(m * f for m, f, s in zip(mu, loads, shares) if s > 0.0)
+        return sum(m * f for m, f, s in zip(mu, loads, shares, strict=True) if s > 0.0)
 
     def running_resistance_n(self, speed_mps):
         """Rolling plus aerodynamic resistance on a level road [N] (magnitude; array-friendly)."""

@@ -1,11 +1,11 @@
 """Parameters of metro carriages and trains (2D: x, z, pitch for every body): one source of truth.
 
-SI units in every field name. Defaults follow ``shared/reference/models.md`` (sections 1, 5-7):
-the paper's 53.3 t carriage (length 19 m, bogie centres 12.6 m, wheelset spacing 2.2 m, wheel
-radius 0.42 m) with the mass split and suspension of section 6. Where models.md is silent the
-field's comment names the source or the reasoning. The 2D model lumps the two wheels of a
-wheelset: contact stiffness and creep forces are **per wheelset**, Polach is evaluated for one
-wheel with half the wheelset load and doubled.
+SI units in every field name. Defaults (tabulated with their sources in
+docs/models/rail.md#parameters): the paper's 53.3 t carriage (length 19 m, bogie centres 12.6 m,
+wheelset spacing 2.2 m) with a wheel radius of 0.42 m and a typical metro mass split and
+suspension. Where a field has a source of its own, its comment names it or the reasoning.
+The 2D model lumps the two wheels of a wheelset: contact stiffness and creep forces are
+**per wheelset**, Polach is evaluated for one wheel with half the wheelset load and doubled.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ class RailCarriageParams:
     bogie_centre_spacing_m: float = 12.6  #: (paper)
     wheelset_spacing_m: float = 2.2  #: within a bogie (paper)
     wheel_radius_m: float = 0.42  #: (paper)
-    carbody_mass_kg: float = 40700.0  #: 53.3 t in service = 40.7 + 2 x 3.3 + 4 x 1.5 (models.md)
+    carbody_mass_kg: float = 40700.0  #: 53.3 t in service = 40.7 + 2 x 3.3 + 4 x 1.5 (docs/models/rail.md#parameters)
     carbody_pitch_inertia_kgm2: float = 1.5e6
     bogie_mass_kg: float = 3300.0
     bogie_pitch_inertia_kgm2: float = 1800.0
@@ -42,13 +42,13 @@ class RailCarriageParams:
     bogie_cg_height_m: float = 0.60
     secondary_height_m: float = 0.90  #: air-spring / traction-rod level above the rail
     coupler_height_m: float = 0.72  #: coupler centre line above the rail (metro automatic couplers)
-    primary_vertical_stiffness_npm: float = 2.0e6  #: per wheelset (models.md)
+    primary_vertical_stiffness_npm: float = 2.0e6  #: per wheelset (typical, docs/models/rail.md#parameters)
     primary_vertical_damping_nspm: float = 17e3
     #: Axlebox longitudinal guidance per wheelset; 10-20 MN/m is typical for a metro bogie
     #: (Iwnicki, Handbook of Railway Vehicle Dynamics, ch. 4).
     primary_longitudinal_stiffness_npm: float = 12e6
     primary_longitudinal_damping_nspm: float = 20e3
-    secondary_vertical_stiffness_npm: float = 0.6e6  #: per bogie (models.md)
+    secondary_vertical_stiffness_npm: float = 0.6e6  #: per bogie (typical, docs/models/rail.md#parameters)
     secondary_vertical_damping_nspm: float = 44e3
     #: Traction rod (bogie-carbody longitudinal link) with its rubber bushes, per bogie.
     secondary_longitudinal_stiffness_npm: float = 5e6
@@ -134,17 +134,19 @@ class TractionEnvelope:
             check_range(o, "cutoff_speed_mps", self.cutoff_speed_mps, self.base_speed_mps, None, unit="m/s")
         check_range(o, "fade_speed_mps", self.fade_speed_mps, 0.0, self.base_speed_mps, unit="m/s")
 
-    def force_n(self, speed_mps: float) -> float:
-        v = abs(float(speed_mps))
-        if v > self.cutoff_speed_mps:
-            return 0.0
-        f = self.max_force_n if v <= self.base_speed_mps else self.max_force_n * self.base_speed_mps / v
-        if self.fade_speed_mps > 0.0 and v < self.fade_speed_mps:
-            f *= v / self.fade_speed_mps
-        return f
+    def force_n(self, speed_mps):
+        """Force [N] at ``speed_mps`` (a float, or an array of speeds: vectorised)."""
+        v = np.abs(np.asarray(speed_mps, dtype=float))
+        # constant power above the base speed (the max keeps the unused branch finite at v = 0)
+        f = np.where(v <= self.base_speed_mps, self.max_force_n,
+                     self.max_force_n * self.base_speed_mps / np.maximum(v, self.base_speed_mps))
+        if self.fade_speed_mps > 0.0:
+            f = np.where(v < self.fade_speed_mps, f * v / self.fade_speed_mps, f)
+        f = np.where(v > self.cutoff_speed_mps, 0.0, f)
+        return float(f) if f.ndim == 0 else f
 
 
-#: Metro defaults (models.md section 7): 6 cars of 53.3 t, 4 motored, 1.0 m/s^2 at starting
+#: Metro defaults (docs/models/rail.md#traction-and-brakes): 6 cars of 53.3 t, 4 motored, 1.0 m/s^2 at starting
 #: including a rotating-mass factor of 1.08: 1.08 * 6 * 53.3 t / 4 = 86.3 kN per motor car,
 #: constant up to 38 km/h, constant power above, top speed 80 km/h.
 METRO_TRACTION = TractionEnvelope(max_force_n=86.3e3, base_speed_mps=38.0 / 3.6, cutoff_speed_mps=82.0 / 3.6)
@@ -209,24 +211,31 @@ class TrainParams:
     def mass_kg(self) -> float:
         return self.n_carriages * self.carriage.mass_kg
 
-    def running_resistance_n(self, speed_mps: float) -> float:
+    def running_resistance_n(self, speed_mps):
         """Davis resistance of the whole train [N] (magnitude): the lead carriage with its C
-        multiplier, the others plain (curving resistance and grade are not included)."""
-        v_kmh = 3.6 * abs(speed_mps)
+        multiplier, the others plain (curving resistance and grade are not included).
+        Vectorised over arrays of speeds."""
+        v_kmh = 3.6 * np.abs(np.asarray(speed_mps, dtype=float))
         c = self.carriage.davis
         lead, trail = c.coefficients(lead_car=True), c.coefficients(lead_car=False)
-        return sum(a + v_kmh * (b + cc * v_kmh) for (a, b, cc) in [lead] + [trail] * (self.n_carriages - 1))
+        total = 0.0
+        for a, b, cc in [lead] + [trail] * (self.n_carriages - 1):
+            total = total + (a + v_kmh * (b + cc * v_kmh))
+        return float(total) if np.ndim(total) == 0 else total
 
-    def traction_limit_n(self, speed_mps: float) -> float:
-        """Largest traction force of the whole train at ``speed_mps`` [N]: motors x their envelope."""
+    def traction_limit_n(self, speed_mps):
+        """Largest traction force of the whole train at ``speed_mps`` [N]: motors x their
+        envelope. Vectorised."""
         return self.n_motor * self.traction.force_n(speed_mps)
 
-    def max_brake_force_n(self, speed_mps: float) -> float:
+    def max_brake_force_n(self, speed_mps, carriage_mass_kg=None):
         """Largest brake force of the whole train at ``speed_mps`` [N] (magnitude): the dynamic
         brake of every motor carriage within its envelope plus every carriage's friction brake
-        at its load-weighed limit (what :func:`distribute_train_force` gives a full demand)."""
+        at its load-weighed limit (what :func:`distribute_train_force` gives a full demand).
+        Vectorised; ``carriage_mass_kg`` (broadcastable) overrides the carriage's mass."""
+        mass = self.carriage.mass_kg if carriage_mass_kg is None else np.asarray(carriage_mass_kg, dtype=float)
         return (self.n_motor * self.dynamic_brake.force_n(speed_mps)
-                + self.n_carriages * self.friction_brake_max_decel_mps2 * self.carriage.mass_kg)
+                + self.n_carriages * self.friction_brake_max_decel_mps2 * mass)
 
     @property
     def polach(self) -> PolachParams:
@@ -294,40 +303,49 @@ class ForceSplit:
     achieved_n: float
 
 
-def distribute_train_force(train: TrainParams, demand_n: float, speed_mps: float) -> ForceSplit:
-    """Split a whole-train traction (> 0) or brake (< 0) demand [N] over the carriages.
+def distribute_train_force_arrays(train: TrainParams, demand_n, speed_mps, carriage_mass_kg=None):
+    """Split whole-train traction (> 0) or brake (< 0) demands [N] over the carriages, for
+    arrays of trains of one layout at once.
 
     Traction and dynamic brake go equally over the motor carriages, each within its envelope at
     ``speed_mps``; a brake demand takes the dynamic brake first and the friction brake for the
-    rest, shared by carriage mass and capped by each carriage's load-weighed limit. This is the
-    function the controllers call every control period.
+    rest, shared by carriage mass and capped by each carriage's load-weighed limit
+    (``carriage_mass_kg``, broadcastable to the demands: default the carriage's mass).
+    ``demand_n`` and ``speed_mps`` broadcast to (...); returns ``(traction, dynamic_brake,
+    friction_brake)``, each (..., n_carriages) [N] (brakes as magnitudes >= 0). The one
+    implementation of the blending: :func:`distribute_train_force` is its scalar form.
     """
-    n = train.n_carriages
-    motors = [k for k, c in enumerate(train.layout) if c == "M"]
-    traction = [0.0] * n
-    dyn = [0.0] * n
-    fric = [0.0] * n
+    d = np.asarray(demand_n, dtype=float)
+    v = np.asarray(speed_mps, dtype=float)
+    d, v = np.broadcast_arrays(d, v)
+    motors = np.array([c == "M" for c in train.layout])
+    n, n_m = train.n_carriages, max(train.n_motor, 1)
+    traction_side = d >= 0.0
+    per_motor_t = np.minimum(d / n_m, train.traction.force_n(v))
+    need = -d
+    per_motor_b = np.minimum(need / n_m, train.dynamic_brake.force_n(v))
+    has_motor = train.n_motor > 0
+    traction = np.where((traction_side[..., None] & motors) & has_motor, per_motor_t[..., None], 0.0)
+    dynamic = np.where((~traction_side[..., None] & motors) & has_motor, per_motor_b[..., None], 0.0)
+    rest = need - dynamic.sum(axis=-1)
+    # identical carriages: share by mass = share equally, capped by the load-weighed limit
+    mass = train.carriage.mass_kg if carriage_mass_kg is None else np.asarray(carriage_mass_kg, dtype=float)
+    cap = train.friction_brake_max_decel_mps2 * mass
+    per_fb = np.where(~traction_side & (rest > 0.0), np.minimum(rest / n, cap), 0.0)
+    friction = np.broadcast_to(per_fb[..., None], traction.shape)
+    return traction, dynamic, friction
+
+
+def distribute_train_force(train: TrainParams, demand_n: float, speed_mps: float) -> ForceSplit:
+    """Split a whole-train traction (> 0) or brake (< 0) demand [N] over the carriages
+    (:func:`distribute_train_force_arrays` for one train). This is the function the
+    controllers call every control period."""
     if not math.isfinite(demand_n):
         raise ValueError(f"distribute_train_force: demand_n = {demand_n} is not finite")
-    if demand_n >= 0.0:
-        if motors:
-            per = min(demand_n / len(motors), train.traction.force_n(speed_mps))
-            for k in motors:
-                traction[k] = per
-        achieved = sum(traction)
-    else:
-        need = -demand_n
-        if motors:
-            per = min(need / len(motors), train.dynamic_brake.force_n(speed_mps))
-            for k in motors:
-                dyn[k] = per
-        rest = need - sum(dyn)
-        # identical carriages: share by mass = share equally, capped by the load-weighed limit
-        cap = train.friction_brake_max_decel_mps2 * train.carriage.mass_kg
-        per_fb = min(rest / n, cap) if rest > 0.0 else 0.0
-        fric = [per_fb] * n
-        achieved = -(sum(dyn) + sum(fric))
-    return ForceSplit(tuple(traction), tuple(dyn), tuple(fric), achieved)
+    traction, dynamic, friction = distribute_train_force_arrays(train, demand_n, speed_mps)
+    achieved = float(traction.sum()) if demand_n >= 0.0 else -(float(dynamic.sum()) + float(friction.sum()))
+    return ForceSplit(tuple(float(x) for x in traction), tuple(float(x) for x in dynamic),
+                      tuple(float(x) for x in friction), achieved)
 
 
 def carriage_step_bound_s(carriage: RailCarriageParams, coupler: DraftGearParams) -> tuple[float, str]:
@@ -360,6 +378,13 @@ def carriage_step_bound_s(carriage: RailCarriageParams, coupler: DraftGearParams
     return best
 
 
+#: the paper's integration step for trains [s] (the simulation driver's default)
+RAIL_PAPER_STEP_S = 1e-4
+#: validated training step for trains [s]: within 2 % of the 0.1 ms run on the train case
+#: (``bench/rail_step_validation.py``, the README's rail step paragraph). ``dt_s="training"``.
+RAIL_TRAINING_STEP_S = 6.25e-4
+
+
 def check_rail_step(train: TrainParams, dt_s: float) -> None:
     bound, mode = carriage_step_bound_s(train.carriage, train.coupler)
     if not (0.0 < dt_s <= bound):
@@ -369,5 +394,6 @@ def check_rail_step(train: TrainParams, dt_s: float) -> None:
 
 
 __all__ = ["RailCarriageParams", "TractionEnvelope", "TrainParams", "ForceSplit", "distribute_train_force",
-           "contact_constants", "carriage_step_bound_s", "check_rail_step", "METRO_TRACTION",
+           "contact_constants", "carriage_step_bound_s", "check_rail_step", "METRO_TRACTION", "RAIL_PAPER_STEP_S",
+           "RAIL_TRAINING_STEP_S",
            "METRO_DYNAMIC_BRAKE", "polach_initial_slope_n"]

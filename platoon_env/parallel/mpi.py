@@ -356,7 +356,8 @@ class MPIPlatoonDynamics:
         self._failure: str | None = None
         self._stream = None
         self.timings = {"steps": 0, "advance_s": 0.0, "master_compute_s": 0.0, "master_wait_s": 0.0,
-                        "master_exchange_s": 0.0, "master_exchanges": 0, "worker_compute_s": {r: 0.0 for r in self._workers},
+                        "master_exchange_s": 0.0, "master_exchanges": 0,
+                        "worker_compute_s": {r: 0.0 for r in self._workers},
                         "worker_exchange_s": {r: 0.0 for r in self._workers}}
         _MASTER.register(self)
         if n_ranks > 1:

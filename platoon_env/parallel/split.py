@@ -131,7 +131,7 @@ def split_layout(owned, coupled: np.ndarray, exchange_every: int) -> SplitLayout
     across = np.asarray(coupled, dtype=bool).any(axis=0)
     front: list[int | None] = [None] * len(owned)
     rear: list[int | None] = [None] * len(owned)
-    for r, s in zip(active, active[1:]):
+    for r, s in zip(active, active[1:], strict=False):
         if across[owned[r][1] - 1]:
             rear[r], front[s] = s, r
     linked = [r for r in active if front[r] is not None or rear[r] is not None]
@@ -241,7 +241,7 @@ class SplitCarriages:
         t0 = time.perf_counter()
         state = self.part.state
         requests, sends = [], []
-        for (peer, _, _), buf in zip(self._links, self._recv):
+        for (peer, _, _), buf in zip(self._links, self._recv, strict=True):
             requests.append(self.comm.Irecv(buf, source=peer, tag=TAG_CUT))
         for peer, mine, _ in self._links:
             out = np.ascontiguousarray(state[:, :, mine])
@@ -264,7 +264,7 @@ class SplitCarriages:
                         f"MPI rank {self.rank}: no coupler-cut states from its neighbours ({peers}) within "
                         f"{self.timeout_s:g} s at t = {self.part.time_s:.4f} s (dead, hung or failed)")
                 time.sleep(5e-5)
-        for (_, _, ghosts), buf in zip(self._links, self._recv):
+        for (_, _, ghosts), buf in zip(self._links, self._recv, strict=True):
             state[:, :, ghosts] = buf
         self.exchange_s += time.perf_counter() - t0
         self.exchanges += 1

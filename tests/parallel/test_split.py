@@ -62,7 +62,7 @@ def test_ghost_carriages_reproduce_the_whole_train_bit_for_bit():
     g = 3
     layout = split_layout(assign_blocks(18, 2), whole.coupled, g)
     parts = [CarriageGroupDynamics(first=a, stop=b, **kw) for a, b in layout.extended]
-    for part, (a, b) in zip(parts, layout.extended):
+    for part, (a, b) in zip(parts, layout.extended, strict=True):
         part.state[...] = whole.state[:, :, a:b]
     rng = np.random.default_rng(4)
     for _ in range(15):
@@ -72,7 +72,10 @@ def test_ghost_carriages_reproduce_the_whole_train_bit_for_bit():
         done, pieces = 0, []  # 33 calls of 3 substeps and one of 1
         while done < 100:
             k = min(g, 100 - done)
-            recs = [p.advance(trac[:, a:b], fric[:, a:b], k * whole.dt_s) for p, (a, b) in zip(parts, layout.extended)]
+            recs = [
+                p.advance(trac[:, a:b], fric[:, a:b], k * whole.dt_s)
+                for p, (a, b) in zip(parts, layout.extended, strict=True)
+            ]
             pieces.append(np.concatenate([recs[0].data[:, :9], recs[1].data[:, g:]], axis=1))
             parts[0].state[:, :, 9:] = parts[1].state[:, :, g:2 * g]  # rank 0's rear ghosts
             parts[1].state[:, :, :g] = parts[0].state[:, :, 9 - g:9]  # rank 1's front ghosts

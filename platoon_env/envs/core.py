@@ -1,0 +1,782 @@
+"""Batched platoon core shared by the PettingZoo, Gymnasium and vector environments.
+
+:class:`PlatoonCore` holds ``B`` independent platoons (one leader under the cruise control plus
+``N`` followers) of one vehicle family and advances all of them with ONE compiled dynamics call
+per control period. The physics pipeline per period is the one of
+:func:`platoon_env.simulate.simulate_car_platoon` / :func:`~platoon_env.simulate.simulate_train_platoon`:
+
+1. the leader's cruise control gives its T/B force from the route limits, platoon-aware (the
+   limits from its front back to the last vehicle's rear, the traction reserve of every vehicle
+   on the worst grade along the platoon), or its full brake during an emergency brake;
+2. each follower's acceleration demand (from its action, or from the adaptive law for the
+   non-learning followers) is clipped to the drive mode's limits (in an emergency: down to the
+   full brake; the speed supervision caps it below the vehicle's permitted speed first) and, if
+   ``jerk_limit``, rate limited at the mode's jerk, then delayed by the first-order
+   ``actuator_lag_s`` (:func:`~platoon_env.control.actuators.actuate_acceleration`, as the
+   simulation driver); the delivered acceleration becomes a force
+   ``m_eq a + resistance(v) + m g sin(grade)``;
+3. forces become wheel torques (cars: :func:`~platoon_env.control.actuators.car_actuation_arrays`,
+   regenerative first, friction rest) or per-carriage traction and brake forces (trains:
+   :func:`~platoon_env.dynamics.rail_params.distribute_train_force`);
+4. the multibody dynamics of all ``B`` platoons advance by one control period in one call.
+
+Observation layout of one follower (all entries are physical value / documented scale,
+clipped to ``[-obs_clip, obs_clip]``); see :meth:`PlatoonCore.observation_names`:
+
+* own (6): speed, acceleration, spacing error, gap rate (range sensor), previous action,
+  rank / N;
+* leader slot (5): mask, leader position error ``p_0 - p_i - D_i``, leader speed minus own,
+  leader acceleration, age of the leader's data; zeros and mask 0 unless pinned;
+* preview (4): mask, speed limit at the leader's front, next limit, distance of the next
+  change (ahead of the leader's received front) - mask 0 unless pinned;
+* one neighbour slot (5) per relative rank the topology uses (e.g. -1 = predecessor, -2, +1):
+  mask, position error ``p_j - p_i - D_ij``, speed difference, the neighbour's acceleration,
+  age; zeros and mask 0 where there is no such link (e.g. follower_1's predecessor is the
+  leader and sits in the leader slot);
+* with ``observe_emergency``, a last entry ``emergency``: 1 while the leader's emergency brake
+  is on (action -1 is then the full brake instead of the drive mode's deceleration). Off by
+  default, so that the layout, and every policy trained on it, stays as it was.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .._validation import ParameterError
+from ..control import MULTIBODY_LAW_PARAMS
+from ..control.actuators import actuate_acceleration
+from ..control.supervision import SpeedSupervision, overspeed_mps
+from ..plant import CarPlant, TrainPlant, finite as _finite
+from .config import PlatoonEnvConfig, TrainPlatoonConfig
+
+OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank")
+LEADER_NAMES = ("leader_mask", "leader_position_error", "leader_relative_speed", "leader_accel", "leader_age")
+PREVIEW_NAMES = ("preview_mask", "limit_now", "limit_next", "distance_to_next_limit")
+SLOT_FIELDS = ("mask", "position_error", "relative_speed", "accel", "age")
+
+
+def observation_layout(slot_offsets, observe_emergency: bool = False) -> list[tuple[str, str]]:
+    """The observation's columns of one follower, in order: ``(group, name)`` pairs, groups
+    ``own``, ``leader``, ``preview``, ``rank<offset>`` (one per neighbour slot) and
+    ``emergency``. The one layout spec: :attr:`PlatoonCore.observation_names` and the column
+    indices the core writes come from it."""
+    cols = [("own", n) for n in OWN_NAMES] + [("leader", n) for n in LEADER_NAMES]
+    cols += [("preview", n) for n in PREVIEW_NAMES]
+    for o in slot_offsets:
+        cols += [(f"rank{o:+d}", f"rank{o:+d}_{f}") for f in SLOT_FIELDS]
+    if observe_emergency:
+        cols.append(("emergency", "emergency"))
+    return cols
+
+
+def _resolve_route(cfg: PlatoonEnvConfig, road: bool):
+    from ..route import IrregularitySpec, Route, default_metro_line, default_road, load_route
+
+    route = cfg.route
+    if route is None:
+        route = default_road() if road else default_metro_line()
+    elif isinstance(route, str) or hasattr(route, "__fspath__"):
+        route = load_route(route)
+    elif not isinstance(route, Route):
+        raise ParameterError(f"{type(cfg).__name__}.route must be None, a Route or a file path, got {type(route).__name__}")
+    want = "road" if road else "track"
+    if route.kind != want:
+        raise ParameterError(f"{type(cfg).__name__}.route = {route.name!r} is a {route.kind}; allowed: kind {want!r}")
+    if cfg.irregularity is None:
+        route = route.with_irregularity(None)
+    else:
+        seed = getattr(route.irregularity, "seed", 2022) if route.irregularity is not None else 2022
+        if road:
+            spec = IrregularitySpec(kind="iso8608", road_class=cfg.irregularity, seed=seed)
+        else:
+            spec = IrregularitySpec(kind="track", level=cfg.irregularity, seed=seed)
+        old = route.irregularity
+        if not (isinstance(old, IrregularitySpec) and old.kind == spec.kind
+                and old.road_class == spec.road_class and old.level == spec.level):
+            route = route.with_irregularity(spec)
+    return route.with_friction("dry")  # friction is set per platoon (tyre / Polach parameters)
+
+
+def _make_plant(cfg: PlatoonEnvConfig, train: bool, n_platoons: int, route, pool_seeds):
+    """The plant of B platoons of the env's vehicles, with its pool of irregularity realisations."""
+    record = cfg.record_interval_s or cfg.control_period_s
+    if train:
+        from ..dynamics.rail_params import TrainParams
+        from ..dynamics.train_platoon import TrainPlatoonDynamics
+
+        base = cfg.train if cfg.train is not None else TrainParams()
+        if not isinstance(base, TrainParams):
+            raise ParameterError(f"TrainPlatoonConfig.train must be a TrainParams, got {type(base).__name__}")
+        sim = TrainPlatoonDynamics(base, n_trains=cfg.n_followers + 1, n_platoons=n_platoons, routes=route,
+                                   dt_s=cfg.dt_s, record_interval_s=record,
+                                   irregularity_seeds=[pool_seeds[0]] * n_platoons, rail="dry")
+        plant = TrainPlant(sim, cfg.control_period_s)
+    else:
+        from ..dynamics import CarParams, CarPlatoonDynamics
+
+        base = cfg.car if cfg.car is not None else CarParams()
+        if not isinstance(base, CarParams):
+            raise ParameterError(f"CarPlatoonConfig.car must be a CarParams, got {type(base).__name__}")
+        sim = CarPlatoonDynamics(base, n_cars=cfg.n_followers + 1, n_platoons=n_platoons, routes=route,
+                                 dt_s=cfg.dt_s, record_interval_s=record,
+                                 irregularity_seeds=[pool_seeds[0]] * n_platoons)
+        plant = CarPlant(sim, base, cfg.control_period_s, cfg.vehicle_length_m)
+    plant.use_irregularity_pool(pool_seeds)
+    return plant
+
+
+# ------------------------------------------------------------------------------------------
+# the core
+# ------------------------------------------------------------------------------------------
+
+class PlatoonCore:
+    """``n_platoons`` platoons of one configuration, stepped together.
+
+    Args:
+        config: a :class:`~platoon_env.envs.config.CarPlatoonConfig` or
+            :class:`~platoon_env.envs.config.TrainPlatoonConfig`.
+        n_platoons: B (>= 1).
+    """
+
+    def __init__(self, config: PlatoonEnvConfig, n_platoons: int = 1) -> None:
+        from ..control import AdaptiveSpacingLaw, ConstantSpacing, ConstantTimeHeadway, Topology, platoon_links
+        from ..control.communication import ChannelBatch
+        from ..control.cruise import CAR_DRIVE_MODES, TRAIN_DRIVE_MODES
+
+        if isinstance(n_platoons, bool) or not isinstance(n_platoons, (int, np.integer)) or n_platoons < 1:
+            raise ParameterError(f"PlatoonCore.n_platoons = {n_platoons!r} must be an integer >= 1")
+        self.cfg = cfg = config
+        self.train = isinstance(config, TrainPlatoonConfig)
+        self.B = int(n_platoons)
+        self.N = cfg.n_followers
+        self.V = self.N + 1
+        self.topology = cfg.topology if isinstance(cfg.topology, Topology) else Topology.named(cfg.topology, self.N)
+        self.links = platoon_links(self.topology)  # (N, N + 1) [leader | followers]
+        self.modes = TRAIN_DRIVE_MODES if self.train else CAR_DRIVE_MODES
+        self.mode = self.modes[cfg.drive_mode]
+        self.dt = cfg.control_period_s
+        self.max_steps = int(round(cfg.episode_length_s / self.dt))
+        self.route = _resolve_route(cfg, road=not self.train)
+        self.plant = _make_plant(cfg, self.train, self.B, self.route, self._pool_seeds())
+        self._check_route_feasible()
+        self.supervision = SpeedSupervision.for_mode(self.mode) if cfg.speed_supervision else None
+        # spacing policies: ``gap_policy`` on the physical gap (rear reference of the vehicle ahead to
+        # own reference), ``policy`` on the controller coordinates (trains: front-carriage centres)
+        span = (self.plant.n_per - 1) * self.plant.L if self.train else 0.0
+        if cfg.spacing_policy == "constant":
+            self.gap_policy = ConstantSpacing(cfg.spacing_m)
+            self.policy = ConstantSpacing(span + cfg.spacing_m)
+        else:
+            self.gap_policy = ConstantTimeHeadway(cfg.standstill_m, cfg.headway_s)
+            self.policy = ConstantTimeHeadway(span + cfg.standstill_m, cfg.headway_s)
+        self.span_m = span
+        adj = self.topology.adjacency.astype(bool)
+        rows, cols = np.nonzero(adj)
+        self.slot_offsets = tuple(sorted({int(c - r) for r, c in zip(rows, cols)}))
+        self.layout = observation_layout(self.slot_offsets, cfg.observe_emergency)
+        self._column = {name: k for k, (_, name) in enumerate(self.layout)}
+        self.obs_dim = len(self.layout)
+        self.state_dim = 4 * self.V + 3
+        # the controllers of all B platoons, one array operation each per step
+        self.cruise = self.plant.leader_cruise_batch(self.route)
+        max_delay = max(cfg.delay_range_s) if cfg.rand("delay") else cfg.delay_s
+        channel_needed = max_delay > 0.0 or cfg.packet_loss > 0.0 or cfg.beacon_period_s > 0.0
+        self.channel = (ChannelBatch(self.B, self.links, sample_period_s=cfg.beacon_period_s, packet_loss=cfg.packet_loss,
+                                     max_delay_s=max_delay, min_call_interval_s=self.dt) if channel_needed else None)
+        self.law = AdaptiveSpacingLaw(self.topology, self.policy, MULTIBODY_LAW_PARAMS, n_platoons=self.B)
+        # per-platoon episode state
+        self.rngs: list = [None] * self.B
+        self.episode: list[dict] = [{} for _ in range(self.B)]
+        self.t = np.zeros(self.B)
+        self.steps = np.zeros(self.B, dtype=np.int64)
+        self.prev_cmd = np.zeros((self.B, self.N))
+        self.prev_action = np.zeros((self.B, self.N))
+        self.obs = np.zeros((self.B, self.N, self.obs_dim), dtype=np.float32)
+        self.rewards = np.zeros((self.B, self.N))
+        self.terminated = np.zeros(self.B, dtype=bool)
+        self.truncated = np.zeros(self.B, dtype=bool)
+        self.collided = np.zeros((self.B, self.N), dtype=bool)
+        self.emergency = np.zeros(self.B, dtype=bool)  # the leader's emergency brake is on
+        self.overspeed = np.zeros((self.B, self.V))  # speed above the lowest limit over each vehicle [m/s]
+        self.limit_scale = np.ones(self.B)  # the speed-limit scaling of each platoon's episode
+        self.terms = {k: np.zeros((self.B, self.N))
+                      for k in ("spacing", "relative_speed", "jerk", "energy", "safety", "overspeed")}
+        self.spacing_error = np.zeros((self.B, self.N))
+        self.bumper_gap = np.zeros((self.B, self.N))
+        self.gap_rate = np.zeros((self.B, self.N))
+        self.jerk = np.zeros((self.B, self.N))
+        self.cmd = np.zeros((self.B, self.N))
+        self.delivered = np.zeros((self.B, self.N))  # period-mean delivered acceleration [m/s^2]
+        self.lag_state = np.zeros((self.B, self.N))  # actuator lag output at the period's end [m/s^2]
+        self.mean_accel = np.zeros((self.B, self.N))
+        self._rx = np.zeros((self.B, self.N, self.V, 3))
+        self._age = np.zeros((self.B, self.N, self.V))
+        self._precompute_slots()
+
+    def observation_names(self) -> list[str]:
+        """The name of every observation column of a follower (:func:`observation_layout`)."""
+        return [name for _, name in self.layout]
+
+    def leader_route(self, b: int):
+        """The route as platoon ``b``'s leader sees it in this episode (limits scaled)."""
+        if self.limit_scale[b] == 1.0:
+            return self.route
+        return dataclasses.replace(self.route, speed_limit_mps=self.route.speed_limit_mps * self.limit_scale[b])
+
+    # ------------------------------------------------------------------ setup helpers
+    def _check_route_feasible(self) -> None:
+        """Refuse a route the vehicles cannot climb or hold (station and grade named), on the
+        worst surface an episode can draw, with the leader's traction reserve."""
+        from ..control.cruise import LeaderCruiseControl
+        from ..dynamics.feasibility import check_route_feasible
+
+        cfg = self.cfg
+        can_be_wet = cfg.friction == "wet" or (cfg.rand("friction") and cfg.wet_probability > 0.0)
+        vehicle = self.plant.base
+        if not self.train and can_be_wet:
+            vehicle = vehicle.on_surface("wet")
+        check_route_feasible(self.route, vehicle, surface="wet" if can_be_wet else "dry",
+                             traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
+                             owner=type(cfg).__name__ + ".route")
+
+    def _pool_seeds(self) -> list:
+        cfg = self.cfg
+        if self.route.irregularity is None:
+            return [None]
+        base = cfg.irregularity_seed if cfg.irregularity_seed is not None else self.route.irregularity.seed
+        if not cfg.rand("irregularity"):
+            return [base]
+        return [base + k for k in range(cfg.irregularity_pool)]
+
+    def _precompute_slots(self) -> None:
+        n = self.N
+        idx = np.arange(n)
+        self.rank = idx + 1.0
+        self.pinned = self.topology.pinning.astype(bool)
+        self.slot_sender = []  # per slot: (N,) sender follower index (clamped) and validity
+        self.slot_valid = []
+        adj = self.topology.adjacency.astype(bool)
+        for o in self.slot_offsets:
+            j = idx + o
+            ok = (j >= 0) & (j < n)
+            jc = np.clip(j, 0, n - 1)
+            ok &= adj[idx, jc]
+            self.slot_sender.append(jc)
+            self.slot_valid.append(ok)
+
+    @property
+    def max_accel(self) -> float:
+        return self.mode.max_accel_mps2
+
+    @property
+    def max_decel(self) -> float:
+        return self.mode.max_decel_mps2
+
+    #: deceleration [m/s^2] that action -1 stands for while the leader's emergency brake is on:
+    #: beyond every vehicle's brake, which caps it (the full brake)
+    EMERGENCY_DECEL_MPS2 = 50.0
+
+    def _decel_scale(self, shape) -> np.ndarray:
+        """Deceleration of action -1 per platoon, broadcast to an action array of ``shape``
+        ((B, N) or (B,) for the platoons, (N,) for the single platoon of B = 1)."""
+        scale = np.where(self.emergency, self.EMERGENCY_DECEL_MPS2, self.max_decel)
+        if len(shape) == 2 or (len(shape) == 1 and self.B > 1 and shape[0] == self.B):
+            return scale.reshape((self.B,) + (1,) * (len(shape) - 1))
+        return np.full(shape, scale[0]) if len(shape) else scale[0]
+
+    def action_to_accel(self, action) -> np.ndarray:
+        """Normalised action in [-1, 1] -> acceleration demand [m/s^2] (clipped first): +1 the drive
+        mode's acceleration, -1 its deceleration (the full brake during an emergency brake)."""
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        return np.where(a >= 0.0, a * self.max_accel, a * self._decel_scale(a.shape))
+
+    @property
+    def residual(self) -> bool:
+        """Is the action a correction of the adaptive law's demand (``action_mode = "residual"``)?"""
+        return self.cfg.action_mode == "residual"
+
+    def demand_from_actions(self, action, law_accel=None) -> np.ndarray:
+        """Acceleration demands [m/s^2] of normalised actions (clipped to [-1, 1] first) in the
+        configured ``action_mode``: absolute (:meth:`action_to_accel`) or residual,
+        ``law_accel + residual_scale_mps2 * action``. ``law_accel``: the adaptive law's demands of
+        this step for the same followers (:meth:`law_accel`, which advances the law's state, so
+        the caller runs it once per step); needed in residual mode only."""
+        if not self.residual:
+            return self.action_to_accel(action)
+        if law_accel is None:
+            raise ValueError("residual action mode: the adaptive law's demands (law_accel) are needed")
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        return np.asarray(law_accel, dtype=float) + self.cfg.residual_scale_mps2 * a
+
+    def accel_to_action(self, accel) -> np.ndarray:
+        a = np.asarray(accel, dtype=float)
+        return np.clip(np.where(a >= 0.0, a / self.max_accel, a / self._decel_scale(a.shape)), -1.0, 1.0)
+
+    # ------------------------------------------------------------------ reset
+    def reset_platoon(self, b: int, rng: np.random.Generator) -> None:
+        """Start a new episode in platoon ``b`` with the randomisation drawn from ``rng``: draw the
+        episode's conditions, place the vehicles, start the controllers, clear the episode state,
+        observe."""
+        self.rngs[b] = rng
+        episode = self._draw_episode(rng)
+        self._place_platoon(b, episode)
+        self._clear_episode_state(b)
+        self._observe(np.array([b]))
+
+    def _draw_episode(self, rng: np.random.Generator) -> dict:
+        """The conditions of one episode drawn from ``rng`` (start, leader drive mode and limit
+        scaling, initial speed and spacing errors, masses, surface, irregularity realisation, V2V
+        delay and loss seed)."""
+        cfg, N, V = self.cfg, self.N, self.V
+        plant = self.plant
+        L = self.route.length_m
+        rear_margin = 10.0 if self.train else 5.0
+        # default start as the simulation driver: the last car's rear axle 5 m / the last train's
+        # rear carriage centre 10 m + half a carriage into the route
+        start_default = rear_margin + (0.5 * plant.L + self.span_m if self.train else self.plant.base.cg_to_rear_axle_m)
+        # Every factor is drawn, always in this order, and the switches only decide whether the
+        # draw is used: turning one randomisation off leaves every other draw of a seed unchanged
+        # (ablations compare like with like).
+        reserve = float(np.max(self.route.speed_limit_mps)) * cfg.episode_length_s + V * (self.policy.desired_gap(30.0)) + 50.0
+        hi = max(L - reserve, start_default)
+        u_start = float(rng.uniform(0.0, 1.0))
+        k_mode = int(rng.integers(len(cfg.leader_drive_modes)))
+        u_scale = float(rng.uniform(*cfg.speed_limit_scale))
+        u_frac = float(rng.uniform(*cfg.initial_speed_fraction))
+        u_err = rng.uniform(*cfg.initial_spacing_error_m, size=N)
+        u_mass = rng.uniform(*cfg.mass_factor, size=V)
+        u_wet = float(rng.random())
+        k_pool_draw = int(rng.integers(len(plant.pool_seeds)))
+        u_delay = float(rng.uniform(*cfg.delay_range_s))
+        channel_seed = int(rng.integers(2**31 - 1))
+        # 1 start position of the last vehicle's reference point
+        x_last = start_default + u_start * (hi - start_default) if cfg.rand("start") else start_default
+        # 2 speed profile
+        if cfg.rand("speed_profile"):
+            mode_name, scale, frac = cfg.leader_drive_modes[k_mode], u_scale, u_frac
+        else:
+            mode_name, scale, frac = cfg.drive_mode, 1.0, 0.0
+        # 3 initial spacing errors
+        err0 = u_err if cfg.randomize else np.zeros(N)
+        # 4 masses, 5 friction, 6 irregularity realisation, 7 delay
+        mass_f = u_mass if cfg.rand("mass") else np.ones(V)
+        wet = bool(u_wet < cfg.wet_probability) if cfg.rand("friction") else cfg.friction == "wet"
+        k_pool = k_pool_draw
+        delay = u_delay if cfg.rand("delay") else cfg.delay_s
+        # initial speed: a fraction of the lower of the limit at the last vehicle and the next one
+        k_seg = int(np.searchsorted(self.route.speed_limit_start_m, x_last, "right")) - 1
+        v0 = frac * float(np.min(self.route.speed_limit_mps[k_seg:k_seg + 2] * scale))
+        return {"start_m": x_last, "leader_drive_mode": mode_name, "speed_limit_scale": scale,
+                "initial_speed_mps": v0, "initial_spacing_error_m": err0, "mass_factor": mass_f,
+                "friction": "wet" if wet else "dry", "irregularity_index": k_pool, "delay_s": delay,
+                "channel_seed": channel_seed}
+
+    def _place_platoon(self, b: int, ep: dict) -> None:
+        """Platoon ``b``'s vehicles at their start (the last one first, each behind the one
+        ahead at the desired gap plus its initial error), its leader's cruise control, V2V channel
+        and spacing law started afresh."""
+        N, V = self.N, self.V
+        v0, err0 = ep["initial_speed_mps"], ep["initial_spacing_error_m"]
+        # carbody positions (trains: front carriages), the last vehicle first, then forwards
+        x = np.empty(V)
+        x[-1] = ep["start_m"]
+        for i in range(N - 1, -1, -1):  # follower index i has the vehicle ahead at reference index i
+            x[i] = x[i + 1] + float(self.policy.desired_gap(v0)) + float(err0[i])
+        self.limit_scale[b] = ep["speed_limit_scale"]
+        self.plant.reset_platoon(b, x, v0, ep["mass_factor"], ep["friction"] == "wet", ep["irregularity_index"])
+        self.plant.reset_leader(self.cruise, b, self.modes[ep["leader_drive_mode"]],
+                                limit_scale=ep["speed_limit_scale"])
+        if self.channel is not None:
+            self.channel.reset_platoon(b, ep["delay_s"], ep["channel_seed"])
+        self.law.reset(b)
+        self.episode[b] = {"start_m": ep["start_m"], "leader_drive_mode": ep["leader_drive_mode"],
+                           "speed_limit_scale": ep["speed_limit_scale"], "initial_speed_mps": v0,
+                           "mass_factor": ep["mass_factor"].tolist(), "friction": ep["friction"],
+                           "irregularity_seed": self.plant.pool_seeds[ep["irregularity_index"]],
+                           "delay_s": ep["delay_s"]}
+
+    def _clear_episode_state(self, b: int) -> None:
+        """Platoon ``b``'s clock, actuators, rewards and flags at the start of an episode."""
+        self.t[b] = 0.0
+        self.steps[b] = 0
+        self.prev_cmd[b] = 0.0
+        self.prev_action[b] = 0.0
+        self.cmd[b] = 0.0
+        self.delivered[b] = 0.0
+        self.lag_state[b] = 0.0
+        self.jerk[b] = 0.0
+        self.mean_accel[b] = 0.0
+        self.rewards[b] = 0.0
+        self.terminated[b] = False
+        self.truncated[b] = False
+        self.collided[b] = False
+        self.emergency[b] = False
+        self._update_emergency(np.array([b]))
+        for v in self.terms.values():
+            v[b] = 0.0
+
+    # ------------------------------------------------------------------ observation
+    def _observe(self, which: np.ndarray) -> None:
+        """Update what the platoons ``which`` (indices) receive, their spacing errors, gaps and
+        overspeeds, and their observations: array operations over them, the V2V channel of all B
+        platoons in one call."""
+        plant = self.plant
+        x = plant.ref_positions()[which]
+        v = plant.speeds()[which]
+        a = plant.accel[which]
+        states = np.stack([x, v, a], axis=2)  # (b, V, 3)
+        rx, age = self._receive(which, states)
+        self._measure(which, v)
+        self._write_observation(which, x, v, a, rx, age)
+
+    def _receive(self, which: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What each follower of the platoons ``which`` holds from every vehicle ``(b, N, V, 3)``
+        and its age ``(b, N, V)``: the channel's output on the topology's links, the true
+        states elsewhere (own sensors); kept for the law (:meth:`law_accel`)."""
+        nb = len(which)
+        rx = np.broadcast_to(states[:, None, :, :], (nb, self.N, self.V, 3))
+        if self.channel is not None:
+            active = np.zeros(self.B, dtype=bool)
+            active[which] = True
+            payload = np.zeros((self.B, self.V, 3))
+            payload[which] = states
+            t = np.zeros(self.B)
+            t[which] = self.t[which]
+            held, held_age = self.channel.transmit(t, payload, active)
+            rx = np.where(self.links[None, :, :, None], held[which], rx)
+            age = np.where(self.links[None], held_age[which], 0.0)
+        else:
+            age = np.zeros((nb, self.N, self.V))
+        self._rx[which] = rx
+        self._age[which] = age
+        return rx, age
+
+    def _measure(self, which: np.ndarray, v: np.ndarray) -> None:
+        """Spacing errors, bumper gaps, gap rates (range sensor) and overspeeds of the platoons ``which``."""
+        plant = self.plant
+        body = plant.body_positions()[which]
+        rear = plant.rear_positions()[which]
+        own_v = v[:, 1:]
+        self.spacing_error[which] = rear[:, :-1] - body[:, 1:] - self.gap_policy.desired_gap(own_v)
+        self.bumper_gap[which] = rear[:, :-1] - body[:, 1:] - (plant.L if self.train else self.cfg.vehicle_length_m)
+        self.gap_rate[which] = v[:, :-1] - own_v
+        rear_m, front_m = (e[which] for e in plant.extent_m())
+        self.overspeed[which] = overspeed_mps(self.route, rear_m, front_m, v, self.limit_scale[which, None])
+
+    def _write_observation(self, which: np.ndarray, x, v, a, rx, age) -> None:
+        """The observation rows of the platoons ``which``, column by column of :attr:`layout`."""
+        cfg = self.cfg
+        plant = self.plant
+        nb = len(which)
+        own_x, own_v, own_a = x[:, 1:], v[:, 1:], a[:, 1:]
+        err, gap_rate = self.spacing_error[which], self.gap_rate[which]
+        scale = self.limit_scale[which, None]
+        ps, vs, rvs, acs, ags = (cfg.position_scale_m, cfg.speed_scale_mps, cfg.relative_speed_scale_mps,
+                                 cfg.accel_scale_mps2, cfg.age_scale_s)
+        col = self._column
+        o = np.zeros((nb, self.N, self.obs_dim))
+        o[:, :, col["speed"]] = own_v / vs
+        o[:, :, col["accel"]] = own_a / acs
+        o[:, :, col["spacing_error"]] = err / ps
+        o[:, :, col["gap_rate"]] = gap_rate / rvs
+        o[:, :, col["prev_action"]] = self.prev_action[which]
+        o[:, :, col["rank"]] = self.rank / self.N
+        if cfg.observe_emergency:
+            o[:, :, col["emergency"]] = self.emergency[which, None]
+        pin = self.pinned
+        lead = rx[:, :, 0, :]  # (b, N, 3) leader as received by each follower
+        off = self.policy.offset_behind_leader(np.broadcast_to(self.rank, own_v.shape), own_v)
+        o[:, :, col["leader_mask"]] = pin
+        o[:, :, col["leader_position_error"]] = np.where(pin, (lead[..., 0] - own_x - off) / ps, 0.0)
+        o[:, :, col["leader_relative_speed"]] = np.where(pin, (lead[..., 1] - own_v) / rvs, 0.0)
+        o[:, :, col["leader_accel"]] = np.where(pin, lead[..., 2] / acs, 0.0)
+        o[:, :, col["leader_age"]] = np.where(pin, age[:, :, 0] / ags, 0.0)
+        if pin.any():
+            # the speed-limit preview at the leader's front as received (the episode's scaled limits)
+            front = lead[..., 0] + plant.front_offset_m
+            start, nxt = self.route.next_limit_change(front)
+            now = np.asarray(self.route.speed_limit_at(front)) * scale
+            dist = np.minimum(np.asarray(start) - front, cfg.obs_clip * cfg.distance_scale_m)
+            o[:, :, col["preview_mask"]] = pin
+            o[:, :, col["limit_now"]] = np.where(pin, now / vs, 0.0)
+            o[:, :, col["limit_next"]] = np.where(pin, np.asarray(nxt) * scale / vs, 0.0)
+            o[:, :, col["distance_to_next_limit"]] = np.where(pin, dist / cfg.distance_scale_m, 0.0)
+        ranks = np.arange(self.N)
+        for s, off_rank in enumerate(self.slot_offsets):  # a few slots (the topology's offsets), not followers
+            c = col[f"rank{off_rank:+d}_mask"]
+            j = self.slot_sender[s]
+            ok = self.slot_valid[s]
+            snd = rx[:, ranks, j + 1, :]  # (b, N, 3)
+            sage = age[:, ranks, j + 1]
+            n_gaps = -float(off_rank)
+            v_rear = own_v if off_rank < 0 else snd[..., 1]
+            d = self.policy.pair_offset(np.full(own_v.shape, n_gaps), v_rear)
+            o[:, :, c] = ok
+            o[:, :, c + 1] = np.where(ok, (snd[..., 0] - own_x - d) / ps, 0.0)
+            o[:, :, c + 2] = np.where(ok, (snd[..., 1] - own_v) / rvs, 0.0)
+            o[:, :, c + 3] = np.where(ok, snd[..., 2] / acs, 0.0)
+            o[:, :, c + 4] = np.where(ok, sage / ags, 0.0)
+        if not self._healthy(which):
+            o = _finite(o, nan=0.0, posinf=cfg.obs_clip, neginf=-cfg.obs_clip)
+        self.obs[which] = np.clip(o, -cfg.obs_clip, cfg.obs_clip).astype(np.float32)
+
+    # ------------------------------------------------------------------ law followers
+    def law_accel(self, which=None) -> np.ndarray:
+        """Acceleration demands (B, N) [m/s^2] of the adaptive law (the simulation driver's
+        follower controller) from what each follower receives now, for the platoons ``which``
+        (default: all; zeros elsewhere); their laws' gains advance. One array operation over
+        the platoons (:meth:`AdaptiveSpacingLaw.step_arrays
+        <platoon_env.control.AdaptiveSpacingLaw.step_arrays>`)."""
+        plant = self.plant
+        own = np.stack([plant.ref_positions()[:, 1:], plant.speeds()[:, 1:], plant.accel[:, 1:]], axis=2)
+        if which is None:
+            return self.law.step_arrays(own, self._rx, self._age, self.dt)
+        active = np.zeros(self.B, dtype=bool)
+        active[np.asarray(which, dtype=np.int64)] = True
+        out = self.law.step_arrays(own, self._rx, self._age, self.dt, active)
+        return np.where(active[:, None], out, 0.0)
+
+    # ------------------------------------------------------------------ step
+    def step(self, accel_demand, actions=None, skip=None) -> None:
+        """Advance every platoon by one control period.
+
+        ``accel_demand`` (B, N) [m/s^2]: the followers' acceleration demands (finite);
+        ``actions``: the normalised actions (B, N) to record as "previous action" (default:
+        derived from the demands); ``skip`` (B,) bool: platoons whose state must not change
+        (masked inside the compiled call).
+        """
+        cfg = self.cfg
+        dt = self.dt
+        demand = np.asarray(accel_demand, dtype=float).reshape(self.B, self.N)
+        active = np.ones(self.B, dtype=bool) if skip is None else ~np.asarray(skip, dtype=bool)
+        emergency = self.emergency[:, None]
+        plant = self.plant
+        rear_m, front_m = plant.extent_m()
+        v = plant.speeds()
+        leader_force = self._leader_forces(rear_m, front_m, v, active)
+        if self.supervision is not None:
+            cap = self.supervision.accel_cap_mps2(self.route, rear_m, front_m, v, self.limit_scale[:, None])
+            demand = np.minimum(demand, cap[:, 1:])
+            lead_cap = plant.feedforward_force_n(cap[:, :1], v, slice(0, 1))[:, 0]
+            leader_force = np.where(self.emergency, leader_force, np.minimum(leader_force, lead_cap))
+        # in an emergency brake the followers may brake as hard as their brakes allow, with no jerk limit
+        jerk = np.where(emergency, np.inf, self.mode.max_jerk_mps3) if cfg.jerk_limit else None
+        cmd, delivered, lag_state = actuate_acceleration(
+            demand, self.prev_cmd, self.lag_state, max_accel_mps2=self.max_accel,
+            max_decel_mps2=np.where(emergency, np.inf, self.max_decel), period_s=dt, max_jerk_mps3=jerk,
+            lag_s=cfg.actuator_lag_s)
+        plant.advance(leader_force, delivered, active=None if skip is None else active)
+        which = np.flatnonzero(active)
+        if which.size == 0:
+            return
+        self.cmd[which] = cmd[which]
+        self.prev_cmd[which] = cmd[which]
+        self.delivered[which] = delivered[which]
+        self.lag_state[which] = lag_state[which]
+        act = self.accel_to_action(demand) if actions is None else np.asarray(actions, dtype=float).reshape(self.B, self.N)
+        self.prev_action[which] = np.clip(act[which], -1.0, 1.0)
+        self.t[which] = self.steps[which] * dt + dt
+        self.steps[which] += 1
+        self._update_emergency(which)
+        self._observe(which)
+        # jerk of the period-mean acceleration of the centre of mass: the longitudinal motion the
+        # controller makes, without the suspension vibration that an instantaneous sample aliases
+        a_mean = plant.accel[which, 1:]
+        self.jerk[which] = (a_mean - self.mean_accel[which]) / dt
+        self.mean_accel[which] = a_mean
+        self._rewards(which)
+
+    def _healthy(self, which) -> bool:
+        """Do the platoons ``which`` all pass the kernel's health check (finite, plausible state)?"""
+        return bool((self.plant.status[which] == 0).all())
+
+    def _update_emergency(self, which: np.ndarray) -> None:
+        """The leader's emergency brake is on from ``leader_emergency_brake_s`` on: set before the
+        observation of that time, so that the step starting then brakes (as the driver does)."""
+        if self.cfg.leader_emergency_brake_s is not None:
+            self.emergency[which] |= self.t[which] >= self.cfg.leader_emergency_brake_s - 1e-9
+
+    def _leader_forces(self, rear_m, front_m, v, active) -> np.ndarray:
+        """(B,) leader T/B forces [N]: the full brake in an emergency brake, else the platoon-aware
+        cruise control (the limits back to the last vehicle's rear; the acceleration every vehicle
+        can follow with the reserve of its traction on the worst grade along the platoon)."""
+        plant, cruise = self.plant, self.cruise
+        ceiling = plant.accel_ceiling_mps2(self.route, rear_m[:, -1], front_m[:, 0], cruise.preview_m(v[:, 0]), v,
+                                           cruise.traction_reserve)
+        forces = cruise.force_demand(front_m[:, 0], v[:, 0], self.dt, rear_m=rear_m[:, -1],
+                                     accel_ceiling_mps2=ceiling, resistance_n=plant.resistance_n(v)[:, 0],
+                                     active=active & ~self.emergency)
+        return np.where(self.emergency, -plant.max_brake_force_n(v)[:, 0], forces)
+
+    def _rewards(self, which: np.ndarray) -> None:
+        """Rewards, collisions and episode ends of the platoons ``which`` after a step."""
+        failed = self.plant.status[which] != 0
+        terms, collided = self._reward_terms(which, failed)
+        reward = -sum(terms.values())
+        # a collision costs its penalty plus every remaining step at the largest per-step cost,
+        # so that ending an episode by crashing never pays more than driving it to its end
+        cfg = self.cfg
+        remaining = np.maximum(self.max_steps - self.steps[which], 0)[:, None]
+        reward = reward - (cfg.collision_penalty + remaining * cfg.max_step_cost) * collided
+        self.rewards[which] = np.where(failed[:, None], 0.0, reward)
+        for k, val in terms.items():
+            self.terms[k][which] = val
+        self.collided[which] = collided
+        self._episode_ends(which, collided, failed)
+
+    def _reward_terms(self, which: np.ndarray, failed: np.ndarray) -> tuple[dict, np.ndarray]:
+        """The weighted per-step cost terms (each (b, N), >= 0) and the collisions of the platoons ``which``."""
+        cfg = self.cfg
+        # a healthy platoon (the kernel's health check passed) has finite values: sanitise the others only
+        clean = (lambda a, **kw: a) if not failed.any() else _finite
+        err = clean(self.spacing_error[which])
+        gap = clean(self.bumper_gap[which], nan=-1.0)
+        rel = clean(self.gap_rate[which])
+        jerk = clean(self.jerk[which])
+        power = clean(self.plant.traction_power[which, 1:])
+        terms = {
+            "spacing": cfg.w_spacing * np.minimum((err / cfg.position_scale_m) ** 2, 100.0),
+            "relative_speed": cfg.w_relative_speed * np.minimum((rel / cfg.relative_speed_scale_mps) ** 2, 100.0),
+            "jerk": cfg.w_jerk * np.minimum((jerk / cfg.jerk_scale_mps3) ** 2, 100.0),
+            "energy": cfg.w_energy * np.minimum(power / cfg.power_scale_w, 100.0),
+            "safety": cfg.w_safety * (np.clip((cfg.safety_gap_m - gap) / cfg.safety_gap_m, 0.0, 1.0) ** 2),
+            "overspeed": cfg.w_overspeed * np.minimum(
+                (np.maximum(clean(self.overspeed[which, 1:]), 0.0) / cfg.overspeed_scale_mps) ** 2, 100.0),
+        }
+        # a failed platoon's gaps are not physical (NaN reads as -1): no collision there
+        collided = (gap < cfg.min_gap_m) & ~failed[:, None]
+        return terms, collided
+
+    def _episode_ends(self, which: np.ndarray, collided: np.ndarray, failed: np.ndarray) -> None:
+        """Termination (a collision) and truncation (time, route end, or a solver failure, which
+        is not an end of the task: flagged in infos) of the platoons ``which``."""
+        lead_front = self.plant.body_positions()[which, 0] + self.plant.front_offset_m
+        at_end = lead_front >= self.route.length_m - 1.0
+        term = collided.any(axis=1)
+        self.terminated[which] = term
+        self.truncated[which] = ~term & ((self.steps[which] >= self.max_steps) | at_end | failed)
+
+    # ------------------------------------------------------------------ evaluation signals
+    def vertical_accel_last_step(self, b: int) -> tuple[float, np.ndarray]:
+        """Carbody vertical acceleration of each follower of platoon ``b`` over the last step:
+        ``(sample rate [Hz], (N, k) samples [m/s^2])`` (cars: each car; trains: carriage 3 of each
+        follower train). Sampled at ``record_interval_s`` (set it to 0.01 s for ride comfort:
+        one sample per control period otherwise)."""
+        rec = self.plant.last_records
+        if rec is None:
+            raise RuntimeError("vertical_accel_last_step: no step since the environment was built")
+        az = rec.data[b][self.plant.comfort_bodies(), :, rec.channels.index("az_mps2")]
+        return 1.0 / self.plant.sim.record_interval_s, az.copy()
+
+    def follower_speed_limits(self, b: int) -> np.ndarray:
+        """(N,) legal speed limit [m/s] over each follower of platoon ``b`` (the route's limits,
+        not the leader's scaled ones): the lower of the limits at its front and at its rear (a
+        limit holds until the rear has cleared it)."""
+        plant = self.plant
+        front = plant.body_positions()[b, 1:] + plant.front_offset_m
+        rear = plant.rear_positions()[b, 1:] - plant.front_offset_m
+        return np.minimum(np.asarray(self.route.speed_limit_at(front)), np.asarray(self.route.speed_limit_at(rear)))
+
+    def render_snapshot(self, b: int):
+        """What the renderer draws of platoon ``b`` (:class:`~platoon_env.envs.rendering.RenderSnapshot`):
+        time, each vehicle's extent and speed, the followers' spacing errors, gaps and collisions,
+        the route and the leader's (scaled) limits."""
+        from .rendering import RenderSnapshot
+
+        rear, front = self.plant.extent_m()
+        return RenderSnapshot(
+            time_s=float(self.t[b]), rear_m=_finite(rear[b]).copy(), front_m=_finite(front[b]).copy(),
+            speed_mps=_finite(self.plant.speeds()[b]).copy(), spacing_error_m=_finite(self.spacing_error[b]).copy(),
+            gap_m=_finite(self.bumper_gap[b]).copy(), collided=self.collided[b].copy(), route=self.route,
+            leader_route=self.leader_route(b), vehicle_height_m=3.5 if self.train else 1.5,
+            numerical_failure=bool(self.plant.status[b] != 0))
+
+    # ------------------------------------------------------------------ global state / infos
+    def global_state(self, b: int) -> np.ndarray:
+        """Centralised-critic state of platoon ``b``: per vehicle (leader first) position relative
+        to the leader / (position_scale x 10), speed, acceleration, spacing error (0 for the
+        leader); then time / episode length, speed limit at the leader's front, and next limit."""
+        cfg = self.cfg
+        x = self.plant.ref_positions()[b]
+        v = self.plant.speeds()[b]
+        a = self.plant.accel[b]
+        err = np.concatenate([[0.0], self.spacing_error[b]])
+        front = self.plant.body_positions()[b, 0] + self.plant.front_offset_m
+        scale = self.limit_scale[b]
+        _, nxt = self.route.next_limit_change(front)
+        s = np.concatenate([(x - x[0]) / (10.0 * cfg.position_scale_m), v / cfg.speed_scale_mps,
+                            a / cfg.accel_scale_mps2, err / cfg.position_scale_m,
+                            [self.t[b] / cfg.episode_length_s,
+                             float(self.route.speed_limit_at(front)) * scale / cfg.speed_scale_mps,
+                             float(nxt) * scale / cfg.speed_scale_mps]])
+        s = _finite(s, nan=0.0, posinf=cfg.obs_clip, neginf=-cfg.obs_clip)
+        return np.clip(s, -cfg.obs_clip, cfg.obs_clip).astype(np.float32)
+
+    def agent_infos(self, b: int) -> list[dict]:
+        """Physical quantities of every follower of platoon ``b`` (SI units), one dict each."""
+        failed = bool(self.plant.status[b] != 0)
+        cols = {
+            "spacing_error_m": self.spacing_error[b],
+            "gap_m": self.bumper_gap[b],
+            "relative_speed_mps": self.gap_rate[b],
+            "speed_mps": self.plant.speeds()[b, 1:],
+            "accel_mps2": self.plant.accel[b, 1:],
+            "accel_command_mps2": self.cmd[b],
+            "accel_delivered_mps2": self.delivered[b],
+            "force_demand_n": self.plant.force[b, 1:],
+            "traction_power_w": self.plant.traction_power[b, 1:],
+            "jerk_mps3": self.jerk[b],
+            "overspeed_mps": self.overspeed[b, 1:],
+        }
+        clean = (lambda a: a) if not failed else _finite
+        lists = {k: clean(v).tolist() for k, v in cols.items()}
+        terms = {k: (-v[b]).tolist() for k, v in self.terms.items()}
+        coll = self.collided[b].tolist()
+        t = float(self.t[b])
+        out = []
+        for i in range(self.N):
+            info = {k: v[i] for k, v in lists.items()}
+            info["reward_terms"] = {k: v[i] for k, v in terms.items()}
+            info["collision"] = coll[i]
+            info["emergency"] = bool(self.emergency[b])
+            info["numerical_failure"] = failed
+            info["time_s"] = t
+            if failed:
+                info["failure_message"] = self.plant.failure_message(b)
+            out.append(info)
+        return out
+
+    def agent_info(self, b: int, i: int) -> dict:
+        """Physical quantities of follower index ``i`` in platoon ``b`` (SI units)."""
+        return self.agent_infos(b)[i]
+
+    def platoon_info(self, b: int) -> dict:
+        failed = bool(self.plant.status[b] != 0)
+        info = {
+            "time_s": float(self.t[b]),
+            "spacing_error_m": _finite(self.spacing_error[b]).copy(),
+            "gap_m": _finite(self.bumper_gap[b]).copy(),
+            "leader_speed_mps": float(_finite(self.plant.speeds()[b, 0])),
+            "collision": bool(self.collided[b].any()),
+            "overspeed_mps": _finite(self.overspeed[b]).copy(),
+            "emergency": bool(self.emergency[b]),
+            "numerical_failure": failed,
+        }
+        if failed:
+            info["failure_message"] = self.plant.failure_message(b)
+        return info
+
+
+def check_actions(actions, names) -> np.ndarray:
+    """Finite check with the agent named; returns float array (clipping happens later)."""
+    a = np.asarray(actions, dtype=float)
+    if not np.isfinite(a).all():
+        flat = a.reshape(len(names), -1)
+        k = int(np.flatnonzero(~np.isfinite(flat).all(axis=1))[0])
+        raise ValueError(f"action of {names[k]} is not finite ({flat[k].tolist()}); actions must be finite "
+                         "numbers in [-1, 1] (values outside are clipped)")
+    return a
+
+
+__all__ = ["PlatoonCore", "check_actions"]
