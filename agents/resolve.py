@@ -33,6 +33,9 @@ PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 
 PRETRAINED_PREFIX = "pretrained:"
 
+#: ``rllib:PATH``: a run directory or checkpoint of ``platoon train --backend rllib``
+RLLIB_PREFIX = "rllib:"
+
 
 class PolicySpecError(ValueError):
     """A policy specification that names nothing loadable (the message says what is allowed)."""
@@ -79,6 +82,14 @@ def make_policy(spec: str, env) -> Policy:
         return BASELINES[spec](env)
     if spec.startswith(PRETRAINED_PREFIX):
         return _load_trained(pretrained_path(spec[len(PRETRAINED_PREFIX):]), env)
+    if spec.startswith(RLLIB_PREFIX):
+        path = Path(spec[len(RLLIB_PREFIX):])
+        if not path.exists():
+            raise PolicySpecError(f"policy {spec!r}: {str(path)!r} does not exist (rllib:RUN_DIR or "
+                                  "rllib:CHECKPOINT_DIR of platoon train --backend rllib)")
+        from .rllib_policy import load_rllib_policy
+
+        return load_rllib_policy(path, env)
     path = Path(spec)
     if path.exists():
         return _load_trained(path, env)
@@ -87,4 +98,4 @@ def make_policy(spec: str, env) -> Policy:
                           "nor an existing model path")
 
 
-__all__ = ["BASELINES", "PRETRAINED_DIR", "PolicySpecError", "list_pretrained", "make_policy", "pretrained_path"]
+__all__ = ["BASELINES", "PRETRAINED_DIR", "RLLIB_PREFIX", "PolicySpecError", "list_pretrained", "make_policy", "pretrained_path"]

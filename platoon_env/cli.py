@@ -67,7 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--route", default=None, metavar="FILE",
                     help="run the suites' conditions on this route (.json or .csv) instead of the split's")
     ev.add_argument("--policy", action="append", default=None, metavar="P",
-                    help="adaptive, acc, path, ploeg, random, a model path or pretrained:NAME, optionally as "
+                    help="adaptive, acc, path, ploeg, random, a model path, pretrained:NAME or rllib:RUN_DIR, optionally as "
                          "LABEL=P (entries with one label are aggregated as training seeds); repeatable")
     ev.add_argument("--episodes", type=int, default=3, metavar="K", help="episodes (seeds) per scenario and policy")
     ev.add_argument("--episode-length", type=float, default=None, metavar="S",
@@ -77,7 +77,7 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-figures", action="store_true", help="no plots")
     ev.add_argument("--list", action="store_true", help="print the suites and the pretrained policies, and exit")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
-    tr = sub.add_parser("train", help="train a parameter-sharing policy (SB3 PPO/SAC) from a TOML config",
+    tr = sub.add_parser("train", help="train a parameter-sharing policy (SB3 PPO/SAC, or RLlib with --backend rllib) from a TOML config",
                         description="Train from CONFIG.toml (see train/configs/); writes the model, its "
                                     "VecNormalize statistics, the resolved config, TensorBoard logs, checkpoints "
                                     "and evaluations into the config's out directory. Needs the train extra.")
@@ -87,6 +87,12 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", default=None, help="run directory (overrides the config's out)")
     tr.add_argument("--seed", type=int, default=None, help="seed (overrides the config's)")
     tr.add_argument("--total-timesteps", type=int, default=None, help="agent steps (overrides the config's)")
+    tr.add_argument("--backend", default=None, choices=["sb3", "rllib"],
+                    help="sb3: Stable-Baselines3 in this process (the default); rllib: Ray RLlib multi-agent "
+                         "(rllib extra; the config's [rllib] table); overrides the config's backend")
+    tr.add_argument("--address", default=None, metavar="ADDR",
+                    help="rllib: join the running Ray cluster at ADDR ('auto' or HOST:PORT) instead of a "
+                         "local Ray (overrides rllib.address)")
     tr.add_argument("--quiet", action="store_true", help="no progress bar or evaluation lines")
     return parser
 
@@ -95,7 +101,7 @@ def _evaluate(parser: argparse.ArgumentParser, args) -> int:
     """``platoon evaluate``: check every option first (errors name it), then run."""
     from pathlib import Path
 
-    from agents.resolve import BASELINES, PRETRAINED_PREFIX, list_pretrained
+    from agents.resolve import BASELINES, PRETRAINED_PREFIX, RLLIB_PREFIX, list_pretrained
 
     from ._validation import ParameterError
     from .scenarios import SUITES
@@ -129,6 +135,10 @@ def _evaluate(parser: argparse.ArgumentParser, args) -> int:
         spec = e.spec
         if spec in BASELINES or Path(spec).exists():
             continue
+        if spec.startswith(RLLIB_PREFIX):
+            if Path(spec[len(RLLIB_PREFIX):]).exists():
+                continue
+            parser.error(f"argument --policy: {spec!r}: no such run directory or checkpoint")
         if spec.startswith(PRETRAINED_PREFIX):
             if spec[len(PRETRAINED_PREFIX):] in pretrained:
                 continue
@@ -180,11 +190,21 @@ def _evaluate(parser: argparse.ArgumentParser, args) -> int:
 def _train(args) -> int:
     from .training import train_from_file
 
-    over = {k: v for k, v in (("out", args.out), ("seed", args.seed), ("total_timesteps", args.total_timesteps))
-            if v is not None}
+    over = {k: v for k, v in (("out", args.out), ("seed", args.seed), ("total_timesteps", args.total_timesteps),
+                              ("backend", args.backend)) if v is not None}
     from ._validation import ParameterError
 
     try:
+        if args.address is not None:
+            from .training.config import read_toml
+
+            raw = read_toml(args.config)
+            backend = args.backend or raw.get("backend", "sb3")
+            if backend != "rllib":
+                raise ParameterError("--address joins a Ray cluster: it needs --backend rllib (or backend = "
+                                     "\"rllib\" in the config)")
+            rl = raw.get("rllib", {})
+            over["rllib"] = {**(rl if isinstance(rl, dict) else {}), "address": args.address}
         log = train_from_file(args.config, resume=args.resume, overrides=over, quiet=args.quiet)
     except ParameterError as e:  # a bad config or checkpoint: the message names it, no traceback
         print(f"platoon train: error: {e}", file=sys.stderr)

@@ -35,6 +35,7 @@ from .._validation import ParameterError, check_choice, check_range
 
 FAMILIES = ("car", "train")
 ALGORITHMS = ("PPO", "SAC")
+BACKENDS = ("sb3", "rllib")
 
 #: defaults of the top-level keys and of each table
 DEFAULTS: dict[str, Any] = {
@@ -56,6 +57,10 @@ DEFAULTS: dict[str, Any] = {
     "eval": {"every_steps": 200_000, "episodes": 4, "seed": 1_000_000, "deterministic": True,
              "envs": [{"name": "default"}]},
     "checkpoint": {"every_steps": 200_000},
+    #: "sb3" (this process, Stable-Baselines3) or "rllib" (Ray RLlib, see .rllib_backend)
+    "backend": "sb3",
+    #: RLlib-only keys (env runners, learners, policies, cluster address): .rllib_backend.RLLIB_DEFAULTS
+    "rllib": {},
 }
 
 #: the algorithms' defaults we change (SB3's own apply to everything else): small networks,
@@ -113,7 +118,7 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
     raw = {**copy.deepcopy(raw), **(overrides or {})}
     _unknown(owner, raw, DEFAULTS)
     for k, v in raw.items():
-        if isinstance(DEFAULTS[k], dict) and k not in ("env", "algo"):
+        if isinstance(DEFAULTS[k], dict) and k not in ("env", "algo", "rllib"):
             if not isinstance(v, dict):
                 raise ParameterError(f"{owner}.{k} must be a table, got {v!r}")
             _unknown(f"{owner}.{k}", v, DEFAULTS[k])
@@ -122,6 +127,7 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
             cfg[k] = v
     check_choice(owner, "family", cfg["family"], FAMILIES)
     check_choice(owner, "algorithm", cfg["algorithm"], ALGORITHMS)
+    check_choice(owner, "backend", cfg["backend"], BACKENDS)
     _check_int(owner, "seed", cfg["seed"], 0)
     _check_int(owner, "total_timesteps", cfg["total_timesteps"], 1)
     _check_int(owner, "n_platoons", cfg["n_platoons"], 1, 4096)
@@ -180,6 +186,12 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
         _unknown(f"{owner}.eval.envs[{k}]", over, env_fields)
         cls(**_env_kwargs({**cfg["env"], **over}))
     _check_int(f"{owner}.checkpoint", "every_steps", cfg["checkpoint"]["every_steps"], 0)
+    if not isinstance(cfg["rllib"], dict):
+        raise ParameterError(f"{owner}.rllib must be a table")
+    if cfg["backend"] == "rllib":  # its own checks and translation of the shared keys (no ray import)
+        from .rllib_backend import resolve_rllib
+
+        resolve_rllib(cfg, raw)
     return cfg
 
 
@@ -247,5 +259,5 @@ def write(cfg: dict, path) -> Path:
     return p
 
 
-__all__ = ["ALGORITHMS", "ALGO_DEFAULTS", "DEFAULTS", "FAMILIES", "dumps", "env_config", "load", "read_toml",
+__all__ = ["ALGORITHMS", "ALGO_DEFAULTS", "BACKENDS", "DEFAULTS", "FAMILIES", "dumps", "env_config", "load", "read_toml",
            "resolve", "write"]
