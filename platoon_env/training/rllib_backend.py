@@ -353,6 +353,10 @@ def init_ray(address: str, quiet: bool = True) -> None:
 def build_algorithm(cfg: dict, resume=None):
     """The RLlib Algorithm of a resolved config (restored from ``resume`` if given)."""
     config = algorithm_config(cfg)
+    try:
+        config.validate()
+    except ValueError as e:  # RLlib's own consistency checks (e.g. minibatch larger than the batch)
+        raise ParameterError(f"training config (rllib backend): {str(e).splitlines()[0]}") from None
     algo = config.build_algo()
     if resume is not None:
         ckpt = find_checkpoint(resume)

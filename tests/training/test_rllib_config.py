@@ -69,3 +69,15 @@ def test_resolved_config_round_trips(tmp_path):
     cfg = _resolve(rllib={"num_env_runners": 1, "training": {"vf_loss_coeff": 0.5}})
     p = tc.write(cfg, tmp_path / "config.toml")
     assert tc.load(p) == cfg
+
+
+def test_shipped_rllib_recipe_resolves_and_sb3_recipes_name_what_rllib_lacks():
+    from pathlib import Path
+
+    configs = Path(__file__).resolve().parents[2] / "train" / "configs"
+    cfg = tc.load(configs / "car_ppo_rllib.toml")
+    assert cfg["backend"] == "rllib" and cfg["rllib"]["policies"] == "shared"
+    assert training_kwargs(cfg, 5)["train_batch_size_per_learner"] == 128 * 4
+    # the SB3 recipe observes the law's demand: --backend rllib says so instead of dropping it
+    with pytest.raises(ParameterError, match="observe_law_action"):
+        tc.load(configs / "car_ppo_residual.toml", {"backend": "rllib"})
