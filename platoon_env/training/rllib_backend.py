@@ -291,7 +291,7 @@ def _log_std_init(module, value: float) -> None:
 METADATA = "platoon_policy.json"
 
 
-def write_metadata(path: Path, cfg: dict, ids: list[str], agents: list[str]) -> None:
+def write_metadata(path: Path, cfg: dict, ids: list[str], agents: list[str], agent_steps: int) -> None:
     """What :func:`load_actor` and ``agents.rllib`` need beside an RLlib checkpoint."""
     from . import config as tc
 
@@ -301,7 +301,7 @@ def write_metadata(path: Path, cfg: dict, ids: list[str], agents: list[str]) -> 
             "module_of_rank": [policy_mapping(rl["policies"])(a) for a in agents],
             "action_mode": tc.env_config(cfg).action_mode,
             "residual_scale_mps2": tc.env_config(cfg).residual_scale_mps2,
-            "obs_dim": None}
+            "agent_steps": int(agent_steps)}
     (Path(path) / METADATA).write_text(json.dumps(meta, indent=1))
 
 
@@ -455,8 +455,8 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
     iterations = []
     log_path = out / "train_log.json"
     steps0 = 0
-    if resume is not None and log_path.is_file():
-        steps0 = int(json.loads(log_path.read_text()).get("agent_steps", 0))
+    if resume is not None:  # the agent steps the checkpoint had trained
+        steps0 = int(json.loads((find_checkpoint(resume) / METADATA).read_text()).get("agent_steps", 0))
     steps = steps0
     ev_every, ck_every = cfg["eval"]["every_steps"], cfg["checkpoint"]["every_steps"]
     next_ev = (steps // ev_every + 1) * ev_every if ev_every else None
@@ -494,7 +494,7 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
             if next_ck is not None and steps >= next_ck:
                 p = out / "checkpoints" / f"steps_{steps}"
                 algo.save_to_path(str(p))
-                write_metadata(p, cfg, ids, agents)
+                write_metadata(p, cfg, ids, agents, steps)
                 while next_ck <= steps:
                     next_ck += ck_every
             if next_ev is not None and steps >= next_ev:
@@ -505,7 +505,7 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
         wall = time.perf_counter() - t0
         final_dir = out / "checkpoint"
         algo.save_to_path(str(final_dir))
-        write_metadata(final_dir, cfg, ids, agents)
+        write_metadata(final_dir, cfg, ids, agents, steps)
         final = evaluate_actor(cfg, _actor_of(algo, ids, module_of_rank), history, baseline, steps, t0, quiet)
         hist_path.write_text(json.dumps(history, indent=1))
     finally:

@@ -112,6 +112,7 @@ def test_resume_continues_from_a_checkpoint(run, tmp_path):
     resumed = {**cfg, "out": str(out), "total_timesteps": log["agent_steps"] + 100}
     log2 = rb.train(resumed, resume=out / "checkpoint", quiet=True)
     assert log2["agent_steps"] > log["agent_steps"] and log2["resumed_from"] == str(out / "checkpoint")
+    assert log2["agent_steps_this_run"] == log2["agent_steps"] - log["agent_steps"]
 
 
 def test_evaluation_row_through_platoon_evaluate(run):
@@ -150,3 +151,36 @@ def test_per_rank_policy_needs_the_same_followers(run, tmp_path):
     (fake / "learner_group").symlink_to(ckpt / "learner_group")
     with pytest.raises(ParameterError, match="one module per rank"):
         load_rllib_policy(fake, car_platoon_v0.parallel_env(n_followers=N_FOLLOWERS + 1))
+
+
+CLUSTER_HOST = """
+import sys
+import ray
+ctx = ray.init(num_cpus=2, include_dashboard=False)
+print(ctx.address_info["gcs_address"], flush=True)
+sys.stdin.read()  # until the test closes stdin; ray.init's processes end with this one
+"""
+
+
+def test_platoon_train_joins_a_running_ray_cluster(tmp_path):
+    """``platoon train --address`` joins a Ray cluster started by another process (here: a
+    ray.init() host on this machine) and runs its env runner actor there."""
+    import subprocess
+    import sys
+
+    host = subprocess.Popen([sys.executable, "-c", CLUSTER_HOST], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        address = host.stdout.readline().strip()
+        assert address, "the Ray host printed no address"
+        cfg = tmp_path / "cluster.toml"
+        cfg.write_text(tc.dumps({k: v for k, v in {**SMOKE, "out": str(tmp_path / "run"), "checkpoint":
+                                                   {"every_steps": 0}, "rllib": {"num_env_runners": 1}}.items()}))
+        done = subprocess.run([sys.executable, "-m", "platoon_env.cli", "train", str(cfg), "--address", address,
+                               "--quiet"], capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr[-2000:]
+        log = json.loads((tmp_path / "run" / "train_log.json").read_text())
+        assert log["address"] == address and log["num_env_runners"] == 1 and log["agent_steps"] >= 150
+    finally:
+        host.stdin.close()
+        host.wait(timeout=60)

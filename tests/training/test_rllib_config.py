@@ -81,3 +81,12 @@ def test_shipped_rllib_recipe_resolves_and_sb3_recipes_name_what_rllib_lacks():
     # the SB3 recipe observes the law's demand: --backend rllib says so instead of dropping it
     with pytest.raises(ParameterError, match="observe_law_action"):
         tc.load(configs / "car_ppo_residual.toml", {"backend": "rllib"})
+
+
+def test_address_needs_the_rllib_backend(tmp_path, capsys):
+    from platoon_env.cli import main
+
+    p = tmp_path / "sb3.toml"
+    p.write_text('family = "car"\n')
+    assert main(["train", str(p), "--address", "auto"]) == 2
+    assert "--address" in capsys.readouterr().err
