@@ -184,3 +184,21 @@ def test_platoon_train_joins_a_running_ray_cluster(tmp_path):
     finally:
         host.stdin.close()
         host.wait(timeout=60)
+
+
+def test_seeded_training_repeats(run):
+    """Two builds of the same seeded config sample and learn the same first iteration."""
+    _, cfg, log = run
+    import torch
+
+    torch.set_num_threads(1)
+    results = []
+    for _ in range(2):
+        algo = rb.build_algorithm(cfg)
+        try:
+            r = algo.train()
+        finally:
+            algo.stop()
+        results.append((r["env_runners"]["episode_return_mean"], r["learners"]["shared"]["total_loss"]))
+    assert results[0] == results[1]
+    assert results[0][0] == log["iterations"][0]["episode_return_mean"]
