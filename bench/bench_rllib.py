@@ -103,7 +103,7 @@ def main() -> None:
     import torch
 
     # the driver's torch at its default intra-op threads (what the issue measured) against one
-    # thread (what `platoon train` sets, torch_threads = 1); Ray's actors get OMP_NUM_THREADS=1
+    # thread (what `platoon train` sets, torch_threads = 1); Ray sets its actors' OMP_NUM_THREADS to their CPUs (1)
     settings = [(0, None)] + [(r, 1) for r in args.runners]
     for r, threads in settings:
         cfg = tc.resolve({**base, "rllib": {"num_env_runners": r}})
