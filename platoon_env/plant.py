@@ -399,7 +399,7 @@ class TrainPlant(_Plant):
     def _actuate(self, forces: np.ndarray, v: np.ndarray, active) -> None:
         # the blending caps a demand beyond the brakes at their maximum
         forces = np.maximum(forces, -self.max_brake_force_n(v))
-        trac, fric = self.sim.distribute(forces, v, self.carriage_mass)
+        trac, fric = self.sim.carriage_forces(forces, v, self.carriage_mass)
         motor_traction = np.maximum(forces, 0.0)  # within the envelope: what distribute gives the motors
         self.force = forces
         self.traction_power = np.minimum(motor_traction, self.base.traction_limit_n(v)) * np.abs(v)

@@ -66,7 +66,7 @@ def test_train_plant_blends_as_the_scalar_function():
     plant = TrainPlant(sim, 0.1)
     v = np.array([[3.0, 15.0]])
     for demand in (250e3, -180e3, -2e6):
-        trac, fric = sim.distribute(np.array([[demand, demand]]), v, plant.carriage_mass)
+        trac, fric = sim.carriage_forces(np.array([[demand, demand]]), v, plant.carriage_mass)
         for t in range(2):
             s = distribute_train_force(train, demand, float(v[0, t]))
             sl = slice(6 * t, 6 * t + 6)
@@ -74,5 +74,5 @@ def test_train_plant_blends_as_the_scalar_function():
             np.testing.assert_allclose(fric[0, sl], s.friction_brake_n, rtol=1e-12)
     # the full brake is what the blending gives a demand beyond it
     full = plant.max_brake_force_n(v)
-    _, dyn_fric = sim.distribute(-full * 3.0, v, plant.carriage_mass)
+    _, dyn_fric = sim.carriage_forces(-full * 3.0, v, plant.carriage_mass)
     assert dyn_fric.sum() > 0

@@ -17,7 +17,7 @@ from ..route import Route, RouteSamples, default_metro_line
 from . import rail_kernel as rk
 from .car_platoon import StepRecords
 from .platoon_base import TablePoolMixin, checked_inputs, masked_status, profile_height_m, route_tables, whole_multiple
-from .rail_params import TrainParams, check_rail_step, distribute_train_force_arrays
+from .rail_params import ForceSplit, TrainParams, check_rail_step, distribute_train_force, distribute_train_force_arrays
 
 
 def track_table(samples: RouteSamples) -> np.ndarray:
@@ -249,7 +249,7 @@ class TrainPlatoonDynamics(TablePoolMixin):
         """(B, n_trains) mass of one carriage of each train [kg] (its friction brake's load)."""
         return np.array([[train.carriage.mass_kg for train in row] for row in self.trains])
 
-    def distribute(self, demand_n, speed_mps=None, carriage_mass_kg=None) -> tuple[np.ndarray, np.ndarray]:
+    def carriage_forces(self, demand_n, speed_mps=None, carriage_mass_kg=None) -> tuple[np.ndarray, np.ndarray]:
         """Per-carriage (traction - dynamic brake, friction brake) forces (B, n_carriages) [N]
         from train demands (B, n_trains) [N], in one array operation
         (:func:`~platoon_env.dynamics.rail_params.distribute_train_force_arrays`); ``speed_mps``
@@ -261,6 +261,17 @@ class TrainPlatoonDynamics(TablePoolMixin):
         traction, dynamic, friction = distribute_train_force_arrays(self.train, demand, speeds, mass)
         shape = (self.n_platoons, self.n_carriages)
         return (traction - dynamic).reshape(shape), np.ascontiguousarray(friction).reshape(shape)
+
+    def distribute(self, demand_n) -> tuple[np.ndarray, np.ndarray, list[list[ForceSplit]]]:
+        """:meth:`carriage_forces` at the trains' speeds, with each train's
+        :class:`~platoon_env.dynamics.rail_params.ForceSplit` (B x n_trains; for inspection and
+        tests: a loop over the trains)."""
+        demand = np.broadcast_to(np.asarray(demand_n, dtype=float), (self.n_platoons, self.n_trains))
+        speeds = self.train_speeds_mps()
+        trac, fric = self.carriage_forces(demand, speeds)
+        splits = [[distribute_train_force(self.trains[b][t], float(demand[b, t]), float(speeds[b, t]))
+                   for t in range(self.n_trains)] for b in range(self.n_platoons)]
+        return trac, fric, splits
 
     def advance(self, traction_force_n, brake_force_n, duration_s: float, active=None) -> StepRecords:
         """Hold per-carriage forces at the rail for ``duration_s`` and integrate.

@@ -271,7 +271,7 @@ class MPIPlatoonDynamics:
         "track", "track_dx", "track_index", "track_grid_m", "coupled", "rail", "implicit_creep",
         "state", "status", "positions_m", "speeds_mps", "centre_of_mass_m", "centre_of_mass_speed_mps",
         "train_speeds_mps", "train_centre_of_mass_m", "train_centre_of_mass_speed_mps", "default_positions",
-        "distribute", "failure_message",
+        "distribute", "carriage_forces", "carriage_masses_kg", "failure_message",
     })
 
     def __init__(self, cls, *args, comm=None, stream_path: str | Path | None = None,
