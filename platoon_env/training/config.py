@@ -10,12 +10,15 @@ A configuration is a TOML file (layout in ``train/configs/README.md``; shipped r
     n_platoons = 16                # platoons stepped together (B); slots = B x n_followers
     n_processes = 1                # processes the platoons are split over (1: this process)
     observe_law_action = false     # the adaptive law's demand as one more observation entry
+    train_suites = []              # train under the conditions of these suites' train split ("env": [env] itself)
     out = "runs/train/car-ppo"     # run directory (relative: to the current directory)
 
     [env]          # any CarPlatoonConfig / TrainPlatoonConfig field
     [algo]         # keyword arguments of the SB3 algorithm (policy_kwargs as a sub-table)
     [normalize]    # VecNormalize: obs, reward, clip_obs, clip_reward (gamma: the algorithm's)
-    [eval]         # every_steps, episodes, seed, deterministic, envs = [{name = ..., <env overrides>}, ...]
+    [eval]         # every_steps, episodes, seed, deterministic, envs = [{name = ..., <env overrides>}, ...],
+                   # suites = ["car-v2v", ...], split = "validation" (each condition of each suite is one
+                   # eval env: its conditions over [env], its split's first seeds)
     [checkpoint]   # every_steps
 
 Every key is checked: an unknown one is a :class:`~platoon_env._validation.ParameterError`
@@ -35,6 +38,8 @@ from .._validation import ParameterError, check_choice, check_range
 
 FAMILIES = ("car", "train")
 ALGORITHMS = ("PPO", "SAC")
+#: the suite splits periodic evaluation may use (the held-out split is for the final comparison)
+EVAL_SPLITS = ("validation", "train")
 
 #: defaults of the top-level keys and of each table
 DEFAULTS: dict[str, Any] = {
@@ -50,11 +55,18 @@ DEFAULTS: dict[str, Any] = {
     "progress_bar": True,
     #: append the adaptive law's demand to every observation (FollowerVecEnv's observe_law_action)
     "observe_law_action": False,
+    #: scenario suites whose conditions (train split) the training platoons are spread over
+    #: (as evenly as possible, in order; each condition's fields over [env]); the name "env" stands
+    #: for [env] itself (e.g. its randomised V2V); empty: every platoon runs [env]
+    "train_suites": [],
     "env": {},
     "algo": {},
     "normalize": {"obs": True, "reward": True, "clip_obs": 10.0, "clip_reward": 10.0},
+    #: eval.envs: hand-written eval envs (seeds eval.seed ..); eval.suites: scenario suites whose
+    #: conditions (on eval.split, seeds from the split's list) are eval envs too; neither given:
+    #: one env, the training env ("default")
     "eval": {"every_steps": 200_000, "episodes": 4, "seed": 1_000_000, "deterministic": True,
-             "envs": [{"name": "default"}]},
+             "envs": [], "suites": [], "split": "validation"},
     "checkpoint": {"every_steps": 200_000},
 }
 
@@ -143,6 +155,7 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
     env_fields = {f.name for f in dataclasses.fields(cls)}
     _unknown(f"{owner}.env", cfg["env"], env_fields)
     cls(**_env_kwargs(cfg["env"]))
+    train_conditions(cfg, owner)
     # algo: the SB3 defaults we change, then the file's
     algo = copy.deepcopy(ALGO_DEFAULTS[cfg["algorithm"]])
     user = copy.deepcopy(cfg["algo"])
@@ -167,8 +180,14 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
     _check_int(f"{owner}.eval", "seed", ev["seed"], 0)
     if not isinstance(ev["deterministic"], bool):
         raise ParameterError(f"{owner}.eval.deterministic must be true or false")
-    if not isinstance(ev["envs"], list) or not ev["envs"]:
-        raise ParameterError(f"{owner}.eval.envs must be a non-empty list of tables {{name = ..., <env fields>}}")
+    if not isinstance(ev["envs"], list):
+        raise ParameterError(f"{owner}.eval.envs must be a list of tables {{name = ..., <env fields>}}")
+    if not isinstance(ev["suites"], list) or not all(isinstance(s, str) for s in ev["suites"]):
+        raise ParameterError(f"{owner}.eval.suites must be a list of suite names, got {ev['suites']!r}")
+    # model selection must not see the held-out split (routes and seeds kept for the final comparison)
+    check_choice(f"{owner}.eval", "split", ev["split"], EVAL_SPLITS)
+    if not ev["envs"] and not ev["suites"]:
+        ev["envs"] = [{"name": "default"}]
     names = set()
     for k, e in enumerate(ev["envs"]):
         if not isinstance(e, dict) or not isinstance(e.get("name"), str):
@@ -179,8 +198,96 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
         over = {kk: vv for kk, vv in e.items() if kk != "name"}
         _unknown(f"{owner}.eval.envs[{k}]", over, env_fields)
         cls(**_env_kwargs({**cfg["env"], **over}))
+    for e in _suite_eval_envs(cfg, owner):
+        if e["name"] in names:
+            raise ParameterError(f"{owner}.eval.envs: the name {e['name']!r} is also a condition of eval.suites")
+        names.add(e["name"])
     _check_int(f"{owner}.checkpoint", "every_steps", cfg["checkpoint"]["every_steps"], 0)
     return cfg
+
+
+def _suite_eval_envs(cfg: dict, owner: str = "training config") -> list[dict]:
+    """The eval envs of ``eval.suites``: one per condition of each suite on ``eval.split``, named
+    ``<suite>/<condition>``, the condition's env fields over the training ``[env]`` (so the reward,
+    action mode, step and episode length stay the training's), seeded from the split's list."""
+    from ..scenarios.suites import get_suite
+
+    ev = cfg["eval"]
+    cls = env_config_class(cfg["family"])
+    out = []
+    for name in ev["suites"]:
+        suite = get_suite(name)
+        if suite.family != cfg["family"]:
+            raise ParameterError(f"{owner}.eval.suites: {name!r} is a {suite.family} suite, the run trains "
+                                 f"family = {cfg['family']!r}")
+        for sc in suite.scenarios(ev["split"]):
+            where = f"{owner}.eval.suites: {sc.name}"
+            missing = sc.missing_fields()
+            if missing:
+                raise ParameterError(f"{where} needs env field(s) {', '.join(missing)}, not in this version")
+            if ev["episodes"] > len(sc.seeds):
+                raise ParameterError(f"{where}: eval.episodes = {ev['episodes']} is more than its "
+                                     f"{len(sc.seeds)} seeds")
+            over = sc.env_kwargs()
+            try:
+                cls(**_env_kwargs({**cfg["env"], **over}))
+            except ParameterError as e:  # e.g. a leader event after the end of the training episode
+                raise ParameterError(f"{where} with the training [env]: {e}") from None
+            out.append({"name": f"{sc.suite}/{sc.condition}", "overrides": over, "seed": sc.seeds.start,
+                        "scenario": sc.name})
+    return out
+
+
+def train_conditions(cfg: dict, owner: str = "training config") -> list[dict]:
+    """The training conditions of ``train_suites`` (empty: none, every platoon runs ``[env]``):
+    ``{"name", "overrides", "n_platoons"}`` each, the platoons split as evenly as possible, in order."""
+    from ..scenarios.suites import get_suite
+
+    names = cfg["train_suites"]
+    if not isinstance(names, list) or not all(isinstance(s, str) for s in names):
+        raise ParameterError(f"{owner}.train_suites must be a list of suite names, got {names!r}")
+    if len(set(names)) != len(names):
+        raise ParameterError(f"{owner}.train_suites = {names!r} names a suite twice")
+    cls = env_config_class(cfg["family"])
+    conds = []
+    for name in names:
+        if name == "env":
+            conds.append({"name": "env", "overrides": {}})
+            continue
+        suite = get_suite(name)
+        if suite.family != cfg["family"]:
+            raise ParameterError(f"{owner}.train_suites: {name!r} is a {suite.family} suite, the run trains "
+                                 f"family = {cfg['family']!r}")
+        for sc in suite.scenarios("train"):
+            missing = sc.missing_fields()
+            if missing:
+                raise ParameterError(f"{owner}.train_suites: {sc.name} needs env field(s) {', '.join(missing)}, "
+                                     "not in this version")
+            over = sc.env_kwargs()
+            try:
+                cls(**_env_kwargs({**cfg["env"], **over}))
+            except ParameterError as e:
+                raise ParameterError(f"{owner}.train_suites: {sc.name} with the training [env]: {e}") from None
+            conds.append({"name": f"{sc.suite}/{sc.condition}", "overrides": over})
+    if conds and cfg["n_platoons"] < len(conds):
+        raise ParameterError(f"{owner}.n_platoons = {cfg['n_platoons']} must be >= the {len(conds)} conditions of "
+                             f"train_suites (one platoon each at least)")
+    if conds and cfg["n_processes"] != 1:
+        raise ParameterError(f"{owner}.train_suites needs n_processes = 1 (the mixture runs in this process)")
+    n, c = cfg["n_platoons"], len(conds)
+    for k, cond in enumerate(conds):
+        cond["n_platoons"] = n // c + (1 if k < n % c else 0)
+    return conds
+
+
+def eval_envs(cfg: dict) -> list[dict]:
+    """Every periodic-evaluation env of a resolved config, in order: ``eval.envs`` (seeds
+    ``eval.seed ..``), then the conditions of ``eval.suites``; each ``{"name", "overrides",
+    "seed"}`` (and ``"scenario"`` for a suite's), episode b seeded ``seed + b``."""
+    ev = cfg["eval"]
+    hand = [{"name": e["name"], "overrides": {k: v for k, v in e.items() if k != "name"}, "seed": ev["seed"]}
+            for e in ev["envs"]]
+    return hand + _suite_eval_envs(cfg)
 
 
 def _env_kwargs(table: dict) -> dict:
@@ -247,5 +354,5 @@ def write(cfg: dict, path) -> Path:
     return p
 
 
-__all__ = ["ALGORITHMS", "ALGO_DEFAULTS", "DEFAULTS", "FAMILIES", "dumps", "env_config", "load", "read_toml",
-           "resolve", "write"]
+__all__ = ["ALGORITHMS", "ALGO_DEFAULTS", "DEFAULTS", "EVAL_SPLITS", "FAMILIES", "dumps", "env_config", "eval_envs",
+           "load", "train_conditions", "read_toml", "resolve", "write"]

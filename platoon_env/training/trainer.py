@@ -13,8 +13,9 @@ shared network drives all followers; ``VecMonitor`` records the episode returns 
   replay buffer for SAC) every ``checkpoint.every_steps`` agent steps (``--resume`` takes one);
 * ``tb/`` - TensorBoard logs (SB3's losses, ``rollout/ep_rew_mean``, ``time/fps`` = agent
   steps per second, and ``eval/<env>/...``);
-* ``evaluations.json`` - the periodic evaluations on the ``eval.envs`` (validation seeds
-  ``eval.seed ..``), with the adaptive law on the same episodes;
+* ``evaluations.json`` - the periodic evaluations on the ``eval.envs`` (seeds ``eval.seed ..``)
+  and on every condition of the ``eval.suites`` (named ``<suite>/<condition>``, the split's
+  seeds, by default the validation split), with the adaptive law on the same episodes;
 * ``train_log.json`` - wall time, agent steps, throughput, the last evaluation.
 """
 from __future__ import annotations
@@ -34,7 +35,13 @@ def make_train_env(cfg: dict, seed: int | None):
     from stable_baselines3.common.vec_env import VecMonitor
 
     env_cfg = tc.env_config(cfg)
-    if cfg["n_processes"] == 1:
+    conditions = tc.train_conditions(cfg)
+    if conditions:
+        from .mixture import MixtureFollowerVecEnv
+
+        parts = [(tc.env_config(cfg, c["overrides"]), c["n_platoons"]) for c in conditions]
+        venv = MixtureFollowerVecEnv(cfg["family"], parts, seed=seed, observe_law_action=cfg["observe_law_action"])
+    elif cfg["n_processes"] == 1:
         from ..envs import CarFollowerVecEnv, TrainFollowerVecEnv
 
         cls = CarFollowerVecEnv if cfg["family"] == "car" else TrainFollowerVecEnv
@@ -130,7 +137,8 @@ def _callbacks(cfg: dict, out: Path, quiet: bool):
             self.bar.close()
 
     class _Eval(BaseCallback):
-        """Every ``eval.every_steps``: the policy and the adaptive law on the eval envs."""
+        """Every ``eval.every_steps``: the policy and the adaptive law on the eval envs
+        (:func:`platoon_env.training.config.eval_envs`)."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -159,15 +167,16 @@ def _callbacks(cfg: dict, out: Path, quiet: bool):
             act = _policy_act(self.model, self.model.get_vec_normalize_env(), ev["deterministic"])
             logging = getattr(self.model, "_logger", None) is not None  # set up by learn()
             row = {"timesteps": int(self.model.num_timesteps), "wall_s": time.perf_counter() - self.t0, "envs": {}}
-            for e in ev["envs"]:
-                env_cfg = tc.env_config(cfg, e)
+            for e in tc.eval_envs(cfg):
+                env_cfg = tc.env_config(cfg, e["overrides"])
                 name = e["name"]
                 if name not in self.baseline:
                     self.baseline[name] = summarize(adaptive_law_metrics(cfg["family"], env_cfg, ev["episodes"],
-                                                                         ev["seed"]))
-                pol = summarize(rollout_metrics(cfg["family"], env_cfg, ev["episodes"], ev["seed"], act,
+                                                                         e["seed"]))
+                pol = summarize(rollout_metrics(cfg["family"], env_cfg, ev["episodes"], e["seed"], act,
                                                 cfg["observe_law_action"]))
-                row["envs"][name] = {"policy": pol, "adaptive_law": self.baseline[name]}
+                row["envs"][name] = {"policy": pol, "adaptive_law": self.baseline[name], "first_seed": e["seed"],
+                                     **({"scenario": e["scenario"]} if "scenario" in e else {})}
                 if logging:
                     for k, v in pol.items():
                         self.logger.record(f"eval/{name}/{k}", v)
