@@ -72,6 +72,9 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--episodes", type=int, default=3, metavar="K", help="episodes (seeds) per scenario and policy")
     ev.add_argument("--episode-length", type=float, default=None, metavar="S",
                     help="episode length [s] (default: the suite's, 60 s)")
+    ev.add_argument("--dt", type=float, default=None, metavar="S",
+                    help="dynamics integration step [s] for every policy (default: the env's, 0.1 ms); e.g. a "
+                         "trained policy's training step")
     ev.add_argument("--out", default="runs/evaluate", metavar="DIR", help="output directory")
     ev.add_argument("--bootstrap-reps", type=int, default=2000, metavar="N", help="bootstrap resamples")
     ev.add_argument("--no-figures", action="store_true", help="no plots")
@@ -165,11 +168,18 @@ def _evaluate(parser: argparse.ArgumentParser, args) -> int:
             CarPlatoonConfig(episode_length_s=args.episode_length)
         except ParameterError as e:
             parser.error(f"argument --episode-length: {e}")
+    if args.dt is not None:
+        from .envs.config import CarPlatoonConfig
+
+        try:
+            CarPlatoonConfig(dt_s=args.dt)
+        except ParameterError as e:
+            parser.error(f"argument --dt: {e}")
     rows, skipped = evaluate(scenarios, entries, args.episodes, episode_length_s=args.episode_length,
-                             progress=not args.quiet)
+                             dt_s=args.dt, progress=not args.quiet)
     meta = {"suites": ", ".join(args.suite), "suite_versions": {s.name: s.version for s in suites},
             "split": args.split, "route": args.route, "episodes": args.episodes,
-            "episode_length_s": args.episode_length, "policies": [e.__dict__ for e in entries]}
+            "episode_length_s": args.episode_length, "dt_s": args.dt, "policies": [e.__dict__ for e in entries]}
     out = write_outputs(Path(args.out), rows, skipped, meta, reps=args.bootstrap_reps, figures=not args.no_figures)
     print(out["markdown"].read_text())
     print(f"wrote {out['results_json']}, {out['results_csv']}, {out['markdown']}"

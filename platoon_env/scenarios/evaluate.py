@@ -122,8 +122,10 @@ def rollout(env, policy, seed: int) -> dict:
 
 
 def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], episodes: int, *,
-             episode_length_s: float | None = None, progress: bool = False):
-    """Run every policy on every scenario for ``episodes`` episodes (the scenario's first seeds).
+             episode_length_s: float | None = None, dt_s: float | None = None, progress: bool = False):
+    """Run every policy on every scenario for ``episodes`` episodes (the scenario's first seeds);
+    ``episode_length_s`` / ``dt_s`` (None: the scenario's) shorten the episodes / set the
+    dynamics step of every env.
 
     Returns ``(rows, skipped)``: one dict per scenario x policy x episode, and the
     (scenario, policy) pairs that could not run, with the reason (e.g. PATH CACC without a leader
@@ -159,6 +161,8 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
         overrides = {"record_interval_s": COMFORT_RECORD_INTERVAL_S}
         if episode_length_s is not None:
             overrides["episode_length_s"] = float(episode_length_s)
+        if dt_s is not None:
+            overrides["dt_s"] = float(dt_s)
         try:
             env = sc.make_env(**overrides)
         except ParameterError as e:  # e.g. a leader event after the shortened episode's end

@@ -15,9 +15,9 @@ EPISODE_S = 3.0
 ROAD = str(Path(__file__).resolve().parents[2] / "platoon_env" / "route" / "data" / "default_road.json")
 
 
-def _direct(scenario, policy_cls, seed):
+def _direct(scenario, policy_cls, seed, **overrides):
     """Roll the scenario out by hand and compute the metrics with plain numpy."""
-    env = scenario.make_env(episode_length_s=EPISODE_S, record_interval_s=0.01)
+    env = scenario.make_env(episode_length_s=EPISODE_S, record_interval_s=0.01, **overrides)
     policy = policy_cls(env)
     obs, _ = env.reset(seed=seed)
     policy.reset(seed)
@@ -54,6 +54,15 @@ def test_two_baselines_on_two_scenarios_give_the_rows_of_a_direct_rollout():
         assert r["iso2631_wk_rms_mps2"] > 0 and r["max_overspeed_mps"] >= 0
     # different seeds are different episodes
     assert rows[0]["spacing_rms_m"] != rows[1]["spacing_rms_m"]
+
+
+def test_the_dynamics_step_option_reaches_every_env():
+    sc = get_suite("car-v2v").scenarios("held-out")[1]
+    rows, _ = evaluate([sc], parse_policy_args(["adaptive"]), 1, episode_length_s=EPISODE_S, dt_s=2e-4)
+    want = _direct(sc, AdaptiveLawPolicy, HELD_OUT_SEEDS[0], dt_s=2e-4)
+    default = _direct(sc, AdaptiveLawPolicy, HELD_OUT_SEEDS[0])
+    assert rows[0]["spacing_rms_m"] == pytest.approx(want["spacing_rms_m"], rel=1e-9)
+    assert rows[0]["spacing_rms_m"] != pytest.approx(default["spacing_rms_m"], rel=1e-9)
 
 
 def _fake_rows(values):
@@ -108,6 +117,7 @@ def _cli_error(capsys, argv):
     (["--suite", "car-nominal", "--policy", "adaptive", "--route", "no/such/route.json"], "--route"),
     (["--suite", "train-nominal", "--policy", "adaptive", "--route", "ROAD"], "--route"),
     (["--suite", "car-nominal", "--policy", "adaptive", "--episode-length", "-1"], "--episode-length"),
+    (["--suite", "car-nominal", "--policy", "adaptive", "--dt", "0.01"], "--dt"),
 ])
 def test_cli_errors_name_the_option(capsys, argv, option):
     argv = [ROAD if a == "ROAD" else a for a in argv]
