@@ -20,11 +20,15 @@ def _reference_module():
     return mod
 
 
-def test_a_car_policy_is_shipped_and_resolves_by_name():
+def test_a_car_and_a_train_policy_are_shipped_and_resolve_by_name():
     from agents.resolve import list_pretrained, pretrained_path
+    from platoon_env.training.config import read_toml
 
-    assert "car" in NAMES and list_pretrained() == NAMES
-    assert pretrained_path("car") == ROOT / "car"
+    assert {"car", "train"} <= set(NAMES) and list_pretrained() == NAMES
+    for name in ("car", "train"):
+        assert pretrained_path(name) == ROOT / name
+        # each is its family's policy (the loader builds the env's observation from it)
+        assert read_toml(ROOT / name / "config.toml")["family"] == name
 
 
 @pytest.mark.parametrize("name", NAMES)
