@@ -96,6 +96,9 @@ def resolve_rllib(cfg: dict, raw: dict) -> None:
     if cfg["n_processes"] != 1:
         raise ParameterError(f"{owner}.n_processes = {cfg['n_processes']} applies to the sb3 backend; on rllib "
                              "the env runners (rllib.num_env_runners) are the processes")
+    if cfg.get("train_suites"):
+        raise ParameterError(f"{owner}.train_suites = {cfg['train_suites']!r} applies to the sb3 backend (its mixture "
+                             "vector env); on rllib train on [env] and evaluate on eval.suites")
     if cfg["observe_law_action"]:
         raise ParameterError(f"{owner}.observe_law_action = true is not available on the rllib backend "
                              "(the PettingZoo envs observe what the env documents)")
@@ -393,8 +396,8 @@ def evaluate_actor(cfg: dict, actor: ModuleActor, history: list, baseline: dict,
 
     ev = cfg["eval"]
     row = {"timesteps": int(steps), "wall_s": time.perf_counter() - t0, "envs": {}}
-    for e in ev["envs"]:
-        env_cfg = tc.env_config(cfg, e)
+    for e in tc.eval_envs(cfg):  # the hand-written eval envs, then the suites' conditions (as on the SB3 path)
+        env_cfg = tc.env_config(cfg, e["overrides"])
         n = env_cfg.n_followers
 
         def act(obs, n=n):
@@ -403,9 +406,10 @@ def evaluate_actor(cfg: dict, actor: ModuleActor, history: list, baseline: dict,
 
         name = e["name"]
         if name not in baseline:
-            baseline[name] = summarize(adaptive_law_metrics(cfg["family"], env_cfg, ev["episodes"], ev["seed"]))
-        pol = summarize(rollout_metrics(cfg["family"], env_cfg, ev["episodes"], ev["seed"], act))
-        row["envs"][name] = {"policy": pol, "adaptive_law": baseline[name]}
+            baseline[name] = summarize(adaptive_law_metrics(cfg["family"], env_cfg, ev["episodes"], e["seed"]))
+        pol = summarize(rollout_metrics(cfg["family"], env_cfg, ev["episodes"], e["seed"], act))
+        row["envs"][name] = {"policy": pol, "adaptive_law": baseline[name], "first_seed": e["seed"],
+                             **({"scenario": e["scenario"]} if "scenario" in e else {})}
         if not quiet:
             b = baseline[name]
             print(f"[eval {row['timesteps']:>9d} steps] {name}: spacing RMS {pol['spacing_rms_m']:.3f} m "
