@@ -4,6 +4,7 @@ Every policy is built from a PettingZoo parallel env (``Policy(env)``), then ``r
 ``act(observations) -> actions``; see :mod:`agents.policies` and, for models trained with
 ``platoon train``, :func:`agents.trained.load_trained_policy`.
 """
+
 from .policies import (
     ACCPolicy,
     AdaptiveLawPolicy,
@@ -29,4 +30,3 @@ __all__ = [
 ]
 # the re-exports above are the policies module's public names, no more, no fewer
 assert __all__[: len(_policies_all)] == list(_policies_all), "agents.__all__ is out of date with agents.policies"
-

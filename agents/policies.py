@@ -16,6 +16,7 @@ observations in each follower's own frame (its own position taken as 0: the cont
 position differences), so they run unchanged. Their acceleration demand becomes the action
 ``a / max_accel`` (``a >= 0``) or ``a / max_decel`` (clipped to [-1, 1]).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -94,8 +95,13 @@ def received_from_observations(p: Policy, obs: np.ndarray) -> Received:
     range-sensor gap (observed spacing error + desired gap), ``age_s`` the data ages.
     """
     cfg, c = p.cfg, p._col
-    ps, vs, rvs, acs, ags = (cfg.position_scale_m, cfg.speed_scale_mps, cfg.relative_speed_scale_mps,
-                             cfg.accel_scale_mps2, cfg.age_scale_s)
+    ps, vs, rvs, acs, ags = (
+        cfg.position_scale_m,
+        cfg.speed_scale_mps,
+        cfg.relative_speed_scale_mps,
+        cfg.accel_scale_mps2,
+        cfg.age_scale_s,
+    )
     n = p.n
     v = obs[:, c["speed"]] * vs
     a = obs[:, c["accel"]] * acs
@@ -107,7 +113,7 @@ def received_from_observations(p: Policy, obs: np.ndarray) -> Received:
     age = np.full((n, n + 1), np.nan)
     pin = obs[:, c["leader_mask"]] > 0.5
     off = p.policy.offset_behind_leader(rank, v)
-    leader[pin, 0] = (obs[pin, c["leader_position_error"]] * ps + off[pin])
+    leader[pin, 0] = obs[pin, c["leader_position_error"]] * ps + off[pin]
     leader[pin, 1] = v[pin] + obs[pin, c["leader_relative_speed"]] * rvs
     leader[pin, 2] = obs[pin, c["leader_accel"]] * acs
     age[pin, 0] = obs[pin, c["leader_age"]] * ags
@@ -135,9 +141,11 @@ class _ControllerPolicy(Policy):
         if self.cfg.action_mode != "absolute":
             from platoon_env._validation import ParameterError
 
-            raise ParameterError(f"{type(self).__name__} drives absolute demands: the env's action_mode must be "
-                                 f"'absolute', got {self.cfg.action_mode!r} (in residual mode action 0 is the "
-                                 "adaptive law)")
+            raise ParameterError(
+                f"{type(self).__name__} drives absolute demands: the env's action_mode must be "
+                f"'absolute', got {self.cfg.action_mode!r} (in residual mode action 0 is the "
+                "adaptive law)"
+            )
         self.controller = self._make()
 
     def _make(self):
@@ -199,8 +207,11 @@ class ACCPolicy(_ControllerPolicy):
 
     def _make(self):
         g = self.gap_policy
-        pol = g if isinstance(g, ConstantTimeHeadway) and g.headway_s > 0 else ConstantTimeHeadway(
-            standstill_m=g.standstill_m, headway_s=self.headway_s)
+        pol = (
+            g
+            if isinstance(g, ConstantTimeHeadway) and g.headway_s > 0
+            else ConstantTimeHeadway(standstill_m=g.standstill_m, headway_s=self.headway_s)
+        )
         return ACC(self.topology, pol, self.lambda_per_s)
 
 
@@ -229,8 +240,11 @@ class PloegCACCPolicy(_ControllerPolicy):
 
     def _make(self):
         g = self.gap_policy
-        pol = g if isinstance(g, ConstantTimeHeadway) and g.headway_s > 0 else ConstantTimeHeadway(
-            standstill_m=g.standstill_m, headway_s=self.headway_s)
+        pol = (
+            g
+            if isinstance(g, ConstantTimeHeadway) and g.headway_s > 0
+            else ConstantTimeHeadway(standstill_m=g.standstill_m, headway_s=self.headway_s)
+        )
         return PloegCACC(self.topology, pol)
 
 

@@ -12,6 +12,7 @@ env)``; a clear error says so if that loader is not installed. A loaded policy t
 settings of its own (e.g. the action mode it was trained with) lists them as a dict attribute
 ``env_overrides``; ``platoon evaluate`` then rebuilds the scenario's env with them.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -46,17 +47,27 @@ def list_pretrained() -> list[str]:
     if not PRETRAINED_DIR.is_dir():
         return []
     # a run directory (with its model.zip) or a model file
-    return sorted({p.name.split(".", 1)[0] for p in PRETRAINED_DIR.iterdir()
-                   if not p.name.startswith((".", "_")) and ((p / "model.zip").is_file() or p.suffix == ".zip")})
+    return sorted(
+        {
+            p.name.split(".", 1)[0]
+            for p in PRETRAINED_DIR.iterdir()
+            if not p.name.startswith((".", "_")) and ((p / "model.zip").is_file() or p.suffix == ".zip")
+        }
+    )
 
 
 def pretrained_path(name: str) -> Path:
     """The file or directory of ``pretrained:NAME``."""
-    hits = sorted(p for p in PRETRAINED_DIR.glob(f"{name}*") if p.name.split(".", 1)[0] == name) \
-        if PRETRAINED_DIR.is_dir() else []
+    hits = (
+        sorted(p for p in PRETRAINED_DIR.glob(f"{name}*") if p.name.split(".", 1)[0] == name)
+        if PRETRAINED_DIR.is_dir()
+        else []
+    )
     if not hits:
         have = list_pretrained()
-        raise PolicySpecError(f"no pretrained policy {name!r}; available: {', '.join(have) if have else 'none shipped'}")
+        raise PolicySpecError(
+            f"no pretrained policy {name!r}; available: {', '.join(have) if have else 'none shipped'}"
+        )
     return hits[0]
 
 
@@ -64,8 +75,10 @@ def _load_trained(path: Path, env) -> Policy:
     try:
         from .trained import load_trained_policy
     except ImportError as e:
-        raise PolicySpecError(f"cannot load the trained model {str(path)!r}: agents.trained.load_trained_policy is not "
-                              f"available in this installation ({e})") from None
+        raise PolicySpecError(
+            f"cannot load the trained model {str(path)!r}: agents.trained.load_trained_policy is not "
+            f"available in this installation ({e})"
+        ) from None
     return load_trained_policy(path, env)
 
 
@@ -81,21 +94,33 @@ def make_policy(spec: str, env) -> Policy:
     if spec in BASELINES:
         return BASELINES[spec](env)
     if spec.startswith(PRETRAINED_PREFIX):
-        return _load_trained(pretrained_path(spec[len(PRETRAINED_PREFIX):]), env)
+        return _load_trained(pretrained_path(spec[len(PRETRAINED_PREFIX) :]), env)
     if spec.startswith(RLLIB_PREFIX):
-        path = Path(spec[len(RLLIB_PREFIX):])
+        path = Path(spec[len(RLLIB_PREFIX) :])
         if not path.exists():
-            raise PolicySpecError(f"policy {spec!r}: {str(path)!r} does not exist (rllib:RUN_DIR or "
-                                  "rllib:CHECKPOINT_DIR of platoon train --backend rllib)")
+            raise PolicySpecError(
+                f"policy {spec!r}: {str(path)!r} does not exist (rllib:RUN_DIR or "
+                "rllib:CHECKPOINT_DIR of platoon train --backend rllib)"
+            )
         from .rllib_policy import load_rllib_policy
 
         return load_rllib_policy(path, env)
     path = Path(spec)
     if path.exists():
         return _load_trained(path, env)
-    raise PolicySpecError(f"policy {spec!r} is neither a baseline ({', '.join(BASELINES)}), nor "
-                          f"'pretrained:NAME' (available: {', '.join(list_pretrained()) or 'none shipped'}), "
-                          "nor an existing model path")
+    raise PolicySpecError(
+        f"policy {spec!r} is neither a baseline ({', '.join(BASELINES)}), nor "
+        f"'pretrained:NAME' (available: {', '.join(list_pretrained()) or 'none shipped'}), "
+        "nor an existing model path"
+    )
 
 
-__all__ = ["BASELINES", "PRETRAINED_DIR", "RLLIB_PREFIX", "PolicySpecError", "list_pretrained", "make_policy", "pretrained_path"]
+__all__ = [
+    "BASELINES",
+    "PRETRAINED_DIR",
+    "RLLIB_PREFIX",
+    "PolicySpecError",
+    "list_pretrained",
+    "make_policy",
+    "pretrained_path",
+]

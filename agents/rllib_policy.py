@@ -6,15 +6,15 @@ this process with torch, deterministically (the mean action) unless asked otherw
 modes as for :class:`~agents.trained.TrainedPolicy` (this class is one): a residual policy on an
 absolute env runs the adaptive law from the observations and adds its correction.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 from platoon_env._validation import ParameterError
 
-from .trained import TrainedPolicy
-
 from .resolve import RLLIB_PREFIX  # noqa: F401 (re-exported)
+from .trained import TrainedPolicy
 
 
 class _ObservationShape:
@@ -31,12 +31,20 @@ class RLlibPolicy(TrainedPolicy):
 
     def __init__(self, env, actor, meta: dict, deterministic: bool = True) -> None:
         first = actor.modules[actor.module_of_rank[0]]
-        super().__init__(env, _ObservationShape(first.observation_space), None, action_mode=meta["action_mode"],
-                         residual_scale_mps2=meta["residual_scale_mps2"], family=meta["family"],
-                         deterministic=deterministic)
+        super().__init__(
+            env,
+            _ObservationShape(first.observation_space),
+            None,
+            action_mode=meta["action_mode"],
+            residual_scale_mps2=meta["residual_scale_mps2"],
+            family=meta["family"],
+            deterministic=deterministic,
+        )
         if meta["policies"] == "per_rank" and len(actor.module_of_rank) != self.n:
-            raise ParameterError(f"rllib policy: trained with one module per rank for {len(actor.module_of_rank)} "
-                                 f"followers, the env has {self.n}")
+            raise ParameterError(
+                f"rllib policy: trained with one module per rank for {len(actor.module_of_rank)} "
+                f"followers, the env has {self.n}"
+            )
         if meta["policies"] == "shared":  # one module: any platoon length
             actor.module_of_rank = [actor.module_of_rank[0]] * self.n
         self.actor = actor
@@ -54,11 +62,13 @@ class RLlibPolicy(TrainedPolicy):
 def load_rllib_policy(path, env, deterministic: bool = True) -> RLlibPolicy:
     """The policy of an RLlib run directory or checkpoint on the parallel env ``env``."""
     try:
-        from platoon_env.training.rllib_backend import load_actor
         import ray.rllib  # noqa: F401
+
+        from platoon_env.training.rllib_backend import load_actor
     except ImportError as e:
-        raise ParameterError(f"rllib policy {str(path)!r} needs the rllib extra (pip install "
-                             f"'platoon_env[rllib]'): {e}") from None
+        raise ParameterError(
+            f"rllib policy {str(path)!r} needs the rllib extra (pip install 'platoon_env[rllib]'): {e}"
+        ) from None
     actor, meta = load_actor(path)
     return RLlibPolicy(env, actor, meta, deterministic=deterministic)
 

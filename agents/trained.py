@@ -15,6 +15,7 @@ evaluation suites) the policy runs the adaptive law itself from the observations
 mode needs an absolute env. A policy trained with ``observe_law_action`` gets the law's demand
 (run here from the observations) as its last observation entry, as in training.
 """
+
 from __future__ import annotations
 
 import pickle
@@ -48,15 +49,25 @@ class TrainedPolicy(Policy):
 
     name = "trained"
 
-    def __init__(self, env, model, vecnormalize=None, action_mode: str = "absolute",
-                 residual_scale_mps2: float | None = None, family: str | None = None,
-                 deterministic: bool = True, observe_law_action: bool = False) -> None:
+    def __init__(
+        self,
+        env,
+        model,
+        vecnormalize=None,
+        action_mode: str = "absolute",
+        residual_scale_mps2: float | None = None,
+        family: str | None = None,
+        deterministic: bool = True,
+        observe_law_action: bool = False,
+    ) -> None:
         super().__init__(env)
         shape = tuple(model.observation_space.shape)
         want = (len(self.names) + (1 if observe_law_action else 0),)
         if shape != want:
-            raise ParameterError(f"load_trained_policy: the model observes {shape}, the env gives "
-                                 f"{want} per follower: train and evaluate with the same topology")
+            raise ParameterError(
+                f"load_trained_policy: the model observes {shape}, the env gives "
+                f"{want} per follower: train and evaluate with the same topology"
+            )
         self.observe_law_action = observe_law_action
         env_family = "train" if type(self.cfg).__name__.startswith("Train") else "car"
         if family is not None and family != env_family:
@@ -68,11 +79,15 @@ class TrainedPolicy(Policy):
         self.scale = self.cfg.residual_scale_mps2 if residual_scale_mps2 is None else float(residual_scale_mps2)
         env_mode = self.cfg.action_mode
         if action_mode == "absolute" and env_mode != "absolute":
-            raise ParameterError("load_trained_policy: a policy trained in absolute mode needs an env with "
-                                 f"action_mode='absolute', got {env_mode!r}")
+            raise ParameterError(
+                "load_trained_policy: a policy trained in absolute mode needs an env with "
+                f"action_mode='absolute', got {env_mode!r}"
+            )
         if action_mode == "residual" and env_mode == "residual" and self.scale != self.cfg.residual_scale_mps2:
-            raise ParameterError(f"load_trained_policy: trained with residual_scale_mps2 = {self.scale}, the env "
-                                 f"has {self.cfg.residual_scale_mps2}")
+            raise ParameterError(
+                f"load_trained_policy: trained with residual_scale_mps2 = {self.scale}, the env "
+                f"has {self.cfg.residual_scale_mps2}"
+            )
         # residual policy on an absolute env, or a policy that observes the law: the law runs
         # here, from the observations
         self.compose = action_mode == "residual" and env_mode == "absolute"
@@ -143,10 +158,16 @@ def load_trained_policy(path, env, deterministic: bool = True) -> TrainedPolicy:
         from platoon_env.training.config import env_config_class
 
         default_scale = env_config_class(cfg["family"])().residual_scale_mps2
-    return TrainedPolicy(env, model, vecnorm, action_mode=env_cfg.get("action_mode", "absolute"),
-                         residual_scale_mps2=env_cfg.get("residual_scale_mps2", default_scale),
-                         family=cfg.get("family"), deterministic=deterministic,
-                         observe_law_action=bool(cfg.get("observe_law_action", False)))
+    return TrainedPolicy(
+        env,
+        model,
+        vecnorm,
+        action_mode=env_cfg.get("action_mode", "absolute"),
+        residual_scale_mps2=env_cfg.get("residual_scale_mps2", default_scale),
+        family=cfg.get("family"),
+        deterministic=deterministic,
+        observe_law_action=bool(cfg.get("observe_law_action", False)),
+    )
 
 
 __all__ = ["TrainedPolicy", "load_trained_policy"]

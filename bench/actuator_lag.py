@@ -10,6 +10,7 @@ bumper gap fell below the collision threshold (``min_gap_m``: 0.5 m cars, 2 m tr
 
     .venv/bin/python bench/actuator_lag.py [--duration 60]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,8 +48,9 @@ def _driver_run(kind: str, lag_s: float, jerk: bool, duration_s: float):
     from platoon_env.envs.config import CarPlatoonConfig, TrainPlatoonConfig
     from platoon_env.simulate import simulate_car_platoon, simulate_train_platoon
 
-    run, cfg = (simulate_car_platoon, CarPlatoonConfig()) if kind == "car" else (simulate_train_platoon,
-                                                                                  TrainPlatoonConfig())
+    run, cfg = (
+        (simulate_car_platoon, CarPlatoonConfig()) if kind == "car" else (simulate_train_platoon, TrainPlatoonConfig())
+    )
     with tempfile.TemporaryDirectory() as tmp:
         s = run(Path(tmp), duration_s=duration_s, actuator_lag_s=lag_s, jerk_limit=jerk, progress=False)
         with h5py.File(Path(tmp) / "records.h5", "r") as f:
@@ -76,14 +78,20 @@ def main(argv=None) -> None:
                 # the driver has no contact between vehicles: a collision is an error that closes
                 # the bumper gap below min_gap_m
                 coll = errs.min() < min_gap - gap0
-                print(f"| {kind} | 0.01 s (driver) | {lag:g} | {'on' if jerk else 'off'} | {np.abs(errs).max():.3f} | "
-                      f"{np.sqrt(np.mean(errs ** 2)):.3f} | {'yes' if coll else 'no'} | {wall:.1f} |", flush=True)
+                print(
+                    f"| {kind} | 0.01 s (driver) | {lag:g} | {'on' if jerk else 'off'} | {np.abs(errs).max():.3f} | "
+                    f"{np.sqrt(np.mean(errs**2)):.3f} | {'yes' if coll else 'no'} | {wall:.1f} |",
+                    flush=True,
+                )
                 t = time.perf_counter()
                 errs, coll, t_end = _env_run(kind, lag, jerk, args.duration)
                 wall = time.perf_counter() - t
-                print(f"| {kind} | 0.1 s (env) | {lag:g} | {'on' if jerk else 'off'} | {np.abs(errs).max():.3f} | "
-                      f"{np.sqrt(np.mean(errs ** 2)):.3f} | {f'yes, at {t_end:.1f} s' if coll else 'no'} | "
-                      f"{wall:.1f} |", flush=True)
+                print(
+                    f"| {kind} | 0.1 s (env) | {lag:g} | {'on' if jerk else 'off'} | {np.abs(errs).max():.3f} | "
+                    f"{np.sqrt(np.mean(errs**2)):.3f} | {f'yes, at {t_end:.1f} s' if coll else 'no'} | "
+                    f"{wall:.1f} |",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

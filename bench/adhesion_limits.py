@@ -13,6 +13,7 @@ force against ``adhesion_force_limit_n`` (cars: static loads, trains: the stop l
     .venv/bin/python bench/adhesion_limits.py            # protection as in the parameters (on)
     .venv/bin/python bench/adhesion_limits.py --compare  # also with the protection switched off
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,8 +33,10 @@ G = 9.81
 
 
 def _car(surface: str, protected: bool) -> CarParams:
-    return CarParams(tyre=MagicFormulaParams.mf52(surface),
-                     slip_control=SlipControlParams.car() if protected else SlipControlParams.off())
+    return CarParams(
+        tyre=MagicFormulaParams.mf52(surface),
+        slip_control=SlipControlParams.car() if protected else SlipControlParams.off(),
+    )
 
 
 def car_brake(surface: str, protected: bool, v0: float = 25.0, factor: float = 1.0) -> dict:
@@ -52,8 +55,14 @@ def car_brake(surface: str, protected: bool, v0: float = 25.0, factor: float = 1
             locked_s += np.sum((w < 0.05 * v) & (v > 2.5)) * sim.record_interval_s
             min_slip = min(min_slip, r.channel(f"slip_{axle}")[0, 0].min())
     d = sim.positions_m[0, 0] - x0
-    return dict(distance_m=d, time_s=t, mean_decel_mps2=v0**2 / (2 * d), wheel_locked_s=locked_s, min_slip=min_slip,
-                limit_mps2=p.adhesion_force_limit_n(surface, braking=True) / p.mass_kg)
+    return dict(
+        distance_m=d,
+        time_s=t,
+        mean_decel_mps2=v0**2 / (2 * d),
+        wheel_locked_s=locked_s,
+        min_slip=min_slip,
+        limit_mps2=p.adhesion_force_limit_n(surface, braking=True) / p.mass_kg,
+    )
 
 
 def car_traction(surface: str, protected: bool, force_n: float, duration_s: float = 3.0) -> dict:
@@ -64,9 +73,14 @@ def car_traction(surface: str, protected: bool, force_n: float, duration_s: floa
     slip = np.concatenate([r.channel("slip_front")[0, 0] for r in recs])
     fx = np.concatenate([r.channel("tyre_fx_front_n")[0, 0] + r.channel("tyre_fx_rear_n")[0, 0] for r in recs])
     v = sim.speeds_mps[0, 0]
-    return dict(speed_mps=v, mean_accel_mps2=v / duration_s, max_slip=slip.max(),
-                final_slip=slip[-20:].mean(), mean_force_n=fx[len(fx) // 3:].mean(),
-                limit_n=p.adhesion_force_limit_n(surface))
+    return dict(
+        speed_mps=v,
+        mean_accel_mps2=v / duration_s,
+        max_slip=slip.max(),
+        final_slip=slip[-20:].mean(),
+        mean_force_n=fx[len(fx) // 3 :].mean(),
+        limit_n=p.adhesion_force_limit_n(surface),
+    )
 
 
 def _train(rail: str, protected: bool) -> TrainParams:
@@ -75,8 +89,9 @@ def _train(rail: str, protected: bool) -> TrainParams:
 
 def train_brake(rail: str, protected: bool, v0: float = 20.0, friction_brake_n: float | None = None) -> dict:
     tp = _train(rail, protected)
-    sim = TrainPlatoonDynamics(tp, n_trains=1, routes=Route.uniform(3000.0, 30.0, kind="track", name="level"),
-                               rail=rail)
+    sim = TrainPlatoonDynamics(
+        tp, n_trains=1, routes=Route.uniform(3000.0, 30.0, kind="track", name="level"), rail=rail
+    )
     sim.reset(v_mps=v0)
     x0 = sim.state[0, 0].mean()
     locked_s, t, min_creep = 0.0, 0.0, 0.0
@@ -96,20 +111,31 @@ def train_brake(rail: str, protected: bool, v0: float = 20.0, friction_brake_n: 
     speeds = np.linspace(0.0, v0, 81)
     mu = np.array([tp.adhesion_coefficient(rail, v) for v in speeds])
     ideal = float(np.trapezoid(speeds / (mu * tp.carriage.gravity_mps2), speeds))
-    return dict(distance_m=d, time_s=t, mean_decel_mps2=v0**2 / (2 * d), wheelset_locked_s=locked_s,
-                min_creepage=min_creep, adhesion_limited_distance_m=ideal)
+    return dict(
+        distance_m=d,
+        time_s=t,
+        mean_decel_mps2=v0**2 / (2 * d),
+        wheelset_locked_s=locked_s,
+        min_creepage=min_creep,
+        adhesion_limited_distance_m=ideal,
+    )
 
 
 def train_traction(rail: str, protected: bool, factor: float = 1.0, duration_s: float = 10.0) -> dict:
     tp = _train(rail, protected)
-    sim = TrainPlatoonDynamics(tp, n_trains=1, routes=Route.uniform(3000.0, 30.0, kind="track", name="level"),
-                               rail=rail)
+    sim = TrainPlatoonDynamics(
+        tp, n_trains=1, routes=Route.uniform(3000.0, 30.0, kind="track", name="level"), rail=rail
+    )
     sim.reset(v_mps=0.0)
     motors = np.array([c == "M" for c in tp.layout])
     per_motor = factor * tp.traction.max_force_n
-    recs = [sim.advance(np.where(motors, per_motor, 0.0)[None], 0.0, PERIOD_S)
-            for _ in range(int(round(duration_s / PERIOD_S)))]
-    creep = np.concatenate([np.stack([r.channel(f"creepage_{j}")[0, motors] for j in range(1, 5)]) for r in recs], axis=-1)
+    recs = [
+        sim.advance(np.where(motors, per_motor, 0.0)[None], 0.0, PERIOD_S)
+        for _ in range(int(round(duration_s / PERIOD_S)))
+    ]
+    creep = np.concatenate(
+        [np.stack([r.channel(f"creepage_{j}")[0, motors] for j in range(1, 5)]) for r in recs], axis=-1
+    )
     fx = np.concatenate([sum(r.channel(f"wr_fx_{j}_n")[0, motors].sum(axis=0) for j in range(1, 5)) for r in recs])
     v_train = np.concatenate([r.channel("v_mps")[0].mean(axis=0) for r in recs])
     late = slice(len(fx) // 10, None, 50)  # after the first tenth, every half second
@@ -119,8 +145,12 @@ def train_traction(rail: str, protected: bool, factor: float = 1.0, duration_s: 
     v_car = np.concatenate([r.channel("v_mps")[0, motors] for r in recs], axis=-1)
     first = int(round(1.0 / sim.record_interval_s))
     slip_speed = np.abs(creep[..., first:]) * np.maximum(np.abs(v_car[None, :, first:]), 0.05)
-    return dict(speed_mps=v, mean_accel_mps2=v / duration_s, max_slip_speed_after_1s_mps=slip_speed.max(),
-                force_over_adhesion_limit=float(np.mean(fx[late] / limit)))
+    return dict(
+        speed_mps=v,
+        mean_accel_mps2=v / duration_s,
+        max_slip_speed_after_1s_mps=slip_speed.max(),
+        force_over_adhesion_limit=float(np.mean(fx[late] / limit)),
+    )
 
 
 def _show(name: str, res: dict) -> None:
@@ -138,7 +168,10 @@ def main() -> None:
         for surface in ("dry", "wet"):
             _show(f"car full brake 25 m/s, {surface}, {tag}", car_brake(surface, protected))
             _show(f"car 1.5 x full brake 25 m/s, {surface}, {tag}", car_brake(surface, protected, factor=1.5))
-        _show(f"car 1.5 x full drive force, wet, {tag}", car_traction("wet", protected, 1.5 * CarParams().max_drive_force_n))
+        _show(
+            f"car 1.5 x full drive force, wet, {tag}",
+            car_traction("wet", protected, 1.5 * CarParams().max_drive_force_n),
+        )
         _show(f"car full drive force, snow, {tag}", car_traction("snow", protected, CarParams().max_drive_force_n))
         for rail in ("dry", "wet"):
             _show(f"train emergency brake 20 m/s, {rail}, {tag}", train_brake(rail, protected))

@@ -9,6 +9,7 @@ load, which lasts seconds, falls on a minority of each median's samples.
 
     python bench/bench_car_kernel.py [--repeats 7] [--rounds 3]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -53,8 +54,9 @@ def kernel_samples(n_platoons: int, n_substeps: int, repeats: int, record_every:
     samples = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        ck.advance_car_platoons(state, params, road, dx, ri, drive, brake, n_substeps, DT, record_every, 0,
-                                records, status)
+        ck.advance_car_platoons(
+            state, params, road, dx, ri, drive, brake, n_substeps, DT, record_every, 0, records, status
+        )
         samples.append(time.perf_counter() - t0)
     assert np.all(status == 0)
     return samples
@@ -87,8 +89,7 @@ def main() -> None:
     for _ in range(args.rounds):
         for b in batches:
             samples[b] += kernel_samples(b, substeps[b], r)
-    print(f"car kernel, {N_CARS}-car platoons, dt = {DT * 1e3:.1f} ms, one core, "
-          f"median of {args.rounds} x {r} calls")
+    print(f"car kernel, {N_CARS}-car platoons, dt = {DT * 1e3:.1f} ms, one core, median of {args.rounds} x {r} calls")
     print(f"{'B':>4} {'cars':>5} {'ns/car-substep':>15} {'real-time factor (per platoon x B)':>36}")
     per_substep = {}
     for b in batches:
@@ -101,12 +102,16 @@ def main() -> None:
     n_ref = 200
     t_ref = time_reference(n_ref, max(3, r // 2))
     ns_ref = t_ref / (n_ref * N_CARS) * 1e9
-    print(f"NumPy reference (B=1): {ns_ref:.0f} ns/car-substep; compiled / reference speed ratio: "
-          f"{ns_ref / per_substep[1]:.0f}x")
+    print(
+        f"NumPy reference (B=1): {ns_ref:.0f} ns/car-substep; compiled / reference speed ratio: "
+        f"{ns_ref / per_substep[1]:.0f}x"
+    )
     t1 = time_kernel(1, 1, max(r, 25), record_every=1)
     t100 = time_kernel(1, 100, max(r, 25), record_every=100)
-    print(f"fixed call overhead (B=1, 1 substep): {t1 * 1e6:.1f} us; one 10 ms control period (100 substeps): "
-          f"{t100 * 1e6:.1f} us")
+    print(
+        f"fixed call overhead (B=1, 1 substep): {t1 * 1e6:.1f} us; one 10 ms control period (100 substeps): "
+        f"{t100 * 1e6:.1f} us"
+    )
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ runs, their ratios much less.
 
     .venv/bin/python bench/bench_env_step.py [--steps 200] [--repeats 5] [--quick]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -70,8 +71,9 @@ def kernel_rate(core, steps: int, repeats: int) -> float:
     return _median_rate(run, repeats)
 
 
-def vector_env_rate(env_id: str, num_envs: int, steps: int, repeats: int, mode: str = "vector_entry_point",
-                    with_kernel: bool = True) -> tuple[float, float | None]:
+def vector_env_rate(
+    env_id: str, num_envs: int, steps: int, repeats: int, mode: str = "vector_entry_point", with_kernel: bool = True
+) -> tuple[float, float | None]:
     """(platoon steps/s, kernel-only platoon steps/s) of a Gymnasium vector env."""
     import gymnasium as gym
 
@@ -156,8 +158,10 @@ def main(argv=None) -> None:
         print(f"{label:<{width}}  {rate:9.0f}  {b}  {r}")
     print("\nratios from this run:")
     if ant is not None:
-        print(f"  car parallel env B=1 / Ant-v5: {car / ant:.2f} at 0.1 ms (target >= 1)"
-              + (f", {car_t / ant:.2f} at the training step (target >= 3)" if car_t else ""))
+        print(
+            f"  car parallel env B=1 / Ant-v5: {car / ant:.2f} at 0.1 ms (target >= 1)"
+            + (f", {car_t / ant:.2f} at the training step (target >= 3)" if car_t else "")
+        )
     print(f"  car vector env B=64 / its kernel-only bound: {vec / vec_kernel:.2f} (target >= 0.85)")
     print(f"  async / sync make_vec on 2 processes: {asyn / sync:.2f} (target >= 1.7)")
     print(f"  train parallel env B=1: {train:.0f} env steps/s (issue 11 measured 462 before the rework)")

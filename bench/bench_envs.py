@@ -12,6 +12,7 @@ step advances one platoon by one control period; agent steps = env steps x follo
 
     .venv/bin/python bench/bench_envs.py [--steps 200] [--repeats 3] [--quick]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -100,9 +101,10 @@ def main(argv=None) -> None:
 
     rows = []
     sim_dt = 0.1
-    for name, module, env_id in (("car platoon (5 followers)", car_platoon_v0, "platoon_env/CarPlatoon-v0"),
-                                 ("train platoon (2 followers x 6 carriages)", train_platoon_v0,
-                                  "platoon_env/TrainPlatoon-v0")):
+    for name, module, env_id in (
+        ("car platoon (5 followers)", car_platoon_v0, "platoon_env/CarPlatoon-v0"),
+        ("train platoon (2 followers x 6 carriages)", train_platoon_v0, "platoon_env/TrainPlatoon-v0"),
+    ):
         rate, n = bench_parallel(module, steps, repeats)
         rows.append((f"{name}, parallel env, B=1", rate, rate * n, rate * sim_dt))
         for b in (8, 64):
@@ -130,8 +132,12 @@ def main(argv=None) -> None:
     for label, env_rate, agent_rate, rtf in rows:
         rtf_s = f"{rtf:14.1f}" if rtf is not None else f"{'-':>14}"
         print(f"{label:<{width}}  {env_rate:12.0f}  {agent_rate:13.0f}  {rtf_s}")
-    print("\nplatoon envs: one env step = 0.1 s of simulated time (1000 multibody substeps of 0.1 ms per vehicle); "
-          "medians of", repeats, "runs")
+    print(
+        "\nplatoon envs: one env step = 0.1 s of simulated time (1000 multibody substeps of 0.1 ms per vehicle); "
+        "medians of",
+        repeats,
+        "runs",
+    )
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ train's blocks call it, against one call) and t_cut one exchange at a cut (media
 integration). K = 4 on this 2-core machine oversubscribes the cores (MPICH allows it): its
 figures measure contention, not scaling.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -92,12 +93,16 @@ def rank_run(case: str, parallel: str | None, duration_s: float, repeats: int) -
     out = {"case": case, "parallel": str(parallel), "step_s": float(np.median(walls)), "steps": n}
     if parallel:
         proxy = mpi.active_dynamics()
-        out.update(ranks=proxy.n_ranks, assignment=proxy.assignment,
-                   master_compute_s=float(np.median(master_compute)), master_wait_s=float(np.median(master_wait)),
-                   worker_compute_s=float(np.median(worker_compute)),
-                   master_exchange_s=float(np.median(master_exchange)),
-                   exchanges_per_step=proxy.timings["master_exchanges"] / proxy.timings["steps"],
-                   exchange_s=proxy.measure_exchange(repeats=300) if proxy.n_ranks > 1 else 0.0)
+        out.update(
+            ranks=proxy.n_ranks,
+            assignment=proxy.assignment,
+            master_compute_s=float(np.median(master_compute)),
+            master_wait_s=float(np.median(master_wait)),
+            worker_compute_s=float(np.median(worker_compute)),
+            master_exchange_s=float(np.median(master_exchange)),
+            exchanges_per_step=proxy.timings["master_exchanges"] / proxy.timings["steps"],
+            exchange_s=proxy.measure_exchange(repeats=300) if proxy.n_ranks > 1 else 0.0,
+        )
         cut = proxy.measure_cut_exchange(repeats=300) if proxy.n_ranks > 1 else {}
         out["cut_exchange_s"] = max(cut.values(), default=0.0)
     else:
@@ -138,8 +143,7 @@ def _dynamics_only(kind: str, kwargs: dict, n_steps: int, repeats: int, every: i
 def _launch(case: str, k: int | None, args) -> dict:
     bin_dir = Path(sys.executable).parent
     duration = args.duration if CASES[case][2] is None else min(args.duration, args.split_duration)
-    cmd = [sys.executable, str(HERE), "--rank-run", case, "--duration", str(duration), "--repeats",
-           str(args.repeats)]
+    cmd = [sys.executable, str(HERE), "--rank-run", case, "--duration", str(duration), "--repeats", str(args.repeats)]
     if k is not None:
         cmd += ["--parallel", "mpi"]
         if k > 1:
@@ -148,7 +152,7 @@ def _launch(case: str, k: int | None, args) -> dict:
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     if proc.returncode != 0 or not lines:
         raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
-    return json.loads(lines[-1][len("RESULT "):])
+    return json.loads(lines[-1][len("RESULT ") :])
 
 
 def main() -> None:
@@ -156,8 +160,12 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=30.0, help="simulated seconds per driver run")
     parser.add_argument("--repeats", type=int, default=3, help="driver runs per job (median)")
     parser.add_argument("--ranks", type=int, nargs="+", default=[1, 2, 4])
-    parser.add_argument("--split-duration", type=float, default=3.0,
-                        help="simulated seconds per driver run of the split-train cases (at most --duration)")
+    parser.add_argument(
+        "--split-duration",
+        type=float,
+        default=3.0,
+        help="simulated seconds per driver run of the split-train cases (at most --duration)",
+    )
     parser.add_argument("--cases", nargs="+", default=None, help="only the cases whose name contains one of these")
     parser.add_argument("--rank-run", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--parallel", default=None, help=argparse.SUPPRESS)
@@ -168,39 +176,57 @@ def main() -> None:
 
     cases = [c for c in CASES if not args.cases or any(w in c for w in args.cases)]
     print(f"load average before: {os.getloadavg()[0]:.1f} (cores: {os.cpu_count()})")
-    print(f"driver runs of {args.duration:g} s simulated (split trains: {min(args.duration, args.split_duration):g} s; "
-          f"10 ms control, 0.1 ms step), median of {args.repeats}; times per control step\n")
-    header = (f"{'case':26s} {'K':>2s} {'wall ms':>8s} {'speed-up':>8s} {'master int. ms':>14s} "
-              f"{'master wait ms':>14s} {'worker int. ms':>14s} {'exchange us':>11s} {'cut exch. ms':>12s} "
-              f"{'cut msg us':>10s}")
+    print(
+        f"driver runs of {args.duration:g} s simulated (split trains: {min(args.duration, args.split_duration):g} s; "
+        f"10 ms control, 0.1 ms step), median of {args.repeats}; times per control step\n"
+    )
+    header = (
+        f"{'case':26s} {'K':>2s} {'wall ms':>8s} {'speed-up':>8s} {'master int. ms':>14s} "
+        f"{'master wait ms':>14s} {'worker int. ms':>14s} {'exchange us':>11s} {'cut exch. ms':>12s} "
+        f"{'cut msg us':>10s}"
+    )
     print(header)
     print("-" * len(header))
     models = []
     for case in cases:
         every = CASES[case][2]
         base = _launch(case, None, args)
-        print(f"{case:26s} {'-':>2s} {1e3 * base['step_s']:8.3f} {1.0:8.2f} {1e3 * base['dynamics_s']:14.3f}"
-              f" {'':14s} {'':14s} {'':11s} {'':12s} {'':10s}  (one process, no MPI; integration alone)")
+        print(
+            f"{case:26s} {'-':>2s} {1e3 * base['step_s']:8.3f} {1.0:8.2f} {1e3 * base['dynamics_s']:14.3f}"
+            f" {'':14s} {'':14s} {'':11s} {'':12s} {'':10s}  (one process, no MPI; integration alone)"
+        )
         if every is not None:
-            print(f"{'':26s} {'':2s} {'':8s} {'':8s} {1e3 * base['dynamics_chunked_s']:14.3f}   "
-                  f"(one process, the integration in calls of {every} substeps)")
+            print(
+                f"{'':26s} {'':2s} {'':8s} {'':8s} {1e3 * base['dynamics_chunked_s']:14.3f}   "
+                f"(one process, the integration in calls of {every} substeps)"
+            )
         t_msg = t_cut = None
         for k in args.ranks:
             r = _launch(case, k, args)
             if k == 2:
                 t_msg, t_cut = r["exchange_s"], r["cut_exchange_s"]
-            cut = (f" {1e3 * r['master_exchange_s']:12.3f} {1e6 * r['cut_exchange_s']:10.1f}  "
-                   f"({r['exchanges_per_step']:.0f} exchanges per step)" if every is not None else "")
-            print(f"{case:26s} {k:2d} {1e3 * r['step_s']:8.3f} {base['step_s'] / r['step_s']:8.2f} "
-                  f"{1e3 * r['master_compute_s']:14.3f} {1e3 * r['master_wait_s']:14.3f} "
-                  f"{1e3 * r['worker_compute_s']:14.3f} {1e6 * r['exchange_s']:11.1f}" + cut)
+            cut = (
+                f" {1e3 * r['master_exchange_s']:12.3f} {1e6 * r['cut_exchange_s']:10.1f}  "
+                f"({r['exchanges_per_step']:.0f} exchanges per step)"
+                if every is not None
+                else ""
+            )
+            print(
+                f"{case:26s} {k:2d} {1e3 * r['step_s']:8.3f} {base['step_s'] / r['step_s']:8.2f} "
+                f"{1e3 * r['master_compute_s']:14.3f} {1e3 * r['master_wait_s']:14.3f} "
+                f"{1e3 * r['worker_compute_s']:14.3f} {1e6 * r['exchange_s']:11.1f}" + cut
+            )
         models.append((case, every, base, t_msg, t_cut))
     print(f"load average after: {os.getloadavg()[0]:.1f}")
-    print("\nexpected time per step T(K) = T_master + T_dynamics / K + (K - 1) t_message [+ n_x (t_call + t_cut) for "
-          "a split train], from the one-process run and the K = 2 exchanges:")
+    print(
+        "\nexpected time per step T(K) = T_master + T_dynamics / K + (K - 1) t_message [+ n_x (t_call + t_cut) for "
+        "a split train], from the one-process run and the K = 2 exchanges:"
+    )
     ks = (2, 8, 32, 128)
-    print(f"{'case':26s} {'T_master ms':>11s} {'T_dyn ms':>8s} {'t_msg us':>8s} {'n_x':>4s} {'t_call us':>9s} "
-          f"{'t_cut us':>8s} " + " ".join(f"{'S(' + str(k) + ')':>6s}" for k in ks) + f" {'S max':>6s}")
+    print(
+        f"{'case':26s} {'T_master ms':>11s} {'T_dyn ms':>8s} {'t_msg us':>8s} {'n_x':>4s} {'t_call us':>9s} "
+        f"{'t_cut us':>8s} " + " ".join(f"{'S(' + str(k) + ')':>6s}" for k in ks) + f" {'S max':>6s}"
+    )
     for case, every, base, t_msg, t_cut in models:
         if t_msg is None:
             continue
@@ -214,9 +240,12 @@ def main() -> None:
         s = [step / (master + dyn / k + (k - 1) * t_msg + fixed) for k in ks]
         k_best = max(1.0, (dyn / t_msg) ** 0.5)
         s_max = step / (master + dyn / k_best + (k_best - 1) * t_msg + fixed)
-        print(f"{case:26s} {1e3 * master:11.3f} {1e3 * dyn:8.3f} {1e6 * t_msg:8.1f} {n_x:4d} {1e6 * t_call:9.1f} "
-              f"{1e6 * (t_cut or 0.0):8.1f} " + " ".join(f"{x:6.2f}" for x in s)
-              + f" {s_max:6.2f}  (best K ~ {k_best:.0f})")
+        print(
+            f"{case:26s} {1e3 * master:11.3f} {1e3 * dyn:8.3f} {1e6 * t_msg:8.1f} {n_x:4d} {1e6 * t_call:9.1f} "
+            f"{1e6 * (t_cut or 0.0):8.1f} "
+            + " ".join(f"{x:6.2f}" for x in s)
+            + f" {s_max:6.2f}  (best K ~ {k_best:.0f})"
+        )
 
 
 if __name__ == "__main__":

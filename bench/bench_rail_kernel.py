@@ -7,6 +7,7 @@ Medians of several repeats.
 
     python bench/bench_rail_kernel.py [--repeats 7]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,8 +49,19 @@ def time_reference(n_substeps: int, repeats: int) -> float:
     samples = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        reference_advance_trains(sim.state, sim.params, sim.track, sim.track_dx, sim.track_index, sim.coupled,
-                                 tr, fr, n_substeps, DT, record_every=100)
+        reference_advance_trains(
+            sim.state,
+            sim.params,
+            sim.track,
+            sim.track_dx,
+            sim.track_index,
+            sim.coupled,
+            tr,
+            fr,
+            n_substeps,
+            DT,
+            record_every=100,
+        )
         samples.append(time.perf_counter() - t0)
     return statistics.median(samples)
 

@@ -10,6 +10,7 @@ CPU time does not), the first frame (figure construction) apart.
 
     .venv/bin/python bench/bench_render.py [--frames 100]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -62,8 +63,11 @@ class FullRedrawRenderer(PlatoonRenderer):
         ax1.set_ylim(zc - span, zc + span)
         ax1.set_xlabel("position along the route [m]")
         ax1.set_ylabel("elevation [m]")
-        ax1.set_title(f"t = {snap.time_s:.1f} s   leader {snap.speed_mps[0] * 3.6:.0f} km/h   "
-                      f"limit {float(snap.leader_route.speed_limit_at(snap.front_m[0])) * 3.6:.0f} km/h", fontsize=9)
+        ax1.set_title(
+            f"t = {snap.time_s:.1f} s   leader {snap.speed_mps[0] * 3.6:.0f} km/h   "
+            f"limit {float(snap.leader_route.speed_limit_at(snap.front_m[0])) * 3.6:.0f} km/h",
+            fontsize=9,
+        )
         t, e = self._history()
         keep = t >= t[-1] - self.history_s
         for i in range(e.shape[1]):
@@ -102,9 +106,11 @@ def main() -> None:
     print("| family | renderer | wall [ms] | CPU [ms] | first frame [ms] |")
     print("|---|---|---:|---:|---:|")
     for family, module in (("car", car_platoon_v0), ("train", train_platoon_v0)):
-        rows = [("full redraw (before)", FullRedrawRenderer("rgb_array")),
-                ("cached background, rgb_array", PlatoonRenderer("rgb_array")),
-                ("cached background, human (Agg)", PlatoonRenderer("human"))]
+        rows = [
+            ("full redraw (before)", FullRedrawRenderer("rgb_array")),
+            ("cached background, rgb_array", PlatoonRenderer("rgb_array")),
+            ("cached background, human (Agg)", PlatoonRenderer("human")),
+        ]
         base = None
         for name, renderer in rows:
             wall, cpu, first = time_frames(module, renderer, args.frames)

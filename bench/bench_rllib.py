@@ -15,6 +15,7 @@ one agent step) of
 
     .venv-extras/bin/python bench/bench_rllib.py [--iterations 4] [--steps 100] [--platoons 2]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -69,9 +70,13 @@ def ppo_run(cfg: dict, iterations: int, torch_threads: int | None) -> dict:
     finally:
         algo.stop()
         torch.set_num_threads(default_threads)
-    return {"agent_steps_per_s": statistics.median(rates), "iteration_s": statistics.median(iter_s),
-            "sampling_s": statistics.median(sample_s), "learner_s": statistics.median(learn_s),
-            "rates": rates}
+    return {
+        "agent_steps_per_s": statistics.median(rates),
+        "iteration_s": statistics.median(iter_s),
+        "sampling_s": statistics.median(sample_s),
+        "learner_s": statistics.median(learn_s),
+        "rates": rates,
+    }
 
 
 def main() -> None:
@@ -88,11 +93,19 @@ def main() -> None:
     from platoon_env.training import config as tc
     from platoon_env.training import rllib_backend as rb
 
-    base = {"family": "car", "algorithm": "PPO", "backend": "rllib", "seed": 0, "n_platoons": args.platoons,
-            "out": "runs/bench_rllib", "progress_bar": False,
-            "env": {"episode_length_s": 10.0, "action_mode": "residual"},
-            "algo": {"n_steps": args.steps, "batch_size": 100, "n_epochs": 5},
-            "normalize": {"obs": False, "reward": False}, "eval": {"every_steps": 0}}
+    base = {
+        "family": "car",
+        "algorithm": "PPO",
+        "backend": "rllib",
+        "seed": 0,
+        "n_platoons": args.platoons,
+        "out": "runs/bench_rllib",
+        "progress_bar": False,
+        "env": {"episode_length_s": 10.0, "action_mode": "residual"},
+        "algo": {"n_steps": args.steps, "batch_size": 100, "n_epochs": 5},
+        "normalize": {"obs": False, "reward": False},
+        "eval": {"every_steps": 0},
+    }
     cfg0 = tc.resolve(base)
     t = time.perf_counter()
     rb.init_ray("", quiet=True)
@@ -109,18 +122,25 @@ def main() -> None:
         cfg = tc.resolve({**base, "rllib": {"num_env_runners": r}})
         res = ppo_run(cfg, args.iterations, threads)
         figures["runs"][f"{r}_threads_{threads or 'default'}"] = res
-        label = (f"PPO, num_env_runners = {r}, driver torch threads = "
-                 f"{threads if threads else f'default ({torch.get_num_threads()})'}")
+        label = (
+            f"PPO, num_env_runners = {r}, driver torch threads = "
+            f"{threads if threads else f'default ({torch.get_num_threads()})'}"
+        )
         rows.append((label, res["agent_steps_per_s"], res["iteration_s"], res["sampling_s"], res["learner_s"]))
     ray.shutdown()
     n = cfg0["env"].get("n_followers", 5) if "n_followers" in cfg0["env"] else tc.env_config(cfg0).n_followers
-    print(f"car platoon, {n} followers, 10 s episodes, {args.platoons} platoons per runner, "
-          f"{args.steps} steps per platoon and iteration; ray.init {ray_init_s:.1f} s; medians of "
-          f"{args.iterations} iterations")
-    print(f"| setting | agent steps/s | ratio to env alone | iteration [s] | sampling [s] | learner update [s] |")
+    print(
+        f"car platoon, {n} followers, 10 s episodes, {args.platoons} platoons per runner, "
+        f"{args.steps} steps per platoon and iteration; ray.init {ray_init_s:.1f} s; medians of "
+        f"{args.iterations} iterations"
+    )
+    print("| setting | agent steps/s | ratio to env alone | iteration [s] | sampling [s] | learner update [s] |")
     print("|---|---|---|---|---|---|")
+
+    def f(v):
+        return "" if v is None else f"{v:.2f}"
+
     for name, rate, it, sa, le in rows:
-        f = (lambda v: "" if v is None else f"{v:.2f}")
         print(f"| {name} | {rate:.0f} | {rate / alone:.2f} | {f(it)} | {f(sa)} | {f(le)} |")
     if args.json:
         with open(args.json, "w") as fh:

@@ -7,6 +7,7 @@ step (1000 multibody substeps of its car), including PPO's updates.
 
     .venv/bin/python bench/bench_train.py [--steps 81920] [--repeats 3] [--config FILE]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,10 +22,17 @@ def run(config: Path, processes: int, steps: int, out: Path) -> float:
     from platoon_env.training import config as tc
     from platoon_env.training.trainer import train
 
-    cfg = tc.load(config, {"n_processes": processes, "total_timesteps": steps, "out": str(out),
-                           "progress_bar": False, "eval": {"every_steps": 0, "episodes": 1,
-                                                           "envs": [{"name": "default"}]},
-                           "checkpoint": {"every_steps": 0}})
+    cfg = tc.load(
+        config,
+        {
+            "n_processes": processes,
+            "total_timesteps": steps,
+            "out": str(out),
+            "progress_bar": False,
+            "eval": {"every_steps": 0, "episodes": 1, "envs": [{"name": "default"}]},
+            "checkpoint": {"every_steps": 0},
+        },
+    )
     return train(cfg, quiet=True)["agent_steps_per_s"]
 
 

@@ -19,6 +19,7 @@ wet, class C, 7 % grades, stop-and-go limits).
 
     .venv/bin/python bench/car_step_validation.py [--case paper wet hard] [--topology PF BD ...]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -54,8 +55,12 @@ def figures(path: Path) -> dict[str, np.ndarray]:
         fz = np.array([f[c][f"tyre_fz_{a}_n"][...] for c in cars for a in ("front", "rear")])
         err = np.array([f["platoon"][k][...] for k in sorted(f["platoon"])])
     fz_dyn = fz - fz.mean(axis=1, keepdims=True)
-    return {"max_abs_e": np.nanmax(np.abs(err), axis=1), "rms_e": np.sqrt(np.nanmean(err**2, axis=1)),
-            "rms_fx": np.sqrt((fx**2).mean(axis=1)), "rms_fz_dyn": np.sqrt((fz_dyn**2).mean(axis=1))}
+    return {
+        "max_abs_e": np.nanmax(np.abs(err), axis=1),
+        "rms_e": np.sqrt(np.nanmean(err**2, axis=1)),
+        "rms_fx": np.sqrt((fx**2).mean(axis=1)),
+        "rms_fz_dyn": np.sqrt((fz_dyn**2).mean(axis=1)),
+    }
 
 
 def worst_dev_pct(fig: dict, base: dict, key: str) -> float:
@@ -69,15 +74,24 @@ def main() -> None:
     ap.add_argument("--case", nargs="+", default=["paper"], choices=["paper", "wet", "hard"])
     ap.add_argument("--topology", nargs="+", default=["PF"])
     ap.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: to the route end)")
-    ap.add_argument("--steps-ms", type=float, nargs="+", default=[1e3 * s for s in STEPS_S],
-                    help="steps to run [ms]; the first is the reference")
+    ap.add_argument(
+        "--steps-ms",
+        type=float,
+        nargs="+",
+        default=[1e3 * s for s in STEPS_S],
+        help="steps to run [ms]; the first is the reference",
+    )
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="car_step_"))
     steps = [1e-3 * s for s in args.steps_ms]
-    print(f"car case, deviations relative to the {args.steps_ms[0]:g} ms run (worst follower / tyre); "
-          f"criterion: max|e|, rms e and Fx rms within {WITHIN_PCT:g} %")
-    print(f"| case | topology | dt [ms] | wall [s] | max\\|e\\| dev [%] | rms e dev [%] | Fx rms dev [%] | "
-          f"Fz-dyn rms dev [%] | within {WITHIN_PCT:g} % |")
+    print(
+        f"car case, deviations relative to the {args.steps_ms[0]:g} ms run (worst follower / tyre); "
+        f"criterion: max|e|, rms e and Fx rms within {WITHIN_PCT:g} %"
+    )
+    print(
+        f"| case | topology | dt [ms] | wall [s] | max\\|e\\| dev [%] | rms e dev [%] | Fx rms dev [%] | "
+        f"Fz-dyn rms dev [%] | within {WITHIN_PCT:g} % |"
+    )
     print("|---|---|---:|---:|---:|---:|---:|---:|---|")
     for case in args.case:
         for topology in args.topology:
@@ -85,29 +99,37 @@ def main() -> None:
             for dt in steps:
                 out = tmp / f"{case}_{topology}_{dt:g}"
                 t0 = time.perf_counter()
-                s = simulate_car_platoon(out, route=_route(case), topology=topology, duration_s=args.duration,
-                                         dt_s=dt, progress=False)
+                s = simulate_car_platoon(
+                    out, route=_route(case), topology=topology, duration_s=args.duration, dt_s=dt, progress=False
+                )
                 wall = time.perf_counter() - t0
                 fig = figures(out / "records.h5")
                 if base is None:
                     base = fig
                 dev = {k: worst_dev_pct(fig, base, k) for k in fig}
-                ok = (not s["numerical_failure"]) and all(abs(dev[k]) <= WITHIN_PCT
-                                                          for k in ("max_abs_e", "rms_e", "rms_fx"))
+                ok = (not s["numerical_failure"]) and all(
+                    abs(dev[k]) <= WITHIN_PCT for k in ("max_abs_e", "rms_e", "rms_fx")
+                )
                 # the validated step is the largest of an unbroken run of passing steps from the reference
                 failed_once |= not ok
                 if ok and not failed_once:
                     best = dt
-                print(f"| {case} | {topology} | {dt * 1e3:g} | {wall:.1f} | {dev['max_abs_e']:+.2f} | "
-                      f"{dev['rms_e']:+.2f} | {dev['rms_fx']:+.2f} | {dev['rms_fz_dyn']:+.2f} | "
-                      f"{'yes' if ok else 'no'}{' (numerical failure)' if s['numerical_failure'] else ''} |",
-                      flush=True)
-            print(f"{case} {topology}: {args.steps_ms[0]:g} ms figures: max|e| "
-                  f"{'/'.join(f'{x:.3f}' for x in base['max_abs_e'])} m, rms e "
-                  f"{'/'.join(f'{x:.3f}' for x in base['rms_e'])} m, Fx rms "
-                  f"{base['rms_fx'].min():.0f}-{base['rms_fx'].max():.0f} N; largest step within "
-                  f"{WITHIN_PCT:g} %: {best * 1e3:g} ms" if best else f"{case} {topology}: no step within 2 %",
-                  flush=True)
+                print(
+                    f"| {case} | {topology} | {dt * 1e3:g} | {wall:.1f} | {dev['max_abs_e']:+.2f} | "
+                    f"{dev['rms_e']:+.2f} | {dev['rms_fx']:+.2f} | {dev['rms_fz_dyn']:+.2f} | "
+                    f"{'yes' if ok else 'no'}{' (numerical failure)' if s['numerical_failure'] else ''} |",
+                    flush=True,
+                )
+            print(
+                f"{case} {topology}: {args.steps_ms[0]:g} ms figures: max|e| "
+                f"{'/'.join(f'{x:.3f}' for x in base['max_abs_e'])} m, rms e "
+                f"{'/'.join(f'{x:.3f}' for x in base['rms_e'])} m, Fx rms "
+                f"{base['rms_fx'].min():.0f}-{base['rms_fx'].max():.0f} N; largest step within "
+                f"{WITHIN_PCT:g} %: {best * 1e3:g} ms"
+                if best
+                else f"{case} {topology}: no step within 2 %",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

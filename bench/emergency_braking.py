@@ -12,6 +12,7 @@ the sweep with no collision. The README's table ("Leader emergency braking") is 
 ``--quick`` runs the PF topology only. Cars at the drivers' 0.1 ms step; trains at the validated
 0.625 ms training step (bench/rail_step_validation.py).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,13 +28,30 @@ V2V = {"ideal": (0.0, 0.0), "degraded": (0.2, 0.2)}  # (delay s, packet loss)
 def run(family: str, topology: str, friction: str, delay_s: float, loss: float, headway_s: float) -> dict:
     if family == "car":
         route = Route.uniform(3000.0, 100 / 3.6, name="straight 100 km/h", kind="road", friction=friction)
-        return simulate_car_platoon(None, route=route, topology=topology, irregularity=False, delay_s=delay_s,
-                                    packet_loss=loss, headway_s=headway_s, leader_event="emergency-brake",
-                                    progress=False)
+        return simulate_car_platoon(
+            None,
+            route=route,
+            topology=topology,
+            irregularity=False,
+            delay_s=delay_s,
+            packet_loss=loss,
+            headway_s=headway_s,
+            leader_event="emergency-brake",
+            progress=False,
+        )
     route = Route.uniform(4000.0, 80 / 3.6, name="straight 80 km/h", kind="track", friction=friction)
-    return simulate_train_platoon(None, route=route, topology=topology, irregularity=False, delay_s=delay_s,
-                                  packet_loss=loss, headway_s=headway_s, leader_event="emergency-brake",
-                                  dt_s=6.25e-4, progress=False)
+    return simulate_train_platoon(
+        None,
+        route=route,
+        topology=topology,
+        irregularity=False,
+        delay_s=delay_s,
+        packet_loss=loss,
+        headway_s=headway_s,
+        leader_event="emergency-brake",
+        dt_s=6.25e-4,
+        progress=False,
+    )
 
 
 def main() -> None:
@@ -43,8 +61,9 @@ def main() -> None:
     args = ap.parse_args()
     families = ["car", "train"] if args.family == "both" else [args.family]
     topologies = ["PF"] if args.quick else list(TOPOLOGY_NAMES)
-    print("| family | topology | surface | V2V | leader decel [m/s^2] | smallest gap [m] | collision | "
-          "safe headway [s] |")
+    print(
+        "| family | topology | surface | V2V | leader decel [m/s^2] | smallest gap [m] | collision | safe headway [s] |"
+    )
     print("|---|---|---|---|---:|---:|---|---:|")
     for family in families:
         for topology in topologies:
@@ -60,9 +79,12 @@ def main() -> None:
                                 safe = f"{h}"
                                 break
                     ev = s["leader_event"]
-                    print(f"| {family} | {topology} | {friction} | {v2v} "
-                          f"| {ev.get('leader_mean_decel_mps2', float('nan')):.2f} "
-                          f"| {min(s['min_gap_m']):.2f} | {'yes' if collided else 'no'} | {safe} |", flush=True)
+                    print(
+                        f"| {family} | {topology} | {friction} | {v2v} "
+                        f"| {ev.get('leader_mean_decel_mps2', float('nan')):.2f} "
+                        f"| {min(s['min_gap_m']):.2f} | {'yes' if collided else 'no'} | {safe} |",
+                        flush=True,
+                    )
 
 
 if __name__ == "__main__":

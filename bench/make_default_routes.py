@@ -20,6 +20,7 @@ measured road and track data are not available):
 Elevations are rounded to 1 mm (survey precision); this keeps the files small
 and changes the grade by less than 1e-4. Files: about 15 kB (road) and 12 kB (metro).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -88,8 +89,18 @@ def make_default_metro_line() -> Route:
     x = _stations(length)
     # (section length m, grade) of the vertical alignment.
     sections = [
-        (600, 0.0), (900, 0.012), (700, 0.028), (500, 0.003), (900, -0.018), (600, -0.026),
-        (800, 0.0), (700, 0.020), (900, 0.008), (600, -0.012), (800, -0.022), (1000, 0.0),
+        (600, 0.0),
+        (900, 0.012),
+        (700, 0.028),
+        (500, 0.003),
+        (900, -0.018),
+        (600, -0.026),
+        (800, 0.0),
+        (700, 0.020),
+        (900, 0.008),
+        (600, -0.012),
+        (800, -0.022),
+        (1000, 0.0),
     ]
     assert sum(s for s, _ in sections) == length
     ends = np.cumsum([s for s, _ in sections])
@@ -105,8 +116,15 @@ def make_default_metro_line() -> Route:
     starts_m = [0, 1000, 2600, 3600, 5200, 6100, 7600]
     # Curves (start m, radius m; positive = left-hand); None = straight.
     curves = [
-        (0, None), (700, 800.0), (1250, None), (2800, -450.0), (3300, None),
-        (5350, 300.0), (5950, None), (7000, -1000.0), (7500, None),
+        (0, None),
+        (700, 800.0),
+        (1250, None),
+        (2800, -450.0),
+        (3300, None),
+        (5350, 300.0),
+        (5950, None),
+        (7000, -1000.0),
+        (7500, None),
     ]
     return Route(
         name="Default metro line (synthetic, 9 km)",

@@ -10,6 +10,7 @@ largest difference relative to the channel's largest magnitude, and the two wall
 ``--split G`` runs the train case with its trains split across the ranks
 (``--mpi-grouping carriages --mpi-exchange-every G``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,8 +47,13 @@ def main() -> None:
     parser.add_argument("--ranks", type=int, default=2)
     parser.add_argument("--duration", type=float, default=None, help="simulated time (default: to the route end)")
     parser.add_argument("--out", default="runs/mpi_exactness")
-    parser.add_argument("--split", type=int, default=None, metavar="G",
-                        help="train: split the trains across the ranks, exchanging at the cuts every G substeps")
+    parser.add_argument(
+        "--split",
+        type=int,
+        default=None,
+        metavar="G",
+        help="train: split the trains across the ranks, exchanging at the cuts every G substeps",
+    )
     parser.add_argument("--cases", nargs="+", default=["car", "train"], choices=["car", "train"])
     args = parser.parse_args()
     bin_dir = Path(sys.executable).parent
@@ -55,8 +61,16 @@ def main() -> None:
         walls = []
         for label, prefix in (("serial", []), ("mpi", [str(bin_dir / "mpiexec"), "-n", str(args.ranks)])):
             out = Path(args.out) / f"{case}_{label}"
-            cmd = prefix + [str(bin_dir / "platoon"), "simulate", case, "--out", str(out), "--no-compare",
-                            "--no-figures", "--quiet"]
+            cmd = prefix + [
+                str(bin_dir / "platoon"),
+                "simulate",
+                case,
+                "--out",
+                str(out),
+                "--no-compare",
+                "--no-figures",
+                "--quiet",
+            ]
             cmd += ["--parallel", "mpi"] if label == "mpi" else []
             if label == "mpi" and case == "train" and args.split is not None:
                 cmd += ["--mpi-grouping", "carriages", "--mpi-exchange-every", str(args.split)]
@@ -66,11 +80,15 @@ def main() -> None:
             if proc.returncode != 0:
                 raise SystemExit(f"{' '.join(cmd)} failed:\n{proc.stderr[-3000:]}")
             walls.append((time.perf_counter() - t0, json.loads(proc.stdout)["sim_time_s"]))
-        identical, worst, where = _compare(Path(args.out) / f"{case}_serial" / "records.h5",
-                                           Path(args.out) / f"{case}_mpi" / "records.h5")
+        identical, worst, where = _compare(
+            Path(args.out) / f"{case}_serial" / "records.h5", Path(args.out) / f"{case}_mpi" / "records.h5"
+        )
         verdict = "bit-identical" if identical else f"max relative difference {worst:.3g} ({where})"
-        print(f"{case}: {walls[0][1]:.2f} s simulated, {verdict}; wall {walls[0][0]:.1f} s in one process, "
-              f"{walls[1][0]:.1f} s on {args.ranks} ranks", flush=True)
+        print(
+            f"{case}: {walls[0][1]:.2f} s simulated, {verdict}; wall {walls[0][0]:.1f} s in one process, "
+            f"{walls[1][0]:.1f} s on {args.ranks} ranks",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ Run: ``python bench/rail_modes.py``. Prints, for the default metro carriage
 
 The wheelset-on-contact mode is the one the paper sees near 40 Hz.
 """
+
 from __future__ import annotations
 
 import math
@@ -30,9 +31,14 @@ DT = 1e-4
 
 
 def undamped(c: RailCarriageParams) -> RailCarriageParams:
-    return replace(c, primary_vertical_damping_nspm=0.0, secondary_vertical_damping_nspm=0.0,
-                   contact_damping_nspm=0.0, primary_longitudinal_damping_nspm=0.0,
-                   secondary_longitudinal_damping_nspm=0.0)
+    return replace(
+        c,
+        primary_vertical_damping_nspm=0.0,
+        secondary_vertical_damping_nspm=0.0,
+        contact_damping_nspm=0.0,
+        primary_longitudinal_damping_nspm=0.0,
+        secondary_longitudinal_damping_nspm=0.0,
+    )
 
 
 def chain(c: RailCarriageParams):
@@ -60,14 +66,17 @@ def chain_modes(c: RailCarriageParams):
 def closed_form(c: RailCarriageParams):
     k1, k2, k3 = c.secondary_vertical_stiffness_npm, 2 * c.primary_vertical_stiffness_npm, 2 * c.contact_stiffness_npm
     ks = 1.0 / (1.0 / k1 + 1.0 / k2 + 1.0 / k3)
-    return (math.sqrt(ks / (0.5 * c.carbody_mass_kg)) / (2 * math.pi),
-            math.sqrt((k1 + k2 * k3 / (k2 + k3)) / c.bogie_mass_kg) / (2 * math.pi),
-            math.sqrt((c.contact_stiffness_npm + c.primary_vertical_stiffness_npm) / c.wheelset_mass_kg) / (2 * math.pi))
+    return (
+        math.sqrt(ks / (0.5 * c.carbody_mass_kg)) / (2 * math.pi),
+        math.sqrt((k1 + k2 * k3 / (k2 + k3)) / c.bogie_mass_kg) / (2 * math.pi),
+        math.sqrt((c.contact_stiffness_npm + c.primary_vertical_stiffness_npm) / c.wheelset_mass_kg) / (2 * math.pi),
+    )
 
 
 def free_decay(c: RailCarriageParams, duration_s: float, rec_s: float, bounce: bool):
-    sim = TrainPlatoonDynamics(TrainParams(layout="T", carriage=c), n_trains=1, routes=TRACK, dt_s=DT,
-                               record_interval_s=rec_s)
+    sim = TrainPlatoonDynamics(
+        TrainParams(layout="T", carriage=c), n_trains=1, routes=TRACK, dt_s=DT, record_interval_s=rec_s
+    )
     sim.reset(x_m=[[100.0]])
     if bounce:
         sim.state[rk.S_ZC] += 0.02
@@ -98,7 +107,7 @@ def matrix_pencil(signal, dt, order):
     y = np.asarray(signal, dtype=float)
     n = len(y)
     pencil = n // 3  # the pencil parameter L, n/3 being Hua and Sarkar's choice for noisy data
-    hankel = np.array([y[i:i + pencil + 1] for i in range(n - pencil)])
+    hankel = np.array([y[i : i + pencil + 1] for i in range(n - pencil)])
     _, _, vt = np.linalg.svd(hankel, full_matrices=False)
     v = vt[:order].T
     z = np.linalg.eigvals(np.linalg.pinv(v[:-1]) @ v[1:])
@@ -117,34 +126,44 @@ def main() -> None:
     base = RailCarriageParams()
     c0 = undamped(base)
     print("Vertical bounce modes of the default metro carriage (symmetric motion, half carriage = 3-mass chain)")
-    print(f"  masses: half carbody {0.5 * base.carbody_mass_kg:.0f} kg, bogie {base.bogie_mass_kg:.0f} kg, "
-          f"2 wheelsets {2 * base.wheelset_mass_kg:.0f} kg; "
-          f"springs: secondary {base.secondary_vertical_stiffness_npm:.3g}, "
-          f"2 x primary {2 * base.primary_vertical_stiffness_npm:.3g}, "
-          f"2 x contact {2 * base.contact_stiffness_npm:.3g} N/m")
+    print(
+        f"  masses: half carbody {0.5 * base.carbody_mass_kg:.0f} kg, bogie {base.bogie_mass_kg:.0f} kg, "
+        f"2 wheelsets {2 * base.wheelset_mass_kg:.0f} kg; "
+        f"springs: secondary {base.secondary_vertical_stiffness_npm:.3g}, "
+        f"2 x primary {2 * base.primary_vertical_stiffness_npm:.3g}, "
+        f"2 x contact {2 * base.contact_stiffness_npm:.3g} N/m"
+    )
     exact = [f for f, _ in chain_modes(c0)]
     est = closed_form(c0)
     r = free_decay(c0, 40.0, 1e-3, bounce=True)
-    sim_f = (fft_peak(r.channel("z_m")[0, 0], 1000.0, 0.3, 2.0),
-             fft_peak(r.channel("secondary_fz_1_n")[0, 0], 1000.0, 3.0, 12.0),
-             fft_peak(r.channel("wr_fz_1_n")[0, 0], 1000.0, 20.0, 80.0))
+    sim_f = (
+        fft_peak(r.channel("z_m")[0, 0], 1000.0, 0.3, 2.0),
+        fft_peak(r.channel("secondary_fz_1_n")[0, 0], 1000.0, 3.0, 12.0),
+        fft_peak(r.channel("wr_fz_1_n")[0, 0], 1000.0, 20.0, 80.0),
+    )
     names = ("carbody bounce", "bogie bounce", "wheelset on contact")
     print("\n  undamped            chain [Hz]  closed form [Hz] (err)   simulated FFT [Hz] (vs chain)")
     for name, fe, fc, fs in zip(names, exact, est, sim_f, strict=True):
-        print(f"  {name:20s} {fe:9.4f}   {fc:9.4f} ({100 * (fc / fe - 1):+5.2f} %)   "
-              f"{fs:9.4f} ({100 * (fs / fe - 1):+5.2f} %)")
-    print("  closed forms: carbody = half carbody on secondary + primary + contact in series;"
-          "\n                bogie   = bogie on secondary (carbody held) + primary in series with contact;"
-          "\n                wheelset = one wheelset on contact + primary (bogie held)")
+        print(
+            f"  {name:20s} {fe:9.4f}   {fc:9.4f} ({100 * (fc / fe - 1):+5.2f} %)   "
+            f"{fs:9.4f} ({100 * (fs / fe - 1):+5.2f} %)"
+        )
+    print(
+        "  closed forms: carbody = half carbody on secondary + primary + contact in series;"
+        "\n                bogie   = bogie on secondary (carbody held) + primary in series with contact;"
+        "\n                wheelset = one wheelset on contact + primary (bogie held)"
+    )
 
     damped = chain_modes(base)
     r = free_decay(base, 20.0, DT, bounce=True)
     z = r.channel("z_m")[0, 0]
     sec = r.channel("secondary_fz_1_n")[0, 0]
     fz = r.channel("wr_fz_1_n")[0, 0]
-    fits = (damped_estimate(z[::100][:1000], 100 * DT, damped[0][0]),  # 10 s at 100 Hz
-            damped_estimate(sec[::10][:1500], 10 * DT, damped[1][0]),  # 1.5 s at 1 kHz
-            damped_estimate(fz[:1500], DT, damped[2][0]))  # 0.15 s at 10 kHz
+    fits = (
+        damped_estimate(z[::100][:1000], 100 * DT, damped[0][0]),  # 10 s at 100 Hz
+        damped_estimate(sec[::10][:1500], 10 * DT, damped[1][0]),  # 1.5 s at 1 kHz
+        damped_estimate(fz[:1500], DT, damped[2][0]),
+    )  # 0.15 s at 10 kHz
     print("\n  default damping      chain f_d [Hz]  zeta     simulated (matrix pencil) f_d [Hz]  zeta")
     for name, (fd, zd), (fs, zs) in zip(names, damped, fits, strict=True):
         print(f"  {name:20s} {fd:10.4f}   {zd:7.4f}          {fs:10.4f}               {zs:7.4f}")
@@ -153,7 +172,11 @@ def main() -> None:
     r = free_decay(c0, 40.0, 1e-3, bounce=False)
     p = r.channel("pitch_rad")[0, 0]
     fzp = r.channel("wr_fz_1_n")[0, 0]
-    k1, k2, k3 = c0.secondary_vertical_stiffness_npm, 2 * c0.primary_vertical_stiffness_npm, 2 * c0.contact_stiffness_npm
+    k1, k2, k3 = (
+        c0.secondary_vertical_stiffness_npm,
+        2 * c0.primary_vertical_stiffness_npm,
+        2 * c0.contact_stiffness_npm,
+    )
     ks = 1.0 / (1.0 / k1 + 1.0 / k2 + 1.0 / k3)
     hb, hw = 0.5 * c0.bogie_centre_spacing_m, 0.5 * c0.wheelset_spacing_m
     f_cp = math.sqrt(2 * ks * hb**2 / c0.carbody_pitch_inertia_kgm2) / (2 * math.pi)
@@ -166,12 +189,18 @@ def main() -> None:
     f_bp_hi = math.sqrt((k_vert + k_long) / c0.bogie_pitch_inertia_kgm2) / (2 * math.pi)
     sim_cp = fft_peak(p, 1000.0, 0.3, 2.0)
     sim_bp = fft_peak(fzp, 1000.0, 7.0, 12.0)
-    print(f"  carbody pitch       estimate {f_cp:7.4f} Hz (secondary, primary, contact in series at +-{hb:.2f} m)"
-          f"   simulated {sim_cp:7.4f} Hz ({100 * (sim_cp / f_cp - 1):+5.2f} %)")
-    print(f"  bogie pitch         estimates {f_bp_lo:6.3f} Hz (vertical primary only) - {f_bp_hi:6.3f} Hz "
-          f"(+ longitudinal primary and traction rod, wheelsets and carbody held)   simulated {sim_bp:7.4f} Hz")
-    print("  (the pitch modes couple to the longitudinal suspension through the attachment heights; the"
-          "\n   wheelsets are not held longitudinally but roll, so the bogie pitch falls between the two estimates)")
+    print(
+        f"  carbody pitch       estimate {f_cp:7.4f} Hz (secondary, primary, contact in series at +-{hb:.2f} m)"
+        f"   simulated {sim_cp:7.4f} Hz ({100 * (sim_cp / f_cp - 1):+5.2f} %)"
+    )
+    print(
+        f"  bogie pitch         estimates {f_bp_lo:6.3f} Hz (vertical primary only) - {f_bp_hi:6.3f} Hz "
+        f"(+ longitudinal primary and traction rod, wheelsets and carbody held)   simulated {sim_bp:7.4f} Hz"
+    )
+    print(
+        "  (the pitch modes couple to the longitudinal suspension through the attachment heights; the"
+        "\n   wheelsets are not held longitudinally but roll, so the bogie pitch falls between the two estimates)"
+    )
 
 
 if __name__ == "__main__":

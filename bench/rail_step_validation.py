@@ -12,6 +12,7 @@ everything) over all wheelsets of all carriages. The largest step whose figures 
 
     .venv/bin/python bench/rail_step_validation.py [--duration 200]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,24 +35,37 @@ def figures(path: Path) -> dict[str, np.ndarray]:
         fz = np.array([f[g][f"wr_fz_{j}_n"][...] for g in groups for j in range(1, 5)])
         err = np.array([f["platoon"][k][...] for k in sorted(f["platoon"])])
     fz_dyn = fz - fz.mean(axis=1, keepdims=True)
-    return {"max_abs_e": np.abs(err).max(axis=1), "rms_e": np.sqrt((err**2).mean(axis=1)),
-            "rms_fx": np.sqrt((fx**2).mean()), "rms_fz_dyn": np.sqrt((fz_dyn**2).mean()),
-            "rms_fz": np.sqrt((fz**2).mean())}
+    return {
+        "max_abs_e": np.abs(err).max(axis=1),
+        "rms_e": np.sqrt((err**2).mean(axis=1)),
+        "rms_fx": np.sqrt((fx**2).mean()),
+        "rms_fz_dyn": np.sqrt((fz_dyn**2).mean()),
+        "rms_fz": np.sqrt((fz**2).mean()),
+    }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=200.0, help="simulated time [s]")
-    ap.add_argument("--steps-ms", type=float, nargs="+", default=[1e3 * s for s in STEPS_S],
-                    help="steps to run [ms]; the first is the reference")
+    ap.add_argument(
+        "--steps-ms",
+        type=float,
+        nargs="+",
+        default=[1e3 * s for s in STEPS_S],
+        help="steps to run [ms]; the first is the reference",
+    )
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="rail_step_"))
     base = None
     steps = [1e-3 * s for s in args.steps_ms]
-    print(f"train case, {args.duration:.0f} s, PF, irregularity on; deviations relative to the "
-          f"{args.steps_ms[0]:g} ms run")
-    print(f"{'dt [ms]':>8} {'wall [s]':>9} {'max|e| dev [%]':>22} {'rms e dev [%]':>20} "
-          f"{'Fx rms dev':>11} {'Fz-dyn rms dev':>15} {'Fz rms dev':>11}  within 2 %")
+    print(
+        f"train case, {args.duration:.0f} s, PF, irregularity on; deviations relative to the "
+        f"{args.steps_ms[0]:g} ms run"
+    )
+    print(
+        f"{'dt [ms]':>8} {'wall [s]':>9} {'max|e| dev [%]':>22} {'rms e dev [%]':>20} "
+        f"{'Fx rms dev':>11} {'Fz-dyn rms dev':>15} {'Fz rms dev':>11}  within 2 %"
+    )
     best = None
     for dt in steps:
         t0 = time.perf_counter()
@@ -65,12 +79,19 @@ def main() -> None:
         if ok:
             best = dt
         fmt = lambda a: "/".join(f"{x:+.2f}" for x in np.atleast_1d(a))  # noqa: E731
-        print(f"{dt * 1e3:8.4f} {wall:9.1f} {fmt(dev['max_abs_e']):>22} {fmt(dev['rms_e']):>20} "
-              f"{fmt(dev['rms_fx']):>11} {fmt(dev['rms_fz_dyn']):>15} {fmt(dev['rms_fz']):>11}  {'yes' if ok else 'no'}")
-    print(f"{args.steps_ms[0]:g} ms figures: max|e| {fmt(base['max_abs_e'])} m, Fx rms {base['rms_fx']:.0f} N, "
-          f"Fz-dyn rms {base['rms_fz_dyn']:.0f} N")
-    print(f"largest step within 2 % of the {args.steps_ms[0]:g} ms run: {best * 1e3:g} ms" if best
-          else "no step within 2 %")
+        print(
+            f"{dt * 1e3:8.4f} {wall:9.1f} {fmt(dev['max_abs_e']):>22} {fmt(dev['rms_e']):>20} "
+            f"{fmt(dev['rms_fx']):>11} {fmt(dev['rms_fz_dyn']):>15} {fmt(dev['rms_fz']):>11}  {'yes' if ok else 'no'}"
+        )
+    print(
+        f"{args.steps_ms[0]:g} ms figures: max|e| {fmt(base['max_abs_e'])} m, Fx rms {base['rms_fx']:.0f} N, "
+        f"Fz-dyn rms {base['rms_fz_dyn']:.0f} N"
+    )
+    print(
+        f"largest step within 2 % of the {args.steps_ms[0]:g} ms run: {best * 1e3:g} ms"
+        if best
+        else "no step within 2 %"
+    )
 
 
 if __name__ == "__main__":

@@ -17,10 +17,16 @@ from ._validation import ParameterError  # noqa: E402  (the error every bad inpu
 GYM_ENV_IDS = {
     "platoon_env/CarPlatoon-v0": ("gym_envs:CarPlatoonEnv", "vector:CarPlatoonVectorEnv", {}),
     "platoon_env/TrainPlatoon-v0": ("gym_envs:TrainPlatoonEnv", "vector:TrainPlatoonVectorEnv", {}),
-    "platoon_env/CarPlatoonSingleFollower-v0": ("gym_envs:CarPlatoonEnv", "vector:CarPlatoonVectorEnv",
-                                                {"learning_follower": 1}),
-    "platoon_env/TrainPlatoonSingleFollower-v0": ("gym_envs:TrainPlatoonEnv", "vector:TrainPlatoonVectorEnv",
-                                                  {"learning_follower": 1}),
+    "platoon_env/CarPlatoonSingleFollower-v0": (
+        "gym_envs:CarPlatoonEnv",
+        "vector:CarPlatoonVectorEnv",
+        {"learning_follower": 1},
+    ),
+    "platoon_env/TrainPlatoonSingleFollower-v0": (
+        "gym_envs:TrainPlatoonEnv",
+        "vector:TrainPlatoonVectorEnv",
+        {"learning_follower": 1},
+    ),
 }
 
 
@@ -33,8 +39,12 @@ def _register_envs() -> None:
     for env_id, (entry, vector_entry, kwargs) in GYM_ENV_IDS.items():
         if env_id in registry:
             continue
-        register(id=env_id, entry_point=f"platoon_env.envs.{entry}",
-                 vector_entry_point=f"platoon_env.envs.{vector_entry}", kwargs=dict(kwargs))
+        register(
+            id=env_id,
+            entry_point=f"platoon_env.envs.{entry}",
+            vector_entry_point=f"platoon_env.envs.{vector_entry}",
+            kwargs=dict(kwargs),
+        )
 
 
 _register_envs()

@@ -3,10 +3,12 @@
 Every error names the owning parameter set, the field, the value received and the allowed
 range, so that a user who mistypes a configuration knows at once what to change.
 """
+
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 
 class ParameterError(ValueError):

@@ -10,6 +10,7 @@ conventions for such a module:
 * ``env(**kwargs)``: ``raw_env`` inside PettingZoo's ``OrderEnforcingWrapper`` (the AEC
   environment to use: it refuses a step before reset and similar misuse).
 """
+
 from __future__ import annotations
 
 from .envs.car_platoon import CarPlatoonParallelEnv

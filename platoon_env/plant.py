@@ -25,6 +25,7 @@ acceleration demand and the kernel's inputs exists once:
 The kernels' conventions (forces at the wheels / rail, positions of the carbody CG / carriage
 centres) stay inside; the documentation of the models is in ``docs/models/``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -85,19 +86,23 @@ class _Plant:
         """T/B force [N] that gives the vehicles ``vehicles`` (a column selection of (B, V)) the
         acceleration ``accel_mps2``: ``m_eq a + resistance(v) + m g sin(grade)``."""
         v = self.speeds() if v_mps is None else v_mps
-        return (self.m_eq[:, vehicles] * accel_mps2 + self.resistance_n(v)[:, vehicles]
-                + self.gravity_n()[:, vehicles])
+        return self.m_eq[:, vehicles] * accel_mps2 + self.resistance_n(v)[:, vehicles] + self.gravity_n()[:, vehicles]
 
-    def accel_ceiling_mps2(self, route, rear_m, front_m, lookahead_m, v_mps, reserve=DEFAULT_TRACTION_RESERVE,
-                           vehicles=None) -> np.ndarray:
+    def accel_ceiling_mps2(
+        self, route, rear_m, front_m, lookahead_m, v_mps, reserve=DEFAULT_TRACTION_RESERVE, vehicles=None
+    ) -> np.ndarray:
         """(B,) acceleration every vehicle of each platoon can follow with ``reserve`` of its
         traction on the steepest grade between ``rear_m`` and ``lookahead_m`` ahead of
         ``front_m`` (each (B,)): the platoon-aware leader's ceiling. ``vehicles`` (B, V) bool:
         the members (default: all)."""
         grade = np.asarray(route.max_grade_over(rear_m, np.asarray(front_m) + lookahead_m))
-        each = sustainable_accel_mps2(self.traction_limit_n(v_mps), self.resistance_n(v_mps),
-                                      grade_force_n(self.mass, self.g, np.reshape(grade, (-1, 1))), self.m_eq,
-                                      np.reshape(reserve, (-1, 1)))
+        each = sustainable_accel_mps2(
+            self.traction_limit_n(v_mps),
+            self.resistance_n(v_mps),
+            grade_force_n(self.mass, self.g, np.reshape(grade, (-1, 1))),
+            self.m_eq,
+            np.reshape(reserve, (-1, 1)),
+        )
         if vehicles is not None:
             each = np.where(vehicles, each, np.inf)
         return each.min(axis=1)
@@ -108,8 +113,9 @@ class _Plant:
 
     def reset_leader(self, cruise: LeaderCruiseBatch, b: int, mode, limit_scale: float = 1.0) -> None:
         """Platoon ``b``'s leader in ``cruise`` starts an episode in ``mode``, with its masses."""
-        cruise.reset_platoon(b, mode, equivalent_mass_kg=float(self.m_eq[b, 0]), mass_kg=float(self.mass[b, 0]),
-                             limit_scale=limit_scale)
+        cruise.reset_platoon(
+            b, mode, equivalent_mass_kg=float(self.m_eq[b, 0]), mass_kg=float(self.mass[b, 0]), limit_scale=limit_scale
+        )
 
     def _finish_advance(self, v_before: np.ndarray, records, active) -> None:
         self.last_records = records
@@ -251,9 +257,16 @@ class CarPlant(_Plant):
     def leader_cruise(self, route, mode, b: int = 0) -> LeaderCruiseControl:
         """The cruise control of platoon ``b``'s leader alone (the simulation driver's)."""
         p = self.base
-        return LeaderCruiseControl(route, mode, float(self.m_eq[b, 0]), self.length_m, p.running_resistance_n,
-                                   mass_kg=float(self.mass[b, 0]), gravity_mps2=self.g,
-                                   traction_force_n=p.traction_limit_n)
+        return LeaderCruiseControl(
+            route,
+            mode,
+            float(self.m_eq[b, 0]),
+            self.length_m,
+            p.running_resistance_n,
+            mass_kg=float(self.mass[b, 0]),
+            gravity_mps2=self.g,
+            traction_force_n=p.traction_limit_n,
+        )
 
     # ------------------------------------------------------------------ actuation
     def _actuate(self, forces: np.ndarray, v: np.ndarray, active) -> None:
@@ -299,8 +312,10 @@ class TrainPlant(_Plant):
         top = 1.2 * max(float(np.max(self.route.speed_limit_mps)), self.base.max_speed_mps)
         self.adhesion_v = np.linspace(0.0, top, 13)
         weight = self.base.mass_kg * c.gravity_mps2
-        self.adhesion_per_weight = {r: np.array([self.base.adhesion_force_limit_n(r, False, float(s)) / weight
-                                                 for s in self.adhesion_v]) for r in ("dry", "wet")}
+        self.adhesion_per_weight = {
+            r: np.array([self.base.adhesion_force_limit_n(r, False, float(s)) / weight for s in self.adhesion_v])
+            for r in ("dry", "wet")
+        }
         self.wet = np.array([r == "wet" for r in sim.rail])
         self.pool_seeds: list = [None]
         self._filled = [True]
@@ -380,8 +395,11 @@ class TrainPlant(_Plant):
     def traction_limit_n(self, v) -> np.ndarray:
         """(B, V) largest traction [N]: the motors' envelope within their wheelsets' adhesion."""
         speed = np.abs(v)
-        per_weight = np.where(self.wet[:, None], np.interp(speed, self.adhesion_v, self.adhesion_per_weight["wet"]),
-                              np.interp(speed, self.adhesion_v, self.adhesion_per_weight["dry"]))
+        per_weight = np.where(
+            self.wet[:, None],
+            np.interp(speed, self.adhesion_v, self.adhesion_per_weight["wet"]),
+            np.interp(speed, self.adhesion_v, self.adhesion_per_weight["dry"]),
+        )
         return np.minimum(self.base.traction_limit_n(v), per_weight * self.mass * self.g)
 
     def max_brake_force_n(self, v) -> np.ndarray:
@@ -391,9 +409,16 @@ class TrainPlant(_Plant):
     def leader_cruise(self, route, mode, b: int = 0) -> LeaderCruiseControl:
         """The cruise control of platoon ``b``'s leader alone (the simulation driver's)."""
         train = self.base
-        return LeaderCruiseControl(route, mode, float(self.m_eq[b, 0]), self.length_m, train.running_resistance_n,
-                                   mass_kg=float(self.mass[b, 0]), gravity_mps2=self.g,
-                                   traction_force_n=train.traction_limit_n)
+        return LeaderCruiseControl(
+            route,
+            mode,
+            float(self.m_eq[b, 0]),
+            self.length_m,
+            train.running_resistance_n,
+            mass_kg=float(self.mass[b, 0]),
+            gravity_mps2=self.g,
+            traction_force_n=train.traction_limit_n,
+        )
 
     # ------------------------------------------------------------------ actuation
     def _actuate(self, forces: np.ndarray, v: np.ndarray, active) -> None:

@@ -39,6 +39,7 @@ draws in about a second per figure.
 Matplotlib is used through ``Figure`` objects and the Agg canvas only: no pyplot, no global
 state is changed.
 """
+
 from __future__ import annotations
 
 import json
@@ -125,8 +126,7 @@ class _Run:
         while f"spacing_error_{k + 1}_m" in chans:
             k += 1
         if k == 0:
-            raise ValueError(f"{self.path}: missing channel 'platoon/spacing_error_1_m' "
-                             f"(no spacing errors recorded)")
+            raise ValueError(f"{self.path}: missing channel 'platoon/spacing_error_1_m' (no spacing errors recorded)")
         return k
 
     def label(self, default: str) -> str:
@@ -142,8 +142,11 @@ class _Run:
         for ch in channels:
             if have is None or ch not in have:
                 what = f"group '{group}' absent" if have is None else f"'{group}' has {len(have)} channels"
-                raise ValueError(f"{self.path}: missing channel '{group}/{ch}'"
-                                 + (f" (needed for {why})" if why else "") + f"; {what}")
+                raise ValueError(
+                    f"{self.path}: missing channel '{group}/{ch}'"
+                    + (f" (needed for {why})" if why else "")
+                    + f"; {what}"
+                )
 
     def get(self, group: str, channel: str, why: str = "") -> np.ndarray:
         key = f"{group}/{channel}"
@@ -154,8 +157,7 @@ class _Run:
             with h5py.File(self.path, "r") as f:
                 values = np.asarray(f[key][...], dtype=float)
             if values.shape != self.time_s.shape:
-                raise ValueError(f"{self.path}: channel '{key}' has shape {values.shape}, "
-                                 f"expected {self.time_s.shape}")
+                raise ValueError(f"{self.path}: channel '{key}' has shape {values.shape}, expected {self.time_s.shape}")
             self._cache[key] = values
         return self._cache[key]
 
@@ -167,8 +169,10 @@ def _carriages_per_train(run: _Run) -> int:
     if isinstance(layout, str) and layout and len(layout) * n_trains == n_veh:
         return len(layout)
     if n_veh % n_trains:
-        raise ValueError(f"{run.path}: {n_veh} vehicles do not split into {n_trains} equal trains "
-                         f"({n_trains - 1} spacing-error channels)")
+        raise ValueError(
+            f"{run.path}: {n_veh} vehicles do not split into {n_trains} equal trains "
+            f"({n_trains - 1} spacing-error channels)"
+        )
     return n_veh // n_trains
 
 
@@ -188,8 +192,7 @@ def _route_for(run: _Run, route, kind: str):
 # ---------------------------------------------------------------------------------------------
 # Helpers (public: tested directly)
 # ---------------------------------------------------------------------------------------------
-def decimate_for_plot(t: np.ndarray, y: np.ndarray, max_points: int = MAX_PLOT_POINTS
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def decimate_for_plot(t: np.ndarray, y: np.ndarray, max_points: int = MAX_PLOT_POINTS) -> tuple[np.ndarray, np.ndarray]:
     """``(t, y)`` reduced to at most about ``max_points`` points for drawing.
 
     Short series are returned unchanged. Longer ones are cut into buckets of ``b`` samples and
@@ -218,8 +221,9 @@ def decimate_for_plot(t: np.ndarray, y: np.ndarray, max_points: int = MAX_PLOT_P
     return t[idx], y[idx]
 
 
-def psd_with_peaks(x: np.ndarray, fs_hz: float, n_peaks: int = N_PSD_PEAKS,
-                   segment_s: float | None = PSD_SEGMENT_S) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def psd_with_peaks(
+    x: np.ndarray, fs_hz: float, n_peaks: int = N_PSD_PEAKS, segment_s: float | None = PSD_SEGMENT_S
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Welch PSD of ``x`` and its ``n_peaks`` largest peaks: ``(f_hz, pxx, peaks_hz)``.
 
     The exact computation every PSD figure draws and marks (full record, no decimation).
@@ -235,8 +239,9 @@ def car_psd_peaks(records_path: str | Path, follower: int = CAR_ACCEL_FOLLOWER) 
     ``"az_mps2"`` (carbody accelerations of vehicle ``follower``), largest peak first."""
     run = _Run.open(records_path)
     group = _vehicle_group(run, follower, f"follower {follower}")
-    return {ch: psd_with_peaks(run.get(group, ch, "the acceleration PSD"), run.fs_hz)[2]
-            for ch in ("ax_mps2", "az_mps2")}
+    return {
+        ch: psd_with_peaks(run.get(group, ch, "the acceleration PSD"), run.fs_hz)[2] for ch in ("ax_mps2", "az_mps2")
+    }
 
 
 def train_psd_peaks(records_path: str | Path) -> dict[str, np.ndarray]:
@@ -251,8 +256,7 @@ def train_psd_peaks(records_path: str | Path) -> dict[str, np.ndarray]:
 def _vehicle_group(run: _Run, index: int, what: str) -> str:
     group = f"vehicle_{index}"
     if group not in run.groups:
-        raise ValueError(f"{run.path}: missing group '{group}' ({what}); the file has "
-                         f"{run.n_vehicles} vehicles")
+        raise ValueError(f"{run.path}: missing group '{group}' ({what}); the file has {run.n_vehicles} vehicles")
     return group
 
 
@@ -260,15 +264,15 @@ def _train_carriage_group(run: _Run) -> str:
     n_per = _carriages_per_train(run)
     if n_per < TRAIN_CARRIAGE:
         raise ValueError(f"{run.path}: trains of {n_per} carriages have no carriage {TRAIN_CARRIAGE}")
-    return _vehicle_group(run, n_per + TRAIN_CARRIAGE - 1,
-                          f"carriage {TRAIN_CARRIAGE} of the first follower train")
+    return _vehicle_group(run, n_per + TRAIN_CARRIAGE - 1, f"carriage {TRAIN_CARRIAGE} of the first follower train")
 
 
 # ---------------------------------------------------------------------------------------------
 # Drawing
 # ---------------------------------------------------------------------------------------------
-def _new_figure(nrows: int, ncols: int = 1, height_per_row: float = 2.6, width: float = 9.0,
-                sharex: bool | str = False):
+def _new_figure(
+    nrows: int, ncols: int = 1, height_per_row: float = 2.6, width: float = 9.0, sharex: bool | str = False
+):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -318,11 +322,17 @@ def _line(ax, t, y, **kw):
 
 
 def _overlay(ax, main: _Run, smooth: _Run | None, group: str, channel: str, why: str, scale: float = 1.0):
-    _line(ax, main.time_s, main.get(group, channel, why) * scale, color=_MAIN_COLOUR, lw=0.8,
-          label=main.label("run"))
+    _line(ax, main.time_s, main.get(group, channel, why) * scale, color=_MAIN_COLOUR, lw=0.8, label=main.label("run"))
     if smooth is not None:
-        _line(ax, smooth.time_s, smooth.get(group, channel, why) * scale, color=_SMOOTH_COLOUR, lw=0.8,
-              alpha=0.85, label=smooth.label("smooth run"))
+        _line(
+            ax,
+            smooth.time_s,
+            smooth.get(group, channel, why) * scale,
+            color=_SMOOTH_COLOUR,
+            lw=0.8,
+            alpha=0.85,
+            label=smooth.label("smooth run"),
+        )
 
 
 def _figure_legend(fig, ax) -> None:
@@ -332,8 +342,9 @@ def _figure_legend(fig, ax) -> None:
         fig.legend(handles, labels, loc="outside lower center", ncol=len(handles), fontsize=9, frameon=False)
 
 
-def _psd_axis(ax, x, fs, name: str, unit: str, smooth_x=None, smooth_fs=None, smooth_label="smooth",
-              main_label="run") -> np.ndarray:
+def _psd_axis(
+    ax, x, fs, name: str, unit: str, smooth_x=None, smooth_fs=None, smooth_label="smooth", main_label="run"
+) -> np.ndarray:
     """Draw the PSD of ``x`` (log y), mark its peaks; return the marked peak frequencies."""
     f, pxx, peaks = psd_with_peaks(x, fs)
     keep = f > 0.0
@@ -341,15 +352,23 @@ def _psd_axis(ax, x, fs, name: str, unit: str, smooth_x=None, smooth_fs=None, sm
     if smooth_x is not None:
         fs2, p2, _ = psd_with_peaks(smooth_x, smooth_fs)
         k2 = fs2 > 0.0
-        ax.semilogy(fs2[k2], np.maximum(p2[k2], 1e-300), color=_SMOOTH_COLOUR, lw=0.8, alpha=0.85,
-                    label=smooth_label)
+        ax.semilogy(fs2[k2], np.maximum(p2[k2], 1e-300), color=_SMOOTH_COLOUR, lw=0.8, alpha=0.85, label=smooth_label)
     if peaks.size:
         pk = np.interp(peaks, f, pxx)
-        ax.plot(peaks, pk, "v", color="C3", ms=7, mec="k", mew=0.5,
-                label="peaks: " + ", ".join(f"{fp:.1f}" for fp in peaks) + " Hz")
+        ax.plot(
+            peaks,
+            pk,
+            "v",
+            color="C3",
+            ms=7,
+            mec="k",
+            mew=0.5,
+            label="peaks: " + ", ".join(f"{fp:.1f}" for fp in peaks) + " Hz",
+        )
         for rank, (fp, pp) in enumerate(zip(peaks, pk, strict=True), start=1):
-            ax.annotate(str(rank), (fp, pp), textcoords="offset points", xytext=(0, 7), ha="center",
-                        fontsize=8, color="C3")
+            ax.annotate(
+                str(rank), (fp, pp), textcoords="offset points", xytext=(0, 7), ha="center", fontsize=8, color="C3"
+            )
     # the range of the main spectrum decides the axis: a smooth-run overlay decades below it
     # must not squash the trace that matters
     band = pxx[keep & (f >= 0.2)] if np.any(keep & (f >= 0.2)) else pxx[keep]
@@ -365,8 +384,9 @@ def _psd_axis(ax, x, fs, name: str, unit: str, smooth_x=None, smooth_fs=None, sm
     return peaks
 
 
-def _elevation_speed_figure(run: _Run, route, out_dir: Path, leader_speed: np.ndarray, what: str,
-                            position_label: str) -> Path:
+def _elevation_speed_figure(
+    run: _Run, route, out_dir: Path, leader_speed: np.ndarray, what: str, position_label: str
+) -> Path:
     x_lead = run.get("vehicle_0", "x_m", "the elevation/speed figure")
     x_rear = run.get(f"vehicle_{run.n_vehicles - 1}", "x_m", "the elevation/speed figure")
     x0 = float(min(np.min(x_lead), np.min(x_rear)))
@@ -405,8 +425,14 @@ def _spacing_figure(run: _Run, out_dir: Path, what: str) -> Path:
     fig, axes = _new_figure(1, height_per_row=4.0)
     ax = axes[0, 0]
     for k in range(1, n_f + 1):
-        _line(ax, run.time_s, run.get("platoon", f"spacing_error_{k}_m", "the spacing-error figure"),
-              lw=0.9, color=f"C{(k - 1) % 10}", label=f"follower {k}")
+        _line(
+            ax,
+            run.time_s,
+            run.get("platoon", f"spacing_error_{k}_m", "the spacing-error figure"),
+            lw=0.9,
+            color=f"C{(k - 1) % 10}",
+            label=f"follower {k}",
+        )
     for s in (-0.05, 0.05):
         ax.axhline(s, color="0.4", ls=":", lw=0.9, label="±0.05 m" if s > 0 else None)
     ax.axhline(0.0, color="0.6", lw=0.6)
@@ -427,8 +453,9 @@ def _open_pair(records_path, smooth_records_path) -> tuple[_Run, _Run | None]:
 # ---------------------------------------------------------------------------------------------
 # Cars
 # ---------------------------------------------------------------------------------------------
-def write_car_figures(out_dir: str | Path, records_path: str | Path, smooth_records_path: str | Path | None = None,
-                      route=None) -> list[Path]:
+def write_car_figures(
+    out_dir: str | Path, records_path: str | Path, smooth_records_path: str | Path | None = None, route=None
+) -> list[Path]:
     """Write the car case's four figures into ``out_dir``; return their paths.
 
     Args:
@@ -461,8 +488,14 @@ def write_car_figures(out_dir: str | Path, records_path: str | Path, smooth_reco
     out.mkdir(parents=True, exist_ok=True)
 
     paths = [
-        _elevation_speed_figure(run, route, out, run.get("vehicle_0", "v_mps"), "Car platoon: route and leader",
-                                "leader position x (carbody centre) [m]"),
+        _elevation_speed_figure(
+            run,
+            route,
+            out,
+            run.get("vehicle_0", "v_mps"),
+            "Car platoon: route and leader",
+            "leader position x (carbody centre) [m]",
+        ),
         _spacing_figure(run, out, f"Car platoon: spacing errors of {run.n_followers} followers"),
     ]
 
@@ -492,10 +525,17 @@ def write_car_figures(out_dir: str | Path, records_path: str | Path, smooth_reco
         ax.set_ylabel(f"{desc} [m/s²]")
         ax.set_title(f"carbody {desc}", fontsize=10)
         ax.grid(True, alpha=0.3)
-        marked[ch] = _psd_axis(axes[i, 1], run.get(acc, ch), run.fs_hz, desc, "(m/s²)",
-                  smooth_x=None if smooth is None else smooth.get(acc, ch),
-                  smooth_fs=None if smooth is None else smooth.fs_hz,
-                  smooth_label="" if smooth is None else smooth.label("smooth run"), main_label=run.label("run"))
+        marked[ch] = _psd_axis(
+            axes[i, 1],
+            run.get(acc, ch),
+            run.fs_hz,
+            desc,
+            "(m/s²)",
+            smooth_x=None if smooth is None else smooth.get(acc, ch),
+            smooth_fs=None if smooth is None else smooth.fs_hz,
+            smooth_label="" if smooth is None else smooth.label("smooth run"),
+            main_label=run.label("run"),
+        )
         axes[i, 1].set_title(f"PSD of carbody {desc}", fontsize=10)
     _figure_legend(fig, axes[0, 0])
     fig.suptitle(_title(run, f"Car platoon: carbody accelerations of follower {CAR_ACCEL_FOLLOWER}"))
@@ -506,8 +546,9 @@ def write_car_figures(out_dir: str | Path, records_path: str | Path, smooth_reco
 # ---------------------------------------------------------------------------------------------
 # Trains
 # ---------------------------------------------------------------------------------------------
-def write_train_figures(out_dir: str | Path, records_path: str | Path, smooth_records_path: str | Path | None = None,
-                        route=None) -> list[Path]:
+def write_train_figures(
+    out_dir: str | Path, records_path: str | Path, smooth_records_path: str | Path | None = None, route=None
+) -> list[Path]:
     """Write the train case's five figures into ``out_dir``; return their paths.
 
     Args:
@@ -543,8 +584,14 @@ def write_train_figures(out_dir: str | Path, records_path: str | Path, smooth_re
 
     lead_v = np.mean([run.get(f"vehicle_{i}", "v_mps") for i in range(n_per)], axis=0)
     paths = [
-        _elevation_speed_figure(run, route, out, lead_v, f"Train platoon ({run.n_followers + 1} x {n_per} carriages): "
-                                "route and leader", "leader position x (front-carriage centre) [m]"),
+        _elevation_speed_figure(
+            run,
+            route,
+            out,
+            lead_v,
+            f"Train platoon ({run.n_followers + 1} x {n_per} carriages): route and leader",
+            "leader position x (front-carriage centre) [m]",
+        ),
         _spacing_figure(run, out, f"Train platoon: spacing errors of {run.n_followers} follower trains"),
     ]
 
@@ -561,9 +608,11 @@ def write_train_figures(out_dir: str | Path, records_path: str | Path, smooth_re
     paths.append(_save(fig, out, "fig_wheel_rail_forces.png"))
 
     fig, axes = _new_figure(3, height_per_row=2.4, sharex=True)
-    specs = (("coupler_rear_force_n", "rear coupler force (+ tension)", "F [kN]", 1e-3),
-             ("ax_mps2", "carbody longitudinal acceleration", "a_x [m/s²]", 1.0),
-             ("az_mps2", "carbody vertical acceleration", "a_z [m/s²]", 1.0))
+    specs = (
+        ("coupler_rear_force_n", "rear coupler force (+ tension)", "F [kN]", 1e-3),
+        ("ax_mps2", "carbody longitudinal acceleration", "a_x [m/s²]", 1.0),
+        ("az_mps2", "carbody vertical acceleration", "a_z [m/s²]", 1.0),
+    )
     for i, (ch, desc, ylab, scale) in enumerate(specs):
         ax = axes[i, 0]
         _overlay(ax, run, smooth, car, ch, "the coupler/acceleration figure", scale=scale)
@@ -576,10 +625,17 @@ def write_train_figures(out_dir: str | Path, records_path: str | Path, smooth_re
     paths.append(_save(fig, out, "fig_coupler_force_accel.png"))
 
     fig, axes = _new_figure(1, height_per_row=4.0)
-    fz_peaks = _psd_axis(axes[0, 0], run.get(car, wr[1]), run.fs_hz, "wheel-rail Fz", "N",
-              smooth_x=None if smooth is None else smooth.get(car, wr[1]),
-              smooth_fs=None if smooth is None else smooth.fs_hz,
-              smooth_label="" if smooth is None else smooth.label("smooth run"), main_label=run.label("run"))
+    fz_peaks = _psd_axis(
+        axes[0, 0],
+        run.get(car, wr[1]),
+        run.fs_hz,
+        "wheel-rail Fz",
+        "N",
+        smooth_x=None if smooth is None else smooth.get(car, wr[1]),
+        smooth_fs=None if smooth is None else smooth.fs_hz,
+        smooth_label="" if smooth is None else smooth.label("smooth run"),
+        main_label=run.label("run"),
+    )
     axes[0, 0].set_title(_title(run, f"Train platoon: PSD of wheel-rail Fz, wheelset {w},\n{where}"))
     paths.append(_save(fig, out, "fig_wheel_rail_fz_psd.png", peaks={wr[1]: fz_peaks}))
     return paths

@@ -3,12 +3,13 @@
 Each driver closes the control loop once per control period (default 10 ms) around one call of
 the compiled dynamics, records at 100 Hz to an HDF5 file and writes ``summary.json``.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import json
 import time
-from typing import Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -46,8 +47,9 @@ def simulate_single_car(
     Runs until the car reaches the route end, or for ``duration_s``. Writes
     ``out_dir/records.h5`` and ``out_dir/summary.json``; returns the summary.
     """
-    route, car, plant, cruise = _car_run_setup(route, car, 1, irregularity, seed, dt_s, drive_mode, car_length_m,
-                                               control_period_s)
+    route, car, plant, cruise = _car_run_setup(
+        route, car, 1, irregularity, seed, dt_s, drive_mode, car_length_m, control_period_s
+    )
     sim = plant.sim
     sim.reset()
     front_offset = car_length_m / 2.0  # the records' x is the CG: the front bumper is ahead of it
@@ -71,8 +73,10 @@ def simulate_single_car(
     channels = {name: data[:, k] for k, name in enumerate(chunks[0].channels)}
     x = channels["x_m"]
     # a limit holds from where the front reaches it until the rear has cleared it
-    limit = np.minimum(np.asarray(route.speed_limit_at(x + front_offset)),
-                       np.asarray(route.speed_limit_at(x + front_offset - car_length_m)))
+    limit = np.minimum(
+        np.asarray(route.speed_limit_at(x + front_offset)),
+        np.asarray(route.speed_limit_at(x + front_offset - car_length_m)),
+    )
     over = channels["v_mps"] > limit
     summary = {
         "case": "single car, leader cruise control",
@@ -96,15 +100,32 @@ def simulate_single_car(
     }
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    metadata = {"summary": summary, "car": car, "dt_s": dt_s, "control_period_s": control_period_s,
-                "versions": software_versions(), "route_length_m": route.length_m}
+    metadata = {
+        "summary": summary,
+        "car": car,
+        "dt_s": dt_s,
+        "control_period_s": control_period_s,
+        "versions": software_versions(),
+        "route_length_m": route.length_m,
+    }
     write_run_hdf5(out / "records.h5", time_s, {"car_0": channels}, metadata)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
 
-def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car_length_m, control_period_s,
-                   parallel=None, out_dir=None):
+def _car_run_setup(
+    route,
+    car,
+    n_cars,
+    irregularity,
+    seed,
+    dt_s,
+    drive_mode,
+    car_length_m,
+    control_period_s,
+    parallel=None,
+    out_dir=None,
+):
     """Route (smoothed if asked), car, the plant over the dynamics (``parallel``: backend, see
     :func:`platoon_env.parallel.platoon_dynamics`) and the leader's cruise control of a car run."""
     route = route or default_road()
@@ -114,11 +135,18 @@ def _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode, car
     if route.friction != "dry":  # a wet (snowy, icy) road: the tyres on that surface
         car = car.on_surface(route.friction)
     check_choice("simulate", "drive_mode", drive_mode, tuple(CAR_DRIVE_MODES))
-    check_route_feasible(route, car, traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
-                         owner="simulate")
-    sim = platoon_dynamics(parallel, CarPlatoonDynamics, car, n_cars=n_cars, routes=route, dt_s=dt_s,
-                           record_interval_s=0.01, irregularity_seeds=seed if irregularity else None,
-                           out_dir=out_dir)
+    check_route_feasible(route, car, traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE, owner="simulate")
+    sim = platoon_dynamics(
+        parallel,
+        CarPlatoonDynamics,
+        car,
+        n_cars=n_cars,
+        routes=route,
+        dt_s=dt_s,
+        record_interval_s=0.01,
+        irregularity_seeds=seed if irregularity else None,
+        out_dir=out_dir,
+    )
     plant = CarPlant(sim, car, control_period_s, car_length_m)
     return route, car, plant, plant.leader_cruise(route, CAR_DRIVE_MODES[drive_mode])
 
@@ -196,8 +224,10 @@ class EmergencyBrake:
         if time_s is not None:
             check_nonnegative("simulate", "leader_event_time_s", time_s, "s")
             if kind is None:
-                raise ParameterError("simulate: leader_event_time_s is given but leader_event is None; "
-                                     f"allowed leader_event values: {', '.join(LEADER_EVENTS)}")
+                raise ParameterError(
+                    "simulate: leader_event_time_s is given but leader_event is None; "
+                    f"allowed leader_event values: {', '.join(LEADER_EVENTS)}"
+                )
         return cls(kind, time_s, float(np.max(route.speed_limit_mps)) - margin_mps)
 
     def update(self, t_s: float, leader_speed_mps: float) -> None:
@@ -228,8 +258,11 @@ class EmergencyBrake:
             if stopped.size:
                 j = k + int(stopped[0])
                 distance = float(leader_x_m[j] - leader_x_m[k])
-                out.update(leader_stopping_distance_m=distance, leader_stopping_time_s=float(time_s[j] - time_s[k]),
-                           leader_mean_decel_mps2=float(leader_v_mps[k] ** 2 / (2.0 * max(distance, 1e-9))))
+                out.update(
+                    leader_stopping_distance_m=distance,
+                    leader_stopping_time_s=float(time_s[j] - time_s[k]),
+                    leader_mean_decel_mps2=float(leader_v_mps[k] ** 2 / (2.0 * max(distance, 1e-9))),
+                )
         return out
 
 
@@ -239,8 +272,9 @@ def _supervision(supervision, mode):
         check_choice("simulate", "supervision", supervision, ("default",))
         return SpeedSupervision.for_mode(mode)
     if supervision is not None and not isinstance(supervision, SpeedSupervision):
-        raise ParameterError(f"simulate: supervision must be 'default', None or a SpeedSupervision, "
-                             f"got {type(supervision).__name__}")
+        raise ParameterError(
+            f"simulate: supervision must be 'default', None or a SpeedSupervision, got {type(supervision).__name__}"
+        )
     return supervision
 
 
@@ -286,8 +320,9 @@ def _spacing_policy(spacing_m: float, headway_s: float):
     return ConstantSpacing(spacing_m)
 
 
-def _follower_control(controller: str, topology, spacing_m: float, headway_s: float, delay_s: float,
-                      packet_loss: float, seed: int):
+def _follower_control(
+    controller: str, topology, spacing_m: float, headway_s: float, delay_s: float, packet_loss: float, seed: int
+):
     """The followers' side of a run: the headway it uses (errors are measured against it), the
     spacing controller and the V2V channel (None: ideal)."""
     from .control import CommunicationChannel
@@ -336,8 +371,9 @@ def _apply_membership_events(pending: list, t: float, x, v, members: list, law, 
             free_speed[ev.vehicle] = max(v[ev.vehicle] - ev.speed_drop_mps, 0.0)
 
 
-def _follower_demands(law, channel, x, v, accel, m, members: list, free_speed: dict, spacing_m: float, t: float,
-                      control_period_s: float) -> np.ndarray:
+def _follower_demands(
+    law, channel, x, v, accel, m, members: list, free_speed: dict, spacing_m: float, t: float, control_period_s: float
+) -> np.ndarray:
     """Acceleration demands (V - 1,) of the car driver's followers: the spacing law for the
     members (what they receive through the channel), a speed loop for the cars outside."""
     from .control import Received
@@ -354,8 +390,17 @@ def _follower_demands(law, channel, x, v, accel, m, members: list, free_speed: d
     return a_demand[1:]
 
 
-def _leader_force(plant, cruise, route, emergency, rear_m: float, front_m: float, v_all: np.ndarray,
-                  control_period_s: float, members=None) -> float:
+def _leader_force(
+    plant,
+    cruise,
+    route,
+    emergency,
+    rear_m: float,
+    front_m: float,
+    v_all: np.ndarray,
+    control_period_s: float,
+    members=None,
+) -> float:
     """The leader's T/B force [N] of one control period (both drivers): its full brake during an
     emergency brake, else the platoon-aware cruise control (the limits from its front back to the
     platoon's rear ``rear_m``, the acceleration every member can follow with its traction reserve
@@ -363,14 +408,36 @@ def _leader_force(plant, cruise, route, emergency, rear_m: float, front_m: float
     v0 = float(v_all[0, 0])
     if emergency.active:
         return -float(plant.max_brake_force_n(v_all)[0, 0])
-    ceiling = float(plant.accel_ceiling_mps2(route, [rear_m], [front_m], [max(v0, 0.0) * cruise.mode.preview_s], v_all,
-                                             cruise.traction_reserve,
-                                             vehicles=None if members is None else members[None, :])[0])
+    ceiling = float(
+        plant.accel_ceiling_mps2(
+            route,
+            [rear_m],
+            [front_m],
+            [max(v0, 0.0) * cruise.mode.preview_s],
+            v_all,
+            cruise.traction_reserve,
+            vehicles=None if members is None else members[None, :],
+        )[0]
+    )
     return cruise.force_demand(front_m, v0, control_period_s, rear_m=rear_m, accel_ceiling_mps2=ceiling)
 
 
-def _supervised_actuation(plant, supervision, route, emergency, mode, leader_force: float, a_demand, rear_m, front_m,
-                          v_all, actuator, control_period_s: float, jerk_limit: bool, actuator_lag_s: float):
+def _supervised_actuation(
+    plant,
+    supervision,
+    route,
+    emergency,
+    mode,
+    leader_force: float,
+    a_demand,
+    rear_m,
+    front_m,
+    v_all,
+    actuator,
+    control_period_s: float,
+    jerk_limit: bool,
+    actuator_lag_s: float,
+):
     """Speed supervision of every vehicle, then the followers' actuators (both drivers): caps the
     followers' demands and the leader's force below each vehicle's permitted speed, rate limits
     (``jerk_limit``) and lags (``actuator_lag_s``) the followers' commands (``actuator``: their
@@ -382,10 +449,15 @@ def _supervised_actuation(plant, supervision, route, emergency, mode, leader_for
         if not emergency.active:
             leader_force = min(leader_force, float(plant.feedforward_force_n(cap[None, :1], v_all, slice(0, 1))[0, 0]))
     actuator[0], delivered, actuator[1] = actuate_acceleration(
-        a_demand, actuator[0], actuator[1], max_accel_mps2=mode.max_accel_mps2,
-        max_decel_mps2=np.inf if emergency.active else mode.max_decel_mps2, period_s=control_period_s,
+        a_demand,
+        actuator[0],
+        actuator[1],
+        max_accel_mps2=mode.max_accel_mps2,
+        max_decel_mps2=np.inf if emergency.active else mode.max_decel_mps2,
+        period_s=control_period_s,
         max_jerk_mps3=mode.max_jerk_mps3 if jerk_limit and not emergency.active else None,
-        lag_s=actuator_lag_s)
+        lag_s=actuator_lag_s,
+    )
     return leader_force, delivered
 
 
@@ -429,8 +501,9 @@ def simulate_car_platoon(
     ``events`` let cars join and leave mid-run (:class:`MembershipEvent`). A car that joins
     later starts in the adjacent lane ``JOIN_OFFSET_M`` behind the slot ``spacing_m`` behind the
     member ahead of it and, until it joins, tracks the leader's speed plus 0.2 1/s times its
-    distance to that slot (within +-2 m/s); it joins at the rank its position gives; a car that leaves moves to the adjacent lane and slows down by the event's
-    ``speed_drop_mps``, and the car behind it closes up. (A car joining mid-platoon needs a gap:
+    distance to that slot (within +-2 m/s); it joins at the rank its position gives; a car that
+    leaves moves to the adjacent lane and slows down by the event's ``speed_drop_mps``, and the
+    car behind it closes up. (A car joining mid-platoon needs a gap:
     join where a car has left, or at the tail; nothing here opens one.) The
     followers' laws do not change: the law adds or drops one follower
     (:meth:`AdaptiveSpacingLaw.insert_follower <platoon_env.control.AdaptiveSpacingLaw.insert_follower>`).
@@ -453,8 +526,9 @@ def simulate_car_platoon(
     """
     from .control import Topology
 
-    route, car, plant, cruise = _car_run_setup(route, car, n_cars, irregularity, seed, dt_s, drive_mode,
-                                               car_length_m, control_period_s, parallel, out_dir)
+    route, car, plant, cruise = _car_run_setup(
+        route, car, n_cars, irregularity, seed, dt_s, drive_mode, car_length_m, control_period_s, parallel, out_dir
+    )
     sim = plant.sim
     events = _check_events(events, n_cars)
     emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route, cruise.mode.margin_mps)
@@ -493,13 +567,26 @@ def simulate_car_platoon(
         emergency.update(t, v[0])
         is_member = np.zeros(n_cars, dtype=bool)
         is_member[m] = True
-        leader_force = _leader_force(plant, cruise, route, emergency, body[m[-1]] - front, body[0] + front, v_all,
-                                     control_period_s, is_member)
-        a_demand = _follower_demands(law, channel, x, v, accel, m, members, free_speed, spacing_m, t,
-                                     control_period_s)
-        leader_force, a_demand = _supervised_actuation(plant, supervision, route, emergency, mode, leader_force,
-                                                       a_demand, body - front, body + front, v_all, actuator,
-                                                       control_period_s, jerk_limit, actuator_lag_s)
+        leader_force = _leader_force(
+            plant, cruise, route, emergency, body[m[-1]] - front, body[0] + front, v_all, control_period_s, is_member
+        )
+        a_demand = _follower_demands(law, channel, x, v, accel, m, members, free_speed, spacing_m, t, control_period_s)
+        leader_force, a_demand = _supervised_actuation(
+            plant,
+            supervision,
+            route,
+            emergency,
+            mode,
+            leader_force,
+            a_demand,
+            body - front,
+            body + front,
+            v_all,
+            actuator,
+            control_period_s,
+            jerk_limit,
+            actuator_lag_s,
+        )
         plant.advance(np.array([leader_force]), a_demand[None, :])
         rec = plant.last_records
         chunks.append(rec)
@@ -521,18 +608,46 @@ def simulate_car_platoon(
     err = np.where(pred >= 0, x_ahead - ch["x_m"][1:] - desired, np.nan)
     bumper_gap = np.where(pred >= 0, x_ahead - ch["x_m"][1:] - car_length_m, np.nan)
     overspeed = overspeed_mps(route, ch["x_m"] - front, ch["x_m"] + front, ch["v_mps"])
-    return _platoon_summary(time_s, ch, err, ch["x_m"][0] + front, ch["v_mps"][0], sim, route, wall, out_dir,
-                            case="car platoon", topology=topology, controller=controller, seed=seed,
-                            irregularity=irregularity, vehicle_length_m=car_length_m,
-                            comfort_vehicle=min(3, n_cars - 1), overspeed=overspeed, bumper_gap=bumper_gap,
-                            emergency=emergency, supervision=supervision,
-                            extra={"spacing_m": spacing_m, "headway_s": headway_s,
-                                   "model_natural_frequencies_hz": car.vertical_mode_frequencies_hz(),
-                                   **({"events": [dataclasses.asdict(e) for e in events]} if events else {})},
-                            metadata={"car": car, "dt_s": dt_s, "control_period_s": control_period_s,
-                                      "spacing_m": spacing_m, "headway_s": headway_s,
-                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode,
-                                      "actuator_lag_s": actuator_lag_s, "jerk_limit": jerk_limit})
+    return _platoon_summary(
+        time_s,
+        ch,
+        err,
+        ch["x_m"][0] + front,
+        ch["v_mps"][0],
+        sim,
+        route,
+        wall,
+        out_dir,
+        case="car platoon",
+        topology=topology,
+        controller=controller,
+        seed=seed,
+        irregularity=irregularity,
+        vehicle_length_m=car_length_m,
+        comfort_vehicle=min(3, n_cars - 1),
+        overspeed=overspeed,
+        bumper_gap=bumper_gap,
+        emergency=emergency,
+        supervision=supervision,
+        extra={
+            "spacing_m": spacing_m,
+            "headway_s": headway_s,
+            "model_natural_frequencies_hz": car.vertical_mode_frequencies_hz(),
+            **({"events": [dataclasses.asdict(e) for e in events]} if events else {}),
+        },
+        metadata={
+            "car": car,
+            "dt_s": dt_s,
+            "control_period_s": control_period_s,
+            "spacing_m": spacing_m,
+            "headway_s": headway_s,
+            "delay_s": delay_s,
+            "packet_loss": packet_loss,
+            "drive_mode": drive_mode,
+            "actuator_lag_s": actuator_lag_s,
+            "jerk_limit": jerk_limit,
+        },
+    )
 
 
 def _nanmax_rows(a: np.ndarray) -> list:
@@ -546,17 +661,45 @@ def _stack_records(chunks):
     return time_s, {name: data[:, :, k] for k, name in enumerate(chunks[0].channels)}
 
 
-def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_dir, *, case, topology,
-                     controller, seed, irregularity, vehicle_length_m, comfort_vehicle, metadata,
-                     overspeed, bumper_gap, emergency, supervision, extra=None) -> dict:
+def _platoon_summary(
+    time_s,
+    ch,
+    err,
+    lead_front,
+    lead_v,
+    sim,
+    route,
+    wall,
+    out_dir,
+    *,
+    case,
+    topology,
+    controller,
+    seed,
+    irregularity,
+    vehicle_length_m,
+    comfort_vehicle,
+    metadata,
+    overspeed,
+    bumper_gap,
+    emergency,
+    supervision,
+    extra=None,
+) -> dict:
     """Summary metrics of a platoon run. ``err``: (followers, n) spacing errors [m]; the leader's
     front position and speed decide the speed-limit check (a limit holds until its rear has
     cleared it); ``comfort_vehicle`` is the vehicle whose carbody vertical acceleration gives the
     PSD peaks and the comfort figures. ``overspeed`` (vehicles, n) [m/s]: each vehicle's speed
     above the lowest limit over its extent; ``bumper_gap`` (followers, n) [m]: the free gap to the
     vehicle ahead (below 0: a collision)."""
-    from .metrics import (iso2631_weighted_rms, psd_peaks, psd_welch, sperling_index, steady_speed_mask,
-                          string_stability_ratios)
+    from .metrics import (
+        iso2631_weighted_rms,
+        psd_peaks,
+        psd_welch,
+        sperling_index,
+        steady_speed_mask,
+        string_stability_ratios,
+    )
 
     x = ch["x_m"]
     names = tuple(ch)
@@ -564,8 +707,9 @@ def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_
     fixed = bool(np.isfinite(err).all())
     steady = steady_speed_mask(lead_v, fs)
     steady_err = err[:, steady] if steady.any() else np.zeros((err.shape[0], 0))
-    limit = np.minimum(np.asarray(route.speed_limit_at(lead_front)),
-                       np.asarray(route.speed_limit_at(lead_front - vehicle_length_m)))
+    limit = np.minimum(
+        np.asarray(route.speed_limit_at(lead_front)), np.asarray(route.speed_limit_at(lead_front - vehicle_length_m))
+    )
     violations = lead_v > limit
     k3 = comfort_vehicle
     f, pzz = psd_welch(ch["az_mps2"][k3], fs)
@@ -581,8 +725,9 @@ def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_
         "wall_time_s": wall,
         "real_time_factor": float(time_s[-1] / wall),
         "max_abs_spacing_error_m": _nanmax_rows(np.abs(err)),
-        "steady_abs_spacing_error_m": (_nanmax_rows(np.abs(steady_err)) if steady_err.shape[1] else
-                                       [None] * err.shape[0]),
+        "steady_abs_spacing_error_m": (
+            _nanmax_rows(np.abs(steady_err)) if steady_err.shape[1] else [None] * err.shape[0]
+        ),
         "steady_fraction_of_time": float(steady.mean()),
         "leader_speed_violations": int(np.count_nonzero(np.diff(violations.astype(int)) == 1) + int(violations[0])),
         "leader_speed_violation_time_s": float(violations.sum() / fs),
@@ -607,9 +752,12 @@ def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_
         out.mkdir(parents=True, exist_ok=True)
         groups = {f"vehicle_{i}": {name: ch[name][i] for name in names} for i in range(x.shape[0])}
         groups["platoon"] = {f"spacing_error_{i + 1}_m": err[i] for i in range(err.shape[0])}
-        write_run_hdf5(out / "records.h5", time_s, groups,
-                       {"summary": summary, **metadata, "route": route_to_dict(route),
-                        "versions": software_versions()})
+        write_run_hdf5(
+            out / "records.h5",
+            time_s,
+            groups,
+            {"summary": summary, **metadata, "route": route_to_dict(route), "versions": software_versions()},
+        )
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
@@ -617,6 +765,7 @@ def _platoon_summary(time_s, ch, err, lead_front, lead_v, sim, route, wall, out_
 # ---------------------------------------------------------------------------------------------
 # Platoon of trains
 # ---------------------------------------------------------------------------------------------
+
 
 def simulate_train_platoon(
     out_dir: str | Path | None = "runs/train_platoon",
@@ -661,11 +810,18 @@ def simulate_train_platoon(
     route = route or default_metro_line()
     if not irregularity:
         route = route.with_irregularity(None)
-    check_route_feasible(route, train, traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
-                         owner="simulate")
-    sim = platoon_dynamics(parallel, TrainPlatoonDynamics, train, n_trains=n_trains, routes=route, dt_s=dt_s,
-                           record_interval_s=0.01, irregularity_seeds=seed if irregularity else None,
-                           out_dir=out_dir)
+    check_route_feasible(route, train, traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE, owner="simulate")
+    sim = platoon_dynamics(
+        parallel,
+        TrainPlatoonDynamics,
+        train,
+        n_trains=n_trains,
+        routes=route,
+        dt_s=dt_s,
+        record_interval_s=0.01,
+        irregularity_seeds=seed if irregularity else None,
+        out_dir=out_dir,
+    )
     plant = TrainPlant(sim, control_period_s)
     gap = spacing_m - train.carriage.length_m
     sim.reset(gap_m=gap)
@@ -681,8 +837,7 @@ def simulate_train_platoon(
     # the controller's coordinate of a train is its front carriage's centre: front centres are
     # (n_per - 1) carriage lengths plus the carriage-centre spacing apart
     front_spacing = (n_per - 1) * c.length_m + spacing_m
-    headway_s, law, channel = _follower_control(controller, topo, front_spacing, headway_s, delay_s, packet_loss,
-                                                seed)
+    headway_s, law, channel = _follower_control(controller, topo, front_spacing, headway_s, delay_s, packet_loss, seed)
     n_steps = _n_control_steps(duration_s, control_period_s)
     fronts = np.arange(n_trains) * n_per
     rears = fronts + n_per - 1
@@ -704,14 +859,28 @@ def simulate_train_platoon(
         if duration_s is None and (train_rear[-1] + half >= route.length_m or emergency.all_stopped(v)):
             break
         emergency.update(t, v[0])
-        leader_force = _leader_force(plant, cruise, route, emergency, train_rear[-1], train_front[0], v_all,
-                                     control_period_s)
+        leader_force = _leader_force(
+            plant, cruise, route, emergency, train_rear[-1], train_front[0], v_all, control_period_s
+        )
         states = np.stack([x, v, accel], axis=1)
         received = Received.from_platoon(states[0], states[1:], topo, channel=channel, t_s=t)
         a_demand = law.step(received, control_period_s)
-        leader_force, a_demand = _supervised_actuation(plant, supervision, route, emergency, mode, leader_force,
-                                                       a_demand, train_rear, train_front, v_all, actuator,
-                                                       control_period_s, jerk_limit, actuator_lag_s)
+        leader_force, a_demand = _supervised_actuation(
+            plant,
+            supervision,
+            route,
+            emergency,
+            mode,
+            leader_force,
+            a_demand,
+            train_rear,
+            train_front,
+            v_all,
+            actuator,
+            control_period_s,
+            jerk_limit,
+            actuator_lag_s,
+        )
         plant.advance(np.array([leader_force]), a_demand[None, :])
         chunks.append(plant.last_records)
         t += control_period_s
@@ -732,16 +901,44 @@ def simulate_train_platoon(
 
     k3 = min(n_per + 2, ch["x_m"].shape[0] - 1)  # carriage 3 of the first follower train
     f_wr, p_wr = psd_welch(ch["wr_fz_1_n"][k3], 100.0)
-    return _platoon_summary(time_s, ch, err, ch["x_m"][0] + 0.5 * c.length_m, lead_v, sim, route, wall, out_dir,
-                            case="train platoon", topology=topology, controller=controller, seed=seed,
-                            irregularity=irregularity, vehicle_length_m=length,
-                            comfort_vehicle=k3, overspeed=overspeed, bumper_gap=bumper_gap,
-                            emergency=emergency, supervision=supervision,
-                            extra={"spacing_m": spacing_m, "headway_s": headway_s,
-                                   "model_natural_frequencies_hz": c.vertical_mode_frequencies_hz(),
-                                   "wheel_rail_fz_psd_peaks_hz": [float(f) for f in psd_peaks(f_wr, p_wr, n=3)],
-                                   "wheel_rail_fz_psd_vehicle": int(k3)},
-                            metadata={"train": train, "dt_s": dt_s, "control_period_s": control_period_s,
-                                      "spacing_m": spacing_m, "headway_s": headway_s,
-                                      "delay_s": delay_s, "packet_loss": packet_loss, "drive_mode": drive_mode,
-                                      "actuator_lag_s": actuator_lag_s, "jerk_limit": jerk_limit})
+    return _platoon_summary(
+        time_s,
+        ch,
+        err,
+        ch["x_m"][0] + 0.5 * c.length_m,
+        lead_v,
+        sim,
+        route,
+        wall,
+        out_dir,
+        case="train platoon",
+        topology=topology,
+        controller=controller,
+        seed=seed,
+        irregularity=irregularity,
+        vehicle_length_m=length,
+        comfort_vehicle=k3,
+        overspeed=overspeed,
+        bumper_gap=bumper_gap,
+        emergency=emergency,
+        supervision=supervision,
+        extra={
+            "spacing_m": spacing_m,
+            "headway_s": headway_s,
+            "model_natural_frequencies_hz": c.vertical_mode_frequencies_hz(),
+            "wheel_rail_fz_psd_peaks_hz": [float(f) for f in psd_peaks(f_wr, p_wr, n=3)],
+            "wheel_rail_fz_psd_vehicle": int(k3),
+        },
+        metadata={
+            "train": train,
+            "dt_s": dt_s,
+            "control_period_s": control_period_s,
+            "spacing_m": spacing_m,
+            "headway_s": headway_s,
+            "delay_s": delay_s,
+            "packet_loss": packet_loss,
+            "drive_mode": drive_mode,
+            "actuator_lag_s": actuator_lag_s,
+            "jerk_limit": jerk_limit,
+        },
+    )

@@ -10,10 +10,11 @@ conventions for such a module:
 * ``env(**kwargs)``: ``raw_env`` inside PettingZoo's ``OrderEnforcingWrapper`` (the AEC
   environment to use: it refuses a step before reset and similar misuse).
 """
+
 from __future__ import annotations
 
-from .envs.train_platoon import TrainPlatoonParallelEnv
 from .envs.config import TrainPlatoonConfig
+from .envs.train_platoon import TrainPlatoonParallelEnv
 
 
 def parallel_env(**kwargs) -> TrainPlatoonParallelEnv:

@@ -1,4 +1,5 @@
 """The plant layer between the controllers and the dynamics (platoon_env.plant)."""
+
 import numpy as np
 import pytest
 
@@ -11,9 +12,14 @@ from platoon_env.route import Route
 
 
 def _ramp():
-    return Route(name="ramp", kind="road", distance_m=np.array([0.0, 300.0, 2000.0]),
-                 elevation_m=np.array([0.0, 0.0, 85.0]), speed_limit_start_m=np.array([0.0, 800.0]),
-                 speed_limit_mps=np.array([20.0, 12.0]))
+    return Route(
+        name="ramp",
+        kind="road",
+        distance_m=np.array([0.0, 300.0, 2000.0]),
+        elevation_m=np.array([0.0, 0.0, 85.0]),
+        speed_limit_start_m=np.array([0.0, 800.0]),
+        speed_limit_mps=np.array([20.0, 12.0]),
+    )
 
 
 def _car_plant(n_platoons=2):
@@ -27,8 +33,9 @@ def test_feedforward_force_is_mass_times_accel_plus_loads():
     plant, car = _car_plant()
     v = plant.speeds()
     grade = np.asarray(plant.route.grade_at(plant.ref_positions()))
-    want = (car.equivalent_mass_kg * 0.7 + car.running_resistance_n(v)
-            + grade_force_n(car.mass_kg, car.gravity_mps2, grade))
+    want = (
+        car.equivalent_mass_kg * 0.7 + car.running_resistance_n(v) + grade_force_n(car.mass_kg, car.gravity_mps2, grade)
+    )
     np.testing.assert_allclose(plant.feedforward_force_n(0.7), want, rtol=1e-12)
     assert (grade[:, 0] > 0).all()  # the leader is on the ramp: the grade term counts
 
@@ -40,13 +47,23 @@ def test_accel_ceiling_equals_the_single_platoon_formula():
     got = plant.accel_ceiling_mps2(plant.route, rear[:, -1], front[:, 0], np.array([15.0, 15.0]), v, 0.75)
     for b in range(2):
         traction = np.minimum(car.traction_limit_n(v[b]), car.adhesion_force_limit_n())
-        want = platoon_accel_ceiling_mps2(plant.route, rear[b, -1], front[b, 0], 15.0, traction,
-                                          car.running_resistance_n(v[b]), car.mass_kg, car.equivalent_mass_kg,
-                                          car.gravity_mps2, 0.75)
+        want = platoon_accel_ceiling_mps2(
+            plant.route,
+            rear[b, -1],
+            front[b, 0],
+            15.0,
+            traction,
+            car.running_resistance_n(v[b]),
+            car.mass_kg,
+            car.equivalent_mass_kg,
+            car.gravity_mps2,
+            0.75,
+        )
         assert got[b] == pytest.approx(want, rel=1e-12)
     members = np.array([[True, True, False], [True, True, True]])
-    assert plant.accel_ceiling_mps2(plant.route, rear[:, -1], front[:, 0], 15.0, v, 0.75, members)[1] == \
-        pytest.approx(got[1])
+    assert plant.accel_ceiling_mps2(plant.route, rear[:, -1], front[:, 0], 15.0, v, 0.75, members)[1] == pytest.approx(
+        got[1]
+    )
 
 
 def test_skipped_platoon_is_frozen_inside_the_kernel_call():

@@ -2,6 +2,7 @@
 
 Self-contained: small synthetic run files (20 s at 100 Hz) written with ``write_run_hdf5``.
 """
+
 import sys
 
 import matplotlib.image as mpimg
@@ -15,8 +16,13 @@ from platoon_env.route import Route
 FS = 100.0
 DURATION_S = 20.0  # two 10 s Welch segments: 0.1 Hz bins, the test frequencies lie on bins
 T = np.arange(1, int(DURATION_S * FS) + 1) / FS
-ROUTE = Route(name="test route", distance_m=np.array([0.0, 300.0, 600.0]), elevation_m=np.array([10.0, 14.0, 12.0]),
-              speed_limit_start_m=np.array([0.0, 250.0]), speed_limit_mps=np.array([16.0, 12.0]))
+ROUTE = Route(
+    name="test route",
+    distance_m=np.array([0.0, 300.0, 600.0]),
+    elevation_m=np.array([10.0, 14.0, 12.0]),
+    speed_limit_start_m=np.array([0.0, 250.0]),
+    speed_limit_mps=np.array([16.0, 12.0]),
+)
 
 CAR_AZ_HZ, CAR_AZ2_HZ, CAR_AX_HZ = 3.0, 7.5, 1.7
 TRAIN_FZ_HZ = 4.2
@@ -42,14 +48,16 @@ def _car_file(path, n_cars=4, irregular=True, drop=None):
     groups = {}
     for i in range(n_cars):
         ch = _kinematics(i, 12.0)
-        ch.update({
-            "ax_mps2": _sine(CAR_AX_HZ, 0.2, i) + _noise(10 + i, 0.01),
-            "az_mps2": rough * (_sine(CAR_AZ_HZ, 0.3, i) + _sine(CAR_AZ2_HZ, 0.1)) + _noise(20 + i, 0.005),
-            "tyre_fx_front_n": 2000.0 + rough * _sine(9.0, 300.0),
-            "tyre_fx_rear_n": -150.0 + rough * _sine(9.0, 80.0),
-            "tyre_fz_front_n": 11500.0 + rough * _sine(12.0, 800.0),
-            "tyre_fz_rear_n": 10000.0 + rough * _sine(12.0, 700.0),
-        })
+        ch.update(
+            {
+                "ax_mps2": _sine(CAR_AX_HZ, 0.2, i) + _noise(10 + i, 0.01),
+                "az_mps2": rough * (_sine(CAR_AZ_HZ, 0.3, i) + _sine(CAR_AZ2_HZ, 0.1)) + _noise(20 + i, 0.005),
+                "tyre_fx_front_n": 2000.0 + rough * _sine(9.0, 300.0),
+                "tyre_fx_rear_n": -150.0 + rough * _sine(9.0, 80.0),
+                "tyre_fz_front_n": 11500.0 + rough * _sine(12.0, 800.0),
+                "tyre_fz_rear_n": 10000.0 + rough * _sine(12.0, 700.0),
+            }
+        )
         if drop is not None and i == drop[0]:
             del ch[drop[1]]
         groups[f"vehicle_{i}"] = ch
@@ -64,13 +72,15 @@ def _train_file(path, n_trains=3, layout="TMT", irregular=True):
     groups = {}
     for i in range(n_trains * n_per):
         ch = _kinematics(i, 19.0)
-        ch.update({
-            "ax_mps2": _sine(1.1, 0.1) + _noise(30 + i, 0.01),
-            "az_mps2": rough * _sine(1.3, 0.05) + _noise(40 + i, 0.002),
-            "wr_fx_1_n": 15e3 + _sine(2.0, 2e3),
-            "wr_fz_1_n": 120e3 + rough * _sine(TRAIN_FZ_HZ, 5e3) + _noise(50 + i, 100.0),
-            "coupler_rear_force_n": _sine(0.5, 1e4),
-        })
+        ch.update(
+            {
+                "ax_mps2": _sine(1.1, 0.1) + _noise(30 + i, 0.01),
+                "az_mps2": rough * _sine(1.3, 0.05) + _noise(40 + i, 0.002),
+                "wr_fx_1_n": 15e3 + _sine(2.0, 2e3),
+                "wr_fz_1_n": 120e3 + rough * _sine(TRAIN_FZ_HZ, 5e3) + _noise(50 + i, 100.0),
+                "coupler_rear_force_n": _sine(0.5, 1e4),
+            }
+        )
         groups[f"vehicle_{i}"] = ch
     groups["platoon"] = {f"spacing_error_{k}_m": 0.1 * k * np.exp(-T / 4.0) for k in range(1, n_trains)}
     meta = {"summary": {"irregularity": irregular, "topology": "PF"}, "train": {"layout": layout}}
@@ -99,8 +109,15 @@ def test_car_figures_written_and_peaks_marked(tmp_path):
     before = _open_pyplot_figures()
     paths = plots.write_car_figures(tmp_path / "figs", rec, smooth, route=ROUTE)
     assert _open_pyplot_figures() == before  # no pyplot figure left behind
-    _check_pngs(paths, ["fig_elevation_speed.png", "fig_spacing_errors.png", "fig_tyre_forces_last_car.png",
-                        "fig_follower3_accel_psd.png"])
+    _check_pngs(
+        paths,
+        [
+            "fig_elevation_speed.png",
+            "fig_spacing_errors.png",
+            "fig_tyre_forces_last_car.png",
+            "fig_follower3_accel_psd.png",
+        ],
+    )
 
     df = 1.0 / plots.PSD_SEGMENT_S
     peaks = plots.car_psd_peaks(rec)
@@ -117,8 +134,16 @@ def test_car_figures_written_and_peaks_marked(tmp_path):
 def test_train_figures_written_and_peaks_marked(tmp_path):
     rec = _train_file(tmp_path / "irr" / "records.h5")
     paths = plots.write_train_figures(tmp_path / "figs", rec, route=ROUTE)  # without smooth run
-    _check_pngs(paths, ["fig_elevation_speed.png", "fig_spacing_errors.png", "fig_wheel_rail_forces.png",
-                        "fig_coupler_force_accel.png", "fig_wheel_rail_fz_psd.png"])
+    _check_pngs(
+        paths,
+        [
+            "fig_elevation_speed.png",
+            "fig_spacing_errors.png",
+            "fig_wheel_rail_forces.png",
+            "fig_coupler_force_accel.png",
+            "fig_wheel_rail_fz_psd.png",
+        ],
+    )
     peaks = plots.train_psd_peaks(rec)["wr_fz_1_n"]
     assert peaks[0] == pytest.approx(TRAIN_FZ_HZ, abs=0.05)
     marked = plots.read_marked_peaks(paths[-1])["wr_fz_1_n"]

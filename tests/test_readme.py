@@ -1,4 +1,5 @@
 """The README's Python examples run as written (an API change that breaks one fails here)."""
+
 import inspect
 import pathlib
 import re

@@ -1,4 +1,5 @@
 """``platoon simulate car|train|single-car``: files written, summary content, figures, targets."""
+
 import json
 import re
 
@@ -27,14 +28,12 @@ def test_cli_single_car_short_run_writes_records_and_summary(tmp_path, capsys):
 
 
 def test_cli_rejects_unknown_route_file(tmp_path, capsys):
-    assert main(["simulate", "car", "--out", str(tmp_path), "--route", str(tmp_path / "missing.json"),
-                 "--quiet"]) == 2
+    assert main(["simulate", "car", "--out", str(tmp_path), "--route", str(tmp_path / "missing.json"), "--quiet"]) == 2
     assert "route file not found" in capsys.readouterr().err
 
 
 def test_cli_rejects_unknown_drive_mode(tmp_path, capsys):
-    assert main(["simulate", "car", "--out", str(tmp_path), "--drive-mode", "fast", "--duration", "1",
-                 "--quiet"]) == 2
+    assert main(["simulate", "car", "--out", str(tmp_path), "--drive-mode", "fast", "--duration", "1", "--quiet"]) == 2
     assert re.search("drive_mode.*'eco', 'normal', 'sport'", capsys.readouterr().err)
 
 
@@ -42,12 +41,26 @@ def test_cli_rejects_a_negative_actuator_lag(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["simulate", "car", "--out", str(tmp_path), "--actuator-lag", "-0.2", "--duration", "1", "--quiet"])
     assert e.value.code == 2
-    assert "platoon: error: argument --actuator-lag: -0.2 s is outside the allowed range [0, 5] s" in capsys.readouterr().err
+    assert (
+        "platoon: error: argument --actuator-lag: -0.2 s is outside the allowed range [0, 5] s"
+        in capsys.readouterr().err
+    )
 
 
-REQUIRED_KEYS = ("max_abs_spacing_error_m", "steady_abs_spacing_error_m", "leader_speed_violations", "topology",
-                 "sim_time_s", "wall_time_s", "vertical_accel_psd_peaks_hz", "iso2631_wk_rms_mps2", "sperling_wz",
-                 "string_stability_l2", "string_stability_linf", "model_natural_frequencies_hz")
+REQUIRED_KEYS = (
+    "max_abs_spacing_error_m",
+    "steady_abs_spacing_error_m",
+    "leader_speed_violations",
+    "topology",
+    "sim_time_s",
+    "wall_time_s",
+    "vertical_accel_psd_peaks_hz",
+    "iso2631_wk_rms_mps2",
+    "sperling_wz",
+    "string_stability_l2",
+    "string_stability_linf",
+    "model_natural_frequencies_hz",
+)
 
 
 def test_cli_car_case_writes_figures_records_and_summary(tmp_path, capsys):
@@ -71,8 +84,21 @@ def test_cli_car_case_writes_figures_records_and_summary(tmp_path, capsys):
 
 def test_cli_train_case_summary_and_topology_option(tmp_path, capsys):
     out = tmp_path / "train"
-    rc = main(["simulate", "train", "--out", str(out), "--duration", "20", "--quiet", "--topology", "PLF",
-               "--no-compare", "--no-figures"])
+    rc = main(
+        [
+            "simulate",
+            "train",
+            "--out",
+            str(out),
+            "--duration",
+            "20",
+            "--quiet",
+            "--topology",
+            "PLF",
+            "--no-compare",
+            "--no-figures",
+        ]
+    )
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     for key in REQUIRED_KEYS + ("wheel_rail_fz_psd_peaks_hz",):
@@ -95,8 +121,22 @@ def test_full_default_road_without_speed_limit_violation(tmp_path):
 
 def test_cli_constant_time_headway_option(tmp_path, capsys):
     out = tmp_path / "cth"
-    rc = main(["simulate", "car", "--out", str(out), "--duration", "20", "--quiet", "--headway", "0.6",
-               "--no-compare", "--no-figures", "--no-irregularity"])
+    rc = main(
+        [
+            "simulate",
+            "car",
+            "--out",
+            str(out),
+            "--duration",
+            "20",
+            "--quiet",
+            "--headway",
+            "0.6",
+            "--no-compare",
+            "--no-figures",
+            "--no-irregularity",
+        ]
+    )
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
     with h5py.File(out / "records.h5") as f:
@@ -108,13 +148,15 @@ def test_cli_constant_time_headway_option(tmp_path, capsys):
     assert max(summary["max_abs_spacing_error_m"]) < 1.0
 
 
-@pytest.mark.parametrize("controller, topology, headway", [("acc", "PF", 1.2), ("ploeg", "PF", 0.7),
-                                                           ("path", "PLF", 0.0)])
+@pytest.mark.parametrize(
+    "controller, topology, headway", [("acc", "PF", 1.2), ("ploeg", "PF", 0.7), ("path", "PLF", 0.0)]
+)
 def test_baseline_controllers_are_measured_against_their_own_spacing_policy(controller, topology, headway):
     from platoon_env.simulate import simulate_car_platoon
 
-    s = simulate_car_platoon(None, duration_s=20.0, controller=controller, topology=topology, progress=False,
-                             irregularity=False)
+    s = simulate_car_platoon(
+        None, duration_s=20.0, controller=controller, topology=topology, progress=False, irregularity=False
+    )
     assert s["controller"] == controller and s["headway_s"] == headway
     # errors against the controller's own policy (12 m + h v), not against 12 m: at 10-16 m/s a
     # 1.2 s headway is 12-19 m more than constant spacing
@@ -147,9 +189,11 @@ def test_bad_input_is_one_line_naming_it_and_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("platoon: error:") and "missing.json" in err[0]
     steep = tmp_path / "steep.json"
-    steep.write_text('{"name": "steep", "kind": "road", "friction": "ice", '
-                     '"elevation": {"distance_m": [0, 500, 1000], "elevation_m": [0, 0, 100]}, '
-                     '"speed_limits": [{"start_m": 0, "limit_kmh": 50}]}')
+    steep.write_text(
+        '{"name": "steep", "kind": "road", "friction": "ice", '
+        '"elevation": {"distance_m": [0, 500, 1000], "elevation_m": [0, 0, 100]}, '
+        '"speed_limits": [{"start_m": 0, "limit_kmh": 50}]}'
+    )
     assert main(["simulate", "car", "--route", str(steep), "--quiet", "--no-figures"]) == 2
     err = capsys.readouterr().err
     assert "platoon: error: simulate: route 'steep' is infeasible" in err and "station" in err
@@ -160,8 +204,10 @@ def test_bad_input_is_one_line_naming_it_and_exit_2(tmp_path, capsys):
         main(["--debug", "simulate", "car", "--route", str(tmp_path / "missing.json")])
 
 
-@pytest.mark.parametrize("case, dt, want", [("car", "paper", 1e-4), ("car", "training", "car"),
-                                            ("train", "training", "train"), ("car", "2.5e-4", 2.5e-4)])
+@pytest.mark.parametrize(
+    "case, dt, want",
+    [("car", "paper", 1e-4), ("car", "training", "car"), ("train", "training", "train"), ("car", "2.5e-4", 2.5e-4)],
+)
 def test_cli_dt_accepts_a_step_or_a_named_one(monkeypatch, tmp_path, case, dt, want):
     import platoon_env.simulate as simulate
     from platoon_env.cli import main

@@ -1,4 +1,5 @@
 """The simulation driver: cars leaving and joining a running platoon, and a lossy, delayed V2V channel."""
+
 import h5py
 import numpy as np
 import pytest
@@ -36,8 +37,9 @@ def test_split_and_merge_mid_run_have_bounded_transients(tmp_path):
     events = [MembershipEvent(25.0, "leave", 3), MembershipEvent(30.0, "join", 6)]
     # without the speed supervision: car 4 may run above the limit to close the gap (with it, it
     # closes at most at its limit, 0.3 m/s faster than the leader: test_supervised_car_closes_a_gap_below_its_limit)
-    s = simulate_car_platoon(tmp_path, n_cars=7, duration_s=45.0, events=events, irregularity=False,
-                             progress=False, supervision=None)
+    s = simulate_car_platoon(
+        tmp_path, n_cars=7, duration_s=45.0, events=events, irregularity=False, progress=False, supervision=None
+    )
     assert not s["numerical_failure"] and s["string_stability_l2"] == []
     t, e = _errors(tmp_path)
     after = t >= 20.0
@@ -65,14 +67,19 @@ def test_membership_events_are_validated():
     with pytest.raises(ParameterError, match="kind"):
         simulate_car_platoon(None, duration_s=1.0, events=[MembershipEvent(1.0, "merge", 2)], progress=False)
     with pytest.raises(ParameterError, match="car 2 leaves twice"):
-        simulate_car_platoon(None, duration_s=1.0, progress=False,
-                             events=[MembershipEvent(1.0, "leave", 2), MembershipEvent(2.0, "leave", 2)])
+        simulate_car_platoon(
+            None,
+            duration_s=1.0,
+            progress=False,
+            events=[MembershipEvent(1.0, "leave", 2), MembershipEvent(2.0, "leave", 2)],
+        )
 
 
 def test_law_keeps_working_under_delay_and_packet_loss():
     ideal = simulate_car_platoon(None, duration_s=30.0, irregularity=False, progress=False)
-    lossy = simulate_car_platoon(None, duration_s=30.0, irregularity=False, progress=False, delay_s=0.1,
-                                 packet_loss=0.1, seed=3)
+    lossy = simulate_car_platoon(
+        None, duration_s=30.0, irregularity=False, progress=False, delay_s=0.1, packet_loss=0.1, seed=3
+    )
     assert not lossy["numerical_failure"]
     worst_ideal, worst_lossy = max(ideal["max_abs_spacing_error_m"]), max(lossy["max_abs_spacing_error_m"])
     # the channel costs something: the start-up transient grows faster along the PF platoon

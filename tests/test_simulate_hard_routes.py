@@ -1,8 +1,8 @@
 """The simulation driver on hard routes of our own: every vehicle within its limit, bounded
 spacing errors, no collision; the leader's emergency brake; infeasible routes refused."""
+
 import json
 
-import numpy as np
 import pytest
 
 from platoon_env._validation import ParameterError
@@ -34,8 +34,9 @@ def test_cars_on_a_hard_wet_road(topology):
 
 
 def test_trains_on_a_hard_wet_track():
-    s = simulate_train_platoon(None, route=hard_track(), topology="PF", progress=False, seed=7,
-                               dt_s=TRAIN_TRAINING_STEP_S)
+    s = simulate_train_platoon(
+        None, route=hard_track(), topology="PF", progress=False, seed=7, dt_s=TRAIN_TRAINING_STEP_S
+    )
     _assert_platoon_ok(s, TRAIN_SPACING_BOUND_M)
     assert s["sim_time_s"] > 150.0
 
@@ -46,8 +47,14 @@ def _uniform(kind, kmh, friction, length_m):
 
 @pytest.mark.parametrize("friction", ["dry", "wet"])
 def test_car_leader_emergency_brake_from_top_speed(friction):
-    s = simulate_car_platoon(None, route=_uniform("road", 100, friction, 3000.0), topology="PF", progress=False,
-                             irregularity=False, leader_event="emergency-brake")
+    s = simulate_car_platoon(
+        None,
+        route=_uniform("road", 100, friction, 3000.0),
+        topology="PF",
+        progress=False,
+        irregularity=False,
+        leader_event="emergency-brake",
+    )
     ev = s["leader_event"]
     assert ev["triggered"] and ev["trigger_speed_mps"] > 100 / 3.6 - 0.8
     # the car's full brake, 20 kN on 2.23 t equivalent: about 9 m/s^2 where the tyres allow it
@@ -58,9 +65,16 @@ def test_car_leader_emergency_brake_from_top_speed(friction):
 
 
 def test_train_leader_emergency_brake_at_a_given_time():
-    s = simulate_train_platoon(None, route=_uniform("track", 80, "dry", 4000.0), topology="PF", progress=False,
-                               irregularity=False, leader_event="emergency-brake", leader_event_time_s=60.0,
-                               dt_s=TRAIN_TRAINING_STEP_S)
+    s = simulate_train_platoon(
+        None,
+        route=_uniform("track", 80, "dry", 4000.0),
+        topology="PF",
+        progress=False,
+        irregularity=False,
+        leader_event="emergency-brake",
+        leader_event_time_s=60.0,
+        dt_s=TRAIN_TRAINING_STEP_S,
+    )
     ev = s["leader_event"]
     assert ev["triggered_at_s"] == pytest.approx(60.0, abs=0.011)
     assert 1.6 < ev["leader_mean_decel_mps2"] < 2.6  # dynamic + friction brake: 2.1 m/s^2 of the train's mass
@@ -76,12 +90,25 @@ def test_leader_event_errors_name_the_option():
 
 def test_infeasible_routes_are_refused_with_station_and_grade():
     d = [0.0, 500.0, 1000.0, 1500.0]
-    steep_road = Route(name="wall", distance_m=d, elevation_m=[0.0, 0.0, 150.0, 150.0],
-                       speed_limit_start_m=[0.0], speed_limit_mps=[20.0], kind="road", friction="ice")
+    steep_road = Route(
+        name="wall",
+        distance_m=d,
+        elevation_m=[0.0, 0.0, 150.0, 150.0],
+        speed_limit_start_m=[0.0],
+        speed_limit_mps=[20.0],
+        kind="road",
+        friction="ice",
+    )
     with pytest.raises(ParameterError, match=r"grade 15\.00 % at station 500\.0 m .* climb on a ice"):
         simulate_car_platoon(None, route=steep_road, duration_s=1.0, progress=False)
-    steep_track = Route(name="ramp", distance_m=d, elevation_m=[0.0, 0.0, 100.0, 100.0],
-                        speed_limit_start_m=[0.0], speed_limit_mps=[20.0], kind="track")
+    steep_track = Route(
+        name="ramp",
+        distance_m=d,
+        elevation_m=[0.0, 0.0, 100.0, 100.0],
+        speed_limit_start_m=[0.0],
+        speed_limit_mps=[20.0],
+        kind="track",
+    )
     with pytest.raises(ParameterError, match=r"route 'ramp' is infeasible: grade 10\.00 % at station 500\.0 m"):
         simulate_train_platoon(None, route=steep_track, duration_s=1.0, progress=False)
     # 3 % is within what the metro trains climb with their reserve (8.2 %) and hold
@@ -90,13 +117,34 @@ def test_infeasible_routes_are_refused_with_station_and_grade():
 
 def test_cli_leader_event(tmp_path, capsys):
     route = tmp_path / "flat.json"
-    route.write_text(json.dumps({"name": "flat", "kind": "road", "elevation": {"distance_m": [0, 2000],
-                                                                             "elevation_m": [0, 0]},
-                                 "speed_limits": [{"start_m": 0, "limit_kmh": 60}]}))
+    route.write_text(
+        json.dumps(
+            {
+                "name": "flat",
+                "kind": "road",
+                "elevation": {"distance_m": [0, 2000], "elevation_m": [0, 0]},
+                "speed_limits": [{"start_m": 0, "limit_kmh": 60}],
+            }
+        )
+    )
     load_route(route)
-    rc = main(["simulate", "car", "--route", str(route), "--leader-event", "emergency-brake",
-               "--leader-event-time", "8", "--out", str(tmp_path / "run"), "--no-irregularity", "--no-figures",
-               "--quiet"])
+    rc = main(
+        [
+            "simulate",
+            "car",
+            "--route",
+            str(route),
+            "--leader-event",
+            "emergency-brake",
+            "--leader-event-time",
+            "8",
+            "--out",
+            str(tmp_path / "run"),
+            "--no-irregularity",
+            "--no-figures",
+            "--quiet",
+        ]
+    )
     assert rc == 0
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert s["leader_event"]["triggered_at_s"] == pytest.approx(8.0, abs=0.011)

@@ -11,6 +11,7 @@ jerk RMS [m/s^3] and their 95 % bootstrap intervals (scipy), max |spacing error|
 and the policy/law ratios of the means. The JSON (default: next to the model,
 ``<model>_vs_law.json``) has the per-episode values.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -61,31 +62,43 @@ def main(argv: list[str] | None = None) -> dict:
         o = vn.normalize_obs(obs) if vn is not None else obs
         return model.predict(o, deterministic=True)[0].reshape(len(obs), 1)
 
-    result = {"run": str(run), "model": str(files["model"]), "episodes": args.episodes, "seed": args.seed,
-              "episode_length_s": args.episode_length, "envs": {}}
+    result = {
+        "run": str(run),
+        "model": str(files["model"]),
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "episode_length_s": args.episode_length,
+        "envs": {},
+    }
     for e in cfg["eval"]["envs"]:
         env_cfg = dataclasses.replace(tc.env_config(cfg, e), episode_length_s=args.episode_length)
         pol = rollout_metrics(cfg["family"], env_cfg, args.episodes, args.seed, act, cfg["observe_law_action"])
         law = adaptive_law_metrics(cfg["family"], env_cfg, args.episodes, args.seed)
         row = {}
         for who, m in (("policy", pol), ("adaptive_law", law)):
-            row[who] = {**m, "spacing_rms_mean_m": float(np.mean(m["spacing_rms_m"])),
-                        "spacing_rms_ci95_m": _ci(m["spacing_rms_m"]),
-                        "jerk_rms_mean_mps3": float(np.mean(m["jerk_rms_mps3"])),
-                        "jerk_rms_ci95_mps3": _ci(m["jerk_rms_mps3"]),
-                        "collisions": int(np.sum(m["collision"]))}
+            row[who] = {
+                **m,
+                "spacing_rms_mean_m": float(np.mean(m["spacing_rms_m"])),
+                "spacing_rms_ci95_m": _ci(m["spacing_rms_m"]),
+                "jerk_rms_mean_mps3": float(np.mean(m["jerk_rms_mps3"])),
+                "jerk_rms_ci95_mps3": _ci(m["jerk_rms_mps3"]),
+                "collisions": int(np.sum(m["collision"])),
+            }
         row["spacing_ratio"] = row["policy"]["spacing_rms_mean_m"] / row["adaptive_law"]["spacing_rms_mean_m"]
         row["jerk_ratio"] = row["policy"]["jerk_rms_mean_mps3"] / row["adaptive_law"]["jerk_rms_mean_mps3"]
         result["envs"][e["name"]] = row
         p, b = row["policy"], row["adaptive_law"]
-        print(f"{e['name']}: spacing RMS policy {p['spacing_rms_mean_m']:.3f} m {np.round(p['spacing_rms_ci95_m'], 3)} "
-              f"law {b['spacing_rms_mean_m']:.3f} m {np.round(b['spacing_rms_ci95_m'], 3)} "
-              f"(ratio {row['spacing_ratio']:.2f}); "
-              f"jerk RMS policy {p['jerk_rms_mean_mps3']:.2f} {np.round(p['jerk_rms_ci95_mps3'], 2)} "
-              f"law {b['jerk_rms_mean_mps3']:.2f} {np.round(b['jerk_rms_ci95_mps3'], 2)} "
-              f"(ratio {row['jerk_ratio']:.2f}); "
-              f"max |e| {max(p['spacing_max_m']):.2f} / {max(b['spacing_max_m']):.2f} m; "
-              f"collisions {p['collisions']} / {b['collisions']} of {args.episodes}", flush=True)
+        print(
+            f"{e['name']}: spacing RMS policy {p['spacing_rms_mean_m']:.3f} m {np.round(p['spacing_rms_ci95_m'], 3)} "
+            f"law {b['spacing_rms_mean_m']:.3f} m {np.round(b['spacing_rms_ci95_m'], 3)} "
+            f"(ratio {row['spacing_ratio']:.2f}); "
+            f"jerk RMS policy {p['jerk_rms_mean_mps3']:.2f} {np.round(p['jerk_rms_ci95_mps3'], 2)} "
+            f"law {b['jerk_rms_mean_mps3']:.2f} {np.round(b['jerk_rms_ci95_mps3'], 2)} "
+            f"(ratio {row['jerk_ratio']:.2f}); "
+            f"max |e| {max(p['spacing_max_m']):.2f} / {max(b['spacing_max_m']):.2f} m; "
+            f"collisions {p['collisions']} / {b['collisions']} of {args.episodes}",
+            flush=True,
+        )
     out = Path(args.out) if args.out else files["model"].with_name(files["model"].stem + "_vs_law.json")
     out.write_text(json.dumps(result, indent=1))
     return result

@@ -5,6 +5,7 @@ errors and actions of the policy (:func:`agents.load_trained_policy`) driving th
 in absolute mode for a short seeded episode. ``tests/train/test_pretrained.py`` replays it: a
 shipped policy must load and reproduce its reference.
 """
+
 from __future__ import annotations
 
 import json
@@ -36,8 +37,13 @@ def rollout(name: str) -> dict:
         obs, _, _, _, infos = env.step(act)
         actions.append([float(act[a][0]) for a in env.possible_agents])
         errors.append([infos[a]["spacing_error_m"] for a in env.possible_agents])
-    return {"scenario": SCENARIO, "family": family, "actions": actions, "spacing_error_m": errors,
-            "max_abs_spacing_error_m": float(np.max(np.abs(errors)))}
+    return {
+        "scenario": SCENARIO,
+        "family": family,
+        "actions": actions,
+        "spacing_error_m": errors,
+        "max_abs_spacing_error_m": float(np.max(np.abs(errors))),
+    }
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ is exactly ``platoon train CONFIG.toml ...`` (see ``train/README.md``). The old 
 (``--env-id``, ``--n-envs``) are gone: the one-central-controller layout they trained is not the
 parameter sharing the platoon envs are designed for.
 """
+
 from __future__ import annotations
 
 import sys

@@ -5,6 +5,7 @@ The paper's Fig. 3: a traction/brake (T/B) force request is split into traction,
 every part is limited by its envelope at the current speed and load. For trains the split is
 :func:`platoon_env.dynamics.rail_params.distribute_train_force`; for cars it is here.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -47,8 +48,17 @@ def car_actuation(p: CarParams, force_n: float, speed_mps: float) -> CarActuatio
     return CarActuation(-regen * r, friction * r, 0.0, regen, friction)
 
 
-def car_actuation_batch(force_n, speed_mps, *, wheel_radius_m, max_drive_force_n, max_drive_power_w,
-                        max_friction_brake_force_n, max_regen_brake_force_n=0.0, max_regen_brake_power_w=0.0):
+def car_actuation_batch(
+    force_n,
+    speed_mps,
+    *,
+    wheel_radius_m,
+    max_drive_force_n,
+    max_drive_power_w,
+    max_friction_brake_force_n,
+    max_regen_brake_force_n=0.0,
+    max_regen_brake_power_w=0.0,
+):
     """Vectorised :func:`car_actuation` over arrays of cars (every argument broadcastable).
 
     The same blending, element by element and with the same floating-point operations (so the
@@ -80,11 +90,16 @@ def car_actuation_batch(force_n, speed_mps, *, wheel_radius_m, max_drive_force_n
 
 def car_actuation_arrays(p: CarParams, force_n, speed_mps):
     """:func:`car_actuation_batch` with the envelope of ``p``, for arrays of cars of that type."""
-    return car_actuation_batch(force_n, speed_mps, wheel_radius_m=p.wheel_radius_m,
-                               max_drive_force_n=p.max_drive_force_n, max_drive_power_w=p.max_drive_power_w,
-                               max_friction_brake_force_n=p.max_friction_brake_force_n,
-                               max_regen_brake_force_n=p.max_regen_brake_force_n,
-                               max_regen_brake_power_w=p.max_regen_brake_power_w)
+    return car_actuation_batch(
+        force_n,
+        speed_mps,
+        wheel_radius_m=p.wheel_radius_m,
+        max_drive_force_n=p.max_drive_force_n,
+        max_drive_power_w=p.max_drive_power_w,
+        max_friction_brake_force_n=p.max_friction_brake_force_n,
+        max_regen_brake_force_n=p.max_regen_brake_force_n,
+        max_regen_brake_power_w=p.max_regen_brake_power_w,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -110,9 +125,17 @@ def check_actuator_lag(owner: str, lag_s: float) -> float:
     return check_range(owner, "actuator_lag_s", lag_s, 0.0, 5.0, unit="s")
 
 
-def actuate_acceleration(demand_mps2, prev_command_mps2, lag_state_mps2, *, max_accel_mps2: float,
-                         max_decel_mps2: float, period_s: float, max_jerk_mps3: float | None = None,
-                         lag_s: float = 0.0):
+def actuate_acceleration(
+    demand_mps2,
+    prev_command_mps2,
+    lag_state_mps2,
+    *,
+    max_accel_mps2: float,
+    max_decel_mps2: float,
+    period_s: float,
+    max_jerk_mps3: float | None = None,
+    lag_s: float = 0.0,
+):
     """One control period of the followers' actuation, over arrays of any shape (e.g. (B, N)).
 
     1. the demand is clipped to ``[-max_decel_mps2, max_accel_mps2]``;

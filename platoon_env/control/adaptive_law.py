@@ -2,6 +2,7 @@
 
 See :class:`AdaptiveSpacingLaw` for the equations, their sources and the units.
 """
+
 from __future__ import annotations
 
 import math
@@ -300,16 +301,15 @@ class AdaptiveSpacingLaw:
         params: AdaptiveLawParams | None = None,
         n_platoons: int | None = None,
     ) -> None:
-        if n_platoons is not None and (isinstance(n_platoons, bool) or not isinstance(n_platoons, (int, np.integer))
-                                       or n_platoons < 1):
+        if n_platoons is not None and (
+            isinstance(n_platoons, bool) or not isinstance(n_platoons, (int, np.integer)) or n_platoons < 1
+        ):
             raise ParameterError(f"AdaptiveSpacingLaw.n_platoons = {n_platoons!r} must be None or an integer >= 1")
         self.batch_shape = () if n_platoons is None else (int(n_platoons),)
         if not isinstance(topology, Topology):
             raise ParameterError(f"AdaptiveSpacingLaw.topology must be a Topology, got {type(topology).__name__}")
         if params is not None and not isinstance(params, AdaptiveLawParams):
-            raise ParameterError(
-                f"AdaptiveSpacingLaw.params must be an AdaptiveLawParams, got {type(params).__name__}"
-            )
+            raise ParameterError(f"AdaptiveSpacingLaw.params must be an AdaptiveLawParams, got {type(params).__name__}")
         self.policy = policy if policy is not None else ConstantSpacing()
         if not all(hasattr(self.policy, f) for f in ("pair_offset", "offset_behind_leader", "desired_gap")):
             raise ParameterError(
@@ -512,7 +512,9 @@ class AdaptiveSpacingLaw:
         topology becomes ``topology`` or, by default, ``self.topology.with_follower_inserted(index)``.
         Every other follower keeps its ``c, beta``."""
         if self.batch_shape:
-            raise ParameterError("AdaptiveSpacingLaw.insert_follower: not available on a batched law (n_platoons given)")
+            raise ParameterError(
+                "AdaptiveSpacingLaw.insert_follower: not available on a batched law (n_platoons given)"
+            )
         i = Topology.check_index("index", index, self.n_followers)
         new = topology if topology is not None else self.topology.with_follower_inserted(i)
         if new.n_followers != self.n_followers + 1:
@@ -530,7 +532,9 @@ class AdaptiveSpacingLaw:
     def remove_follower(self, index: int, topology: Topology | None = None) -> None:
         """The follower at ``index`` leaves; every other follower keeps its ``c, beta``."""
         if self.batch_shape:
-            raise ParameterError("AdaptiveSpacingLaw.remove_follower: not available on a batched law (n_platoons given)")
+            raise ParameterError(
+                "AdaptiveSpacingLaw.remove_follower: not available on a batched law (n_platoons given)"
+            )
         i = Topology.check_index("index", index, self.n_followers - 1)
         new = topology if topology is not None else self.topology.with_follower_removed(i)
         if new.n_followers != self.n_followers - 1:

@@ -13,6 +13,7 @@ entries its links allow), raises :class:`~platoon_env._validation.ParameterError
 follower when an entry it reads is not finite, and supports ``insert_follower`` /
 ``remove_follower`` without touching the other followers' state.
 """
+
 from __future__ import annotations
 
 import math
@@ -112,7 +113,9 @@ class _Follower:
         i = Topology.check_index("index", index, self.n_followers)
         new = topology if topology is not None else self.topology.with_follower_inserted(i)
         if new.n_followers != self.n_followers + 1:
-            raise ParameterError(f"{self.name}.insert_follower: the new topology must have {self.n_followers + 1} followers")
+            raise ParameterError(
+                f"{self.name}.insert_follower: the new topology must have {self.n_followers + 1} followers"
+            )
         self._set_topology(new)
         self._insert_state(i)
 
@@ -121,7 +124,9 @@ class _Follower:
         i = Topology.check_index("index", index, self.n_followers - 1)
         new = topology if topology is not None else self.topology.with_follower_removed(i)
         if new.n_followers != self.n_followers - 1:
-            raise ParameterError(f"{self.name}.remove_follower: the new topology must have {self.n_followers - 1} followers")
+            raise ParameterError(
+                f"{self.name}.remove_follower: the new topology must have {self.n_followers - 1} followers"
+            )
         self._set_topology(new)
         self._remove_state(i)
 

@@ -18,6 +18,7 @@ Layout of the channel's arrays (platoon use): senders ``S = N + 1`` in the order
 ``[leader, follower_1, ..., follower_N]``; receivers ``R = N`` followers; ``links[r, s]``
 True when follower ``r`` receives from sender ``s``, i.e. ``links = [pinning | adjacency]``.
 """
+
 from __future__ import annotations
 
 import math
@@ -269,9 +270,18 @@ class ChannelBatch:
 
     DRAW_BLOCK = 256
 
-    def __init__(self, n_platoons: int, links: np.ndarray, n_fields: int = N_FIELDS, *, sample_period_s: float = 0.0,
-                 packet_loss: float = 0.0, max_delay_s: float = 0.0, min_call_interval_s: float,
-                 draw_block: int = DRAW_BLOCK) -> None:
+    def __init__(
+        self,
+        n_platoons: int,
+        links: np.ndarray,
+        n_fields: int = N_FIELDS,
+        *,
+        sample_period_s: float = 0.0,
+        packet_loss: float = 0.0,
+        max_delay_s: float = 0.0,
+        min_call_interval_s: float,
+        draw_block: int = DRAW_BLOCK,
+    ) -> None:
         o = type(self).__name__
         self.draw_block = int(draw_block)
         self.sample_period_s = check_nonnegative(o, "sample_period_s", sample_period_s, "s")

@@ -19,12 +19,13 @@ A drive mode sets the acceleration and jerk limits and the PID gains. Each contr
    :func:`platoon_env.dynamics.rail_params.distribute_train_force`) splits into traction,
    dynamic brake and friction brake within their envelopes.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import SimpleNamespace
-from typing import Callable
 
 import numpy as np
 
@@ -75,8 +76,18 @@ TRAIN_DRIVE_MODES = {
 DEFAULT_TRACTION_RESERVE = 0.75
 
 #: DriveMode fields that the cruise law reads, as per-platoon arrays in :class:`LeaderCruiseBatch`.
-_MODE_FIELDS = ("max_accel_mps2", "max_decel_mps2", "max_jerk_mps3", "kp_per_s", "ki_per_s2", "kd", "margin_mps",
-                "preview_s", "planning_fraction", "integral_term_limit_mps2")
+_MODE_FIELDS = (
+    "max_accel_mps2",
+    "max_decel_mps2",
+    "max_jerk_mps3",
+    "kp_per_s",
+    "ki_per_s2",
+    "kd",
+    "margin_mps",
+    "preview_s",
+    "planning_fraction",
+    "integral_term_limit_mps2",
+)
 
 
 def reference_speed_mps(route: Route, mode, front_m, v_mps, rear_m, limit_scale=1.0):
@@ -84,8 +95,15 @@ def reference_speed_mps(route: Route, mode, front_m, v_mps, rear_m, limit_scale=
     ``[rear_m, front_m]`` minus the mode's margin, with the braking curves at its planning
     deceleration to the lower limits ahead, referred to the preview point ``v preview_s`` ahead
     of the front. ``mode``: a :class:`DriveMode` or an object with the same fields as arrays."""
-    return permitted_speed_mps(route, rear_m, front_m, mode.planning_fraction * mode.max_decel_mps2, limit_scale,
-                               margin_mps=mode.margin_mps, view_ahead_m=np.maximum(v_mps, 0.0) * mode.preview_s)
+    return permitted_speed_mps(
+        route,
+        rear_m,
+        front_m,
+        mode.planning_fraction * mode.max_decel_mps2,
+        limit_scale,
+        margin_mps=mode.margin_mps,
+        view_ahead_m=np.maximum(v_mps, 0.0) * mode.preview_s,
+    )
 
 
 def cruise_law_step(state: dict, mode, v_ref, v_mps, dt_s: float, ceiling_mps2, active=None) -> np.ndarray:
@@ -119,8 +137,12 @@ def cruise_law_step(state: dict, mode, v_ref, v_mps, dt_s: float, ceiling_mps2, 
 
 
 def _cruise_state(shape) -> dict:
-    return {"integral": np.zeros(shape), "v_command": np.full(shape, np.nan), "accel": np.zeros(shape),
-            "previous_error": np.zeros(shape)}
+    return {
+        "integral": np.zeros(shape),
+        "v_command": np.full(shape, np.nan),
+        "accel": np.zeros(shape),
+        "previous_error": np.zeros(shape),
+    }
 
 
 class LeaderCruiseControl:
@@ -144,10 +166,18 @@ class LeaderCruiseControl:
     #: The followers keep a quarter of their traction to close gaps (see ``traction_reserve``).
     DEFAULT_TRACTION_RESERVE = DEFAULT_TRACTION_RESERVE
 
-    def __init__(self, route: Route, mode: DriveMode, equivalent_mass_kg: float, vehicle_length_m: float,
-                 resistance_n: Callable[[float], float], mass_kg: float | None = None,
-                 gravity_mps2: float = 9.81, traction_force_n: Callable[[float], float] | None = None,
-                 traction_reserve: float = DEFAULT_TRACTION_RESERVE) -> None:
+    def __init__(
+        self,
+        route: Route,
+        mode: DriveMode,
+        equivalent_mass_kg: float,
+        vehicle_length_m: float,
+        resistance_n: Callable[[float], float],
+        mass_kg: float | None = None,
+        gravity_mps2: float = 9.81,
+        traction_force_n: Callable[[float], float] | None = None,
+        traction_reserve: float = DEFAULT_TRACTION_RESERVE,
+    ) -> None:
         self.route, self.mode = route, mode
         self.equivalent_mass_kg = check_positive("LeaderCruiseControl", "equivalent_mass_kg", equivalent_mass_kg, "kg")
         self.mass_kg = equivalent_mass_kg if mass_kg is None else mass_kg
@@ -155,8 +185,9 @@ class LeaderCruiseControl:
         self.resistance_n = resistance_n
         self.gravity_mps2 = gravity_mps2
         self.traction_force_n = traction_force_n
-        self.traction_reserve = check_range("LeaderCruiseControl", "traction_reserve", traction_reserve, 0.0, 1.0,
-                                            lo_open=True)
+        self.traction_reserve = check_range(
+            "LeaderCruiseControl", "traction_reserve", traction_reserve, 0.0, 1.0, lo_open=True
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -195,12 +226,25 @@ class LeaderCruiseControl:
         if self.traction_force_n is None:
             return self.mode.max_accel_mps2
         grade = float(self.route.grade_at(front_m - 0.5 * self.length_m))
-        return float(sustainable_accel_mps2(self.traction_force_n(v_mps), self.resistance_n(v_mps),
-                                            grade_force_n(self.mass_kg, self.gravity_mps2, grade),
-                                            self.equivalent_mass_kg, self.traction_reserve))
+        return float(
+            sustainable_accel_mps2(
+                self.traction_force_n(v_mps),
+                self.resistance_n(v_mps),
+                grade_force_n(self.mass_kg, self.gravity_mps2, grade),
+                self.equivalent_mass_kg,
+                self.traction_reserve,
+            )
+        )
 
-    def force_demand(self, front_m: float, v_mps: float, dt_s: float, *, rear_m: float | None = None,
-                     accel_ceiling_mps2: float | None = None) -> float:
+    def force_demand(
+        self,
+        front_m: float,
+        v_mps: float,
+        dt_s: float,
+        *,
+        rear_m: float | None = None,
+        accel_ceiling_mps2: float | None = None,
+    ) -> float:
         """T/B force request [N] (traction > 0, brake < 0) for one control period of ``dt_s``.
 
         Platoon-aware use: ``rear_m`` is the rear of the platoon's last vehicle (see
@@ -235,14 +279,21 @@ class LeaderCruiseBatch:
         gravity_mps2: for the grade feed-forward.
     """
 
-    def __init__(self, route: Route, n_platoons: int, vehicle_length_m: float, gravity_mps2: float = 9.81,
-                 traction_reserve: float = DEFAULT_TRACTION_RESERVE) -> None:
+    def __init__(
+        self,
+        route: Route,
+        n_platoons: int,
+        vehicle_length_m: float,
+        gravity_mps2: float = 9.81,
+        traction_reserve: float = DEFAULT_TRACTION_RESERVE,
+    ) -> None:
         self.route = route
         self.n_platoons = int(n_platoons)
         self.length_m = check_nonnegative("LeaderCruiseBatch", "vehicle_length_m", vehicle_length_m, "m")
         self.gravity_mps2 = gravity_mps2
-        self.traction_reserve = check_range("LeaderCruiseBatch", "traction_reserve", traction_reserve, 0.0, 1.0,
-                                            lo_open=True)
+        self.traction_reserve = check_range(
+            "LeaderCruiseBatch", "traction_reserve", traction_reserve, 0.0, 1.0, lo_open=True
+        )
         b = self.n_platoons
         self.mode = SimpleNamespace(**{f: np.zeros(b) for f in _MODE_FIELDS})
         self.modes: list[DriveMode | None] = [None] * b
@@ -251,8 +302,9 @@ class LeaderCruiseBatch:
         self.mass_kg = np.ones(b)
         self.state = _cruise_state(b)
 
-    def reset_platoon(self, b: int, mode: DriveMode, *, equivalent_mass_kg: float, mass_kg: float,
-                      limit_scale: float = 1.0) -> None:
+    def reset_platoon(
+        self, b: int, mode: DriveMode, *, equivalent_mass_kg: float, mass_kg: float, limit_scale: float = 1.0
+    ) -> None:
         """Platoon ``b`` starts an episode: its leader's drive mode, masses and limit scaling."""
         self.modes[b] = mode
         for f in _MODE_FIELDS:
@@ -267,8 +319,9 @@ class LeaderCruiseBatch:
         """(B,) distance ahead of each leader that its braking curves are referred to [m]."""
         return np.maximum(v_mps, 0.0) * self.mode.preview_s
 
-    def force_demand(self, front_m, v_mps, dt_s: float, *, rear_m, accel_ceiling_mps2, resistance_n,
-                     active=None) -> np.ndarray:
+    def force_demand(
+        self, front_m, v_mps, dt_s: float, *, rear_m, accel_ceiling_mps2, resistance_n, active=None
+    ) -> np.ndarray:
         """(B,) T/B force requests [N] of the leaders at ``front_m``, ``v_mps`` (B,), with the
         rears of the platoons ``rear_m``, their acceleration ceilings and the leaders' running
         resistances ``resistance_n`` (B,); the state advances where ``active`` (B,) bool."""
@@ -276,5 +329,3 @@ class LeaderCruiseBatch:
         accel = cruise_law_step(self.state, self.mode, v_ref, v_mps, dt_s, accel_ceiling_mps2, active)
         grade = np.asarray(self.route.grade_at(np.asarray(front_m) - 0.5 * self.length_m))
         return self.equivalent_mass_kg * accel + resistance_n + grade_force_n(self.mass_kg, self.gravity_mps2, grade)
-
-

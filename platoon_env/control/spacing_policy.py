@@ -39,6 +39,7 @@ behind):
   know accelerations (the adaptive law's lag model); without it a CTH follower would hold a
   spacing error of about ``K2 h a / K1`` while the platoon accelerates.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -17,6 +17,7 @@ aware, as the minimum over every vehicle at the worst grade along the platoon
 (:func:`platoon_accel_ceiling_mps2`), so that no follower is asked for more than its reserve
 allows on the steepest part of the platoon's stretch.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -62,7 +63,7 @@ class SpeedSupervision:
         check_range("SpeedSupervision", "tolerance_mps", self.tolerance_mps, self.allowance_mps, None, unit="m/s")
 
     @classmethod
-    def for_mode(cls, mode) -> "SpeedSupervision":
+    def for_mode(cls, mode) -> SpeedSupervision:
         """The supervision of a drive mode (:class:`~platoon_env.control.cruise.DriveMode`): braking
         curves at the deceleration the leader plans with (``planning_fraction`` of the mode's),
         gain 1 1/s."""
@@ -80,8 +81,9 @@ class SpeedSupervision:
         return self.gain_per_s * (permitted + self.allowance_mps - np.asarray(v_mps, dtype=float))
 
 
-def permitted_speed_mps(route: Route, rear_m, front_m, decel_mps2, limit_scale=1.0, *, margin_mps=0.0,
-                        view_ahead_m=0.0):
+def permitted_speed_mps(
+    route: Route, rear_m, front_m, decel_mps2, limit_scale=1.0, *, margin_mps=0.0, view_ahead_m=0.0
+):
     """Lowest limit over ``[rear_m, front_m]`` and braking curves at ``decel_mps2`` to the next
     :data:`BRAKING_CURVE_LOOKAHEAD` limit changes ahead of ``front_m`` (vectorised). The
     route's limits times ``limit_scale`` (broadcastable, e.g. one factor per platoon as (B, 1)):
@@ -138,7 +140,8 @@ def sustainable_accel_mps2(traction_n, resistance_n, gravity_n, equivalent_mass_
     against ``resistance_n`` and the grade force ``gravity_n`` (negative where even the reserve
     cannot hold the speed). Vectorised."""
     return (reserve * np.asarray(traction_n) - np.asarray(resistance_n) - np.asarray(gravity_n)) / np.asarray(
-        equivalent_mass_kg)
+        equivalent_mass_kg
+    )
 
 
 def grade_force_n(mass_kg, gravity_mps2: float, grade):
@@ -147,9 +150,18 @@ def grade_force_n(mass_kg, gravity_mps2: float, grade):
     return np.asarray(mass_kg) * gravity_mps2 * grade / np.sqrt(1.0 + grade * grade)
 
 
-def platoon_accel_ceiling_mps2(route: Route, platoon_rear_m: float, leader_front_m: float, lookahead_m: float,
-                               traction_n, resistance_n, mass_kg, equivalent_mass_kg, gravity_mps2: float,
-                               reserve: float) -> float:
+def platoon_accel_ceiling_mps2(
+    route: Route,
+    platoon_rear_m: float,
+    leader_front_m: float,
+    lookahead_m: float,
+    traction_n,
+    resistance_n,
+    mass_kg,
+    equivalent_mass_kg,
+    gravity_mps2: float,
+    reserve: float,
+) -> float:
     """The acceleration the whole platoon can follow with ``reserve`` of every vehicle's traction
     on the steepest grade between its rear and ``lookahead_m`` ahead of the leader's front: the
     minimum over the vehicles (arrays ``traction_n``, ``resistance_n``, ``mass_kg``,
@@ -159,5 +171,13 @@ def platoon_accel_ceiling_mps2(route: Route, platoon_rear_m: float, leader_front
     return float(np.min(sustainable_accel_mps2(traction_n, resistance_n, gravity, equivalent_mass_kg, reserve)))
 
 
-__all__ = ["BRAKING_CURVE_LOOKAHEAD", "SpeedSupervision", "grade_force_n", "overspeed_mps", "permitted_speed_mps",
-           "platoon_accel_ceiling_mps2", "sustainable_accel_mps2", "violation_stats"]
+__all__ = [
+    "BRAKING_CURVE_LOOKAHEAD",
+    "SpeedSupervision",
+    "grade_force_n",
+    "overspeed_mps",
+    "permitted_speed_mps",
+    "platoon_accel_ceiling_mps2",
+    "sustainable_accel_mps2",
+    "violation_stats",
+]

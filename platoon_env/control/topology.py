@@ -28,6 +28,7 @@ the leader (a spanning tree rooted at the leader in the graph ``leader -> pinned
 ``j -> i`` when ``a[i, j] = 1``): otherwise the leader's motion can never reach that follower
 and no distributed law can make it track.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

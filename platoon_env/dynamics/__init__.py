@@ -1,4 +1,5 @@
 """Vehicle dynamics: parameter sets, compiled kernels and their NumPy references."""
+
 from ._cache_guard import refresh_kernel_cache
 
 refresh_kernel_cache()

@@ -6,6 +6,7 @@ guard stamps the cache folder with a hash of every source file of this package; 
 changes (an edit, or a new version installed over an old one), the stale ``*.nbi``/``*.nbc``
 files are removed before any kernel is compiled or loaded.
 """
+
 from __future__ import annotations
 
 import hashlib

@@ -75,6 +75,7 @@ an index that may be negative (numba's wrap-around becomes a select on the addre
 table is a gather, so each wheel caches the grid segment it is on and the scalar refresh runs
 only when a wheel moves onto the next one.
 """
+
 from __future__ import annotations
 
 import math
@@ -95,26 +96,141 @@ S_OMEGA_F, S_OMEGA_R, S_DEFL_F, S_DEFL_R = 14, 15, 16, 17
 S_SLIP_CONTROL_F, S_SLIP_CONTROL_R = 18, 19
 N_STATE = 20
 STATE_NAMES = (
-    "x_m", "z_m", "pitch_rad", "x_front_wheel_m", "z_front_wheel_m", "x_rear_wheel_m", "z_rear_wheel_m",
-    "vx_mps", "vz_mps", "pitch_rate_radps", "vx_front_wheel_mps", "vz_front_wheel_mps",
-    "vx_rear_wheel_mps", "vz_rear_wheel_mps", "omega_front_radps", "omega_rear_radps",
-    "tyre_deflection_front_m", "tyre_deflection_rear_m", "slip_control_front", "slip_control_rear",
+    "x_m",
+    "z_m",
+    "pitch_rad",
+    "x_front_wheel_m",
+    "z_front_wheel_m",
+    "x_rear_wheel_m",
+    "z_rear_wheel_m",
+    "vx_mps",
+    "vz_mps",
+    "pitch_rate_radps",
+    "vx_front_wheel_mps",
+    "vz_front_wheel_mps",
+    "vx_rear_wheel_mps",
+    "vz_rear_wheel_mps",
+    "omega_front_radps",
+    "omega_rear_radps",
+    "tyre_deflection_front_m",
+    "tyre_deflection_rear_m",
+    "slip_control_front",
+    "slip_control_rear",
 )
 
 # ---- parameters ----
 _PARAM_NAMES = (
-    "m_s", "i_y", "m_uf", "m_ur", "i_wf", "i_wr", "r_w", "a_s", "b_s", "h_att",
-    "kzf", "czf", "kzr", "czr", "kx", "cx", "kt", "ct", "fs0f", "fs0r", "dt0f", "dt0r",
-    "n_tyre", "sigma", "c_low", "v_low", "f_r", "cda", "drive_f", "brake_f", "g",
-    "fz0", "pcx1", "pdx1", "pdx2", "pex1", "pex2", "pex3", "pex4", "pkx1", "pkx2", "pkx3",
-    "phx1", "phx2", "pvx1", "pvx2", "lam_mu",
-    "abs_on", "tcs_on", "sc_dump", "sc_reapply", "sc_v_floor", "sc_dump_rate", "sc_reapply_rate",
+    "m_s",
+    "i_y",
+    "m_uf",
+    "m_ur",
+    "i_wf",
+    "i_wr",
+    "r_w",
+    "a_s",
+    "b_s",
+    "h_att",
+    "kzf",
+    "czf",
+    "kzr",
+    "czr",
+    "kx",
+    "cx",
+    "kt",
+    "ct",
+    "fs0f",
+    "fs0r",
+    "dt0f",
+    "dt0r",
+    "n_tyre",
+    "sigma",
+    "c_low",
+    "v_low",
+    "f_r",
+    "cda",
+    "drive_f",
+    "brake_f",
+    "g",
+    "fz0",
+    "pcx1",
+    "pdx1",
+    "pdx2",
+    "pex1",
+    "pex2",
+    "pex3",
+    "pex4",
+    "pkx1",
+    "pkx2",
+    "pkx3",
+    "phx1",
+    "phx2",
+    "pvx1",
+    "pvx2",
+    "lam_mu",
+    "abs_on",
+    "tcs_on",
+    "sc_dump",
+    "sc_reapply",
+    "sc_v_floor",
+    "sc_dump_rate",
+    "sc_reapply_rate",
 )
-(P_M_S, P_I_Y, P_M_UF, P_M_UR, P_I_WF, P_I_WR, P_R_W, P_A_S, P_B_S, P_H_ATT, P_KZF, P_CZF, P_KZR,
- P_CZR, P_KX, P_CX, P_KT, P_CT, P_FS0F, P_FS0R, P_DT0F, P_DT0R, P_N_TYRE, P_SIGMA, P_C_LOW,
- P_V_LOW, P_F_R, P_CDA, P_DRIVE_F, P_BRAKE_F, P_G, P_FZ0, P_PCX1, P_PDX1, P_PDX2, P_PEX1, P_PEX2,
- P_PEX3, P_PEX4, P_PKX1, P_PKX2, P_PKX3, P_PHX1, P_PHX2, P_PVX1, P_PVX2, P_LAM_MU,
- P_ABS_ON, P_TCS_ON, P_SC_DUMP, P_SC_REAPPLY, P_SC_V_FLOOR, P_SC_DUMP_RATE, P_SC_REAPPLY_RATE) = range(54)
+(
+    P_M_S,
+    P_I_Y,
+    P_M_UF,
+    P_M_UR,
+    P_I_WF,
+    P_I_WR,
+    P_R_W,
+    P_A_S,
+    P_B_S,
+    P_H_ATT,
+    P_KZF,
+    P_CZF,
+    P_KZR,
+    P_CZR,
+    P_KX,
+    P_CX,
+    P_KT,
+    P_CT,
+    P_FS0F,
+    P_FS0R,
+    P_DT0F,
+    P_DT0R,
+    P_N_TYRE,
+    P_SIGMA,
+    P_C_LOW,
+    P_V_LOW,
+    P_F_R,
+    P_CDA,
+    P_DRIVE_F,
+    P_BRAKE_F,
+    P_G,
+    P_FZ0,
+    P_PCX1,
+    P_PDX1,
+    P_PDX2,
+    P_PEX1,
+    P_PEX2,
+    P_PEX3,
+    P_PEX4,
+    P_PKX1,
+    P_PKX2,
+    P_PKX3,
+    P_PHX1,
+    P_PHX2,
+    P_PVX1,
+    P_PVX2,
+    P_LAM_MU,
+    P_ABS_ON,
+    P_TCS_ON,
+    P_SC_DUMP,
+    P_SC_REAPPLY,
+    P_SC_V_FLOOR,
+    P_SC_DUMP_RATE,
+    P_SC_REAPPLY_RATE,
+) = range(54)
 N_PARAM = len(_PARAM_NAMES)
 
 # ---- road table columns ----
@@ -123,16 +239,55 @@ N_TABLE = 4
 
 # ---- records ----
 RECORD_NAMES = (
-    "x_m", "v_mps", "z_m", "pitch_rad",
-    "ax_mps2", "az_mps2", "pitch_acc_radps2",
-    "tyre_fx_front_n", "tyre_fx_rear_n", "tyre_fz_front_n", "tyre_fz_rear_n",
-    "susp_fz_front_n", "susp_fz_rear_n", "susp_fx_front_n", "susp_fx_rear_n",
-    "slip_front", "slip_rear", "omega_front_radps", "omega_rear_radps",
-    "drive_torque_nm", "brake_torque_nm", "slip_control_front", "slip_control_rear",
+    "x_m",
+    "v_mps",
+    "z_m",
+    "pitch_rad",
+    "ax_mps2",
+    "az_mps2",
+    "pitch_acc_radps2",
+    "tyre_fx_front_n",
+    "tyre_fx_rear_n",
+    "tyre_fz_front_n",
+    "tyre_fz_rear_n",
+    "susp_fz_front_n",
+    "susp_fz_rear_n",
+    "susp_fx_front_n",
+    "susp_fx_rear_n",
+    "slip_front",
+    "slip_rear",
+    "omega_front_radps",
+    "omega_rear_radps",
+    "drive_torque_nm",
+    "brake_torque_nm",
+    "slip_control_front",
+    "slip_control_rear",
 )
-(R_X, R_V, R_Z, R_PITCH, R_AX, R_AZ, R_PITCH_ACC, R_FX_F, R_FX_R, R_FZ_F, R_FZ_R,
- R_FSZ_F, R_FSZ_R, R_FSX_F, R_FSX_R, R_SLIP_F, R_SLIP_R, R_OMEGA_F, R_OMEGA_R,
- R_DRIVE, R_BRAKE, R_SLIP_CONTROL_F, R_SLIP_CONTROL_R) = range(len(RECORD_NAMES))
+(
+    R_X,
+    R_V,
+    R_Z,
+    R_PITCH,
+    R_AX,
+    R_AZ,
+    R_PITCH_ACC,
+    R_FX_F,
+    R_FX_R,
+    R_FZ_F,
+    R_FZ_R,
+    R_FSZ_F,
+    R_FSZ_R,
+    R_FSX_F,
+    R_FSX_R,
+    R_SLIP_F,
+    R_SLIP_R,
+    R_OMEGA_F,
+    R_OMEGA_R,
+    R_DRIVE,
+    R_BRAKE,
+    R_SLIP_CONTROL_F,
+    R_SLIP_CONTROL_R,
+) = range(len(RECORD_NAMES))
 N_REC = len(RECORD_NAMES)
 
 STATUS_OK = 0
@@ -161,25 +316,60 @@ def car_param_vector(p: CarParams) -> np.ndarray:
     t = p.tyre
     sc = p.slip_control
     values = dict(
-        m_s=m_s, i_y=p.pitch_inertia_kgm2, m_uf=p.unsprung_mass_front_kg, m_ur=p.unsprung_mass_rear_kg,
-        i_wf=p.spin_inertia_front_kgm2, i_wr=p.spin_inertia_rear_kgm2, r_w=p.wheel_radius_m,
-        a_s=a_s, b_s=b_s, h_att=p.sprung_cg_height_m - p.wheel_radius_m,
-        kzf=p.susp_vertical_stiffness_front_npm, czf=p.susp_vertical_damping_front_nspm,
-        kzr=p.susp_vertical_stiffness_rear_npm, czr=p.susp_vertical_damping_rear_nspm,
-        kx=p.susp_longitudinal_stiffness_npm, cx=p.susp_longitudinal_damping_nspm,
-        kt=kt, ct=p.tyre_vertical_damping_per_tyre_nspm * p.tyres_per_axle,
-        fs0f=fs0f, fs0r=fs0r,
-        dt0f=(fs0f + p.unsprung_mass_front_kg * g) / kt, dt0r=(fs0r + p.unsprung_mass_rear_kg * g) / kt,
-        n_tyre=float(p.tyres_per_axle), sigma=p.relaxation_length_m, c_low=p.low_speed_damping_nspm,
-        v_low=p.low_speed_threshold_mps, f_r=p.rolling_resistance_coeff,
+        m_s=m_s,
+        i_y=p.pitch_inertia_kgm2,
+        m_uf=p.unsprung_mass_front_kg,
+        m_ur=p.unsprung_mass_rear_kg,
+        i_wf=p.spin_inertia_front_kgm2,
+        i_wr=p.spin_inertia_rear_kgm2,
+        r_w=p.wheel_radius_m,
+        a_s=a_s,
+        b_s=b_s,
+        h_att=p.sprung_cg_height_m - p.wheel_radius_m,
+        kzf=p.susp_vertical_stiffness_front_npm,
+        czf=p.susp_vertical_damping_front_nspm,
+        kzr=p.susp_vertical_stiffness_rear_npm,
+        czr=p.susp_vertical_damping_rear_nspm,
+        kx=p.susp_longitudinal_stiffness_npm,
+        cx=p.susp_longitudinal_damping_nspm,
+        kt=kt,
+        ct=p.tyre_vertical_damping_per_tyre_nspm * p.tyres_per_axle,
+        fs0f=fs0f,
+        fs0r=fs0r,
+        dt0f=(fs0f + p.unsprung_mass_front_kg * g) / kt,
+        dt0r=(fs0r + p.unsprung_mass_rear_kg * g) / kt,
+        n_tyre=float(p.tyres_per_axle),
+        sigma=p.relaxation_length_m,
+        c_low=p.low_speed_damping_nspm,
+        v_low=p.low_speed_threshold_mps,
+        f_r=p.rolling_resistance_coeff,
         cda=0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2,
-        drive_f=p.front_drive_share, brake_f=p.front_brake_share, g=g,
-        fz0=t.fz0_n, pcx1=t.pcx1, pdx1=t.pdx1, pdx2=t.pdx2, pex1=t.pex1, pex2=t.pex2, pex3=t.pex3,
-        pex4=t.pex4, pkx1=t.pkx1, pkx2=t.pkx2, pkx3=t.pkx3, phx1=t.phx1, phx2=t.phx2,
-        pvx1=t.pvx1, pvx2=t.pvx2, lam_mu=t.friction_scale,
-        abs_on=1.0 if sc.brakes else 0.0, tcs_on=1.0 if sc.traction else 0.0,
-        sc_dump=sc.dump_slip, sc_reapply=sc.reapply_slip, sc_v_floor=sc.speed_floor_mps,
-        sc_dump_rate=sc.dump_rate_per_s, sc_reapply_rate=sc.reapply_rate_per_s,
+        drive_f=p.front_drive_share,
+        brake_f=p.front_brake_share,
+        g=g,
+        fz0=t.fz0_n,
+        pcx1=t.pcx1,
+        pdx1=t.pdx1,
+        pdx2=t.pdx2,
+        pex1=t.pex1,
+        pex2=t.pex2,
+        pex3=t.pex3,
+        pex4=t.pex4,
+        pkx1=t.pkx1,
+        pkx2=t.pkx2,
+        pkx3=t.pkx3,
+        phx1=t.phx1,
+        phx2=t.phx2,
+        pvx1=t.pvx1,
+        pvx2=t.pvx2,
+        lam_mu=t.friction_scale,
+        abs_on=1.0 if sc.brakes else 0.0,
+        tcs_on=1.0 if sc.traction else 0.0,
+        sc_dump=sc.dump_slip,
+        sc_reapply=sc.reapply_slip,
+        sc_v_floor=sc.speed_floor_mps,
+        sc_dump_rate=sc.dump_rate_per_s,
+        sc_reapply_rate=sc.reapply_rate_per_s,
     )
     return np.array([values[n] for n in _PARAM_NAMES], dtype=np.float64)
 
@@ -212,9 +402,12 @@ def road_lookup(table, inv_dx, x):
     f = s - j
     z0 = table[j, T_Z]
     z1 = table[j + 1, T_Z]
-    return (z0 + f * (z1 - z0), (z1 - z0) * inv_dx,
-            table[j, T_SIN] + f * (table[j + 1, T_SIN] - table[j, T_SIN]),
-            table[j, T_COS] + f * (table[j + 1, T_COS] - table[j, T_COS]))
+    return (
+        z0 + f * (z1 - z0),
+        (z1 - z0) * inv_dx,
+        table[j, T_SIN] + f * (table[j + 1, T_SIN] - table[j, T_SIN]),
+        table[j, T_COS] + f * (table[j + 1, T_COS] - table[j, T_COS]),
+    )
 
 
 @njit(cache=True, inline="always")
@@ -245,24 +438,83 @@ LANES = 4
 # (index J as a float, the values at its start and their increments to its end), refreshed
 # only when the wheel moves onto another segment: every substep then interpolates in SIMD code
 # and the gather from the road table (a scalar loop) runs about once per grid spacing.
-(W_GRIDF, W_GRIDR, W_SEGF, W_SEGR, W_Z0F, W_Z0R, W_DZF, W_DZR, W_SLF, W_SLR,
- W_SG0F, W_SG0R, W_DSGF, W_DSGR, W_CG0F, W_CG0R, W_DCGF, W_DCGR, W_SGF, W_SGR, W_CGF, W_CGR,
- # forces and accelerations, kept for the next stage, the records and the health checks
- W_FSZF, W_FSZR, W_FSXF, W_FSXR, W_FTZF, W_FTZR, W_MOMENT, W_KAPF, W_KAPR, W_FXF, W_FXR,
- W_SZF, W_SZR, W_AX, W_AZ, W_ALPHA, W_TBAPP,
- # a packed tail's four tyres in one vector each, front tyres in the lower half of the lanes,
- # rear tyres in the upper half (see the module docstring): slip, load, force
- W_KAPP, W_FZP, W_FXP) = range(42)
+(
+    W_GRIDF,
+    W_GRIDR,
+    W_SEGF,
+    W_SEGR,
+    W_Z0F,
+    W_Z0R,
+    W_DZF,
+    W_DZR,
+    W_SLF,
+    W_SLR,
+    W_SG0F,
+    W_SG0R,
+    W_DSGF,
+    W_DSGR,
+    W_CG0F,
+    W_CG0R,
+    W_DCGF,
+    W_DCGR,
+    W_SGF,
+    W_SGR,
+    W_CGF,
+    W_CGR,
+    # forces and accelerations, kept for the next stage, the records and the health checks
+    W_FSZF,
+    W_FSZR,
+    W_FSXF,
+    W_FSXR,
+    W_FTZF,
+    W_FTZR,
+    W_MOMENT,
+    W_KAPF,
+    W_KAPR,
+    W_FXF,
+    W_FXR,
+    W_SZF,
+    W_SZR,
+    W_AX,
+    W_AZ,
+    W_ALPHA,
+    W_TBAPP,
+    # a packed tail's four tyres in one vector each, front tyres in the lower half of the lanes,
+    # rear tyres in the upper half (see the module docstring): slip, load, force
+    W_KAPP,
+    W_FZP,
+    W_FXP,
+) = range(42)
 N_WORK = 42
 
 # Derived per-car constants of one call. The step and the step-to-inertia ratios are zero for a
 # car of a failed platoon (see _set_active).
-(C_INV_MS, C_INV_IY, C_INV_MUF, C_INV_MUR, C_GRADE_F, C_GRADE_R, C_INV_SIGMA,
- C_INV_VLOW, C_INV_DX, C_ROLL, C_TDF, C_TDR, C_TBF, C_TBR, C_H_IWF, C_H_IWR, C_IWF_H, C_IWR_H,
- C_STEP,
- # the slip controller: the demand's direction (+1 drive, -1 brake, 0 none or its controller
- # switched off) and the factor's change per substep when it dumps and when it reapplies
- C_SC_DIR, C_SC_H_DUMP, C_SC_H_REAPPLY) = range(22)
+(
+    C_INV_MS,
+    C_INV_IY,
+    C_INV_MUF,
+    C_INV_MUR,
+    C_GRADE_F,
+    C_GRADE_R,
+    C_INV_SIGMA,
+    C_INV_VLOW,
+    C_INV_DX,
+    C_ROLL,
+    C_TDF,
+    C_TDR,
+    C_TBF,
+    C_TBR,
+    C_H_IWF,
+    C_H_IWR,
+    C_IWF_H,
+    C_IWR_H,
+    C_STEP,
+    # the slip controller: the demand's direction (+1 drive, -1 brake, 0 none or its controller
+    # switched off) and the factor's change per substep when it dumps and when it reapplies
+    C_SC_DIR,
+    C_SC_H_DUMP,
+    C_SC_H_REAPPLY,
+) = range(22)
 #: then the Magic Formula's coefficients in the kernel form (tyre.MF_KERNEL_FIELDS) of each
 #: axle's tyres together, row by row
 C_MF = 22
@@ -286,8 +538,21 @@ def _lane(c):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FASTMATH)
-def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_nm,
-                         brake_torque_nm, n_substeps, dt, record_every, phase, records, status):
+def advance_car_platoons(
+    state,
+    params,
+    road,
+    road_dx,
+    road_index,
+    drive_torque_nm,
+    brake_torque_nm,
+    n_substeps,
+    dt,
+    record_every,
+    phase,
+    records,
+    status,
+):
     """Advance all cars of all platoons by ``n_substeps`` steps of ``dt`` seconds.
 
     ``phase`` is the number of substeps already run modulo ``record_every``; a record is
@@ -343,11 +608,24 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
         ws[cst + LANES * C_GRADE_R] = params[P_A_S, b, i] * inv_wb
         ws[cst + LANES * C_INV_SIGMA] = 1.0 / params[P_SIGMA, b, i]
         mf = mf_kernel_coefficients(
-            params[P_FZ0, b, i], params[P_PCX1, b, i], params[P_PDX1, b, i], params[P_PDX2, b, i],
-            params[P_PEX1, b, i], params[P_PEX2, b, i], params[P_PEX3, b, i], params[P_PEX4, b, i],
-            params[P_PKX1, b, i], params[P_PKX2, b, i], params[P_PKX3, b, i], params[P_PHX1, b, i],
-            params[P_PHX2, b, i], params[P_PVX1, b, i], params[P_PVX2, b, i], params[P_LAM_MU, b, i],
-            params[P_N_TYRE, b, i])
+            params[P_FZ0, b, i],
+            params[P_PCX1, b, i],
+            params[P_PDX1, b, i],
+            params[P_PDX2, b, i],
+            params[P_PEX1, b, i],
+            params[P_PEX2, b, i],
+            params[P_PEX3, b, i],
+            params[P_PEX4, b, i],
+            params[P_PKX1, b, i],
+            params[P_PKX2, b, i],
+            params[P_PKX3, b, i],
+            params[P_PHX1, b, i],
+            params[P_PHX2, b, i],
+            params[P_PVX1, b, i],
+            params[P_PVX2, b, i],
+            params[P_LAM_MU, b, i],
+            params[P_N_TYRE, b, i],
+        )
         for v in range(_N_MF):
             ws[cst + LANES * (C_MF + v)] = mf[v]
         ws[cst + LANES * C_INV_VLOW] = 1.0 / params[P_V_LOW, b, i]
@@ -362,8 +640,9 @@ def advance_car_platoons(state, params, road, road_dx, road_index, drive_torque_
         # the net demand's direction for forward motion picks the controller: traction control
         # for drive, anti-lock for brake; a controller switched off sees no direction
         net = td - tb
-        ws[cst + LANES * C_SC_DIR] = (params[P_TCS_ON, b, i] if net > 0.0
-                                      else (-params[P_ABS_ON, b, i] if net < 0.0 else 0.0))
+        ws[cst + LANES * C_SC_DIR] = (
+            params[P_TCS_ON, b, i] if net > 0.0 else (-params[P_ABS_ON, b, i] if net < 0.0 else 0.0)
+        )
     for c in range(n_lane):
         _set_active(ws, c, status[lane_car[c] // n_car] == STATUS_OK, dt)
         # cache every wheel's road segment; the substeps refresh only those of wheels that moved
@@ -497,11 +776,17 @@ def _body_and_tyre_loads(ws, q, packed):
     ws[wk + L * W_SGR] = ws[wk + L * W_SG0R] + fr * ws[wk + L * W_DSGR]
     ws[wk + L * W_CGF] = ws[wk + L * W_CG0F] + ff * ws[wk + L * W_DCGF]
     ws[wk + L * W_CGR] = ws[wk + L * W_CG0R] + fr * ws[wk + L * W_DCGR]
-    a_s = ws[par + L * P_A_S]; b_s = ws[par + L * P_B_S]; h_att = ws[par + L * P_H_ATT]
-    z = ws[q + L * S_Z]; om = ws[q + L * S_PITCH_RATE]
-    zwf = ws[q + L * S_ZWF]; zwr = ws[q + L * S_ZWR]
-    vxwf = ws[q + L * S_VXWF]; vxwr = ws[q + L * S_VXWR]
-    vzwf = ws[q + L * S_VZWF]; vzwr = ws[q + L * S_VZWR]
+    a_s = ws[par + L * P_A_S]
+    b_s = ws[par + L * P_B_S]
+    h_att = ws[par + L * P_H_ATT]
+    z = ws[q + L * S_Z]
+    om = ws[q + L * S_PITCH_RATE]
+    zwf = ws[q + L * S_ZWF]
+    zwr = ws[q + L * S_ZWR]
+    vxwf = ws[q + L * S_VXWF]
+    vxwr = ws[q + L * S_VXWR]
+    vzwf = ws[q + L * S_VZWF]
+    vzwr = ws[q + L * S_VZWR]
     s_th, c_th = small_angle_sin_cos(ws[q + L * S_PITCH])
     # attachment points relative to the carbody CG: body frame (a_s, -h_att), (-b_s, -h_att)
     rxf = a_s * c_th - h_att * s_th
@@ -515,31 +800,43 @@ def _body_and_tyre_loads(ws, q, packed):
     vz = ws[q + L * S_VZ]
     fszf = ws[par + L * P_FS0F] - ws[par + L * P_KZF] * szf - ws[par + L * P_CZF] * (vz - rxf * om - vzwf)
     fszr = ws[par + L * P_FS0R] - ws[par + L * P_KZR] * szr - ws[par + L * P_CZR] * (vz - rxr * om - vzwr)
-    x = ws[q + L * S_X]; vx = ws[q + L * S_VX]
-    kx = ws[par + L * P_KX]; cx = ws[par + L * P_CX]
+    x = ws[q + L * S_X]
+    vx = ws[q + L * S_VX]
+    kx = ws[par + L * P_KX]
+    cx = ws[par + L * P_CX]
     fsxf = kx * (x + rxf - ws[q + L * S_XWF]) + cx * (vx + rzf * om - vxwf)
     fsxr = kx * (x + rxr - ws[q + L * S_XWR]) + cx * (vx + rzr * om - vxwr)
     # tyre vertical: unilateral spring-damper, force only in compression
     # (no load inside a conditional expression: a conditional load cannot be vectorised)
-    kt = ws[par + L * P_KT]; ct = ws[par + L * P_CT]
-    slf = ws[wk + L * W_SLF]; slr = ws[wk + L * W_SLR]
+    kt = ws[par + L * P_KT]
+    ct = ws[par + L * P_CT]
+    slf = ws[wk + L * W_SLF]
+    slr = ws[wk + L * W_SLR]
     compf = ws[par + L * P_DT0F] + zrf - zwf
     compr = ws[par + L * P_DT0R] + zrr - zwr
     ftzf = select_max(kt * compf + ct * (slf * vxwf - vzwf), 0.0) if compf > 0.0 else 0.0
     ftzr = select_max(kt * compr + ct * (slr * vxwr - vzwr), 0.0) if compr > 0.0 else 0.0
-    ws[wk + L * W_FSZF] = fszf; ws[wk + L * W_FSZR] = fszr; ws[wk + L * W_FSXF] = fsxf; ws[wk + L * W_FSXR] = fsxr
-    ws[wk + L * W_FTZF] = ftzf; ws[wk + L * W_FTZR] = ftzr
+    ws[wk + L * W_FSZF] = fszf
+    ws[wk + L * W_FSZR] = fszr
+    ws[wk + L * W_FSXF] = fsxf
+    ws[wk + L * W_FSXR] = fsxr
+    ws[wk + L * W_FTZF] = ftzf
+    ws[wk + L * W_FTZR] = ftzr
     ws[wk + L * W_MOMENT] = -rzf * fsxf - rxf * fszf - rzr * fsxr - rxr * fszr
-    ws[wk + L * W_SZF] = szf; ws[wk + L * W_SZR] = szr
+    ws[wk + L * W_SZF] = szf
+    ws[wk + L * W_SZR] = szr
     inv_sigma = ws[cst + L * C_INV_SIGMA]
     kapf = ws[q + L * S_DEFL_F] * inv_sigma
     kapr = ws[q + L * S_DEFL_R] * inv_sigma
     if packed:
         half = L // 2
-        ws[wk + L * W_KAPP] = kapf; ws[wk + L * W_KAPP + half] = kapr
-        ws[wk + L * W_FZP] = ftzf; ws[wk + L * W_FZP + half] = ftzr
+        ws[wk + L * W_KAPP] = kapf
+        ws[wk + L * W_KAPP + half] = kapr
+        ws[wk + L * W_FZP] = ftzf
+        ws[wk + L * W_FZP + half] = ftzr
     else:
-        ws[wk + L * W_KAPF] = kapf; ws[wk + L * W_KAPR] = kapr
+        ws[wk + L * W_KAPF] = kapf
+        ws[wk + L * W_KAPR] = kapr
 
 
 @njit(cache=True, inline="always")
@@ -548,9 +845,27 @@ def _tyre_coefficients(ws, q):
     spelled out, because numba builds a tuple only from a fixed number of elements)."""
     k = q + LANES * (_ROW_CONST + C_MF)
     L = LANES
-    return (ws[k], ws[k + L], ws[k + 2 * L], ws[k + 3 * L], ws[k + 4 * L], ws[k + 5 * L], ws[k + 6 * L],
-            ws[k + 7 * L], ws[k + 8 * L], ws[k + 9 * L], ws[k + 10 * L], ws[k + 11 * L], ws[k + 12 * L],
-            ws[k + 13 * L], ws[k + 14 * L], ws[k + 15 * L], ws[k + 16 * L], ws[k + 17 * L], ws[k + 18 * L])
+    return (
+        ws[k],
+        ws[k + L],
+        ws[k + 2 * L],
+        ws[k + 3 * L],
+        ws[k + 4 * L],
+        ws[k + 5 * L],
+        ws[k + 6 * L],
+        ws[k + 7 * L],
+        ws[k + 8 * L],
+        ws[k + 9 * L],
+        ws[k + 10 * L],
+        ws[k + 11 * L],
+        ws[k + 12 * L],
+        ws[k + 13 * L],
+        ws[k + 14 * L],
+        ws[k + 15 * L],
+        ws[k + 16 * L],
+        ws[k + 17 * L],
+        ws[k + 18 * L],
+    )
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=_FASTMATH)
@@ -559,8 +874,9 @@ def _tyre_forces(ws, q):
     L = LANES
     wk = q + L * _ROW_WORK
     # axle loads in, axle forces out (the coefficients are the axle's, see mf_kernel_coefficients)
-    fxf, fxr = magic_formula_fx_pair(ws[wk + L * W_KAPF], ws[wk + L * W_FTZF], ws[wk + L * W_KAPR],
-                                     ws[wk + L * W_FTZR], _tyre_coefficients(ws, q))
+    fxf, fxr = magic_formula_fx_pair(
+        ws[wk + L * W_KAPF], ws[wk + L * W_FTZF], ws[wk + L * W_KAPR], ws[wk + L * W_FTZR], _tyre_coefficients(ws, q)
+    )
     ws[wk + L * W_FXF] = fxf
     ws[wk + L * W_FXR] = fxr
 
@@ -575,8 +891,15 @@ def _tyre_forces_with_packed_next(ws, q):
     wk = q + L * _ROW_WORK
     wn = qn + L * _ROW_WORK
     fxf, fxr, fx_packed = magic_formula_fx_triple(
-        ws[wk + L * W_KAPF], ws[wk + L * W_FTZF], ws[wk + L * W_KAPR], ws[wk + L * W_FTZR],
-        _tyre_coefficients(ws, q), ws[wn + L * W_KAPP], ws[wn + L * W_FZP], _tyre_coefficients(ws, qn))
+        ws[wk + L * W_KAPF],
+        ws[wk + L * W_FTZF],
+        ws[wk + L * W_KAPR],
+        ws[wk + L * W_FTZR],
+        _tyre_coefficients(ws, q),
+        ws[wn + L * W_KAPP],
+        ws[wn + L * W_FZP],
+        _tyre_coefficients(ws, qn),
+    )
     ws[wk + L * W_FXF] = fxf
     ws[wk + L * W_FXR] = fxr
     ws[wn + L * W_FXP] = fx_packed
@@ -595,11 +918,15 @@ def _spin_and_integrate(ws, q, n_points, packed):
     fx_at_f = wk + L * W_FXP if packed else wk + L * W_FXF
     fx_at_r = wk + L * W_FXP + L // 2 if packed else wk + L * W_FXR
     r_w = ws[par + L * P_R_W]
-    vxwf = ws[q + L * S_VXWF]; vxwr = ws[q + L * S_VXWR]
-    wf = ws[q + L * S_OMEGA_F]; wr = ws[q + L * S_OMEGA_R]
-    ftzf = ws[wk + L * W_FTZF]; ftzr = ws[wk + L * W_FTZR]
+    vxwf = ws[q + L * S_VXWF]
+    vxwr = ws[q + L * S_VXWR]
+    wf = ws[q + L * S_OMEGA_F]
+    wr = ws[q + L * S_OMEGA_R]
+    ftzf = ws[wk + L * W_FTZF]
+    ftzr = ws[wk + L * W_FTZR]
     # low-speed contact damping on the slip speed (Pacejka's low-speed correction)
-    c_low = ws[par + L * P_C_LOW]; inv_vlow = ws[cst + L * C_INV_VLOW]
+    c_low = ws[par + L * P_C_LOW]
+    inv_vlow = ws[cst + L * C_INV_VLOW]
     qf = vxwf * inv_vlow
     qr = vxwr * inv_vlow
     gf = select_max(1.0 - qf * qf, 0.0)
@@ -609,16 +936,41 @@ def _spin_and_integrate(ws, q, n_points, packed):
     # the slip controllers: each axle's factor for this substep from its wheel's slip speed
     # against the axle's speed as the last substep left them (dump, hold or reapply); it scales
     # the axle's demanded torques
-    sc_dir = ws[cst + L * C_SC_DIR]; sc_dump = ws[par + L * P_SC_DUMP]; sc_reapply = ws[par + L * P_SC_REAPPLY]
-    sc_floor = ws[par + L * P_SC_V_FLOOR]; sc_h_dump = ws[cst + L * C_SC_H_DUMP]; sc_h_reapply = ws[cst + L * C_SC_H_REAPPLY]
-    lam_f = slip_control_factor(ws[q + L * S_SLIP_CONTROL_F], wf * r_w - vxwf, vxwf, sc_dir, sc_dump, sc_reapply,
-                                sc_floor, sc_h_dump, sc_h_reapply)
-    lam_r = slip_control_factor(ws[q + L * S_SLIP_CONTROL_R], wr * r_w - vxwr, vxwr, sc_dir, sc_dump, sc_reapply,
-                                sc_floor, sc_h_dump, sc_h_reapply)
-    ws[q + L * S_SLIP_CONTROL_F] = lam_f; ws[q + L * S_SLIP_CONTROL_R] = lam_r
+    sc_dir = ws[cst + L * C_SC_DIR]
+    sc_dump = ws[par + L * P_SC_DUMP]
+    sc_reapply = ws[par + L * P_SC_REAPPLY]
+    sc_floor = ws[par + L * P_SC_V_FLOOR]
+    sc_h_dump = ws[cst + L * C_SC_H_DUMP]
+    sc_h_reapply = ws[cst + L * C_SC_H_REAPPLY]
+    lam_f = slip_control_factor(
+        ws[q + L * S_SLIP_CONTROL_F],
+        wf * r_w - vxwf,
+        vxwf,
+        sc_dir,
+        sc_dump,
+        sc_reapply,
+        sc_floor,
+        sc_h_dump,
+        sc_h_reapply,
+    )
+    lam_r = slip_control_factor(
+        ws[q + L * S_SLIP_CONTROL_R],
+        wr * r_w - vxwr,
+        vxwr,
+        sc_dir,
+        sc_dump,
+        sc_reapply,
+        sc_floor,
+        sc_h_dump,
+        sc_h_reapply,
+    )
+    ws[q + L * S_SLIP_CONTROL_F] = lam_f
+    ws[q + L * S_SLIP_CONTROL_R] = lam_r
     # wheel spin: drive torque explicit; brake and rolling resistance as implicit Coulomb torques
-    t_df = lam_f * ws[cst + L * C_TDF]; t_dr = lam_r * ws[cst + L * C_TDR]
-    t_bf = lam_f * ws[cst + L * C_TBF]; t_br = lam_r * ws[cst + L * C_TBR]
+    t_df = lam_f * ws[cst + L * C_TDF]
+    t_dr = lam_r * ws[cst + L * C_TDR]
+    t_bf = lam_f * ws[cst + L * C_TBF]
+    t_br = lam_r * ws[cst + L * C_TBR]
     roll = ws[cst + L * C_ROLL]
     rrf = roll * ftzf
     rrr = roll * ftzr
@@ -631,12 +983,21 @@ def _spin_and_integrate(ws, q, n_points, packed):
     tb_app = tcf * brake_share_f + tcr * brake_share_r
     # grade at the carbody CG, interpolated between the axles
     g = ws[par + L * P_G]
-    sgf = ws[wk + L * W_SGF]; sgr = ws[wk + L * W_SGR]; cgf = ws[wk + L * W_CGF]; cgr = ws[wk + L * W_CGR]
-    grade_f = ws[cst + L * C_GRADE_F]; grade_r = ws[cst + L * C_GRADE_R]
+    sgf = ws[wk + L * W_SGF]
+    sgr = ws[wk + L * W_SGR]
+    cgf = ws[wk + L * W_CGF]
+    cgr = ws[wk + L * W_CGR]
+    grade_f = ws[cst + L * C_GRADE_F]
+    grade_r = ws[cst + L * C_GRADE_R]
     sgc = sgf * grade_f + sgr * grade_r
     cgc = cgf * grade_f + cgr * grade_r
-    fsxf = ws[wk + L * W_FSXF]; fsxr = ws[wk + L * W_FSXR]; fszf = ws[wk + L * W_FSZF]; fszr = ws[wk + L * W_FSZR]
-    inv_ms = ws[cst + L * C_INV_MS]; inv_muf = ws[cst + L * C_INV_MUF]; inv_mur = ws[cst + L * C_INV_MUR]
+    fsxf = ws[wk + L * W_FSXF]
+    fsxr = ws[wk + L * W_FSXR]
+    fszf = ws[wk + L * W_FSZF]
+    fszr = ws[wk + L * W_FSZR]
+    inv_ms = ws[cst + L * C_INV_MS]
+    inv_muf = ws[cst + L * C_INV_MUF]
+    inv_mur = ws[cst + L * C_INV_MUR]
     vx = ws[q + L * S_VX]
     ax = (-fsxf - fsxr - ws[par + L * P_CDA] * vx * abs(vx)) * inv_ms - g * sgc
     az = (fszf + fszr) * inv_ms - g * cgc
@@ -655,19 +1016,33 @@ def _spin_and_integrate(ws, q, n_points, packed):
     vzwf = ws[q + L * S_VZWF] + hj * azwf
     vxwr += hj * axwr
     vzwr = ws[q + L * S_VZWR] + hj * azwr
-    ws[q + L * S_VX] = vx; ws[q + L * S_VZ] = vz; ws[q + L * S_PITCH_RATE] = om
-    ws[q + L * S_VXWF] = vxwf; ws[q + L * S_VZWF] = vzwf; ws[q + L * S_VXWR] = vxwr; ws[q + L * S_VZWR] = vzwr
-    ws[q + L * S_OMEGA_F] = wf_new; ws[q + L * S_OMEGA_R] = wr_new
-    ws[q + L * S_X] += hj * vx; ws[q + L * S_Z] += hj * vz; ws[q + L * S_PITCH] += hj * om
-    ws[q + L * S_XWF] += hj * vxwf; ws[q + L * S_ZWF] += hj * vzwf
-    ws[q + L * S_XWR] += hj * vxwr; ws[q + L * S_ZWR] += hj * vzwr
+    ws[q + L * S_VX] = vx
+    ws[q + L * S_VZ] = vz
+    ws[q + L * S_PITCH_RATE] = om
+    ws[q + L * S_VXWF] = vxwf
+    ws[q + L * S_VZWF] = vzwf
+    ws[q + L * S_VXWR] = vxwr
+    ws[q + L * S_VZWR] = vzwr
+    ws[q + L * S_OMEGA_F] = wf_new
+    ws[q + L * S_OMEGA_R] = wr_new
+    ws[q + L * S_X] += hj * vx
+    ws[q + L * S_Z] += hj * vz
+    ws[q + L * S_PITCH] += hj * om
+    ws[q + L * S_XWF] += hj * vxwf
+    ws[q + L * S_ZWF] += hj * vzwf
+    ws[q + L * S_XWR] += hj * vxwr
+    ws[q + L * S_ZWR] += hj * vzwr
     # tyre deflection relaxation, decay term implicit
     inv_sigma = ws[cst + L * C_INV_SIGMA]
     ws[q + L * S_DEFL_F] = (ws[q + L * S_DEFL_F] + hj * (wf_new * r_w - vxwf)) / (1.0 + hj * abs(vxwf) * inv_sigma)
     ws[q + L * S_DEFL_R] = (ws[q + L * S_DEFL_R] + hj * (wr_new * r_w - vxwr)) / (1.0 + hj * abs(vxwr) * inv_sigma)
     # kept for the records
-    ws[fx_at_f] = fxf; ws[fx_at_r] = fxr
-    ws[wk + L * W_AX] = ax; ws[wk + L * W_AZ] = az; ws[wk + L * W_ALPHA] = alpha; ws[wk + L * W_TBAPP] = tb_app
+    ws[fx_at_f] = fxf
+    ws[fx_at_r] = fxr
+    ws[wk + L * W_AX] = ax
+    ws[wk + L * W_AZ] = az
+    ws[wk + L * W_ALPHA] = alpha
+    ws[wk + L * W_TBAPP] = tb_app
     return _locate_on_road(ws, q, n_points)
 
 
@@ -706,21 +1081,34 @@ def _write_records(records, k_rec, ws, m, n_car, first_packed):
         cst = q + LANES * _ROW_CONST
         wk = q + LANES * _ROW_WORK
         R = records[b, i, k_rec]
-        R[R_X] = ws[q + LANES * S_X]; R[R_V] = ws[q + LANES * S_VX]
-        R[R_Z] = ws[q + LANES * S_Z]; R[R_PITCH] = ws[q + LANES * S_PITCH]
-        R[R_AX] = ws[wk + LANES * W_AX]; R[R_AZ] = ws[wk + LANES * W_AZ]; R[R_PITCH_ACC] = ws[wk + LANES * W_ALPHA]
+        R[R_X] = ws[q + LANES * S_X]
+        R[R_V] = ws[q + LANES * S_VX]
+        R[R_Z] = ws[q + LANES * S_Z]
+        R[R_PITCH] = ws[q + LANES * S_PITCH]
+        R[R_AX] = ws[wk + LANES * W_AX]
+        R[R_AZ] = ws[wk + LANES * W_AZ]
+        R[R_PITCH_ACC] = ws[wk + LANES * W_ALPHA]
         if c < first_packed:
-            R[R_FX_F] = ws[wk + LANES * W_FXF]; R[R_FX_R] = ws[wk + LANES * W_FXR]
+            R[R_FX_F] = ws[wk + LANES * W_FXF]
+            R[R_FX_R] = ws[wk + LANES * W_FXR]
         else:
-            R[R_FX_F] = ws[wk + LANES * W_FXP]; R[R_FX_R] = ws[wk + LANES * W_FXP + LANES // 2]
-        R[R_FZ_F] = ws[wk + LANES * W_FTZF]; R[R_FZ_R] = ws[wk + LANES * W_FTZR]
-        R[R_FSZ_F] = ws[wk + LANES * W_FSZF]; R[R_FSZ_R] = ws[wk + LANES * W_FSZR]
-        R[R_FSX_F] = ws[wk + LANES * W_FSXF]; R[R_FSX_R] = ws[wk + LANES * W_FSXR]
+            R[R_FX_F] = ws[wk + LANES * W_FXP]
+            R[R_FX_R] = ws[wk + LANES * W_FXP + LANES // 2]
+        R[R_FZ_F] = ws[wk + LANES * W_FTZF]
+        R[R_FZ_R] = ws[wk + LANES * W_FTZR]
+        R[R_FSZ_F] = ws[wk + LANES * W_FSZF]
+        R[R_FSZ_R] = ws[wk + LANES * W_FSZR]
+        R[R_FSX_F] = ws[wk + LANES * W_FSXF]
+        R[R_FSX_R] = ws[wk + LANES * W_FSXR]
         R[R_SLIP_F] = ws[q + LANES * S_DEFL_F] * ws[cst + LANES * C_INV_SIGMA]
         R[R_SLIP_R] = ws[q + LANES * S_DEFL_R] * ws[cst + LANES * C_INV_SIGMA]
-        R[R_OMEGA_F] = ws[q + LANES * S_OMEGA_F]; R[R_OMEGA_R] = ws[q + LANES * S_OMEGA_R]
+        R[R_OMEGA_F] = ws[q + LANES * S_OMEGA_F]
+        R[R_OMEGA_R] = ws[q + LANES * S_OMEGA_R]
         # the drive torque applied: the demand times the factors of the substep just run
-        R[R_DRIVE] = (ws[q + LANES * S_SLIP_CONTROL_F] * ws[cst + LANES * C_TDF]
-                      + ws[q + LANES * S_SLIP_CONTROL_R] * ws[cst + LANES * C_TDR])
+        R[R_DRIVE] = (
+            ws[q + LANES * S_SLIP_CONTROL_F] * ws[cst + LANES * C_TDF]
+            + ws[q + LANES * S_SLIP_CONTROL_R] * ws[cst + LANES * C_TDR]
+        )
         R[R_BRAKE] = ws[wk + LANES * W_TBAPP]
-        R[R_SLIP_CONTROL_F] = ws[q + LANES * S_SLIP_CONTROL_F]; R[R_SLIP_CONTROL_R] = ws[q + LANES * S_SLIP_CONTROL_R]
+        R[R_SLIP_CONTROL_F] = ws[q + LANES * S_SLIP_CONTROL_F]
+        R[R_SLIP_CONTROL_R] = ws[q + LANES * S_SLIP_CONTROL_R]

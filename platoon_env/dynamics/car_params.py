@@ -6,6 +6,7 @@ a field's comment names its source where it has one of its own.
 The 2D model lumps the two tyres of an axle into one "wheel": stiffnesses, dampings and spin
 inertias are **per axle** unless the name says ``per_tyre``.
 """
+
 from __future__ import annotations
 
 import math
@@ -15,7 +16,7 @@ import numpy as np
 
 from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
 from .slip_control import SlipControlParams
-from .tyre import SURFACES, SIMPLE_SURFACE_BCDE, MagicFormulaParams, slip_stiffness_n
+from .tyre import SIMPLE_SURFACE_BCDE, SURFACES, MagicFormulaParams, slip_stiffness_n
 
 #: the paper's integration step for cars [s] (the simulation driver's default)
 CAR_PAPER_STEP_S = 1e-4
@@ -92,41 +93,66 @@ class CarParams:
         o = type(self).__name__
         check_range(o, "mass_kg", self.mass_kg, 300.0, 40000.0, unit="kg")
         check_range(o, "wheelbase_m", self.wheelbase_m, 1.0, 8.0, unit="m")
-        check_range(o, "cg_to_front_axle_m", self.cg_to_front_axle_m, 0.05 * self.wheelbase_m,
-                    0.95 * self.wheelbase_m, unit="m")
+        check_range(
+            o, "cg_to_front_axle_m", self.cg_to_front_axle_m, 0.05 * self.wheelbase_m, 0.95 * self.wheelbase_m, unit="m"
+        )
         check_range(o, "cg_height_m", self.cg_height_m, self.wheel_radius_m, 2.5, lo_open=True, unit="m")
-        for name in ("unsprung_mass_front_kg", "unsprung_mass_rear_kg", "pitch_inertia_kgm2",
-                     "spin_inertia_front_kgm2", "spin_inertia_rear_kgm2",
-                     "susp_vertical_stiffness_front_npm", "susp_vertical_stiffness_rear_npm",
-                     "susp_longitudinal_stiffness_npm", "tyre_vertical_stiffness_per_tyre_npm",
-                     "relaxation_length_m", "low_speed_threshold_mps", "frontal_area_m2",
-                     "air_density_kgpm3", "gravity_mps2", "max_drive_force_n", "max_drive_power_w",
-                     "max_friction_brake_force_n"):
+        for name in (
+            "unsprung_mass_front_kg",
+            "unsprung_mass_rear_kg",
+            "pitch_inertia_kgm2",
+            "spin_inertia_front_kgm2",
+            "spin_inertia_rear_kgm2",
+            "susp_vertical_stiffness_front_npm",
+            "susp_vertical_stiffness_rear_npm",
+            "susp_longitudinal_stiffness_npm",
+            "tyre_vertical_stiffness_per_tyre_npm",
+            "relaxation_length_m",
+            "low_speed_threshold_mps",
+            "frontal_area_m2",
+            "air_density_kgpm3",
+            "gravity_mps2",
+            "max_drive_force_n",
+            "max_drive_power_w",
+            "max_friction_brake_force_n",
+        ):
             check_positive(o, name, getattr(self, name))
-        for name in ("susp_vertical_damping_front_nspm", "susp_vertical_damping_rear_nspm",
-                     "susp_longitudinal_damping_nspm", "tyre_vertical_damping_per_tyre_nspm",
-                     "low_speed_damping_nspm", "drag_coefficient", "max_regen_brake_force_n",
-                     "max_regen_brake_power_w"):
+        for name in (
+            "susp_vertical_damping_front_nspm",
+            "susp_vertical_damping_rear_nspm",
+            "susp_longitudinal_damping_nspm",
+            "tyre_vertical_damping_per_tyre_nspm",
+            "low_speed_damping_nspm",
+            "drag_coefficient",
+            "max_regen_brake_force_n",
+            "max_regen_brake_power_w",
+        ):
             check_nonnegative(o, name, getattr(self, name))
         check_range(o, "wheel_radius_m", self.wheel_radius_m, 0.15, 0.8, unit="m")
         check_range(o, "rolling_resistance_coeff", self.rolling_resistance_coeff, 0.0, 0.1)
         check_range(o, "front_drive_share", self.front_drive_share, 0.0, 1.0)
         check_range(o, "front_brake_share", self.front_brake_share, 0.0, 1.0)
         if not isinstance(self.tyres_per_axle, int) or self.tyres_per_axle not in (1, 2, 4):
-            raise ParameterError(f"{o}.tyres_per_axle = {self.tyres_per_axle!r} is not one of the allowed values (1, 2, 4)")
+            raise ParameterError(
+                f"{o}.tyres_per_axle = {self.tyres_per_axle!r} is not one of the allowed values (1, 2, 4)"
+            )
         if not isinstance(self.slip_control, SlipControlParams):
-            raise ParameterError(f"{o}.slip_control must be a SlipControlParams, got {type(self.slip_control).__name__}")
+            raise ParameterError(
+                f"{o}.slip_control must be a SlipControlParams, got {type(self.slip_control).__name__}"
+            )
         if not isinstance(self.tyre, MagicFormulaParams):
             raise ParameterError(f"{o}.tyre must be a MagicFormulaParams, got {type(self.tyre).__name__}")
         unsprung = self.unsprung_mass_front_kg + self.unsprung_mass_rear_kg
         if unsprung >= 0.5 * self.mass_kg:
             raise ParameterError(
                 f"{o}.unsprung_mass_front_kg + unsprung_mass_rear_kg = {unsprung:.6g} kg must be "
-                f"below half of mass_kg = {self.mass_kg:.6g} kg")
+                f"below half of mass_kg = {self.mass_kg:.6g} kg"
+            )
         if self.sprung_cg_to_front_axle_m <= 0.0 or self.sprung_cg_to_front_axle_m >= self.wheelbase_m:
             raise ParameterError(
                 f"{o}.cg_to_front_axle_m = {self.cg_to_front_axle_m:.6g} m puts the carbody CG at "
-                f"{self.sprung_cg_to_front_axle_m:.6g} m, outside the wheelbase (0, {self.wheelbase_m:.6g}) m")
+                f"{self.sprung_cg_to_front_axle_m:.6g} m, outside the wheelbase (0, {self.wheelbase_m:.6g}) m"
+            )
 
     # ---- derived quantities (the kernel parameter vector is built from these) ----
     @property
@@ -140,7 +166,9 @@ class CarParams:
     @property
     def sprung_cg_to_front_axle_m(self) -> float:
         """Carbody CG behind the front axle, so that the whole car's CG is at cg_to_front_axle_m."""
-        return (self.mass_kg * self.cg_to_front_axle_m - self.unsprung_mass_rear_kg * self.wheelbase_m) / self.sprung_mass_kg
+        return (
+            self.mass_kg * self.cg_to_front_axle_m - self.unsprung_mass_rear_kg * self.wheelbase_m
+        ) / self.sprung_mass_kg
 
     @property
     def sprung_cg_height_m(self) -> float:
@@ -188,12 +216,15 @@ class CarParams:
         """Largest brake force at the road [N] (magnitude): friction brake plus the regenerative
         brake within its force and power envelope at ``speed_mps`` (vectorised)."""
         v = np.maximum(np.abs(np.asarray(speed_mps, dtype=float)), 1e-3)
-        regen = np.minimum(self.max_regen_brake_force_n, self.max_regen_brake_power_w / v) \
-            if self.max_regen_brake_force_n > 0 else 0.0
+        regen = (
+            np.minimum(self.max_regen_brake_force_n, self.max_regen_brake_power_w / v)
+            if self.max_regen_brake_force_n > 0
+            else 0.0
+        )
         total = self.max_friction_brake_force_n + regen
         return float(total) if np.ndim(total) == 0 else total
 
-    def on_surface(self, friction: str) -> "CarParams":
+    def on_surface(self, friction: str) -> CarParams:
         """This car with its tyres on ``friction`` ("dry", "wet", "snow", "ice"): Pacejka's
         ``lambda_mu`` set to the surface's ratio of peak coefficients, as
         :meth:`.MagicFormulaParams.mf52` does."""
@@ -270,14 +301,32 @@ class CarParams:
         ct = self.tyre_vertical_damping_per_tyre_nspm * self.tyres_per_axle
         modes = []
         for axle, m_u, kz, cz, inertia, load in (
-            ("front", self.unsprung_mass_front_kg, self.susp_vertical_stiffness_front_npm,
-             self.susp_vertical_damping_front_nspm, self.spin_inertia_front_kgm2, self.static_axle_loads_n[0]),
-            ("rear", self.unsprung_mass_rear_kg, self.susp_vertical_stiffness_rear_npm,
-             self.susp_vertical_damping_rear_nspm, self.spin_inertia_rear_kgm2, self.static_axle_loads_n[1]),
+            (
+                "front",
+                self.unsprung_mass_front_kg,
+                self.susp_vertical_stiffness_front_npm,
+                self.susp_vertical_damping_front_nspm,
+                self.spin_inertia_front_kgm2,
+                self.static_axle_loads_n[0],
+            ),
+            (
+                "rear",
+                self.unsprung_mass_rear_kg,
+                self.susp_vertical_stiffness_rear_npm,
+                self.susp_vertical_damping_rear_nspm,
+                self.spin_inertia_rear_kgm2,
+                self.static_axle_loads_n[1],
+            ),
         ):
             modes.append((f"{axle} wheel vertical (tyre + suspension)", kt + kz, ct + cz, m_u))
-            modes.append((f"{axle} wheel longitudinal (suspension)", self.susp_longitudinal_stiffness_npm,
-                          self.susp_longitudinal_damping_nspm, m_u))
+            modes.append(
+                (
+                    f"{axle} wheel longitudinal (suspension)",
+                    self.susp_longitudinal_stiffness_npm,
+                    self.susp_longitudinal_damping_nspm,
+                    m_u,
+                )
+            )
             fz_tyre = 1.5 * load / self.tyres_per_axle
             carcass = self.tyres_per_axle * slip_stiffness_n(fz_tyre, self.tyre) / self.relaxation_length_m
             # wheel spin and wheel translation both load the carcass spring: reduced mass
@@ -298,4 +347,5 @@ class CarParams:
         if not (0.0 < dt_s <= bound):
             raise ParameterError(
                 f"dt_s = {dt_s:.6g} s is outside the allowed range (0, {bound:.6g}] s: the "
-                f"{mode} mode of these CarParams limits the explicit step")
+                f"{mode} mode of these CarParams limits the explicit step"
+            )

@@ -5,10 +5,11 @@ road tables, validates every input once per call, and advances everything with o
 :func:`~platoon_env.dynamics.car_kernel.advance_car_platoons` per control period. Python runs
 once per call, never per substep.
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -113,8 +114,11 @@ class CarPlatoonDynamics(TablePoolMixin):
         p.check_step(self.dt_s)
         self.cars[b][i] = p
         self.params[:, b, i] = ck.car_param_vector(p)
-        self._mass_fraction[:, b, i] = (p.sprung_mass_kg / p.mass_kg, p.unsprung_mass_front_kg / p.mass_kg,
-                                        p.unsprung_mass_rear_kg / p.mass_kg)
+        self._mass_fraction[:, b, i] = (
+            p.sprung_mass_kg / p.mass_kg,
+            p.unsprung_mass_front_kg / p.mass_kg,
+            p.unsprung_mass_rear_kg / p.mass_kg,
+        )
 
     # ---- construction helpers ----
     def _car_grid(self, cars) -> list[list[CarParams]]:
@@ -125,13 +129,16 @@ class CarPlatoonDynamics(TablePoolMixin):
         cars = list(cars)
         if all(isinstance(c, CarParams) for c in cars):
             if len(cars) != self.n_cars:
-                raise ParameterError(f"CarPlatoonDynamics.cars has {len(cars)} entries; expected n_cars = {self.n_cars}")
+                raise ParameterError(
+                    f"CarPlatoonDynamics.cars has {len(cars)} entries; expected n_cars = {self.n_cars}"
+                )
             return [list(cars) for _ in range(self.n_platoons)]
         grid = [list(row) for row in cars]
         if len(grid) != self.n_platoons or any(len(r) != self.n_cars for r in grid):
             raise ParameterError(
                 f"CarPlatoonDynamics.cars must be a CarParams, {self.n_cars} of them, or "
-                f"{self.n_platoons} x {self.n_cars} of them")
+                f"{self.n_platoons} x {self.n_cars} of them"
+            )
         for row in grid:
             for c in row:
                 if not isinstance(c, CarParams):
@@ -146,13 +153,15 @@ class CarPlatoonDynamics(TablePoolMixin):
         routes = list(routes)
         if len(routes) != self.n_platoons or not all(isinstance(r, Route) for r in routes):
             raise ParameterError(
-                f"CarPlatoonDynamics.routes must be a Route or {self.n_platoons} Routes, got {len(routes)} items")
+                f"CarPlatoonDynamics.routes must be a Route or {self.n_platoons} Routes, got {len(routes)} items"
+            )
         return routes
 
     def set_irregularity_seeds(self, seeds: int | Sequence[int | None] | None) -> None:
         """(Re)build the road tables with new irregularity realisations (one seed per platoon)."""
         self.road, self.road_dx, self.road_index, self.samples = route_tables(
-            self.routes, seeds, self.road_grid_m, road_table)
+            self.routes, seeds, self.road_grid_m, road_table
+        )
 
     # ---- state ----
     def reset(self, x_m=None, v_mps=0.0, spacing_m: float = 12.0) -> None:
@@ -164,7 +173,9 @@ class CarPlatoonDynamics(TablePoolMixin):
         if x_m is None:
             rear = max(p.cg_to_rear_axle_m for row in self.cars for p in row)
             x_last = 5.0 + rear
-            x_m = x_last + spacing_m * (self.n_cars - 1 - np.arange(self.n_cars))[None, :] * np.ones((self.n_platoons, 1))
+            x_m = x_last + spacing_m * (self.n_cars - 1 - np.arange(self.n_cars))[None, :] * np.ones(
+                (self.n_platoons, 1)
+            )
         x_m = np.broadcast_to(np.asarray(x_m, dtype=float), (self.n_platoons, self.n_cars))
         v_mps = np.broadcast_to(np.asarray(v_mps, dtype=float), (self.n_platoons, self.n_cars))
         if not (np.all(np.isfinite(x_m)) and np.all(np.isfinite(v_mps))):
@@ -235,16 +246,34 @@ class CarPlatoonDynamics(TablePoolMixin):
         (B,) bool: only these platoons advance (the others are skipped inside the compiled
         call: their state does not change, their records repeat it).
         """
-        drive, brake = checked_inputs((self.n_platoons, self.n_cars), drive_torque_nm, "drive_torque_nm",
-                                      brake_torque_nm, "brake_torque_nm", "N m")
+        drive, brake = checked_inputs(
+            (self.n_platoons, self.n_cars),
+            drive_torque_nm,
+            "drive_torque_nm",
+            brake_torque_nm,
+            "brake_torque_nm",
+            "N m",
+        )
         n = whole_multiple("CarPlatoonDynamics.advance", "duration_s", duration_s, self.dt_s)
         phase = self._substeps % self.record_every
         n_rec = (phase + n) // self.record_every
         records = np.zeros((self.n_platoons, self.n_cars, n_rec, ck.N_REC))
         status, restore = masked_status(self.status, active)
-        written = ck.advance_car_platoons(self.state, self.params, self.road, self.road_dx, self.road_index,
-                                          drive, brake, n, self.dt_s, self.record_every, phase, records,
-                                          status)
+        written = ck.advance_car_platoons(
+            self.state,
+            self.params,
+            self.road,
+            self.road_dx,
+            self.road_index,
+            drive,
+            brake,
+            n,
+            self.dt_s,
+            self.record_every,
+            phase,
+            records,
+            status,
+        )
         restore(status)
         first = self._substeps // self.record_every + 1
         time_s = (first + np.arange(n_rec)) * self.record_every * self.dt_s

@@ -12,6 +12,7 @@ kernel's Taylor polynomials are exact to 3e-13 over the allowed pitch range). Th
 kernel and reference to agree within 1e-9 relative over 1,000 substeps; the benchmark reports
 the speed ratio. It is deliberately simple and slow.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,7 +33,9 @@ def _mf(kappa, fz, P, elementary, limit):
     dfz = (np.minimum(fz_pos, (1.0 + limit) * fz0) - fz0) / fz0
     mu = (P[ck.P_PDX1] + P[ck.P_PDX2] * dfz) * P[ck.P_LAM_MU]
     kx = kappa + P[ck.P_PHX1] + P[ck.P_PHX2] * dfz
-    e = np.minimum((P[ck.P_PEX1] + P[ck.P_PEX2] * dfz + P[ck.P_PEX3] * dfz**2) * (1.0 - P[ck.P_PEX4] * np.sign(kx)), 1.0)
+    e = np.minimum(
+        (P[ck.P_PEX1] + P[ck.P_PEX2] * dfz + P[ck.P_PEX3] * dfz**2) * (1.0 - P[ck.P_PEX4] * np.sign(kx)), 1.0
+    )
     b = (P[ck.P_PKX1] + P[ck.P_PKX2] * dfz) * exp(P[ck.P_PKX3] * dfz) / (P[ck.P_PCX1] * mu)
     bk = b * kx
     fx = mu * fz_pos * sin(P[ck.P_PCX1] * atan(bk - e * (bk - atan(bk))))
@@ -60,8 +63,19 @@ def _coulomb(omega, free_torque, coulomb_torque, inertia, h):
     return w_new, (w_free - w_new) * inertia / h
 
 
-def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm, brake_torque_nm,
-                      n_substeps, dt, record_every=1, elementary="polynomial"):
+def reference_advance(
+    state,
+    params,
+    road,
+    road_dx,
+    road_index,
+    drive_torque_nm,
+    brake_torque_nm,
+    n_substeps,
+    dt,
+    record_every=1,
+    elementary="polynomial",
+):
     """Advance ``state`` (N_STATE, B, N) in place; returns records (B, N, n_rec, N_REC).
 
     Same arguments and meaning as the compiled kernel (without health checks and phase);
@@ -76,7 +90,9 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
     P = params.reshape(params.shape[0], m)
     plat = np.repeat(np.arange(n_plat), n_car)
     tables = [road[road_index[b]] for b in range(n_plat)]
-    limit = np.array([load_dependence_limit(a, b, c) for a, b, c in zip(P[ck.P_PDX1], P[ck.P_PDX2], P[ck.P_PKX3], strict=True)])
+    limit = np.array(
+        [load_dependence_limit(a, b, c) for a, b, c in zip(P[ck.P_PDX1], P[ck.P_PDX2], P[ck.P_PKX3], strict=True)]
+    )
     dxs = road_dx[road_index[plat]]
     td = drive_torque_nm.reshape(m)
     tb = brake_torque_nm.reshape(m)
@@ -110,7 +126,10 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
         fs0 = np.stack([P[ck.P_FS0F], P[ck.P_FS0R]])
         fsz = fs0 - kz * stretch_z - cz * (vz - rx * om - vzw)
         fsx = P[ck.P_KX] * (x + rx - xw) + P[ck.P_CX] * (vx + rz * om - vxw)
-        zr = np.empty((2, m)); sl = np.empty((2, m)); sg = np.empty((2, m)); cg = np.empty((2, m))
+        zr = np.empty((2, m))
+        sl = np.empty((2, m))
+        sg = np.empty((2, m))
+        cg = np.empty((2, m))
         for j in range(m):
             for a in range(2):
                 zz, ss, sgg, cgg = _road(tables[plat[j]], dxs[j], np.array([xw[a, j]]))
@@ -129,8 +148,11 @@ def reference_advance(state, params, road, road_dx, road_index, drive_torque_nm,
         # slip control: this substep's factor from the slip at its start (dump / hold / reapply)
         excess = direction * (w * r_w - vxw)
         ref = np.maximum(np.abs(vxw), P[ck.P_SC_V_FLOOR])
-        change = np.where(excess > P[ck.P_SC_DUMP] * ref, -h * P[ck.P_SC_DUMP_RATE],
-                          np.where(excess < P[ck.P_SC_REAPPLY] * ref, h * P[ck.P_SC_REAPPLY_RATE], 0.0))
+        change = np.where(
+            excess > P[ck.P_SC_DUMP] * ref,
+            -h * P[ck.P_SC_DUMP_RATE],
+            np.where(excess < P[ck.P_SC_REAPPLY] * ref, h * P[ck.P_SC_REAPPLY_RATE], 0.0),
+        )
         lam = np.clip(np.stack([S[ck.S_SLIP_CONTROL_F], S[ck.S_SLIP_CONTROL_R]]) + change, 0.0, 1.0)
         S[ck.S_SLIP_CONTROL_F], S[ck.S_SLIP_CONTROL_R] = lam
         t_d = lam * t_d

@@ -68,6 +68,7 @@ Step-size bounds for the kernel: :func:`coupler_stiffness_bound` (max dF/dx) and
 :func:`coupler_damping_bound` (max dF/dv; the switch makes this large, c + 0.75 (1 - eta)
 F_t / v_t = 3.2e7 N s/m with the defaults).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -161,21 +162,47 @@ class DraftGearParams:
 
     def kernel_args(self) -> tuple:
         """``draft_gear_force(x, v, *params.kernel_args())``."""
-        return (float(self.slack_m), float(self.travel_m), float(self.initial_stiffness_npm),
-                float(self.hardening_npm3), float(self.unloading_ratio), float(self.switch_velocity_mps),
-                float(self.damping_nspm), float(self.lockup_stiffness_npm), float(self.damping_engagement_m))
+        return (
+            float(self.slack_m),
+            float(self.travel_m),
+            float(self.initial_stiffness_npm),
+            float(self.hardening_npm3),
+            float(self.unloading_ratio),
+            float(self.switch_velocity_mps),
+            float(self.damping_nspm),
+            float(self.lockup_stiffness_npm),
+            float(self.damping_engagement_m),
+        )
 
 
 #: Names of :meth:`DraftGearParams.kernel_args`, in order (``hardening_npm3`` is derived).
-DRAFT_GEAR_KERNEL_FIELDS = ("slack_m", "travel_m", "initial_stiffness_npm", "hardening_npm3",
-                            "unloading_ratio", "switch_velocity_mps", "damping_nspm",
-                            "lockup_stiffness_npm", "damping_engagement_m")
+DRAFT_GEAR_KERNEL_FIELDS = (
+    "slack_m",
+    "travel_m",
+    "initial_stiffness_npm",
+    "hardening_npm3",
+    "unloading_ratio",
+    "switch_velocity_mps",
+    "damping_nspm",
+    "lockup_stiffness_npm",
+    "damping_engagement_m",
+)
 
 
 @njit(cache=True, inline="always")
-def draft_gear_force(rel_disp_m, rel_vel_mps, slack_m, travel_m, initial_stiffness_npm, hardening_npm3,
-                     unloading_ratio, switch_velocity_mps, damping_nspm, lockup_stiffness_npm,
-                     damping_engagement_m):
+def draft_gear_force(
+    rel_disp_m,
+    rel_vel_mps,
+    slack_m,
+    travel_m,
+    initial_stiffness_npm,
+    hardening_npm3,
+    unloading_ratio,
+    switch_velocity_mps,
+    damping_nspm,
+    lockup_stiffness_npm,
+    damping_engagement_m,
+):
     """Coupler force F [N], positive in tension; +F on the REAR car, -F on the FRONT car.
 
     ``rel_disp_m`` = extension x [m] (positive = draft), ``rel_vel_mps`` = dx/dt [m/s]; then the
@@ -214,8 +241,10 @@ def coupler_stiffness_bound(params: DraftGearParams, rel_speed_mps: float = 0.0)
     engagement ramp adds c |v| / delta. Defaults: max(30.3e6, 80e6) = 8.0e7 N/m at v = 0.
     For an explicit integrator: omega_max = sqrt(bound / m_reduced), keep omega_max dt well below 2.
     """
-    elastic = max(params.initial_stiffness_npm + 3.0 * params.hardening_npm3 * params.effective_travel_m**2,
-                  params.lockup_stiffness_npm)
+    elastic = max(
+        params.initial_stiffness_npm + 3.0 * params.hardening_npm3 * params.effective_travel_m**2,
+        params.lockup_stiffness_npm,
+    )
     return elastic + params.damping_nspm * abs(rel_speed_mps) / params.damping_engagement_m
 
 
@@ -241,6 +270,11 @@ def hysteresis_energy_per_cycle_j(params: DraftGearParams, amplitude_m: float) -
 
 
 __all__ = [
-    "DraftGearParams", "DRAFT_GEAR_KERNEL_FIELDS", "draft_gear_force", "draft_gear_force_scalar",
-    "coupler_stiffness_bound", "coupler_damping_bound", "hysteresis_energy_per_cycle_j",
+    "DraftGearParams",
+    "DRAFT_GEAR_KERNEL_FIELDS",
+    "draft_gear_force",
+    "draft_gear_force_scalar",
+    "coupler_stiffness_bound",
+    "coupler_damping_bound",
+    "hysteresis_energy_per_cycle_j",
 ]

@@ -32,6 +32,7 @@ Domains: the Magic Formula argument ``C atan(.)`` stays within ``3 pi/2`` for ``
 ``exp`` is called with ``pKx3 * dfz`` and ``dfz`` is clamped (see :mod:`.tyre`); carbody and
 bogie pitch beyond 0.35 rad is flagged as a numerical failure by the kernels.
 """
+
 from __future__ import annotations
 
 import math
@@ -64,26 +65,44 @@ def select_max(a: float, b: float) -> float:
 #: atan(t)/t in relative error (Lawson-weighted least squares; max error 3e-13 rad absolute,
 #: 8e-13 relative, over the whole reduced range). Polach's creep law (:mod:`.polach`) uses it.
 ATAN_REDUCED_COEFFS = (
-    0.9999999999992911, -0.3333333327970349, 0.1999999331591743, -0.14285395771466974,
-    0.11103610801586249, -0.08993870715398718, 0.0697979123451571, -0.03774836161487388,
+    0.9999999999992911,
+    -0.3333333327970349,
+    0.1999999331591743,
+    -0.14285395771466974,
+    0.11103610801586249,
+    -0.08993870715398718,
+    0.0697979123451571,
+    -0.03774836161487388,
 )
 #: The tyre law's fits (see the module docstring for why they are shorter). Each is a
 #: Lawson-weighted least-squares (near-minimax) fit, lowest power first:
 #: atan(t) = t P(t^2) on |t| <= tan(pi/8), P of degree 4, max error 3.6e-9 rad absolute;
 ATAN_REDUCED_DEG4_COEFFS = (
-    0.9999999056572791, -0.33332204731981885, 0.19961980687149616, -0.13754940789494713,
+    0.9999999056572791,
+    -0.33332204731981885,
+    0.19961980687149616,
+    -0.13754940789494713,
     0.07734923492065482,
 )
 #: sin(x) = x S(x^2) on |x| <= pi/2, S of degree 4, max error 3.4e-9 absolute;
 SIN_DEG4_COEFFS = (
-    0.9999999766078373, -0.1666664764582353, 0.00833290000730997, -0.00019800908791248184,
+    0.9999999766078373,
+    -0.1666664764582353,
+    0.00833290000730997,
+    -0.00019800908791248184,
     2.5905102720436e-06,
 )
 #: exp(x) = E(x)^4 on |x| <= 2.5, E(x) ~ exp(x/4) = 1 + x Q(x) of degree 7 (E(0) = 1 exactly),
 #: max relative error of E 5.2e-9, of exp 2.1e-8.
 EXP_DEG7_COEFFS = (
-    1.0, 0.25000000571296055, 0.03125001576247263, 0.002604158718834005, 0.00016274453489081918,
-    8.140424507153618e-06, 3.435720314325097e-07, 1.1965948069209142e-08,
+    1.0,
+    0.25000000571296055,
+    0.03125001576247263,
+    0.002604158718834005,
+    0.00016274453489081918,
+    8.140424507153618e-06,
+    3.435720314325097e-07,
+    1.1965948069209142e-08,
 )
 _TAN_PI_8 = math.tan(math.pi / 8.0)
 _TAN_3PI_8 = math.tan(3.0 * math.pi / 8.0)
@@ -186,8 +205,11 @@ def fast_atan_np(x):
     mid = a > _TAN_PI_8
     big = a > _TAN_3PI_8
     t = np.where(big, -1.0, np.where(mid, a - 1.0, a)) / np.where(big, a, np.where(mid, a + 1.0, 1.0))
-    r = np.where(mid, 0.25 * math.pi, 0.0) + np.where(big, 0.25 * math.pi, 0.0) + t * np.polyval(
-        _ATAN_REDUCED_HIGH_FIRST, t * t)
+    r = (
+        np.where(mid, 0.25 * math.pi, 0.0)
+        + np.where(big, 0.25 * math.pi, 0.0)
+        + t * np.polyval(_ATAN_REDUCED_HIGH_FIRST, t * t)
+    )
     return np.where(x < 0.0, -r, r)
 
 

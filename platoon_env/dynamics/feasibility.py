@@ -13,6 +13,7 @@ Such a route is refused where the route meets the vehicle (the simulation driver
 environments call :func:`check_route_feasible` when they are built), with the station and the
 grade named, instead of a platoon that stalls or runs away halfway.
 """
+
 from __future__ import annotations
 
 import math
@@ -35,8 +36,9 @@ def _vehicle_numbers(vehicle, surface: str) -> tuple[float, float, float, float,
         g = vehicle.carriage.gravity_mps2
         what = f"train {vehicle.layout}"
     else:
-        raise ParameterError(f"check_route_feasible: vehicle must be a CarParams or a TrainParams, "
-                             f"got {type(vehicle).__name__}")
+        raise ParameterError(
+            f"check_route_feasible: vehicle must be a CarParams or a TrainParams, got {type(vehicle).__name__}"
+        )
     traction = min(vehicle.traction_limit_n(crawl), vehicle.adhesion_force_limit_n(surface, False))
     hold = min(vehicle.max_brake_force_n(0.0), vehicle.adhesion_force_limit_n(surface, True))
     return traction, hold, float(vehicle.running_resistance_n(crawl)), vehicle.mass_kg, g, what
@@ -56,8 +58,9 @@ def feasible_grades(vehicle, surface: str, traction_fraction: float = 1.0) -> tu
     return grade(traction_fraction * traction - resistance), grade(hold)
 
 
-def check_route_feasible(route, vehicle, *, surface: str | None = None, traction_fraction: float = 1.0,
-                         owner: str = "route") -> None:
+def check_route_feasible(
+    route, vehicle, *, surface: str | None = None, traction_fraction: float = 1.0, owner: str = "route"
+) -> None:
     """Raise :class:`ParameterError` naming the station and the grade where ``vehicle`` cannot
     climb or hold ``route`` on ``surface`` (default: the route's friction)."""
     surface = route.friction if surface is None else surface
@@ -67,17 +70,21 @@ def check_route_feasible(route, vehicle, *, surface: str | None = None, traction
     grades = np.asarray(route.station_grades())
     k_up = int(np.argmax(grades))
     if grades[k_up] > climb:
-        share = "" if traction_fraction == 1.0 else f" with {traction_fraction:.0%} of its traction (the leader's reserve)"
+        share = (
+            "" if traction_fraction == 1.0 else f" with {traction_fraction:.0%} of its traction (the leader's reserve)"
+        )
         raise ParameterError(
             f"{owner}: route {route.name!r} is infeasible: grade {100 * grades[k_up]:.2f} % at station "
             f"{stations[k_up]:.1f} m exceeds the {100 * climb:.2f} % that the {what} can climb on a {surface} "
-            f"surface{share} (traction envelope and adhesion)")
+            f"surface{share} (traction envelope and adhesion)"
+        )
     k_any = int(np.argmax(np.abs(grades)))
     if abs(grades[k_any]) > hold:
         raise ParameterError(
             f"{owner}: route {route.name!r} is infeasible: grade {100 * grades[k_any]:.2f} % at station "
             f"{stations[k_any]:.1f} m exceeds the {100 * hold:.2f} % on which the {what} can hold with its "
-            f"brakes on a {surface} surface (brake envelope and adhesion)")
+            f"brakes on a {surface} surface (brake envelope and adhesion)"
+        )
 
 
 __all__ = ["check_route_feasible", "feasible_grades"]

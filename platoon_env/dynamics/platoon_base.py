@@ -1,7 +1,8 @@
 """What the car and train platoon fronts share: route tables, record timing, input checks."""
+
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -14,12 +15,12 @@ def whole_multiple(owner: str, field: str, value_s: float, dt_s: float, minimum:
     n = int(round(value_s / dt_s))
     if n < minimum or abs(n * dt_s - value_s) > 1e-9 * max(value_s, dt_s):
         raise ParameterError(
-            f"{owner}.{field} = {value_s:.6g} s must be a positive whole multiple of dt_s = {dt_s:.6g} s")
+            f"{owner}.{field} = {value_s:.6g} s must be a positive whole multiple of dt_s = {dt_s:.6g} s"
+        )
     return n
 
 
-def route_tables(routes: Sequence[Route], seeds, grid_m: float,
-                 table_of: Callable[[RouteSamples], np.ndarray]):
+def route_tables(routes: Sequence[Route], seeds, grid_m: float, table_of: Callable[[RouteSamples], np.ndarray]):
     """Stack the sampled route tables of B platoons (identical route and seed share a table).
 
     ``seeds``: None (each route's own irregularity seed), an int (platoon b gets ``seed + b``)
@@ -48,12 +49,13 @@ def route_tables(routes: Sequence[Route], seeds, grid_m: float,
     stacked = np.empty((len(tables), n_max, tables[0].shape[1]))
     for r, t in enumerate(tables):
         stacked[r, : t.shape[0]] = t
-        stacked[r, t.shape[0]:] = t[-1]
+        stacked[r, t.shape[0] :] = t[-1]
     return stacked, np.full(len(tables), grid_m), index, samples
 
 
-def checked_inputs(shape: tuple[int, int], signed, signed_name: str, nonnegative, nonnegative_name: str,
-                   unit: str) -> tuple[np.ndarray, np.ndarray]:
+def checked_inputs(
+    shape: tuple[int, int], signed, signed_name: str, nonnegative, nonnegative_name: str, unit: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Broadcast two per-vehicle inputs to ``shape``; a named error for non-finite or negative entries."""
     a = np.empty(shape)
     b = np.empty(shape)
@@ -114,17 +116,21 @@ class TablePoolMixin:
         tab = getattr(self, tab_name)
         table = type(self)._table_of(samples)
         if table.shape[0] > tab.shape[1] or samples.dx_m != getattr(self, dx_name)[k]:
-            raise ParameterError(f"{type(self).__name__}.set_table: the samples ({table.shape[0]} points at "
-                                 f"{samples.dx_m} m) do not fit the stack ({tab.shape[1]} points)")
-        tab[k, :table.shape[0]] = table
-        tab[k, table.shape[0]:] = table[-1]
+            raise ParameterError(
+                f"{type(self).__name__}.set_table: the samples ({table.shape[0]} points at "
+                f"{samples.dx_m} m) do not fit the stack ({tab.shape[1]} points)"
+            )
+        tab[k, : table.shape[0]] = table
+        tab[k, table.shape[0] :] = table[-1]
 
     def use_table(self, b: int, k: int) -> None:
         """Platoon ``b`` runs on table ``k`` from its next reset / advance."""
         tab_name, _, index_name = self._table_attrs
         if not 0 <= int(k) < getattr(self, tab_name).shape[0]:
-            raise ParameterError(f"{type(self).__name__}.use_table: k = {k} is outside the stack "
-                                 f"[0, {getattr(self, tab_name).shape[0] - 1}]")
+            raise ParameterError(
+                f"{type(self).__name__}.use_table: k = {k} is outside the stack "
+                f"[0, {getattr(self, tab_name).shape[0] - 1}]"
+            )
         getattr(self, index_name)[b] = int(k)
 
 

@@ -54,6 +54,7 @@ table (Kalker 1990, Three-dimensional elastic bodies in rolling contact, Table E
 nu in [0, 0.5] and 0.1 <= g <= 10; it is the better-sourced choice and the default of
 :func:`contact_patch` (at nu = 0.28 the fit is 1.8-3.6 % higher).
 """
+
 from __future__ import annotations
 
 import math
@@ -78,6 +79,7 @@ DEFAULT_WHEEL_RADIUS_M = 0.42
 #: Rail head crown (transverse profile) radius [m]: 300 mm is the crown radius of the UIC 60 / 60E1
 #: rail head, the one that governs a contact on the running band.
 DEFAULT_RAIL_CROWN_RADIUS_M = 0.30
+
 
 @dataclass(frozen=True)
 class PolachParams:
@@ -114,12 +116,12 @@ class PolachParams:
         check_range(o, "poisson", self.poisson, 0.0, 0.5, hi_open=True)
 
     @classmethod
-    def dry(cls) -> "PolachParams":
+    def dry(cls) -> PolachParams:
         """Dry rail: kA 1.00, kS 0.40, mu0 0.55, A 0.40, B 0.60 s/m (Polach 2005)."""
         return cls(k_a=1.00, k_s=0.40, mu0=0.55, a_ratio=0.40, b_sm=0.60)
 
     @classmethod
-    def wet(cls) -> "PolachParams":
+    def wet(cls) -> PolachParams:
         """Wet rail: kA 0.30, kS 0.10, mu0 0.30, A 0.40, B 0.20 s/m (Polach 2005)."""
         return cls(k_a=0.30, k_s=0.10, mu0=0.30, a_ratio=0.40, b_sm=0.20)
 
@@ -152,9 +154,11 @@ POLACH_WET = PolachParams.wet()
 # Creep force (hot path)
 # ---------------------------------------------------------------------------------------------
 
+
 @njit(cache=True, inline="always")
-def polach_creep_force(creepage, slip_velocity_mps, wheel_load_n, a_m, b_m, c11,
-                       k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa):
+def polach_creep_force(
+    creepage, slip_velocity_mps, wheel_load_n, a_m, b_m, c11, k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa
+):
     """Longitudinal creep force [N] of one wheel, same sign as ``creepage``.
 
     Arguments: creepage s [-]; slip velocity w [m/s] (only |w| is used; w = s V); wheel load
@@ -176,8 +180,9 @@ def polach_creep_force(creepage, slip_velocity_mps, wheel_load_n, a_m, b_m, c11,
 
 
 @njit(cache=True, inline="always")
-def polach_creep_force_and_slope(creepage, vehicle_speed_mps, wheel_load_n, a_m, b_m, c11,
-                                 k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa):
+def polach_creep_force_and_slope(
+    creepage, vehicle_speed_mps, wheel_load_n, a_m, b_m, c11, k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa
+):
     """``(F, dF/ds)``: creep force [N] and its exact derivative by creepage [N] at fixed speed.
 
     Here the slip velocity is taken as ``w = |s| |V|`` with ``V`` = ``vehicle_speed_mps`` (the
@@ -218,8 +223,15 @@ def polach_creep_force_and_slope(creepage, vehicle_speed_mps, wheel_load_n, a_m,
 #: exp(y) on [-0.625, 0]: polynomial of degree 9, lowest power first, constant term exactly 1,
 #: fitted in relative error (Lawson-weighted least squares; max error 8e-15)
 _EXP_REDUCED_COEFFS = (
-    1.0, 0.9999999999990269, 0.4999999999400431, 0.16666666538511965, 0.04166665313913372,
-    0.008333252018073545, 0.0013885916424609022, 0.00019773755652997642, 2.3864904526472092e-05,
+    1.0,
+    0.9999999999990269,
+    0.4999999999400431,
+    0.16666666538511965,
+    0.04166665313913372,
+    0.008333252018073545,
+    0.0013885916424609022,
+    0.00019773755652997642,
+    2.3864904526472092e-05,
     2.0159423060417176e-06,
 )
 
@@ -275,6 +287,7 @@ def _atan_nonnegative(y):
 
 # The fast variant in steps, so that the kernels can advance two wheels' chains side by side.
 
+
 @njit(cache=True, inline="always")
 def _fast_friction(u, speed, mu_decaying, mu_inf, b_sm):
     """``mu = mu_decaying exp(-B |V| u) + mu_inf`` (``mu_decaying = mu0 (1 - A)``, ``mu_inf = mu0 A``)
@@ -316,8 +329,9 @@ def _fast_result(creepage, contact, load, mu, dmu_du, bracket, dbracket, deps_du
 
 
 @njit(cache=True, inline="always")
-def polach_creep_force_and_slope_fast(creepage, vehicle_speed_mps, wheel_load_n, a_m, b_m, c11,
-                                      k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa):
+def polach_creep_force_and_slope_fast(
+    creepage, vehicle_speed_mps, wheel_load_n, a_m, b_m, c11, k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa
+):
     """:func:`polach_creep_force_and_slope` with polynomial ``atan``/``exp`` for the kernels.
 
     No libm call (a call inside the kernel's inner loop forces every live floating-point
@@ -331,14 +345,16 @@ def polach_creep_force_and_slope_fast(creepage, vehicle_speed_mps, wheel_load_n,
     u = abs(creepage)
     mu, dmu_du = _fast_friction(u, abs(vehicle_speed_mps), mu0 * (1.0 - a_ratio), mu0 * a_ratio, b_sm)
     ka_eps, ks_eps, deps_du, den_a, den_s = _fast_gradient(
-        u, mu, dmu_du, load, (0.25 * math.pi) * shear_modulus_pa * a_m * b_m * c11, k_a, k_s)
+        u, mu, dmu_du, load, (0.25 * math.pi) * shear_modulus_pa * a_m * b_m * c11, k_a, k_s
+    )
     bracket, dbracket = _fast_bracket(ka_eps, ks_eps, den_a, den_s, k_a, k_s)
     return _fast_result(creepage, contact, load, mu, dmu_du, bracket, dbracket, deps_du)
 
 
 @njit(cache=True, inline="always")
-def polach_creep_force_and_slope_pair(creepage_a, speed_a, load_a, creepage_b, speed_b, load_b,
-                                      stiffness_load, k_a, k_s, mu_decaying, mu_inf, b_sm):
+def polach_creep_force_and_slope_pair(
+    creepage_a, speed_a, load_a, creepage_b, speed_b, load_b, stiffness_load, k_a, k_s, mu_decaying, mu_inf, b_sm
+):
     """:func:`polach_creep_force_and_slope_fast` of two wheels a and b with the same law, in the same
     steps: ``(F_a, dF_a/ds, F_b, dF_b/ds)``.
 
@@ -365,11 +381,13 @@ def polach_creep_force_and_slope_pair(creepage_a, speed_a, load_a, creepage_b, s
 
 
 @njit(cache=True, inline="always")
-def polach_creep_slope(creepage, vehicle_speed_mps, wheel_load_n, a_m, b_m, c11,
-                       k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa):
+def polach_creep_slope(
+    creepage, vehicle_speed_mps, wheel_load_n, a_m, b_m, c11, k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa
+):
     """dF/ds [N] at fixed vehicle speed (slip velocity |s| |V|); see :func:`polach_creep_force_and_slope`."""
-    return polach_creep_force_and_slope(creepage, vehicle_speed_mps, wheel_load_n, a_m, b_m, c11,
-                                        k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa)[1]
+    return polach_creep_force_and_slope(
+        creepage, vehicle_speed_mps, wheel_load_n, a_m, b_m, c11, k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa
+    )[1]
 
 
 def polach_initial_slope_n(a_m: float, b_m: float, c11: float, params: PolachParams) -> float:
@@ -377,8 +395,9 @@ def polach_initial_slope_n(a_m: float, b_m: float, c11: float, params: PolachPar
     return 0.5 * (params.k_a + params.k_s) * params.shear_modulus_pa * a_m * b_m * c11
 
 
-def polach_creep_force_reference(creepage, slip_velocity_mps, wheel_load_n, a_m, b_m, c11,
-                                 k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa):
+def polach_creep_force_reference(
+    creepage, slip_velocity_mps, wheel_load_n, a_m, b_m, c11, k_a, k_s, mu0, a_ratio, b_sm, shear_modulus_pa
+):
     """Plain NumPy Polach force, broadcast over array arguments (for tests and plots).
 
     Written from Polach's own notation rather than the kernel's: tangential contact stiffness
@@ -401,6 +420,7 @@ def polach_creep_force_reference(creepage, slip_velocity_mps, wheel_load_n, a_m,
 # ---------------------------------------------------------------------------------------------
 # Contact patch: Hertz semi-axes
 # ---------------------------------------------------------------------------------------------
+
 
 @njit(cache=True)
 def _elliptic_agm(axis_ratio):
@@ -479,10 +499,14 @@ def hertz_coefficients_mn(cos_theta):
 
 
 @njit(cache=True)
-def hertz_semi_axes(wheel_load_n, wheel_radius_m=DEFAULT_WHEEL_RADIUS_M,
-                    rail_crown_radius_m=DEFAULT_RAIL_CROWN_RADIUS_M,
-                    wheel_transverse_radius_m=math.inf,
-                    shear_modulus_pa=STEEL_SHEAR_MODULUS_PA, poisson=STEEL_POISSON):
+def hertz_semi_axes(
+    wheel_load_n,
+    wheel_radius_m=DEFAULT_WHEEL_RADIUS_M,
+    rail_crown_radius_m=DEFAULT_RAIL_CROWN_RADIUS_M,
+    wheel_transverse_radius_m=math.inf,
+    shear_modulus_pa=STEEL_SHEAR_MODULUS_PA,
+    poisson=STEEL_POISSON,
+):
     """Hertz contact semi-axes ``(a, b)`` [m]: a along the rolling direction, b lateral.
 
     Geometry: wheel with longitudinal radius = rolling radius ``wheel_radius_m`` and transverse
@@ -507,8 +531,10 @@ def hertz_semi_axes(wheel_load_n, wheel_radius_m=DEFAULT_WHEEL_RADIUS_M,
     curv_x = 0.5 / wheel_radius_m
     curv_y = 0.5 * (1.0 / rail_crown_radius_m + 1.0 / wheel_transverse_radius_m)
     if not (curv_x > 0.0 and curv_y > 0.0):
-        raise ValueError("hertz_semi_axes: relative curvatures A = 1/(2 R_wheel) and "
-                         "B = (1/R_crown + 1/R_wheel_transverse)/2 must both be positive")
+        raise ValueError(
+            "hertz_semi_axes: relative curvatures A = 1/(2 R_wheel) and "
+            "B = (1/R_crown + 1/R_wheel_transverse)/2 must both be positive"
+        )
     young = 2.0 * shear_modulus_pa * (1.0 + poisson)
     e_star = young / (2.0 * (1.0 - poisson * poisson))
     small = min(curv_x, curv_y)
@@ -521,12 +547,15 @@ def hertz_semi_axes(wheel_load_n, wheel_radius_m=DEFAULT_WHEEL_RADIUS_M,
     return minor, major
 
 
-def contact_semi_axes(wheel_load_n: float, model: str = "hertz",
-                      wheel_radius_m: float = DEFAULT_WHEEL_RADIUS_M,
-                      rail_crown_radius_m: float = DEFAULT_RAIL_CROWN_RADIUS_M,
-                      wheel_transverse_radius_m: float = math.inf,
-                      shear_modulus_pa: float = STEEL_SHEAR_MODULUS_PA,
-                      poisson: float = STEEL_POISSON) -> tuple[float, float]:
+def contact_semi_axes(
+    wheel_load_n: float,
+    model: str = "hertz",
+    wheel_radius_m: float = DEFAULT_WHEEL_RADIUS_M,
+    rail_crown_radius_m: float = DEFAULT_RAIL_CROWN_RADIUS_M,
+    wheel_transverse_radius_m: float = math.inf,
+    shear_modulus_pa: float = STEEL_SHEAR_MODULUS_PA,
+    poisson: float = STEEL_POISSON,
+) -> tuple[float, float]:
     """``(a, b)`` [m] by ``model``: "hertz" (:func:`hertz_semi_axes`) or "constant" (6 mm, 6 mm).
 
     The constant patch ignores the load: then eps grows as 1/Q and the initial slope
@@ -545,8 +574,14 @@ def contact_semi_axes(wheel_load_n: float, model: str = "hertz",
             f"allowed range (-inf, -{rail_crown_radius_m:.6g}) or (0, inf] m (a concave tread must be "
             f"flatter than the rail crown)"
         )
-    a, b = hertz_semi_axes(float(wheel_load_n), float(wheel_radius_m), float(rail_crown_radius_m),
-                           float(wheel_transverse_radius_m), float(shear_modulus_pa), float(poisson))
+    a, b = hertz_semi_axes(
+        float(wheel_load_n),
+        float(wheel_radius_m),
+        float(rail_crown_radius_m),
+        float(wheel_transverse_radius_m),
+        float(shear_modulus_pa),
+        float(poisson),
+    )
     return float(a), float(b)
 
 
@@ -588,12 +623,9 @@ def kalker_c11(a_over_b: float) -> float:
 KALKER_POISSON_NODES = (0.0, 0.25, 0.5)
 KALKER_AXIS_RATIO_NODES = tuple([0.1 * i for i in range(1, 11)] + [1.0 / (0.1 * i) for i in range(9, 0, -1)])
 KALKER_C11_TABLE = (
-    (2.51, 2.59, 2.68, 2.78, 2.88, 2.98, 3.09, 3.19, 3.29, 3.40,
-     3.51, 3.65, 3.82, 4.06, 4.37, 4.84, 5.57, 6.96, 10.7),
-    (3.31, 3.37, 3.44, 3.53, 3.62, 3.72, 3.81, 3.91, 4.01, 4.12,
-     4.22, 4.36, 4.54, 4.78, 5.10, 5.57, 6.34, 7.78, 11.7),
-    (4.85, 4.81, 4.80, 4.82, 4.83, 4.91, 4.97, 5.05, 5.12, 5.20,
-     5.30, 5.42, 5.58, 5.80, 6.11, 6.57, 7.34, 8.82, 12.9),
+    (2.51, 2.59, 2.68, 2.78, 2.88, 2.98, 3.09, 3.19, 3.29, 3.40, 3.51, 3.65, 3.82, 4.06, 4.37, 4.84, 5.57, 6.96, 10.7),
+    (3.31, 3.37, 3.44, 3.53, 3.62, 3.72, 3.81, 3.91, 4.01, 4.12, 4.22, 4.36, 4.54, 4.78, 5.10, 5.57, 6.34, 7.78, 11.7),
+    (4.85, 4.81, 4.80, 4.82, 4.83, 4.91, 4.97, 5.05, 5.12, 5.20, 5.30, 5.42, 5.58, 5.80, 6.11, 6.57, 7.34, 8.82, 12.9),
 )
 
 
@@ -620,8 +652,9 @@ def kalker_c11_table(a_over_b: float, poisson: float = STEEL_POISSON) -> float:
     return w0 * rows[0] + w1 * rows[1] + w2 * rows[2]
 
 
-def contact_patch(wheel_load_n: float, params: PolachParams, model: str = "hertz",
-                  c11_source: str = "table", **geometry) -> tuple[float, float, float]:
+def contact_patch(
+    wheel_load_n: float, params: PolachParams, model: str = "hertz", c11_source: str = "table", **geometry
+) -> tuple[float, float, float]:
     """``(a, b, c11)`` for one wheel: semi-axes by ``model`` and c11 by ``c11_source``.
 
     ``c11_source``: "table" (default: :func:`kalker_c11_table` at ``params.poisson``, Kalker's
@@ -630,8 +663,9 @@ def contact_patch(wheel_load_n: float, params: PolachParams, model: str = "hertz
     :func:`contact_semi_axes`. For Q <= 0 the semi-axes are (0, 0) and c11 is that of a circle.
     """
     check_choice("contact_patch", "c11_source", c11_source, ("fit", "table"))
-    a, b = contact_semi_axes(wheel_load_n, model, shear_modulus_pa=params.shear_modulus_pa,
-                             poisson=params.poisson, **geometry)
+    a, b = contact_semi_axes(
+        wheel_load_n, model, shear_modulus_pa=params.shear_modulus_pa, poisson=params.poisson, **geometry
+    )
     ratio = a / b if b > 0.0 else 1.0
     if c11_source == "fit":
         c11 = kalker_c11(ratio)
@@ -641,14 +675,32 @@ def contact_patch(wheel_load_n: float, params: PolachParams, model: str = "hertz
 
 
 __all__ = [
-    "PolachParams", "POLACH_DRY", "POLACH_WET", "POLACH_KERNEL_FIELDS",
-    "STEEL_SHEAR_MODULUS_PA", "STEEL_POISSON", "CONSTANT_SEMI_AXIS_M",
-    "DEFAULT_WHEEL_RADIUS_M", "DEFAULT_RAIL_CROWN_RADIUS_M",
-    "polach_creep_force", "polach_creep_force_and_slope", "polach_creep_force_and_slope_fast",
-    "polach_creep_force_and_slope_pair", "polach_creep_slope",
-    "polach_initial_slope_n", "polach_creep_force_reference",
-    "hertz_semi_axes", "hertz_coefficients_mn", "contact_semi_axes", "contact_patch",
-    "kalker_c11", "kalker_c11_fit", "kalker_c11_table", "KALKER_C11_FIT_RANGE",
-    "KALKER_C11_TABLE", "KALKER_POISSON_NODES", "KALKER_AXIS_RATIO_NODES",
+    "PolachParams",
+    "POLACH_DRY",
+    "POLACH_WET",
+    "POLACH_KERNEL_FIELDS",
+    "STEEL_SHEAR_MODULUS_PA",
+    "STEEL_POISSON",
+    "CONSTANT_SEMI_AXIS_M",
+    "DEFAULT_WHEEL_RADIUS_M",
+    "DEFAULT_RAIL_CROWN_RADIUS_M",
+    "polach_creep_force",
+    "polach_creep_force_and_slope",
+    "polach_creep_force_and_slope_fast",
+    "polach_creep_force_and_slope_pair",
+    "polach_creep_slope",
+    "polach_initial_slope_n",
+    "polach_creep_force_reference",
+    "hertz_semi_axes",
+    "hertz_coefficients_mn",
+    "contact_semi_axes",
+    "contact_patch",
+    "kalker_c11",
+    "kalker_c11_fit",
+    "kalker_c11_table",
+    "KALKER_C11_FIT_RANGE",
+    "KALKER_C11_TABLE",
+    "KALKER_POISSON_NODES",
+    "KALKER_AXIS_RATIO_NODES",
     "ParameterError",
 ]

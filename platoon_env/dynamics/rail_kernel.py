@@ -73,6 +73,7 @@ SIMD loops must avoid, because any of it makes LLVM's loop vectoriser give up: n
 expression, libm calls, a loop over bodies inside the lane loop, and scalar code between the
 stage loops whose indices may be negative (numba's wrap-around).
 """
+
 from __future__ import annotations
 
 import math
@@ -98,8 +99,14 @@ N_STATE = 42
 
 
 def state_names() -> tuple[str, ...]:
-    names = ["carbody_x_m", "carbody_z_m", "carbody_pitch_rad", "carbody_vx_mps", "carbody_vz_mps",
-             "carbody_pitch_rate_radps"]
+    names = [
+        "carbody_x_m",
+        "carbody_z_m",
+        "carbody_pitch_rad",
+        "carbody_vx_mps",
+        "carbody_vz_mps",
+        "carbody_pitch_rate_radps",
+    ]
     for k in range(2):
         names += [f"bogie{k + 1}_{n}" for n in ("x_m", "z_m", "pitch_rad", "vx_mps", "vz_mps", "pitch_rate_radps")]
     for j in range(4):
@@ -113,24 +120,127 @@ assert len(STATE_NAMES) == N_STATE
 
 # ---- parameters (per carriage) ----
 _PARAM_NAMES = (
-    "m_c", "i_c", "m_b", "i_b", "m_w", "i_w", "r_w", "half_bogie", "half_wheelbase", "half_length",
-    "dz_sec_c", "dz_sec_b", "dz_pri_b", "dz_cpl",  # attachment heights relative to the body CGs
-    "kz_p", "cz_p", "kx_p", "cx_p", "kz_s", "cz_s", "kx_s", "cx_s", "k_ct", "c_ct",
-    "f0_sec", "f0_pri", "d0_ct",  # static preloads and contact deflection
-    "motor", "davis_a", "davis_b", "davis_c", "davis_band", "g",
-    "cp_a", "cp_b", "c11", "k_a", "k_s", "mu0", "a_ratio", "b_sm", "shear",  # Polach (one wheel)
+    "m_c",
+    "i_c",
+    "m_b",
+    "i_b",
+    "m_w",
+    "i_w",
+    "r_w",
+    "half_bogie",
+    "half_wheelbase",
+    "half_length",
+    "dz_sec_c",
+    "dz_sec_b",
+    "dz_pri_b",
+    "dz_cpl",  # attachment heights relative to the body CGs
+    "kz_p",
+    "cz_p",
+    "kx_p",
+    "cx_p",
+    "kz_s",
+    "cz_s",
+    "kx_s",
+    "cx_s",
+    "k_ct",
+    "c_ct",
+    "f0_sec",
+    "f0_pri",
+    "d0_ct",  # static preloads and contact deflection
+    "motor",
+    "davis_a",
+    "davis_b",
+    "davis_c",
+    "davis_band",
+    "g",
+    "cp_a",
+    "cp_b",
+    "c11",
+    "k_a",
+    "k_s",
+    "mu0",
+    "a_ratio",
+    "b_sm",
+    "shear",  # Polach (one wheel)
     "v_floor",
-    "cg_slack", "cg_travel", "cg_k0", "cg_k3", "cg_eta", "cg_vt", "cg_c", "cg_klock", "cg_engage",  # coupler
-    "sc_brakes_on", "sc_traction_on", "sc_dump", "sc_reapply", "sc_v_floor", "sc_dump_rate",  # slip control
+    "cg_slack",
+    "cg_travel",
+    "cg_k0",
+    "cg_k3",
+    "cg_eta",
+    "cg_vt",
+    "cg_c",
+    "cg_klock",
+    "cg_engage",  # coupler
+    "sc_brakes_on",
+    "sc_traction_on",
+    "sc_dump",
+    "sc_reapply",
+    "sc_v_floor",
+    "sc_dump_rate",  # slip control
     "sc_reapply_rate",
 )
-(P_M_C, P_I_C, P_M_B, P_I_B, P_M_W, P_I_W, P_R_W, P_HALF_BOGIE, P_HALF_WHEELBASE, P_HALF_LENGTH,
- P_DZ_SEC_C, P_DZ_SEC_B, P_DZ_PRI_B, P_DZ_CPL, P_KZ_P, P_CZ_P, P_KX_P, P_CX_P, P_KZ_S, P_CZ_S, P_KX_S,
- P_CX_S, P_K_CT, P_C_CT, P_F0_SEC, P_F0_PRI, P_D0_CT, P_MOTOR, P_DAVIS_A, P_DAVIS_B, P_DAVIS_C,
- P_DAVIS_BAND, P_G, P_CP_A, P_CP_B, P_C11, P_K_A, P_K_S, P_MU0, P_A_RATIO, P_B_SM, P_SHEAR, P_V_FLOOR,
- P_CG_SLACK, P_CG_TRAVEL, P_CG_K0, P_CG_K3, P_CG_ETA, P_CG_VT, P_CG_C, P_CG_KLOCK, P_CG_ENGAGE,
- P_SC_BRAKES_ON, P_SC_TRACTION_ON, P_SC_DUMP, P_SC_REAPPLY, P_SC_V_FLOOR, P_SC_DUMP_RATE,
- P_SC_REAPPLY_RATE) = range(len(_PARAM_NAMES))
+(
+    P_M_C,
+    P_I_C,
+    P_M_B,
+    P_I_B,
+    P_M_W,
+    P_I_W,
+    P_R_W,
+    P_HALF_BOGIE,
+    P_HALF_WHEELBASE,
+    P_HALF_LENGTH,
+    P_DZ_SEC_C,
+    P_DZ_SEC_B,
+    P_DZ_PRI_B,
+    P_DZ_CPL,
+    P_KZ_P,
+    P_CZ_P,
+    P_KX_P,
+    P_CX_P,
+    P_KZ_S,
+    P_CZ_S,
+    P_KX_S,
+    P_CX_S,
+    P_K_CT,
+    P_C_CT,
+    P_F0_SEC,
+    P_F0_PRI,
+    P_D0_CT,
+    P_MOTOR,
+    P_DAVIS_A,
+    P_DAVIS_B,
+    P_DAVIS_C,
+    P_DAVIS_BAND,
+    P_G,
+    P_CP_A,
+    P_CP_B,
+    P_C11,
+    P_K_A,
+    P_K_S,
+    P_MU0,
+    P_A_RATIO,
+    P_B_SM,
+    P_SHEAR,
+    P_V_FLOOR,
+    P_CG_SLACK,
+    P_CG_TRAVEL,
+    P_CG_K0,
+    P_CG_K3,
+    P_CG_ETA,
+    P_CG_VT,
+    P_CG_C,
+    P_CG_KLOCK,
+    P_CG_ENGAGE,
+    P_SC_BRAKES_ON,
+    P_SC_TRACTION_ON,
+    P_SC_DUMP,
+    P_SC_REAPPLY,
+    P_SC_V_FLOOR,
+    P_SC_DUMP_RATE,
+    P_SC_REAPPLY_RATE,
+) = range(len(_PARAM_NAMES))
 N_PARAM = len(_PARAM_NAMES)
 
 # ---- track table columns ----
@@ -139,18 +249,71 @@ N_TABLE = 5
 
 # ---- records (per carriage) ----
 RECORD_NAMES = (
-    "x_m", "v_mps", "z_m", "pitch_rad", "ax_mps2", "az_mps2", "pitch_acc_radps2",
-    "coupler_front_force_n", "coupler_front_deflection_m", "coupler_rear_force_n", "coupler_rear_deflection_m",
-    "wr_fz_1_n", "wr_fz_2_n", "wr_fz_3_n", "wr_fz_4_n",
-    "wr_fx_1_n", "wr_fx_2_n", "wr_fx_3_n", "wr_fx_4_n",
-    "creepage_1", "creepage_2", "creepage_3", "creepage_4",
-    "secondary_fz_1_n", "secondary_fz_2_n",
-    "traction_force_n", "brake_force_n",
-    "slip_control_1", "slip_control_2", "slip_control_3", "slip_control_4",
+    "x_m",
+    "v_mps",
+    "z_m",
+    "pitch_rad",
+    "ax_mps2",
+    "az_mps2",
+    "pitch_acc_radps2",
+    "coupler_front_force_n",
+    "coupler_front_deflection_m",
+    "coupler_rear_force_n",
+    "coupler_rear_deflection_m",
+    "wr_fz_1_n",
+    "wr_fz_2_n",
+    "wr_fz_3_n",
+    "wr_fz_4_n",
+    "wr_fx_1_n",
+    "wr_fx_2_n",
+    "wr_fx_3_n",
+    "wr_fx_4_n",
+    "creepage_1",
+    "creepage_2",
+    "creepage_3",
+    "creepage_4",
+    "secondary_fz_1_n",
+    "secondary_fz_2_n",
+    "traction_force_n",
+    "brake_force_n",
+    "slip_control_1",
+    "slip_control_2",
+    "slip_control_3",
+    "slip_control_4",
 )
-(R_X, R_V, R_Z, R_PITCH, R_AX, R_AZ, R_PITCH_ACC, R_CPL_F_FRONT, R_CPL_D_FRONT, R_CPL_F_REAR, R_CPL_D_REAR,
- R_FZ1, R_FZ2, R_FZ3, R_FZ4, R_FX1, R_FX2, R_FX3, R_FX4, R_S1, R_S2, R_S3, R_S4, R_SEC1, R_SEC2,
- R_TRACTION, R_BRAKE, R_SC1, R_SC2, R_SC3, R_SC4) = range(len(RECORD_NAMES))
+(
+    R_X,
+    R_V,
+    R_Z,
+    R_PITCH,
+    R_AX,
+    R_AZ,
+    R_PITCH_ACC,
+    R_CPL_F_FRONT,
+    R_CPL_D_FRONT,
+    R_CPL_F_REAR,
+    R_CPL_D_REAR,
+    R_FZ1,
+    R_FZ2,
+    R_FZ3,
+    R_FZ4,
+    R_FX1,
+    R_FX2,
+    R_FX3,
+    R_FX4,
+    R_S1,
+    R_S2,
+    R_S3,
+    R_S4,
+    R_SEC1,
+    R_SEC2,
+    R_TRACTION,
+    R_BRAKE,
+    R_SC1,
+    R_SC2,
+    R_SC3,
+    R_SC4,
+) = range(len(RECORD_NAMES))
 N_REC = len(RECORD_NAMES)
 
 STATUS_OK = 0
@@ -170,8 +333,9 @@ STATUS_MESSAGES = {
 CREEP_SPEED_FLOOR_MPS = 0.05
 
 
-def rail_param_vector(c: RailCarriageParams, motor: bool, lead: bool, train: TrainParams,
-                      rail: str | None = None) -> np.ndarray:
+def rail_param_vector(
+    c: RailCarriageParams, motor: bool, lead: bool, train: TrainParams, rail: str | None = None
+) -> np.ndarray:
     """The kernel's parameter column of one carriage (length :data:`N_PARAM`).
 
     ``motor``: the carriage has traction motors; ``lead``: it leads its train (Davis C times
@@ -191,26 +355,65 @@ def rail_param_vector(c: RailCarriageParams, motor: bool, lead: bool, train: Tra
     sc = train.slip_control
     d_a, d_b, d_c = c.davis.coefficients(lead_car=lead)
     v = dict(
-        m_c=c.carbody_mass_kg, i_c=c.carbody_pitch_inertia_kgm2, m_b=c.bogie_mass_kg, i_b=c.bogie_pitch_inertia_kgm2,
-        m_w=c.wheelset_mass_kg, i_w=c.wheelset_spin_inertia_kgm2, r_w=c.wheel_radius_m,
-        half_bogie=0.5 * c.bogie_centre_spacing_m, half_wheelbase=0.5 * c.wheelset_spacing_m, half_length=0.5 * c.length_m,
-        dz_sec_c=c.secondary_height_m - c.carbody_cg_height_m, dz_sec_b=c.secondary_height_m - c.bogie_cg_height_m,
-        dz_pri_b=c.wheel_radius_m - c.bogie_cg_height_m, dz_cpl=c.coupler_height_m - c.carbody_cg_height_m,
-        kz_p=c.primary_vertical_stiffness_npm, cz_p=c.primary_vertical_damping_nspm,
-        kx_p=c.primary_longitudinal_stiffness_npm, cx_p=c.primary_longitudinal_damping_nspm,
-        kz_s=c.secondary_vertical_stiffness_npm, cz_s=c.secondary_vertical_damping_nspm,
-        kx_s=c.secondary_longitudinal_stiffness_npm, cx_s=c.secondary_longitudinal_damping_nspm,
-        k_ct=c.contact_stiffness_npm, c_ct=c.contact_damping_nspm,
-        f0_sec=f0_sec, f0_pri=f0_pri, d0_ct=(f0_pri + c.wheelset_mass_kg * g) / c.contact_stiffness_npm,
-        motor=1.0 if motor else 0.0, davis_a=d_a, davis_b=d_b, davis_c=d_c, davis_band=c.davis.static_band_mps, g=g,
-        cp_a=a_m, cp_b=b_m, c11=c11, k_a=polach.k_a, k_s=polach.k_s, mu0=polach.mu0, a_ratio=polach.a_ratio,
-        b_sm=polach.b_sm, shear=polach.shear_modulus_pa, v_floor=CREEP_SPEED_FLOOR_MPS,
-        cg_slack=cpl.slack_m, cg_travel=cpl.travel_m, cg_k0=cpl.initial_stiffness_npm, cg_k3=cpl.hardening_npm3,
-        cg_eta=cpl.unloading_ratio, cg_vt=cpl.switch_velocity_mps, cg_c=cpl.damping_nspm,
-        cg_klock=cpl.lockup_stiffness_npm, cg_engage=cpl.damping_engagement_m,
-        sc_brakes_on=1.0 if sc.brakes else 0.0, sc_traction_on=1.0 if sc.traction else 0.0,
-        sc_dump=sc.dump_slip, sc_reapply=sc.reapply_slip, sc_v_floor=sc.speed_floor_mps,
-        sc_dump_rate=sc.dump_rate_per_s, sc_reapply_rate=sc.reapply_rate_per_s,
+        m_c=c.carbody_mass_kg,
+        i_c=c.carbody_pitch_inertia_kgm2,
+        m_b=c.bogie_mass_kg,
+        i_b=c.bogie_pitch_inertia_kgm2,
+        m_w=c.wheelset_mass_kg,
+        i_w=c.wheelset_spin_inertia_kgm2,
+        r_w=c.wheel_radius_m,
+        half_bogie=0.5 * c.bogie_centre_spacing_m,
+        half_wheelbase=0.5 * c.wheelset_spacing_m,
+        half_length=0.5 * c.length_m,
+        dz_sec_c=c.secondary_height_m - c.carbody_cg_height_m,
+        dz_sec_b=c.secondary_height_m - c.bogie_cg_height_m,
+        dz_pri_b=c.wheel_radius_m - c.bogie_cg_height_m,
+        dz_cpl=c.coupler_height_m - c.carbody_cg_height_m,
+        kz_p=c.primary_vertical_stiffness_npm,
+        cz_p=c.primary_vertical_damping_nspm,
+        kx_p=c.primary_longitudinal_stiffness_npm,
+        cx_p=c.primary_longitudinal_damping_nspm,
+        kz_s=c.secondary_vertical_stiffness_npm,
+        cz_s=c.secondary_vertical_damping_nspm,
+        kx_s=c.secondary_longitudinal_stiffness_npm,
+        cx_s=c.secondary_longitudinal_damping_nspm,
+        k_ct=c.contact_stiffness_npm,
+        c_ct=c.contact_damping_nspm,
+        f0_sec=f0_sec,
+        f0_pri=f0_pri,
+        d0_ct=(f0_pri + c.wheelset_mass_kg * g) / c.contact_stiffness_npm,
+        motor=1.0 if motor else 0.0,
+        davis_a=d_a,
+        davis_b=d_b,
+        davis_c=d_c,
+        davis_band=c.davis.static_band_mps,
+        g=g,
+        cp_a=a_m,
+        cp_b=b_m,
+        c11=c11,
+        k_a=polach.k_a,
+        k_s=polach.k_s,
+        mu0=polach.mu0,
+        a_ratio=polach.a_ratio,
+        b_sm=polach.b_sm,
+        shear=polach.shear_modulus_pa,
+        v_floor=CREEP_SPEED_FLOOR_MPS,
+        cg_slack=cpl.slack_m,
+        cg_travel=cpl.travel_m,
+        cg_k0=cpl.initial_stiffness_npm,
+        cg_k3=cpl.hardening_npm3,
+        cg_eta=cpl.unloading_ratio,
+        cg_vt=cpl.switch_velocity_mps,
+        cg_c=cpl.damping_nspm,
+        cg_klock=cpl.lockup_stiffness_npm,
+        cg_engage=cpl.damping_engagement_m,
+        sc_brakes_on=1.0 if sc.brakes else 0.0,
+        sc_traction_on=1.0 if sc.traction else 0.0,
+        sc_dump=sc.dump_slip,
+        sc_reapply=sc.reapply_slip,
+        sc_v_floor=sc.speed_floor_mps,
+        sc_dump_rate=sc.dump_rate_per_s,
+        sc_reapply_rate=sc.reapply_rate_per_s,
     )
     return np.array([v[n] for n in _PARAM_NAMES], dtype=np.float64)
 
@@ -230,7 +433,7 @@ def carriage_rest_state(c: RailCarriageParams, x_m: float = 0.0, v_mps: float = 
             s[w + W_X] = x_m + sb * hb + sw * hw
             s[w + W_VX] = v_mps
             s[w + W_SPIN] = v_mps / c.wheel_radius_m
-    s[S_SLIP_CONTROL:S_SLIP_CONTROL + 4] = 1.0  # motors and brakes as demanded
+    s[S_SLIP_CONTROL : S_SLIP_CONTROL + 4] = 1.0  # motors and brakes as demanded
     return s
 
 
@@ -243,10 +446,13 @@ def track_lookup(table, inv_dx, x):
     f = s - j
     z0 = table[j, T_Z]
     z1 = table[j + 1, T_Z]
-    return (z0 + f * (z1 - z0), (z1 - z0) * inv_dx,
-            table[j, T_SIN] + f * (table[j + 1, T_SIN] - table[j, T_SIN]),
-            table[j, T_COS] + f * (table[j + 1, T_COS] - table[j, T_COS]),
-            table[j, T_CURV])
+    return (
+        z0 + f * (z1 - z0),
+        (z1 - z0) * inv_dx,
+        table[j, T_SIN] + f * (table[j + 1, T_SIN] - table[j, T_SIN]),
+        table[j, T_COS] + f * (table[j + 1, T_COS] - table[j, T_COS]),
+        table[j, T_CURV],
+    )
 
 
 # ---- the workspace of one call ----
@@ -255,23 +461,58 @@ LANES = 4
 
 # Derived per-carriage constants of one call. C_ACTIVE is 1.0, or 0.0 for a carriage of a failed
 # platoon and for the padding lanes; C_STEP is dt times C_ACTIVE.
-(C_INV_MC, C_INV_IC, C_INV_MB, C_INV_IB, C_INV_MW, C_MU_W, C_T_MOTOR, C_T_BRAKE,
- C_INV_DX, C_INV_BAND, C_BAND_POS, C_ACTIVE, C_STEP,
- C_POLACH_STIFFNESS, C_MU_DECAYING, C_MU_INF,  # Polach's combined constants
- C_R_IW, C_R_H, C_H_IW, C_IW_H,  # r/I, r/dt, dt/I, I/dt of the wheelsets
- C_COUPLED,  # 1.0 if coupled to the next carriage
- # slip control: the demand's direction (+1 traction, -1 brake, 0 none or its controller off) and
- # the factor's change per substep when dumping and reapplying (zero for a frozen carriage)
- C_SC_DIR, C_SC_H_DUMP, C_SC_H_REAPPLY) = range(24)
+(
+    C_INV_MC,
+    C_INV_IC,
+    C_INV_MB,
+    C_INV_IB,
+    C_INV_MW,
+    C_MU_W,
+    C_T_MOTOR,
+    C_T_BRAKE,
+    C_INV_DX,
+    C_INV_BAND,
+    C_BAND_POS,
+    C_ACTIVE,
+    C_STEP,
+    C_POLACH_STIFFNESS,
+    C_MU_DECAYING,
+    C_MU_INF,  # Polach's combined constants
+    C_R_IW,
+    C_R_H,
+    C_H_IW,
+    C_IW_H,  # r/I, r/dt, dt/I, I/dt of the wheelsets
+    C_COUPLED,  # 1.0 if coupled to the next carriage
+    # slip control: the demand's direction (+1 traction, -1 brake, 0 none or its controller off) and
+    # the factor's change per substep when dumping and reapplying (zero for a frozen carriage)
+    C_SC_DIR,
+    C_SC_H_DUMP,
+    C_SC_H_REAPPLY,
+) = range(24)
 N_CONST = 24
 
 # Scratch rows of a carriage.
-(W_SC, W_CC, W_RZ_FRONT, W_RZ_REAR,  # carbody pitch sin/cos and coupler lever arms, start of the substep
- W_X_REAR, W_V_REAR,  # x and rate of the rear coupler end
- # the track under the carbody: grid position, cached segment (index, start values and increments)
- W_GRID_C, W_SEG_C, W_SG0_C, W_DSG_C, W_CG0_C, W_DCG_C, W_CURVING,
- W_AX_C, W_AZ_C, W_ALPHA_C, W_BRAKE,
- W_MOVED) = range(18)  # how many of its bodies moved onto another track segment in the substep
+(
+    W_SC,
+    W_CC,
+    W_RZ_FRONT,
+    W_RZ_REAR,  # carbody pitch sin/cos and coupler lever arms, start of the substep
+    W_X_REAR,
+    W_V_REAR,  # x and rate of the rear coupler end
+    # the track under the carbody: grid position, cached segment (index, start values and increments)
+    W_GRID_C,
+    W_SEG_C,
+    W_SG0_C,
+    W_DSG_C,
+    W_CG0_C,
+    W_DCG_C,
+    W_CURVING,
+    W_AX_C,
+    W_AZ_C,
+    W_ALPHA_C,
+    W_BRAKE,
+    W_MOVED,
+) = range(18)  # how many of its bodies moved onto another track segment in the substep
 # The couplers join neighbouring lanes, and the last lane of a block to the first of the next.
 # So that the SIMD stages can read a neighbour's value at a constant offset, these rows come in
 # pairs: the x and rate of the front coupler end are followed by a row whose first slot holds
@@ -291,8 +532,26 @@ N_WB = 6
 # per wheelset w at W_WHEEL + N_WW w: the cached track segment under it (as for the carbody), the
 # contact and creep quantities, its accelerations without the creep force, the creep force
 W_WHEEL = W_BOGIE + 2 * N_WB
-(WW_GRID, WW_SEG, WW_Z0, WW_DZ, WW_SL, WW_SG0, WW_DSG, WW_CG0, WW_DCG,
- WW_FN, WW_VREF, WW_H_OVER_VREF, WW_CREEP, WW_AX, WW_AZ, WW_FCR, WW_SLOPE, WW_FX) = range(18)
+(
+    WW_GRID,
+    WW_SEG,
+    WW_Z0,
+    WW_DZ,
+    WW_SL,
+    WW_SG0,
+    WW_DSG,
+    WW_CG0,
+    WW_DCG,
+    WW_FN,
+    WW_VREF,
+    WW_H_OVER_VREF,
+    WW_CREEP,
+    WW_AX,
+    WW_AZ,
+    WW_FCR,
+    WW_SLOPE,
+    WW_FX,
+) = range(18)
 N_WW = 18
 N_WORK = W_WHEEL + 4 * N_WW
 
@@ -322,8 +581,23 @@ def _wheel_row(w, row):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FASTMATH)
-def advance_train_platoons(state, params, track, track_dx, track_index, coupled, traction_force_n,
-                           brake_force_n, n_substeps, dt, record_every, phase, implicit_creep, records, status):
+def advance_train_platoons(
+    state,
+    params,
+    track,
+    track_dx,
+    track_index,
+    coupled,
+    traction_force_n,
+    brake_force_n,
+    n_substeps,
+    dt,
+    record_every,
+    phase,
+    implicit_creep,
+    records,
+    status,
+):
     """Advance every carriage of every platoon by ``n_substeps`` steps of ``dt`` seconds.
 
     ``coupled[b, i]`` (bool) couples carriage i to i + 1. ``phase``: substeps already run modulo
@@ -335,8 +609,9 @@ def advance_train_platoons(state, params, track, track_dx, track_index, coupled,
     n_blk = (m + LANES - 1) // LANES
     n_points = track.shape[1]
     h = dt
-    ws, car_track = _new_workspace(state, params, track, track_dx, track_index, coupled, traction_force_n,
-                                   brake_force_n, dt, status)
+    ws, car_track = _new_workspace(
+        state, params, track, track_dx, track_index, coupled, traction_force_n, brake_force_n, dt, status
+    )
 
     n_rec_max = records.shape[2]
     to_record = record_every - phase
@@ -425,8 +700,7 @@ def _advance_carriage(ws, q, implicit, n_points):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FASTMATH)
-def _new_workspace(state, params, track, track_dx, track_index, coupled, traction_force_n, brake_force_n, dt,
-                   status):
+def _new_workspace(state, params, track, track_dx, track_index, coupled, traction_force_n, brake_force_n, dt, status):
     """The workspace of one call (blocks of LANES carriages: state, parameters, constants, scratch)
     and the track of each lane; flags platoons with a non-finite input (:data:`STATUS_INPUT`).
 
@@ -475,8 +749,9 @@ def _new_workspace(state, params, track, track_dx, track_index, coupled, tractio
         ws[cst + LANES * C_BAND_POS] = 1.0 if band > 0.0 else 0.0
         # a wheelset: its two wheels at half its load each are, in Polach's law, one wheel at
         # its load with twice a wheel's G pi a b c11 / 4 (exactly: the factors are powers of 2)
-        ws[cst + LANES * C_POLACH_STIFFNESS] = ((0.5 * math.pi) * P[P_SHEAR, j] * P[P_CP_A, j] * P[P_CP_B, j]
-                                               * P[P_C11, j])
+        ws[cst + LANES * C_POLACH_STIFFNESS] = (
+            (0.5 * math.pi) * P[P_SHEAR, j] * P[P_CP_A, j] * P[P_CP_B, j] * P[P_C11, j]
+        )
         ws[cst + LANES * C_MU_DECAYING] = P[P_MU0, j] * (1.0 - P[P_A_RATIO, j])
         ws[cst + LANES * C_MU_INF] = P[P_MU0, j] * P[P_A_RATIO, j]
         ws[cst + LANES * C_R_IW] = r_w / i_w
@@ -487,13 +762,13 @@ def _new_workspace(state, params, track, track_dx, track_index, coupled, tractio
         # the net demand's direction for forward motion picks anti-slip (traction) or wheel-slide
         # protection (dynamic and friction brake); a controller switched off sees no direction
         net = t_motor - ws[cst + LANES * C_T_BRAKE]
-        ws[cst + LANES * C_SC_DIR] = (P[P_SC_TRACTION_ON, j] if net > 0.0
-                                      else (-P[P_SC_BRAKES_ON, j] if net < 0.0 else 0.0))
+        ws[cst + LANES * C_SC_DIR] = (
+            P[P_SC_TRACTION_ON, j] if net > 0.0 else (-P[P_SC_BRAKES_ON, j] if net < 0.0 else 0.0)
+        )
     for c in range(n_lane):
         q = _lane(c)
         _set_active(ws, c, c < m and status[min(c, m - 1) // n_car] == STATUS_OK, h)
-        _carbody_ends(ws, q, ws[q + LANES * S_XC], ws[q + LANES * S_THC], ws[q + LANES * S_VXC],
-                      ws[q + LANES * S_OMC])
+        _carbody_ends(ws, q, ws[q + LANES * S_XC], ws[q + LANES * S_THC], ws[q + LANES * S_VXC], ws[q + LANES * S_OMC])
         _locate_on_track(ws, q, track.shape[1])
         _refresh_track_segments(ws, c, track, car_track[c], True)
     for blk in range(n_blk - 1):
@@ -561,9 +836,19 @@ def _rear_coupler(ws, q):
     coupled = ws[q + L * (_ROW_CONST + C_COUPLED)] != 0.0
     defl = ws[wk + L * W_X_REAR] - ws[wk + L * W_X_FRONT + 1]
     rate = ws[wk + L * W_V_REAR] - ws[wk + L * W_V_FRONT + 1]
-    f = draft_gear_force(defl, rate, ws[par + L * P_CG_SLACK], ws[par + L * P_CG_TRAVEL], ws[par + L * P_CG_K0],
-                         ws[par + L * P_CG_K3], ws[par + L * P_CG_ETA], ws[par + L * P_CG_VT], ws[par + L * P_CG_C],
-                         ws[par + L * P_CG_KLOCK], ws[par + L * P_CG_ENGAGE])
+    f = draft_gear_force(
+        defl,
+        rate,
+        ws[par + L * P_CG_SLACK],
+        ws[par + L * P_CG_TRAVEL],
+        ws[par + L * P_CG_K0],
+        ws[par + L * P_CG_K3],
+        ws[par + L * P_CG_ETA],
+        ws[par + L * P_CG_VT],
+        ws[par + L * P_CG_C],
+        ws[par + L * P_CG_KLOCK],
+        ws[par + L * P_CG_ENGAGE],
+    )
     ws[wk + L * W_F_REAR] = f if coupled else 0.0
     ws[wk + L * W_D_REAR] = defl if coupled else 0.0
 
@@ -609,8 +894,14 @@ def _locate_on_track(ws, q, n_points):
     inv_dx = ws[q + L * (_ROW_CONST + C_INV_DX)]
     _moved(ws, wk + L * W_GRID_C, wk + L * W_SEG_C, ws[q + L * S_XC], inv_dx, n_points)
     for w in range(4):
-        _moved(ws, wk + L * _wheel_row(w, WW_GRID), wk + L * _wheel_row(w, WW_SEG),
-               ws[q + L * (S_WHEELSET + 5 * w + W_X)], inv_dx, n_points)
+        _moved(
+            ws,
+            wk + L * _wheel_row(w, WW_GRID),
+            wk + L * _wheel_row(w, WW_SEG),
+            ws[q + L * (S_WHEELSET + 5 * w + W_X)],
+            inv_dx,
+            n_points,
+        )
 
 
 @njit(cache=True, inline="always")
@@ -678,8 +969,11 @@ def _wheelset_forces(ws, q, w, sw, xb, zb, vxb, vzb, omb, s_b, c_b, h):
     vzw = ws[sv + L * W_VZ]
     # on the wheelset, +x
     fpx = ws[par + L * P_KX_P] * ((xb + rx) - xw) + ws[par + L * P_CX_P] * ((vxb + rz * omb) - vxw)
-    fpz = (ws[par + L * P_F0_PRI] - ws[par + L * P_KZ_P] * ((zb + rz - dzp) - zw)
-           - ws[par + L * P_CZ_P] * ((vzb - rx * omb) - vzw))  # on the bogie, up
+    fpz = (
+        ws[par + L * P_F0_PRI]
+        - ws[par + L * P_KZ_P] * ((zb + rz - dzp) - zw)
+        - ws[par + L * P_CZ_P] * ((vzb - rx * omb) - vzw)
+    )  # on the bogie, up
     # the track under it: track_lookup's interpolation on the cached segment
     f = ws[o + L * WW_GRID] - ws[o + L * WW_SEG]
     zr = ws[o + L * WW_Z0] + f * ws[o + L * WW_DZ]
@@ -766,10 +1060,19 @@ def _polach_wheelsets(ws, q, w):
     a = q + L * _ROW_WORK + L * _wheel_row(w, 0)
     b = q + L * _ROW_WORK + L * _wheel_row(w + 1, 0)
     f_a, slope_a, f_b, slope_b = polach_creep_force_and_slope_pair(
-        ws[a + L * WW_CREEP], ws[a + L * WW_VREF], ws[a + L * WW_FN],
-        ws[b + L * WW_CREEP], ws[b + L * WW_VREF], ws[b + L * WW_FN],
-        ws[cst + L * C_POLACH_STIFFNESS], ws[par + L * P_K_A], ws[par + L * P_K_S], ws[cst + L * C_MU_DECAYING],
-        ws[cst + L * C_MU_INF], ws[par + L * P_B_SM])
+        ws[a + L * WW_CREEP],
+        ws[a + L * WW_VREF],
+        ws[a + L * WW_FN],
+        ws[b + L * WW_CREEP],
+        ws[b + L * WW_VREF],
+        ws[b + L * WW_FN],
+        ws[cst + L * C_POLACH_STIFFNESS],
+        ws[par + L * P_K_A],
+        ws[par + L * P_K_S],
+        ws[cst + L * C_MU_DECAYING],
+        ws[cst + L * C_MU_INF],
+        ws[par + L * P_B_SM],
+    )
     ws[a + L * WW_FCR] = f_a
     ws[a + L * WW_SLOPE] = slope_a
     ws[b + L * WW_FCR] = f_b
@@ -813,9 +1116,16 @@ def _advance_wheelset(ws, q, w, implicit, n_points, gain_roll, gain_lock):
     # the slip controller: the factor of this substep from the wheelset's slip speed as the last
     # substep left it (dump, hold or reapply); it scales the motor torque and brake capacity
     lam = slip_control_factor(
-        ws[q + L * (S_SLIP_CONTROL + w)], spin * r_w - vxw0, vxw0, ws[cst + L * C_SC_DIR], ws[par + L * P_SC_DUMP],
-        ws[par + L * P_SC_REAPPLY], ws[par + L * P_SC_V_FLOOR], ws[cst + L * C_SC_H_DUMP],
-        ws[cst + L * C_SC_H_REAPPLY])
+        ws[q + L * (S_SLIP_CONTROL + w)],
+        spin * r_w - vxw0,
+        vxw0,
+        ws[cst + L * C_SC_DIR],
+        ws[par + L * P_SC_DUMP],
+        ws[par + L * P_SC_REAPPLY],
+        ws[par + L * P_SC_V_FLOOR],
+        ws[cst + L * C_SC_H_DUMP],
+        ws[cst + L * C_SC_H_REAPPLY],
+    )
     ws[q + L * (S_SLIP_CONTROL + w)] = lam
     tm = lam * ws[cst + L * C_T_MOTOR]
     tb = lam * ws[cst + L * C_T_BRAKE]
@@ -888,8 +1198,10 @@ def _advance_carbody(ws, q, n_points):
     ramp_sign = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
     ramp = ramp_band if ws[cst + L * C_BAND_POS] != 0.0 else ramp_sign
     v_kmh = KMH_PER_MPS * v
-    f_res = -((ws[par + L * P_DAVIS_A] + ws[wk + L * W_CURVING]) * ramp
-              + v_kmh * (ws[par + L * P_DAVIS_B] + ws[par + L * P_DAVIS_C] * abs(v_kmh)))
+    f_res = -(
+        (ws[par + L * P_DAVIS_A] + ws[wk + L * W_CURVING]) * ramp
+        + v_kmh * (ws[par + L * P_DAVIS_B] + ws[par + L * P_DAVIS_C] * abs(v_kmh))
+    )
     # grade at the carbody centre
     f = ws[wk + L * W_GRID_C] - ws[wk + L * W_SEG_C]
     sgc = ws[wk + L * W_SG0_C] + f * ws[wk + L * W_DSG_C]
@@ -900,8 +1212,12 @@ def _advance_carbody(ws, q, n_points):
     f_rear = ws[wk + L * W_F_REAR]  # -F on this (front) carriage at its rear end
     fx = -ws[b0 + L * WB_SEC_FX] - ws[b1 + L * WB_SEC_FX] + f_front - f_rear + f_res
     fz = ws[b0 + L * WB_SEC_FZ] + ws[b1 + L * WB_SEC_FZ]
-    moment = (ws[b0 + L * WB_SEC_M] + ws[b1 + L * WB_SEC_M] + ws[wk + L * W_RZ_FRONT] * f_front
-              - ws[wk + L * W_RZ_REAR] * f_rear)
+    moment = (
+        ws[b0 + L * WB_SEC_M]
+        + ws[b1 + L * WB_SEC_M]
+        + ws[wk + L * W_RZ_FRONT] * f_front
+        - ws[wk + L * W_RZ_REAR] * f_rear
+    )
     ax = fx * ws[cst + L * C_INV_MC] - g * sgc
     az = fz * ws[cst + L * C_INV_MC] - g * cgc
     alpha = moment * ws[cst + L * C_INV_IC]
@@ -957,8 +1273,11 @@ def _check_health(ws, m, n_car, status, dt):
             if not math.isfinite(ws[q + L * v]):
                 code = STATUS_NONFINITE
         if code == STATUS_OK:
-            if (abs(ws[q + L * S_THC]) > 0.35 or abs(ws[q + L * (S_BOGIE + B_TH)]) > 0.35
-                    or abs(ws[q + L * (S_BOGIE + 6 + B_TH)]) > 0.35):
+            if (
+                abs(ws[q + L * S_THC]) > 0.35
+                or abs(ws[q + L * (S_BOGIE + B_TH)]) > 0.35
+                or abs(ws[q + L * (S_BOGIE + 6 + B_TH)]) > 0.35
+            ):
                 code = STATUS_PITCH
         if code == STATUS_OK:
             for w in range(4):

@@ -7,6 +7,7 @@ suspension. Where a field has a source of its own, its comment names it or the r
 The 2D model lumps the two wheels of a wheelset: contact stiffness and creep forces are
 **per wheelset**, Polach is evaluated for one wheel with half the wheelset load and doubled.
 """
+
 from __future__ import annotations
 
 import math
@@ -16,8 +17,14 @@ import numpy as np
 
 from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
 from .coupler import DraftGearParams, coupler_damping_bound, coupler_stiffness_bound
-from .polach import (POLACH_DRY, POLACH_WET, PolachParams, contact_patch, polach_creep_force_reference,
-                     polach_initial_slope_n)
+from .polach import (
+    POLACH_DRY,
+    POLACH_WET,
+    PolachParams,
+    contact_patch,
+    polach_creep_force_reference,
+    polach_initial_slope_n,
+)
 from .rail_resistance import DavisParams
 from .slip_control import SlipControlParams
 
@@ -62,21 +69,45 @@ class RailCarriageParams:
     def __post_init__(self) -> None:
         o = type(self).__name__
         check_range(o, "length_m", self.length_m, 5.0, 40.0, unit="m")
-        check_range(o, "bogie_centre_spacing_m", self.bogie_centre_spacing_m, 2.0 * self.wheelset_spacing_m,
-                    self.length_m, lo_open=True, hi_open=True, unit="m")
+        check_range(
+            o,
+            "bogie_centre_spacing_m",
+            self.bogie_centre_spacing_m,
+            2.0 * self.wheelset_spacing_m,
+            self.length_m,
+            lo_open=True,
+            hi_open=True,
+            unit="m",
+        )
         check_range(o, "wheelset_spacing_m", self.wheelset_spacing_m, 1.0, 4.0, unit="m")
         check_range(o, "wheel_radius_m", self.wheel_radius_m, 0.2, 0.7, unit="m")
-        for name in ("carbody_mass_kg", "carbody_pitch_inertia_kgm2", "bogie_mass_kg", "bogie_pitch_inertia_kgm2",
-                     "wheelset_mass_kg", "wheelset_spin_inertia_kgm2", "primary_vertical_stiffness_npm",
-                     "primary_longitudinal_stiffness_npm", "secondary_vertical_stiffness_npm",
-                     "secondary_longitudinal_stiffness_npm", "contact_stiffness_npm", "gravity_mps2"):
+        for name in (
+            "carbody_mass_kg",
+            "carbody_pitch_inertia_kgm2",
+            "bogie_mass_kg",
+            "bogie_pitch_inertia_kgm2",
+            "wheelset_mass_kg",
+            "wheelset_spin_inertia_kgm2",
+            "primary_vertical_stiffness_npm",
+            "primary_longitudinal_stiffness_npm",
+            "secondary_vertical_stiffness_npm",
+            "secondary_longitudinal_stiffness_npm",
+            "contact_stiffness_npm",
+            "gravity_mps2",
+        ):
             check_positive(o, name, getattr(self, name))
-        for name in ("primary_vertical_damping_nspm", "primary_longitudinal_damping_nspm",
-                     "secondary_vertical_damping_nspm", "secondary_longitudinal_damping_nspm", "contact_damping_nspm"):
+        for name in (
+            "primary_vertical_damping_nspm",
+            "primary_longitudinal_damping_nspm",
+            "secondary_vertical_damping_nspm",
+            "secondary_longitudinal_damping_nspm",
+            "contact_damping_nspm",
+        ):
             check_nonnegative(o, name, getattr(self, name))
         check_range(o, "bogie_cg_height_m", self.bogie_cg_height_m, self.wheel_radius_m, 1.5, unit="m")
-        check_range(o, "secondary_height_m", self.secondary_height_m, self.bogie_cg_height_m, self.carbody_cg_height_m,
-                    unit="m")
+        check_range(
+            o, "secondary_height_m", self.secondary_height_m, self.bogie_cg_height_m, self.carbody_cg_height_m, unit="m"
+        )
         check_range(o, "carbody_cg_height_m", self.carbody_cg_height_m, self.secondary_height_m, 4.0, unit="m")
         check_range(o, "coupler_height_m", self.coupler_height_m, 0.3, 1.5, unit="m")
         if not isinstance(self.davis, DavisParams):
@@ -96,14 +127,21 @@ class RailCarriageParams:
         primary and contact springs in series), bogie bounce (secondary plus primary in series
         with the contact) and the wheelset on its contact spring (``bench/rail_modes.py``
         compares them with the full chain and with simulated free decay)."""
-        k1, k2, k3 = (self.secondary_vertical_stiffness_npm, 2.0 * self.primary_vertical_stiffness_npm,
-                      2.0 * self.contact_stiffness_npm)
+        k1, k2, k3 = (
+            self.secondary_vertical_stiffness_npm,
+            2.0 * self.primary_vertical_stiffness_npm,
+            2.0 * self.contact_stiffness_npm,
+        )
         ks = 1.0 / (1.0 / k1 + 1.0 / k2 + 1.0 / k3)
         two_pi = 2.0 * math.pi
-        return {"carbody_bounce": math.sqrt(ks / (0.5 * self.carbody_mass_kg)) / two_pi,
-                "bogie_bounce": math.sqrt((k1 + k2 * k3 / (k2 + k3)) / self.bogie_mass_kg) / two_pi,
-                "wheelset_on_contact": math.sqrt((self.contact_stiffness_npm + self.primary_vertical_stiffness_npm)
-                                                 / self.wheelset_mass_kg) / two_pi}
+        return {
+            "carbody_bounce": math.sqrt(ks / (0.5 * self.carbody_mass_kg)) / two_pi,
+            "bogie_bounce": math.sqrt((k1 + k2 * k3 / (k2 + k3)) / self.bogie_mass_kg) / two_pi,
+            "wheelset_on_contact": math.sqrt(
+                (self.contact_stiffness_npm + self.primary_vertical_stiffness_npm) / self.wheelset_mass_kg
+            )
+            / two_pi,
+        }
 
     @property
     def static_wheelset_load_n(self) -> float:
@@ -138,8 +176,11 @@ class TractionEnvelope:
         """Force [N] at ``speed_mps`` (a float, or an array of speeds: vectorised)."""
         v = np.abs(np.asarray(speed_mps, dtype=float))
         # constant power above the base speed (the max keeps the unused branch finite at v = 0)
-        f = np.where(v <= self.base_speed_mps, self.max_force_n,
-                     self.max_force_n * self.base_speed_mps / np.maximum(v, self.base_speed_mps))
+        f = np.where(
+            v <= self.base_speed_mps,
+            self.max_force_n,
+            self.max_force_n * self.base_speed_mps / np.maximum(v, self.base_speed_mps),
+        )
         if self.fade_speed_mps > 0.0:
             f = np.where(v < self.fade_speed_mps, f * v / self.fade_speed_mps, f)
         f = np.where(v > self.cutoff_speed_mps, 0.0, f)
@@ -180,15 +221,18 @@ class TrainParams:
         o = type(self).__name__
         if not isinstance(self.layout, str) or not (1 <= len(self.layout) <= 16) or set(self.layout) - {"M", "T"}:
             raise ParameterError(
-                f"{o}.layout = {self.layout!r} must be 1 to 16 letters, each 'M' (motor) or 'T' (trailer)")
+                f"{o}.layout = {self.layout!r} must be 1 to 16 letters, each 'M' (motor) or 'T' (trailer)"
+            )
         check_range(o, "friction_brake_max_decel_mps2", self.friction_brake_max_decel_mps2, 0.1, 3.0, unit="m/s^2")
         check_positive(o, "max_speed_mps", self.max_speed_mps, "m/s")
         check_choice(o, "rail", self.rail, ("dry", "wet"))
         if not isinstance(self.slip_control, SlipControlParams):
-            raise ParameterError(f"{o}.slip_control must be a SlipControlParams, got {type(self.slip_control).__name__}")
+            raise ParameterError(
+                f"{o}.slip_control must be a SlipControlParams, got {type(self.slip_control).__name__}"
+            )
 
     @classmethod
-    def with_motors(cls, n_carriages: int, motor_indices: tuple[int, ...], **kw) -> "TrainParams":
+    def with_motors(cls, n_carriages: int, motor_indices: tuple[int, ...], **kw) -> TrainParams:
         """A consist of ``n_carriages`` with motors at ``motor_indices`` (a named error if outside)."""
         if n_carriages < 1:
             raise ParameterError(f"TrainParams.n_carriages = {n_carriages} must be >= 1")
@@ -196,7 +240,8 @@ class TrainParams:
             if not 0 <= k < n_carriages:
                 raise ParameterError(
                     f"TrainParams motor index {k} is outside the consist of {n_carriages} carriages: "
-                    f"allowed range [0, {n_carriages - 1}]")
+                    f"allowed range [0, {n_carriages - 1}]"
+                )
         return cls(layout="".join("M" if k in motor_indices else "T" for k in range(n_carriages)), **kw)
 
     @property
@@ -234,8 +279,10 @@ class TrainParams:
         at its load-weighed limit (what :func:`distribute_train_force` gives a full demand).
         Vectorised; ``carriage_mass_kg`` (broadcastable) overrides the carriage's mass."""
         mass = self.carriage.mass_kg if carriage_mass_kg is None else np.asarray(carriage_mass_kg, dtype=float)
-        return (self.n_motor * self.dynamic_brake.force_n(speed_mps)
-                + self.n_carriages * self.friction_brake_max_decel_mps2 * mass)
+        return (
+            self.n_motor * self.dynamic_brake.force_n(speed_mps)
+            + self.n_carriages * self.friction_brake_max_decel_mps2 * mass
+        )
 
     @property
     def polach(self) -> PolachParams:
@@ -264,8 +311,7 @@ class TrainParams:
         force = polach_creep_force_reference(creepage, creepage * v_ref, q, a_m, b_m, c11, *polach.kernel_args())
         return float(force.max() / q)
 
-    def adhesion_force_limit_n(self, rail: str | None = None, braking: bool = False,
-                               speed_mps: float = 0.0) -> float:
+    def adhesion_force_limit_n(self, rail: str | None = None, braking: bool = False, speed_mps: float = 0.0) -> float:
         """Largest longitudinal force the rail lets the train transmit at ``speed_mps`` [N] (magnitude).
 
         :meth:`adhesion_coefficient` times the static load of the motor carriages' wheelsets
@@ -344,8 +390,9 @@ def distribute_train_force(train: TrainParams, demand_n: float, speed_mps: float
         raise ValueError(f"distribute_train_force: demand_n = {demand_n} is not finite")
     traction, dynamic, friction = distribute_train_force_arrays(train, demand_n, speed_mps)
     achieved = float(traction.sum()) if demand_n >= 0.0 else -(float(dynamic.sum()) + float(friction.sum()))
-    return ForceSplit(tuple(float(x) for x in traction), tuple(float(x) for x in dynamic),
-                      tuple(float(x) for x in friction), achieved)
+    return ForceSplit(
+        tuple(float(x) for x in traction), tuple(float(x) for x in dynamic), tuple(float(x) for x in friction), achieved
+    )
 
 
 def carriage_step_bound_s(carriage: RailCarriageParams, coupler: DraftGearParams) -> tuple[float, str]:
@@ -358,14 +405,30 @@ def carriage_step_bound_s(carriage: RailCarriageParams, coupler: DraftGearParams
     c = carriage
     reduced_carbody = 0.5 * c.carbody_mass_kg
     modes = [
-        ("wheelset vertical on the contact spring", c.contact_stiffness_npm + c.primary_vertical_stiffness_npm,
-         c.contact_damping_nspm + c.primary_vertical_damping_nspm, c.wheelset_mass_kg),
-        ("wheelset longitudinal on the primary suspension", c.primary_longitudinal_stiffness_npm,
-         c.primary_longitudinal_damping_nspm, c.wheelset_mass_kg),
-        ("bogie vertical", 2.0 * c.primary_vertical_stiffness_npm + c.secondary_vertical_stiffness_npm,
-         2.0 * c.primary_vertical_damping_nspm + c.secondary_vertical_damping_nspm, c.bogie_mass_kg),
-        ("bogie longitudinal", 2.0 * c.primary_longitudinal_stiffness_npm + c.secondary_longitudinal_stiffness_npm,
-         2.0 * c.primary_longitudinal_damping_nspm + c.secondary_longitudinal_damping_nspm, c.bogie_mass_kg),
+        (
+            "wheelset vertical on the contact spring",
+            c.contact_stiffness_npm + c.primary_vertical_stiffness_npm,
+            c.contact_damping_nspm + c.primary_vertical_damping_nspm,
+            c.wheelset_mass_kg,
+        ),
+        (
+            "wheelset longitudinal on the primary suspension",
+            c.primary_longitudinal_stiffness_npm,
+            c.primary_longitudinal_damping_nspm,
+            c.wheelset_mass_kg,
+        ),
+        (
+            "bogie vertical",
+            2.0 * c.primary_vertical_stiffness_npm + c.secondary_vertical_stiffness_npm,
+            2.0 * c.primary_vertical_damping_nspm + c.secondary_vertical_damping_nspm,
+            c.bogie_mass_kg,
+        ),
+        (
+            "bogie longitudinal",
+            2.0 * c.primary_longitudinal_stiffness_npm + c.secondary_longitudinal_stiffness_npm,
+            2.0 * c.primary_longitudinal_damping_nspm + c.secondary_longitudinal_damping_nspm,
+            c.bogie_mass_kg,
+        ),
         ("coupler lock-up", coupler_stiffness_bound(coupler), coupler_damping_bound(coupler), reduced_carbody),
     ]
     best = (math.inf, "")
@@ -390,10 +453,22 @@ def check_rail_step(train: TrainParams, dt_s: float) -> None:
     if not (0.0 < dt_s <= bound):
         raise ParameterError(
             f"dt_s = {dt_s:.6g} s is outside the allowed range (0, {bound:.6g}] s: the {mode} mode "
-            f"of these train parameters limits the explicit step")
+            f"of these train parameters limits the explicit step"
+        )
 
 
-__all__ = ["RailCarriageParams", "TractionEnvelope", "TrainParams", "ForceSplit", "distribute_train_force",
-           "contact_constants", "carriage_step_bound_s", "check_rail_step", "METRO_TRACTION", "RAIL_PAPER_STEP_S",
-           "RAIL_TRAINING_STEP_S",
-           "METRO_DYNAMIC_BRAKE", "polach_initial_slope_n"]
+__all__ = [
+    "RailCarriageParams",
+    "TractionEnvelope",
+    "TrainParams",
+    "ForceSplit",
+    "distribute_train_force",
+    "contact_constants",
+    "carriage_step_bound_s",
+    "check_rail_step",
+    "METRO_TRACTION",
+    "RAIL_PAPER_STEP_S",
+    "RAIL_TRAINING_STEP_S",
+    "METRO_DYNAMIC_BRAKE",
+    "polach_initial_slope_n",
+]

@@ -32,6 +32,7 @@ creep force with the Coulomb brake on the free spin. The tests require kernel an
 agree within 1e-9 relative over 1,000 substeps; the benchmark reports the speed ratio. No health
 checks, no record phase. It is deliberately simple and slow.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -67,8 +68,14 @@ def _polach(s, v_ref, q, P):
     through mu as well (w = |s| V_ref at fixed V_ref). Zero for Q <= 0.
     """
     a, b, c11 = P[rk.P_CP_A], P[rk.P_CP_B], P[rk.P_C11]
-    ka, ks, mu0, big_a, big_b, g_mod = (P[rk.P_K_A], P[rk.P_K_S], P[rk.P_MU0], P[rk.P_A_RATIO], P[rk.P_B_SM],
-                                        P[rk.P_SHEAR])
+    ka, ks, mu0, big_a, big_b, g_mod = (
+        P[rk.P_K_A],
+        P[rk.P_K_S],
+        P[rk.P_MU0],
+        P[rk.P_A_RATIO],
+        P[rk.P_B_SM],
+        P[rk.P_SHEAR],
+    )
     contact = q > 0.0
     qq = np.where(contact, q, 1.0)
     u = np.abs(s)
@@ -110,8 +117,20 @@ def _roeckl_n_per_kn(curv):
     return np.where(k > 0.0, spec, 0.0)
 
 
-def reference_advance_trains(state, params, track, track_dx, track_index, coupled, traction_force_n,
-                             brake_force_n, n_substeps, dt, record_every=1, implicit_creep=True):
+def reference_advance_trains(
+    state,
+    params,
+    track,
+    track_dx,
+    track_index,
+    coupled,
+    traction_force_n,
+    brake_force_n,
+    n_substeps,
+    dt,
+    record_every=1,
+    implicit_creep=True,
+):
     """Advance ``state`` (N_STATE, B, N) in place; returns records (B, N, n_substeps // record_every, N_REC).
 
     Same arguments and meaning as the compiled kernel (without health checks and record phase;
@@ -174,8 +193,11 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
         # slip control: this substep's factor from each wheelset's slip at its start
         excess = sc_dir * (spin * r_w - vxw)
         ref = np.maximum(np.abs(vxw), P[rk.P_SC_V_FLOOR])
-        change = np.where(excess > P[rk.P_SC_DUMP] * ref, -h * P[rk.P_SC_DUMP_RATE],
-                          np.where(excess < P[rk.P_SC_REAPPLY] * ref, h * P[rk.P_SC_REAPPLY_RATE], 0.0))
+        change = np.where(
+            excess > P[rk.P_SC_DUMP] * ref,
+            -h * P[rk.P_SC_DUMP_RATE],
+            np.where(excess < P[rk.P_SC_REAPPLY] * ref, h * P[rk.P_SC_REAPPLY_RATE], 0.0),
+        )
         lam = np.clip(np.stack([S[r] for r in sc_rows]) + change, 0.0, 1.0)
         for q, r in enumerate(sc_rows):
             S[r] = lam[q]
@@ -191,8 +213,11 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
         ramp = np.where(band > 0.0, np.clip(vxc / np.where(band > 0.0, band, 1.0), -1.0, 1.0), np.sign(vxc))
         v_kmh = KMH_PER_MPS * vxc
         weight_kn = (m_c + 2.0 * m_b + 4.0 * m_w) * g * 1e-3
-        f_res = -((P[rk.P_DAVIS_A] + _roeckl_n_per_kn(curv) * weight_kn) * ramp
-                  + P[rk.P_DAVIS_B] * v_kmh + P[rk.P_DAVIS_C] * v_kmh * np.abs(v_kmh))
+        f_res = -(
+            (P[rk.P_DAVIS_A] + _roeckl_n_per_kn(curv) * weight_kn) * ramp
+            + P[rk.P_DAVIS_B] * v_kmh
+            + P[rk.P_DAVIS_C] * v_kmh * np.abs(v_kmh)
+        )
 
         # ---- couplers: rear end (-hl, dz) of the front carriage, front end (+hl, dz) of the rear one ----
         hl, dz_cpl = P[rk.P_HALF_LENGTH], P[rk.P_DZ_CPL]
@@ -201,7 +226,10 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
         defl = (xc[front] + ex_f) - (xc[rear] + ex_r)
         rate = (vxc[front] + omc[front] * ez_f) - (vxc[rear] + omc[rear] * ez_r)
         f_cpl = _draft_gear(defl, rate, P[:, front])
-        cf_front = np.zeros(m); cd_front = np.zeros(m); cf_rear = np.zeros(m); cd_rear = np.zeros(m)
+        cf_front = np.zeros(m)
+        cd_front = np.zeros(m)
+        cf_rear = np.zeros(m)
+        cd_rear = np.zeros(m)
         cf_rear[front], cd_rear[front] = f_cpl, defl
         cf_front[rear], cd_front[rear] = f_cpl, defl
         # pitch moments: +F at the front end of the rear carriage, -F at the rear end of the front one
@@ -292,23 +320,32 @@ def reference_advance_trains(state, params, track, track_dx, track_index, couple
             S[o + rk.W_X], S[o + rk.W_Z] = xw[q] + h * vxw_n[q], zw[q] + h * vzw_n[q]
             S[o + rk.W_VX], S[o + rk.W_VZ], S[o + rk.W_SPIN] = vxw_n[q], vzw_n[q], spin_new[q]
         for kb, o in enumerate(ob):
-            S[o + rk.B_X], S[o + rk.B_Z], S[o + rk.B_TH] = xb[kb] + h * vxb_n[kb], zb[kb] + h * vzb_n[kb], thb[kb] + h * omb_n[kb]
+            S[o + rk.B_X], S[o + rk.B_Z], S[o + rk.B_TH] = (
+                xb[kb] + h * vxb_n[kb],
+                zb[kb] + h * vzb_n[kb],
+                thb[kb] + h * omb_n[kb],
+            )
             S[o + rk.B_VX], S[o + rk.B_VZ], S[o + rk.B_OM] = vxb_n[kb], vzb_n[kb], omb_n[kb]
         S[rk.S_XC], S[rk.S_ZC], S[rk.S_THC] = xc + h * vxc_n, zc + h * vzc_n, thc + h * omc_n
         S[rk.S_VXC], S[rk.S_VZC], S[rk.S_OMC] = vxc_n, vzc_n, omc_n
 
         if (k + 1) % record_every == 0:
             R = np.empty((m, rk.N_REC))
-            R[:, rk.R_X], R[:, rk.R_V], R[:, rk.R_Z], R[:, rk.R_PITCH] = S[rk.S_XC], S[rk.S_VXC], S[rk.S_ZC], S[rk.S_THC]
+            R[:, rk.R_X], R[:, rk.R_V], R[:, rk.R_Z], R[:, rk.R_PITCH] = (
+                S[rk.S_XC],
+                S[rk.S_VXC],
+                S[rk.S_ZC],
+                S[rk.S_THC],
+            )
             R[:, rk.R_AX], R[:, rk.R_AZ], R[:, rk.R_PITCH_ACC] = axc, azc, alc
             R[:, rk.R_CPL_F_FRONT], R[:, rk.R_CPL_D_FRONT] = cf_front, cd_front
             R[:, rk.R_CPL_F_REAR], R[:, rk.R_CPL_D_REAR] = cf_rear, cd_rear
-            R[:, rk.R_FZ1:rk.R_FZ1 + 4] = fn.T
-            R[:, rk.R_FX1:rk.R_FX1 + 4] = f_x.T
-            R[:, rk.R_S1:rk.R_S1 + 4] = creep.T
-            R[:, rk.R_SEC1:rk.R_SEC1 + 2] = fsz_c.T
+            R[:, rk.R_FZ1 : rk.R_FZ1 + 4] = fn.T
+            R[:, rk.R_FX1 : rk.R_FX1 + 4] = f_x.T
+            R[:, rk.R_S1 : rk.R_S1 + 4] = creep.T
+            R[:, rk.R_SEC1 : rk.R_SEC1 + 2] = fsz_c.T
             R[:, rk.R_TRACTION] = t_m.sum(axis=0) / r_w
             R[:, rk.R_BRAKE] = t_brake.sum(axis=0) / r_w
-            R[:, rk.R_SC1:rk.R_SC1 + 4] = np.stack([S[r] for r in sc_rows]).T
+            R[:, rk.R_SC1 : rk.R_SC1 + 4] = np.stack([S[r] for r in sc_rows]).T
             recs[:, :, (k + 1) // record_every - 1, :] = R.reshape(n_plat, n_car, rk.N_REC)
     return recs

@@ -28,6 +28,7 @@ the formula is empirical and the jump (about 0.4 kN for a 53.3 t car) is kept as
 Radii below :data:`ROECKL_MIN_RADIUS_M` = 50 m (far below any metro main-line curve; depot
 curves start near 60-100 m) are clamped there, so that the 1/(R - 30) pole is never reached.
 """
+
 from __future__ import annotations
 
 import math
@@ -154,7 +155,7 @@ class DavisParams:
         check_range(o, "static_band_mps", self.static_band_mps, 0.0, 0.5, unit="m/s")
 
     @classmethod
-    def modified_davis(cls, mass_kg: float, axles: int = 4, drag_k: float = 0.07, **kwargs) -> "DavisParams":
+    def modified_davis(cls, mass_kg: float, axles: int = 4, drag_k: float = 0.07, **kwargs) -> DavisParams:
         """Coefficients from the modified Davis formula for a vehicle of ``mass_kg`` on ``axles`` axles.
 
         R [lbf] = W (0.6 + 20 / w) + 0.01 W V + K V^2, W short tons, w = W / n, V mph, K [lbf/mph^2]
@@ -184,8 +185,14 @@ class DavisParams:
 
 
 __all__ = [
-    "DavisParams", "davis_resistance_n", "davis_resistance_force_n",
-    "roeckl_specific_resistance_n_per_kn", "roeckl_curving_resistance_n",
+    "DavisParams",
+    "davis_resistance_n",
+    "davis_resistance_force_n",
+    "roeckl_specific_resistance_n_per_kn",
+    "roeckl_curving_resistance_n",
     "roeckl_curving_resistance_n_from_curvature",
-    "STANDARD_GRAVITY_MPS2", "KMH_PER_MPS", "ROECKL_MIN_RADIUS_M", "ROECKL_BRANCH_RADIUS_M",
+    "STANDARD_GRAVITY_MPS2",
+    "KMH_PER_MPS",
+    "ROECKL_MIN_RADIUS_M",
+    "ROECKL_BRANCH_RADIUS_M",
 ]

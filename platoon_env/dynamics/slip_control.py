@@ -26,6 +26,7 @@ accelerometer. A wheel that is not over-slipping keeps ``lambda = 1`` exactly (t
 passed through bit for bit), so normal braking and traction are unchanged. The rule is
 branch-free (selects only), so the kernels' SIMD loops keep vectorising.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -70,28 +71,28 @@ class SlipControlParams:
         check_range(o, "reapply_rate_per_s", self.reapply_rate_per_s, 0.1, 1000.0, unit="1/s")
 
     @classmethod
-    def car(cls) -> "SlipControlParams":
+    def car(cls) -> SlipControlParams:
         """Passenger-car ABS and traction control (the defaults)."""
         return cls()
 
     @classmethod
-    def train(cls) -> "SlipControlParams":
+    def train(cls) -> SlipControlParams:
         """Metro wheel-slide protection and anti-slip control, per wheelset: dump beyond 10 %
         creepage, reapply below 5 %, with a 10 m/s floor (fixed slip speeds of 1.0 and 0.5 m/s,
         3.6 and 1.8 km/h, below 36 km/h): beyond the wet-rail adhesion peak (Polach: 7 % at
         20 m/s, 17 % at 3 m/s) and far above the creepage of normal braking (below 1 %)."""
-        return cls(dump_slip=0.10, reapply_slip=0.05, speed_floor_mps=10.0, dump_rate_per_s=6.0,
-                   reapply_rate_per_s=2.0)
+        return cls(dump_slip=0.10, reapply_slip=0.05, speed_floor_mps=10.0, dump_rate_per_s=6.0, reapply_rate_per_s=2.0)
 
     @classmethod
-    def off(cls) -> "SlipControlParams":
+    def off(cls) -> SlipControlParams:
         """No protection: demands beyond adhesion lock or spin the wheels."""
         return cls(brakes=False, traction=False)
 
 
 @njit(cache=True, inline="always")
-def slip_control_factor(factor, slip_speed, speed, direction, dump_slip, reapply_slip, speed_floor,
-                        dump_step, reapply_step):
+def slip_control_factor(
+    factor, slip_speed, speed, direction, dump_slip, reapply_slip, speed_floor, dump_step, reapply_step
+):
     """The modulation factor after one substep: dump, hold or reapply (branch-free).
 
     ``slip_speed = Omega r - v`` and ``speed = v`` of the wheel [m/s]; ``direction``: +1
@@ -99,5 +100,7 @@ def slip_control_factor(factor, slip_speed, speed, direction, dump_slip, reapply
     ``reapply_step``: the rates times the substep (zero for a frozen vehicle)."""
     excess = direction * slip_speed
     reference = select_max(abs(speed), speed_floor)
-    change = -dump_step if excess > dump_slip * reference else (reapply_step if excess < reapply_slip * reference else 0.0)
+    change = (
+        -dump_step if excess > dump_slip * reference else (reapply_step if excess < reapply_slip * reference else 0.0)
+    )
     return select_min(select_max(factor + change, 0.0), 1.0)

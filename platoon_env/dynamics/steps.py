@@ -1,6 +1,7 @@
 """Named integration steps: ``"paper"`` (the paper's 0.1 ms) and ``"training"`` (the validated
 larger step of the vehicle family), accepted wherever a step ``dt_s`` is (env configs,
 ``platoon simulate --dt``)."""
+
 from __future__ import annotations
 
 from .._validation import ParameterError
@@ -20,8 +21,10 @@ def resolve_step_s(owner: str, name: str, value, family: str) -> float:
     steps = NAMED_STEPS_S[family]
     if isinstance(value, str):
         if value not in steps:
-            raise ParameterError(f"{owner}.{name} = {value!r} is not one of the allowed values: a step in s, "
-                                 + " or ".join(f"{k!r} ({v * 1e3:g} ms)" for k, v in steps.items()))
+            raise ParameterError(
+                f"{owner}.{name} = {value!r} is not one of the allowed values: a step in s, "
+                + " or ".join(f"{k!r} ({v * 1e3:g} ms)" for k, v in steps.items())
+            )
         return steps[value]
     if isinstance(value, bool):
         raise ParameterError(f"{owner}.{name} = {value!r} must be a step in s or one of {tuple(steps)}")

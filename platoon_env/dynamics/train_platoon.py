@@ -6,9 +6,10 @@ coupled by draft gears, adjacent trains are not. :class:`TrainPlatoonDynamics` v
 input once per call and advances everything with one call of
 :func:`~platoon_env.dynamics.rail_kernel.advance_train_platoons` per control period.
 """
+
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -84,13 +85,16 @@ class TrainPlatoonDynamics(TablePoolMixin):
         if len(self.routes) != self.n_platoons or not all(isinstance(r, Route) for r in self.routes):
             raise ParameterError(f"TrainPlatoonDynamics.routes must be a Route or {self.n_platoons} Routes")
         if rail is not None and rail not in ("dry", "wet"):
-            raise ParameterError(f"TrainPlatoonDynamics.rail = {rail!r} is not one of the allowed values ('dry', 'wet')")
+            raise ParameterError(
+                f"TrainPlatoonDynamics.rail = {rail!r} is not one of the allowed values ('dry', 'wet')"
+            )
         for k, r in enumerate(self.routes):
             # a road route (or snow/ice) must not silently run as dry rail
             if r.kind != "track" or r.friction not in ("dry", "wet"):
                 raise ParameterError(
                     f"TrainPlatoonDynamics.routes[{k}] = {r.name!r} (kind {r.kind!r}, friction {r.friction!r}) "
-                    f"is not a track with dry or wet rail; allowed: kind 'track', friction 'dry' or 'wet'")
+                    f"is not a track with dry or wet rail; allowed: kind 'track', friction 'dry' or 'wet'"
+                )
         self.rail = [rail or r.friction for r in self.routes]
         self.track_grid_m = check_range("TrainPlatoonDynamics", "track_grid_m", track_grid_m, 0.01, 1.0, unit="m")
         n_per = self.train.n_carriages
@@ -115,21 +119,27 @@ class TrainPlatoonDynamics(TablePoolMixin):
         train = self.trains[b][t]
         n_per = train.n_carriages
         c = train.carriage
-        self._body_mass[:, b, t * n_per:(t + 1) * n_per] = np.array(
-            [c.carbody_mass_kg, c.bogie_mass_kg, c.wheelset_mass_kg, c.mass_kg])[:, None]
+        self._body_mass[:, b, t * n_per : (t + 1) * n_per] = np.array(
+            [c.carbody_mass_kg, c.bogie_mass_kg, c.wheelset_mass_kg, c.mass_kg]
+        )[:, None]
         for q in range(n_per):
-            self.params[:, b, t * n_per + q] = rk.rail_param_vector(train.carriage, train.layout[q] == "M", q == 0,
-                                                                    train, rail=self.rail[b])
+            self.params[:, b, t * n_per + q] = rk.rail_param_vector(
+                train.carriage, train.layout[q] == "M", q == 0, train, rail=self.rail[b]
+            )
 
     def set_train(self, b: int, t: int, train: TrainParams) -> None:
         """Give train ``t`` of platoon ``b`` the parameters ``train`` (the same layout and
         carriage geometry: masses, suspension, equipment may differ), checked against the step;
         the kernel uses them from the next :meth:`advance`."""
         if not isinstance(train, TrainParams):
-            raise ParameterError(f"TrainPlatoonDynamics.set_train: train must be a TrainParams, got {type(train).__name__}")
+            raise ParameterError(
+                f"TrainPlatoonDynamics.set_train: train must be a TrainParams, got {type(train).__name__}"
+            )
         if train.layout != self.train.layout or train.carriage.length_m != self.train.carriage.length_m:
-            raise ParameterError("TrainPlatoonDynamics.set_train: the layout and carriage length must stay "
-                                 f"{self.train.layout!r} / {self.train.carriage.length_m} m")
+            raise ParameterError(
+                "TrainPlatoonDynamics.set_train: the layout and carriage length must stay "
+                f"{self.train.layout!r} / {self.train.carriage.length_m} m"
+            )
         check_rail_step(train, self.dt_s)
         self.trains[b][t] = train
         self._write_train_params(b, t)
@@ -137,8 +147,9 @@ class TrainPlatoonDynamics(TablePoolMixin):
     def set_rail(self, b: int, rail: str) -> None:
         """Platoon ``b`` runs on ``"dry"`` or ``"wet"`` rail (Polach's parameter set) from the next advance."""
         if rail not in ("dry", "wet"):
-            raise ParameterError(f"TrainPlatoonDynamics.set_rail: rail = {rail!r} is not one of the allowed values "
-                                 "('dry', 'wet')")
+            raise ParameterError(
+                f"TrainPlatoonDynamics.set_rail: rail = {rail!r} is not one of the allowed values ('dry', 'wet')"
+            )
         self.rail[b] = rail
         for t in range(self.n_trains):
             self._write_train_params(b, t)
@@ -146,7 +157,8 @@ class TrainPlatoonDynamics(TablePoolMixin):
     def set_irregularity_seeds(self, seeds) -> None:
         """(Re)build the track tables with new irregularity realisations (one seed per platoon)."""
         self.track, self.track_dx, self.track_index, self.samples = route_tables(
-            self.routes, seeds, self.track_grid_m, track_table)
+            self.routes, seeds, self.track_grid_m, track_table
+        )
 
     def default_positions(self, gap_m: float = 30.0) -> np.ndarray:
         """Carbody centres (n_carriages,): trains ``gap_m`` apart, the last carriage 10 m into the track."""
@@ -269,8 +281,13 @@ class TrainPlatoonDynamics(TablePoolMixin):
         demand = np.broadcast_to(np.asarray(demand_n, dtype=float), (self.n_platoons, self.n_trains))
         speeds = self.train_speeds_mps()
         trac, fric = self.carriage_forces(demand, speeds)
-        splits = [[distribute_train_force(self.trains[b][t], float(demand[b, t]), float(speeds[b, t]))
-                   for t in range(self.n_trains)] for b in range(self.n_platoons)]
+        splits = [
+            [
+                distribute_train_force(self.trains[b][t], float(demand[b, t]), float(speeds[b, t]))
+                for t in range(self.n_trains)
+            ]
+            for b in range(self.n_platoons)
+        ]
         return trac, fric, splits
 
     def advance(self, traction_force_n, brake_force_n, duration_s: float, active=None) -> StepRecords:
@@ -280,13 +297,20 @@ class TrainPlatoonDynamics(TablePoolMixin):
         (ignored on trailers); ``brake_force_n`` (B, N, >= 0): friction brake. ``active`` (B,)
         bool: only these platoons advance (the others are skipped inside the compiled call).
         """
-        trac, fric = checked_inputs((self.n_platoons, self.n_carriages), traction_force_n, "traction_force_n",
-                                    brake_force_n, "brake_force_n", "N")
+        trac, fric = checked_inputs(
+            (self.n_platoons, self.n_carriages),
+            traction_force_n,
+            "traction_force_n",
+            brake_force_n,
+            "brake_force_n",
+            "N",
+        )
         n = whole_multiple("TrainPlatoonDynamics.advance", "duration_s", duration_s, self.dt_s)
         return self.integrate_substeps(trac, fric, n, active)
 
-    def integrate_substeps(self, traction_force_n: np.ndarray, brake_force_n: np.ndarray, n_substeps: int,
-                           active=None) -> StepRecords:
+    def integrate_substeps(
+        self, traction_force_n: np.ndarray, brake_force_n: np.ndarray, n_substeps: int, active=None
+    ) -> StepRecords:
         """:meth:`advance` for ``n_substeps`` steps of ``dt_s`` without its input checks: the
         forces must be finite float64 arrays (B, N), the brake forces >= 0 (as :meth:`advance`
         leaves them). For callers that advance checked inputs in many short calls (a train
@@ -297,9 +321,23 @@ class TrainPlatoonDynamics(TablePoolMixin):
         n_rec = (phase + n) // self.record_every
         records = np.zeros((self.n_platoons, self.n_carriages, n_rec, rk.N_REC))
         status, restore = masked_status(self.status, active)
-        written = rk.advance_train_platoons(self.state, self.params, self.track, self.track_dx, self.track_index,
-                                            self.coupled, trac, fric, n, self.dt_s, self.record_every, phase,
-                                            1 if self.implicit_creep else 0, records, status)
+        written = rk.advance_train_platoons(
+            self.state,
+            self.params,
+            self.track,
+            self.track_dx,
+            self.track_index,
+            self.coupled,
+            trac,
+            fric,
+            n,
+            self.dt_s,
+            self.record_every,
+            phase,
+            1 if self.implicit_creep else 0,
+            records,
+            status,
+        )
         restore(status)
         first = self._substeps // self.record_every + 1
         time_s = (first + np.arange(n_rec)) * self.record_interval_s

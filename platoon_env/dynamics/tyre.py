@@ -35,6 +35,7 @@ has the sign of ``n``), so the chain runs on ``|n|`` and the sign multiplies ``D
 which is known long before the chain ends: no sign handling inside the two ``atan`` and no
 second fold in the ``sin``.
 """
+
 from __future__ import annotations
 
 import math
@@ -105,19 +106,31 @@ class MagicFormulaParams:
                 )
 
     @classmethod
-    def mf52(cls, surface: str = "dry") -> "MagicFormulaParams":
+    def mf52(cls, surface: str = "dry") -> MagicFormulaParams:
         """MF 5.2 205/60R15 set, friction scaled to ``surface`` (dry, wet, snow, ice)."""
         check_choice(cls.__name__, "surface", surface, SURFACES)
         return cls(friction_scale=SIMPLE_SURFACE_BCDE[surface][2] / SIMPLE_SURFACE_BCDE["dry"][2])
 
     @classmethod
-    def simple(cls, surface: str = "dry") -> "MagicFormulaParams":
+    def simple(cls, surface: str = "dry") -> MagicFormulaParams:
         """The simple B, C, D, E set of ``surface`` written as MF 5.2 coefficients."""
         check_choice(cls.__name__, "surface", surface, SURFACES)
         b, c, d, e = SIMPLE_SURFACE_BCDE[surface]
         return cls(
-            pcx1=c, pdx1=d, pdx2=0.0, pex1=e, pex2=0.0, pex3=0.0, pex4=0.0,
-            pkx1=b * c * d, pkx2=0.0, pkx3=0.0, phx1=0.0, phx2=0.0, pvx1=0.0, pvx2=0.0,
+            pcx1=c,
+            pdx1=d,
+            pdx2=0.0,
+            pex1=e,
+            pex2=0.0,
+            pex3=0.0,
+            pex4=0.0,
+            pkx1=b * c * d,
+            pkx2=0.0,
+            pkx3=0.0,
+            phx1=0.0,
+            phx2=0.0,
+            pvx1=0.0,
+            pvx2=0.0,
             friction_scale=1.0,
         )
 
@@ -137,15 +150,26 @@ MF_KERNEL_FIELDS = (
     "fz_max",  # (1 + load_dependence_limit) Fz0 n_tyres: the load dependence is frozen beyond [N]
     "inv_fz0",  # 1 / (Fz0 n_tyres) [1/N]
     "pcx1",
-    "mu1", "mu2",  # pDx1 lambda_mu, pDx2 lambda_mu: Dx/Fz = mu1 + mu2 dfz
-    "cd1", "cd2",  # pCx1 mu1, pCx1 mu2: Cx Dx/Fz = cd1 + cd2 dfz
-    "pex1", "pex2", "pex3",
-    "e_drive", "e_brake",  # 1 - pEx4, 1 + pEx4
-    "pkx1", "pkx2", "pkx3", "phx1", "phx2",
-    "sv1", "sv2",  # pVx1 lambda_mu, pVx2 lambda_mu: SVx/Fz = sv1 + sv2 dfz
+    "mu1",
+    "mu2",  # pDx1 lambda_mu, pDx2 lambda_mu: Dx/Fz = mu1 + mu2 dfz
+    "cd1",
+    "cd2",  # pCx1 mu1, pCx1 mu2: Cx Dx/Fz = cd1 + cd2 dfz
+    "pex1",
+    "pex2",
+    "pex3",
+    "e_drive",
+    "e_brake",  # 1 - pEx4, 1 + pEx4
+    "pkx1",
+    "pkx2",
+    "pkx3",
+    "phx1",
+    "phx2",
+    "sv1",
+    "sv2",  # pVx1 lambda_mu, pVx2 lambda_mu: SVx/Fz = sv1 + sv2 dfz
 )
-_K_PCX1, _K_PKX1, _K_PKX2, _K_PKX3, _K_SV1, _K_SV2 = (MF_KERNEL_FIELDS.index(f) for f in
-                                                       ("pcx1", "pkx1", "pkx2", "pkx3", "sv1", "sv2"))
+_K_PCX1, _K_PKX1, _K_PKX2, _K_PKX3, _K_SV1, _K_SV2 = (
+    MF_KERNEL_FIELDS.index(f) for f in ("pcx1", "pkx1", "pkx2", "pkx3", "sv1", "sv2")
+)
 
 
 #: The load dependence is evaluated up to dfz = 10 (11 Fz0) at most, far beyond any fitted range.
@@ -169,8 +193,9 @@ def load_dependence_limit(pdx1, pdx2, pkx3):
 
 
 @njit(cache=True, inline="always")
-def mf_kernel_coefficients(fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2,
-                           pvx1, pvx2, lam_mu, n_tyres=1.0):
+def mf_kernel_coefficients(
+    fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, lam_mu, n_tyres=1.0
+):
     """The coefficients in :data:`MF_FIELDS` order turned into :data:`MF_KERNEL_FIELDS`, for an
     axle of ``n_tyres`` identical tyres at the same slip: with ``Fz0`` scaled by ``n_tyres`` the
     formula takes the axle's load and gives the axle's force (``Fz`` enters only through
@@ -179,16 +204,54 @@ def mf_kernel_coefficients(fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, 
     fz0_axle = fz0 * n_tyres
     mu1 = pdx1 * lam_mu
     mu2 = pdx2 * lam_mu
-    return ((1.0 + load_dependence_limit(pdx1, pdx2, pkx3)) * fz0_axle, 1.0 / fz0_axle, pcx1, mu1, mu2, pcx1 * mu1, pcx1 * mu2, pex1, pex2, pex3,
-            1.0 - pex4, 1.0 + pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1 * lam_mu, pvx2 * lam_mu)
+    return (
+        (1.0 + load_dependence_limit(pdx1, pdx2, pkx3)) * fz0_axle,
+        1.0 / fz0_axle,
+        pcx1,
+        mu1,
+        mu2,
+        pcx1 * mu1,
+        pcx1 * mu2,
+        pex1,
+        pex2,
+        pex3,
+        1.0 - pex4,
+        1.0 + pex4,
+        pkx1,
+        pkx2,
+        pkx3,
+        phx1,
+        phx2,
+        pvx1 * lam_mu,
+        pvx2 * lam_mu,
+    )
 
 
 @njit(cache=True, inline="always")
 def _mf_load_terms(kappa, fz, k):
     """The load-dependent terms: load (at least 0), ``dfz``, ``Dx/Fz``, ``kx``, ``Ex``,
     ``Cx Dx/Fz`` (``k``: :data:`MF_KERNEL_FIELDS`)."""
-    (fz_max, inv_fz0, _pcx1, mu1, mu2, cd1, cd2, pex1, pex2, pex3, e_drive, e_brake,
-     _pkx1, _pkx2, _pkx3, phx1, phx2, _sv1, _sv2) = k
+    (
+        fz_max,
+        inv_fz0,
+        _pcx1,
+        mu1,
+        mu2,
+        cd1,
+        cd2,
+        pex1,
+        pex2,
+        pex3,
+        e_drive,
+        e_brake,
+        _pkx1,
+        _pkx2,
+        _pkx3,
+        phx1,
+        phx2,
+        _sv1,
+        _sv2,
+    ) = k
     # the load dependence is frozen beyond (1 + load_dependence_limit) Fz0 (11 Fz0 for the
     # shipped sets): MF 5.2 is not fitted there, and the clamp keeps exp() inside the domain of
     # fast_exp_small; Dx and SVx still grow with the load itself
@@ -223,15 +286,17 @@ def _mf_force(fz_pos, dfz, mu_x, n, sine, k):
 
 
 @njit(cache=True, inline="always")
-def magic_formula_fx(kappa, fz, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4,
-                     pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, lam_mu):
+def magic_formula_fx(
+    kappa, fz, fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, lam_mu
+):
     """Longitudinal force [N] of one tyre at longitudinal slip ``kappa`` [-] and load ``fz`` [N].
 
     ``fz <= 0`` (tyre off the road) gives 0. Uses the polynomial ``atan``, ``sin`` and ``exp``
     of :mod:`.fastmath`, in the same steps as the kernels' :func:`magic_formula_fx_pair`.
     """
-    k = mf_kernel_coefficients(fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2,
-                               pvx1, pvx2, lam_mu)
+    k = mf_kernel_coefficients(
+        fz0, pcx1, pdx1, pdx2, pex1, pex2, pex3, pex4, pkx1, pkx2, pkx3, phx1, phx2, pvx1, pvx2, lam_mu
+    )
     fz_pos, dfz, mu_x, kx, e_x, cd = _mf_load_terms(kappa, fz, k)
     n = _mf_stiffness_slip(dfz, kx, k)
     n_abs = abs(n)
@@ -260,8 +325,7 @@ def magic_formula_fx_pair(kappa_a, fz_a, kappa_b, fz_b, k):
     a_b = atan_ratio_nonnegative(_mf_combined_slip(na_b, cd_b, e_b, a_b), cd_b)
     sin_a = sin_nonnegative(k[_K_PCX1] * a_a)
     sin_b = sin_nonnegative(k[_K_PCX1] * a_b)
-    return (_mf_force(fzp_a, dfz_a, mu_a, n_a, sin_a, k),
-            _mf_force(fzp_b, dfz_b, mu_b, n_b, sin_b, k))
+    return (_mf_force(fzp_a, dfz_a, mu_a, n_a, sin_a, k), _mf_force(fzp_b, dfz_b, mu_b, n_b, sin_b, k))
 
 
 @njit(cache=True, inline="always")
@@ -287,9 +351,11 @@ def magic_formula_fx_triple(kappa_a, fz_a, kappa_b, fz_b, k_ab, kappa_c, fz_c, k
     sin_a = sin_nonnegative(k_ab[_K_PCX1] * a_a)
     sin_b = sin_nonnegative(k_ab[_K_PCX1] * a_b)
     sin_c = sin_nonnegative(k_c[_K_PCX1] * a_c)
-    return (_mf_force(fzp_a, dfz_a, mu_a, n_a, sin_a, k_ab),
-            _mf_force(fzp_b, dfz_b, mu_b, n_b, sin_b, k_ab),
-            _mf_force(fzp_c, dfz_c, mu_c, n_c, sin_c, k_c))
+    return (
+        _mf_force(fzp_a, dfz_a, mu_a, n_a, sin_a, k_ab),
+        _mf_force(fzp_b, dfz_b, mu_b, n_b, sin_b, k_ab),
+        _mf_force(fzp_c, dfz_c, mu_c, n_c, sin_c, k_c),
+    )
 
 
 def magic_formula_fx_reference(kappa, fz, p: MagicFormulaParams):

@@ -3,19 +3,29 @@ environments and batched vector environments, all on one batched core (:mod:`.co
 
 Names are imported lazily (the compiled kernels load on first use).
 """
+
 from __future__ import annotations
 
 import importlib
 
 _NAMES = {
-    "CarPlatoonConfig": "config", "TrainPlatoonConfig": "config", "PlatoonEnvConfig": "config",
+    "CarPlatoonConfig": "config",
+    "TrainPlatoonConfig": "config",
+    "PlatoonEnvConfig": "config",
     "PlatoonCore": "core",
-    "CarPlatoonParallelEnv": "car_platoon", "TrainPlatoonParallelEnv": "train_platoon",
-    "CarPlatoonEnv": "gym_envs", "TrainPlatoonEnv": "gym_envs",
-    "PlatoonVectorEnv": "vector", "CarPlatoonVectorEnv": "vector", "TrainPlatoonVectorEnv": "vector",
+    "CarPlatoonParallelEnv": "car_platoon",
+    "TrainPlatoonParallelEnv": "train_platoon",
+    "CarPlatoonEnv": "gym_envs",
+    "TrainPlatoonEnv": "gym_envs",
+    "PlatoonVectorEnv": "vector",
+    "CarPlatoonVectorEnv": "vector",
+    "TrainPlatoonVectorEnv": "vector",
     "PlatoonRenderer": "rendering",
-    "FollowerVecEnv": "follower_vec", "CarFollowerVecEnv": "follower_vec", "TrainFollowerVecEnv": "follower_vec",
-    "FollowerGymVectorEnv": "follower_vec", "CarFollowerGymVectorEnv": "follower_vec",
+    "FollowerVecEnv": "follower_vec",
+    "CarFollowerVecEnv": "follower_vec",
+    "TrainFollowerVecEnv": "follower_vec",
+    "FollowerGymVectorEnv": "follower_vec",
+    "CarFollowerGymVectorEnv": "follower_vec",
     "TrainFollowerGymVectorEnv": "follower_vec",
 }
 

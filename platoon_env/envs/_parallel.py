@@ -1,4 +1,5 @@
 """PettingZoo ParallelEnv base of the car and train platoon environments."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -8,9 +9,9 @@ from pettingzoo import ParallelEnv
 
 from .._validation import ParameterError, check_choice
 from ..control import follower_name
+from .config import PlatoonEnvConfig
 from .core import PlatoonCore, check_actions
 from .rendering import RenderingMixin
-from .config import PlatoonEnvConfig
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -25,8 +26,9 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         if config is None:
             config = self.config_class.from_kwargs(**kwargs)
         elif kwargs:
-            raise ParameterError(f"{type(self).__name__}: pass either config or keyword arguments, not both "
-                                 f"(got {sorted(kwargs)})")
+            raise ParameterError(
+                f"{type(self).__name__}: pass either config or keyword arguments, not both (got {sorted(kwargs)})"
+            )
         if not isinstance(config, self.config_class):
             raise ParameterError(f"{type(self).__name__}.config must be a {self.config_class.__name__}")
         if render_mode is not None:
@@ -40,7 +42,9 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         clip = float(config.obs_clip)
-        self.observation_spaces = {a: spaces.Box(-clip, clip, (self.core.obs_dim,), np.float32) for a in self.possible_agents}
+        self.observation_spaces = {
+            a: spaces.Box(-clip, clip, (self.core.obs_dim,), np.float32) for a in self.possible_agents
+        }
         self.action_spaces = {a: spaces.Box(-1.0, 1.0, (1,), np.float32) for a in self.possible_agents}
         self.state_space = spaces.Box(-clip, clip, (self.core.state_dim,), np.float32)
         self._np_random: np.random.Generator | None = None
@@ -76,7 +80,7 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         self.core.reset_platoon(0, self.np_random)
         self.agents = list(self.possible_agents)
         obs = self._obs()
-        infos = dict(zip(self.agents, self.core.agent_infos(0)))
+        infos = dict(zip(self.agents, self.core.agent_infos(0), strict=True))
         self._render_reset()
         return obs, infos
 
@@ -89,8 +93,10 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         n = self.core.N
         missing = [a for a in self.agents if a not in actions]
         if missing:
-            raise ValueError(f"{type(self).__name__}.step: no action for {', '.join(missing)}; every live agent "
-                             f"needs one ({self.agents})")
+            raise ValueError(
+                f"{type(self).__name__}.step: no action for {', '.join(missing)}; every live agent "
+                f"needs one ({self.agents})"
+            )
         act = np.zeros(n)
         for a, val in actions.items():
             if a not in self._index:
@@ -126,4 +132,3 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
     def state(self) -> np.ndarray:
         """Global state for centralised critics (see :meth:`PlatoonCore.global_state`)."""
         return self.core.global_state(0)
-

@@ -1,4 +1,5 @@
 """PettingZoo parallel environment of a car platoon (each follower is an agent)."""
+
 from __future__ import annotations
 
 from ._parallel import PlatoonParallelEnv
@@ -77,7 +78,8 @@ _COMMON_DOC = """
 
 
 class CarPlatoonParallelEnv(PlatoonParallelEnv):
-    __doc__ = """Car platoon: the followers of a platoon of 2D multibody cars are the agents.
+    __doc__ = (
+        """Car platoon: the followers of a platoon of 2D multibody cars are the agents.
 
     ## Description
 
@@ -98,8 +100,14 @@ class CarPlatoonParallelEnv(PlatoonParallelEnv):
     ``control_period_s``, ``episode_length_s``, ``drive_mode``, ``jerk_limit``, ``actuator_lag_s``, reward weights ``w_*`` and
     ``collision_penalty``, observation scales, randomisation switches and ranges, ``car`` (CarParams).
     A bad value raises ``ParameterError`` naming the field and the allowed values.
-""" + _COMMON_DOC
+"""
+        + _COMMON_DOC
+    )
 
     config_class = CarPlatoonConfig
-    metadata = {"render_modes": ["human", "rgb_array"], "name": "car_platoon_v0", "is_parallelizable": True,
-                "render_fps": 10}
+    metadata = {
+        "render_modes": ["human", "rgb_array"],
+        "name": "car_platoon_v0",
+        "is_parallelizable": True,
+        "render_fps": 10,
+    }

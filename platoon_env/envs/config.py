@@ -3,6 +3,7 @@
 Every field has an SI default and is validated at construction; a bad value raises
 :class:`~platoon_env._validation.ParameterError` naming the field and the allowed values or range.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -180,13 +181,21 @@ class PlatoonEnvConfig:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        if isinstance(self.n_followers, bool) or not isinstance(self.n_followers, int) or not 1 <= self.n_followers <= 32:
-            raise ParameterError(f"{o}.n_followers = {self.n_followers!r} is outside the allowed range [1, 32] (integer)")
+        if (
+            isinstance(self.n_followers, bool)
+            or not isinstance(self.n_followers, int)
+            or not 1 <= self.n_followers <= 32
+        ):
+            raise ParameterError(
+                f"{o}.n_followers = {self.n_followers!r} is outside the allowed range [1, 32] (integer)"
+            )
         from ..control import Topology
 
         if isinstance(self.topology, Topology):
             if self.topology.n_followers != self.n_followers:
-                raise ParameterError(f"{o}.topology has {self.topology.n_followers} followers; n_followers = {self.n_followers}")
+                raise ParameterError(
+                    f"{o}.topology has {self.topology.n_followers} followers; n_followers = {self.n_followers}"
+                )
         else:
             name = self.topology.upper() if isinstance(self.topology, str) else self.topology
             check_choice(o, "topology", name, TOPOLOGIES)
@@ -196,7 +205,9 @@ class PlatoonEnvConfig:
         check_positive(o, "standstill_m", self.standstill_m, "m")
         check_range(o, "headway_s", self.headway_s, 0.0, 5.0, unit="s")
         check_choice(o, "irregularity", self.irregularity, ROAD_IRREGULARITY if self._ROAD else TRACK_IRREGULARITY)
-        if self.irregularity_seed is not None and (not isinstance(self.irregularity_seed, int) or self.irregularity_seed < 0):
+        if self.irregularity_seed is not None and (
+            not isinstance(self.irregularity_seed, int) or self.irregularity_seed < 0
+        ):
             raise ParameterError(f"{o}.irregularity_seed = {self.irregularity_seed!r} must be None or an integer >= 0")
         check_choice(o, "friction", self.friction, ("dry", "wet"))
         check_range(o, "delay_s", self.delay_s, 0.0, 2.0, unit="s")
@@ -214,8 +225,10 @@ class PlatoonEnvConfig:
             check_range(o, "record_interval_s", self.record_interval_s, self.dt_s, self.control_period_s, unit="s")
         n = round(self.control_period_s / self.dt_s)
         if abs(n * self.dt_s - self.control_period_s) > 1e-9 * self.control_period_s:
-            raise ParameterError(f"{o}.control_period_s = {self.control_period_s:.6g} s must be a whole multiple of "
-                                 f"dt_s = {self.dt_s:.6g} s")
+            raise ParameterError(
+                f"{o}.control_period_s = {self.control_period_s:.6g} s must be a whole multiple of "
+                f"dt_s = {self.dt_s:.6g} s"
+            )
         check_range(o, "episode_length_s", self.episode_length_s, self.control_period_s, 3600.0, unit="s")
         check_choice(o, "action_mode", self.action_mode, ACTION_MODES)
         check_range(o, "residual_scale_mps2", self.residual_scale_mps2, 0.0, 10.0, lo_open=True, unit="m/s^2")
@@ -227,9 +240,13 @@ class PlatoonEnvConfig:
         if not lm:
             raise ParameterError(f"{o}.leader_drive_modes must name at least one of {modes}")
         follower = (CAR_DRIVE_MODES if self._ROAD else TRAIN_DRIVE_MODES)[self.drive_mode]
-        within = tuple(name for name, m in (CAR_DRIVE_MODES if self._ROAD else TRAIN_DRIVE_MODES).items()
-                       if m.max_accel_mps2 <= follower.max_accel_mps2 and m.max_decel_mps2 <= follower.max_decel_mps2
-                       and m.max_jerk_mps3 <= follower.max_jerk_mps3)
+        within = tuple(
+            name
+            for name, m in (CAR_DRIVE_MODES if self._ROAD else TRAIN_DRIVE_MODES).items()
+            if m.max_accel_mps2 <= follower.max_accel_mps2
+            and m.max_decel_mps2 <= follower.max_decel_mps2
+            and m.max_jerk_mps3 <= follower.max_jerk_mps3
+        )
         for k, m in enumerate(lm):
             # a leader more aggressive than the followers' limits would leave them behind
             check_choice(o, f"leader_drive_modes[{k}]", m, within)
@@ -241,31 +258,75 @@ class PlatoonEnvConfig:
         for name in ("spacing_m", "standstill_m"):
             check_range(o, name, getattr(self, name), self.vehicle_length_m + self.safety_gap_m, None, unit="m")
         if self.leader_emergency_brake_s is not None:
-            check_range(o, "leader_emergency_brake_s", self.leader_emergency_brake_s, 0.0, self.episode_length_s,
-                        unit="s")
-        for name in ("w_spacing", "w_relative_speed", "w_jerk", "w_energy", "w_safety", "w_overspeed",
-                     "collision_penalty"):
+            check_range(
+                o, "leader_emergency_brake_s", self.leader_emergency_brake_s, 0.0, self.episode_length_s, unit="s"
+            )
+        for name in (
+            "w_spacing",
+            "w_relative_speed",
+            "w_jerk",
+            "w_energy",
+            "w_safety",
+            "w_overspeed",
+            "collision_penalty",
+        ):
             check_nonnegative(o, name, getattr(self, name))
-        for name in ("position_scale_m", "speed_scale_mps", "relative_speed_scale_mps", "accel_scale_mps2",
-                     "distance_scale_m", "age_scale_s", "jerk_scale_mps3", "power_scale_w", "overspeed_scale_mps",
-                     "obs_clip"):
+        for name in (
+            "position_scale_m",
+            "speed_scale_mps",
+            "relative_speed_scale_mps",
+            "accel_scale_mps2",
+            "distance_scale_m",
+            "age_scale_s",
+            "jerk_scale_mps3",
+            "power_scale_w",
+            "overspeed_scale_mps",
+            "obs_clip",
+        ):
             check_positive(o, name, getattr(self, name))
-        object.__setattr__(self, "initial_speed_fraction",
-                           _check_pair(o, "initial_speed_fraction", self.initial_speed_fraction, 0.0, 1.0))
-        object.__setattr__(self, "speed_limit_scale", _check_pair(o, "speed_limit_scale", self.speed_limit_scale, 0.3, 1.0))
-        object.__setattr__(self, "initial_spacing_error_m",
-                           _check_pair(o, "initial_spacing_error_m", self.initial_spacing_error_m, -0.4 * self.spacing_m,
-                                       0.4 * self.spacing_m, "m"))
+        object.__setattr__(
+            self,
+            "initial_speed_fraction",
+            _check_pair(o, "initial_speed_fraction", self.initial_speed_fraction, 0.0, 1.0),
+        )
+        object.__setattr__(
+            self, "speed_limit_scale", _check_pair(o, "speed_limit_scale", self.speed_limit_scale, 0.3, 1.0)
+        )
+        object.__setattr__(
+            self,
+            "initial_spacing_error_m",
+            _check_pair(
+                o,
+                "initial_spacing_error_m",
+                self.initial_spacing_error_m,
+                -0.4 * self.spacing_m,
+                0.4 * self.spacing_m,
+                "m",
+            ),
+        )
         object.__setattr__(self, "mass_factor", _check_pair(o, "mass_factor", self.mass_factor, 0.8, 1.5))
         check_range(o, "wet_probability", self.wet_probability, 0.0, 1.0)
-        if isinstance(self.irregularity_pool, bool) or not isinstance(self.irregularity_pool, int) \
-                or not 1 <= self.irregularity_pool <= 64:
-            raise ParameterError(f"{o}.irregularity_pool = {self.irregularity_pool!r} is outside the allowed range "
-                                 "[1, 64] (integer)")
+        if (
+            isinstance(self.irregularity_pool, bool)
+            or not isinstance(self.irregularity_pool, int)
+            or not 1 <= self.irregularity_pool <= 64
+        ):
+            raise ParameterError(
+                f"{o}.irregularity_pool = {self.irregularity_pool!r} is outside the allowed range [1, 64] (integer)"
+            )
         object.__setattr__(self, "delay_range_s", _check_pair(o, "delay_range_s", self.delay_range_s, 0.0, 2.0, "s"))
-        for name in ("randomize", "randomize_start", "randomize_speed_profile", "randomize_mass", "randomize_friction",
-                     "randomize_irregularity", "randomize_delay", "jerk_limit", "speed_supervision",
-                     "observe_emergency"):
+        for name in (
+            "randomize",
+            "randomize_start",
+            "randomize_speed_profile",
+            "randomize_mass",
+            "randomize_friction",
+            "randomize_irregularity",
+            "randomize_delay",
+            "jerk_limit",
+            "speed_supervision",
+            "observe_emergency",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{o}.{name} = {getattr(self, name)!r} must be True or False")
 
@@ -277,8 +338,10 @@ class PlatoonEnvConfig:
     def max_step_cost(self) -> float:
         """The largest cost one follower can get in one step: every term at its cap (100 after
         its scale; the safety term at 1)."""
-        return 100.0 * (self.w_spacing + self.w_relative_speed + self.w_jerk + self.w_energy + self.w_overspeed) \
+        return (
+            100.0 * (self.w_spacing + self.w_relative_speed + self.w_jerk + self.w_energy + self.w_overspeed)
             + self.w_safety
+        )
 
     def rand(self, name: str) -> bool:
         """Is the randomisation ``randomize_<name>`` on (and the master switch too)?"""
@@ -341,4 +404,11 @@ class TrainPlatoonConfig(PlatoonEnvConfig):
     _ROAD = False
 
 
-__all__ = ["ACTION_MODES", "SPACING_POLICIES", "TOPOLOGIES", "CarPlatoonConfig", "PlatoonEnvConfig", "TrainPlatoonConfig"]
+__all__ = [
+    "ACTION_MODES",
+    "SPACING_POLICIES",
+    "TOPOLOGIES",
+    "CarPlatoonConfig",
+    "PlatoonEnvConfig",
+    "TrainPlatoonConfig",
+]

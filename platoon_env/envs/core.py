@@ -37,6 +37,7 @@ clipped to ``[-obs_clip, obs_clip]``); see :meth:`PlatoonCore.observation_names`
   is on (action -1 is then the full brake instead of the drive mode's deceleration). Off by
   default, so that the layout, and every policy trained on it, stays as it was.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -47,7 +48,8 @@ from .._validation import ParameterError
 from ..control import MULTIBODY_LAW_PARAMS
 from ..control.actuators import actuate_acceleration
 from ..control.supervision import SpeedSupervision, overspeed_mps
-from ..plant import CarPlant, TrainPlant, finite as _finite
+from ..plant import CarPlant, TrainPlant
+from ..plant import finite as _finite
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
 
 OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank")
@@ -79,7 +81,9 @@ def _resolve_route(cfg: PlatoonEnvConfig, road: bool):
     elif isinstance(route, str) or hasattr(route, "__fspath__"):
         route = load_route(route)
     elif not isinstance(route, Route):
-        raise ParameterError(f"{type(cfg).__name__}.route must be None, a Route or a file path, got {type(route).__name__}")
+        raise ParameterError(
+            f"{type(cfg).__name__}.route must be None, a Route or a file path, got {type(route).__name__}"
+        )
     want = "road" if road else "track"
     if route.kind != want:
         raise ParameterError(f"{type(cfg).__name__}.route = {route.name!r} is a {route.kind}; allowed: kind {want!r}")
@@ -92,8 +96,12 @@ def _resolve_route(cfg: PlatoonEnvConfig, road: bool):
         else:
             spec = IrregularitySpec(kind="track", level=cfg.irregularity, seed=seed)
         old = route.irregularity
-        if not (isinstance(old, IrregularitySpec) and old.kind == spec.kind
-                and old.road_class == spec.road_class and old.level == spec.level):
+        if not (
+            isinstance(old, IrregularitySpec)
+            and old.kind == spec.kind
+            and old.road_class == spec.road_class
+            and old.level == spec.level
+        ):
             route = route.with_irregularity(spec)
     return route.with_friction("dry")  # friction is set per platoon (tyre / Polach parameters)
 
@@ -108,9 +116,16 @@ def _make_plant(cfg: PlatoonEnvConfig, train: bool, n_platoons: int, route, pool
         base = cfg.train if cfg.train is not None else TrainParams()
         if not isinstance(base, TrainParams):
             raise ParameterError(f"TrainPlatoonConfig.train must be a TrainParams, got {type(base).__name__}")
-        sim = TrainPlatoonDynamics(base, n_trains=cfg.n_followers + 1, n_platoons=n_platoons, routes=route,
-                                   dt_s=cfg.dt_s, record_interval_s=record,
-                                   irregularity_seeds=[pool_seeds[0]] * n_platoons, rail="dry")
+        sim = TrainPlatoonDynamics(
+            base,
+            n_trains=cfg.n_followers + 1,
+            n_platoons=n_platoons,
+            routes=route,
+            dt_s=cfg.dt_s,
+            record_interval_s=record,
+            irregularity_seeds=[pool_seeds[0]] * n_platoons,
+            rail="dry",
+        )
         plant = TrainPlant(sim, cfg.control_period_s)
     else:
         from ..dynamics import CarParams, CarPlatoonDynamics
@@ -118,9 +133,15 @@ def _make_plant(cfg: PlatoonEnvConfig, train: bool, n_platoons: int, route, pool
         base = cfg.car if cfg.car is not None else CarParams()
         if not isinstance(base, CarParams):
             raise ParameterError(f"CarPlatoonConfig.car must be a CarParams, got {type(base).__name__}")
-        sim = CarPlatoonDynamics(base, n_cars=cfg.n_followers + 1, n_platoons=n_platoons, routes=route,
-                                 dt_s=cfg.dt_s, record_interval_s=record,
-                                 irregularity_seeds=[pool_seeds[0]] * n_platoons)
+        sim = CarPlatoonDynamics(
+            base,
+            n_cars=cfg.n_followers + 1,
+            n_platoons=n_platoons,
+            routes=route,
+            dt_s=cfg.dt_s,
+            record_interval_s=record,
+            irregularity_seeds=[pool_seeds[0]] * n_platoons,
+        )
         plant = CarPlant(sim, base, cfg.control_period_s, cfg.vehicle_length_m)
     plant.use_irregularity_pool(pool_seeds)
     return plant
@@ -129,6 +150,7 @@ def _make_plant(cfg: PlatoonEnvConfig, train: bool, n_platoons: int, route, pool
 # ------------------------------------------------------------------------------------------
 # the core
 # ------------------------------------------------------------------------------------------
+
 
 class PlatoonCore:
     """``n_platoons`` platoons of one configuration, stepped together.
@@ -173,7 +195,7 @@ class PlatoonCore:
         self.span_m = span
         adj = self.topology.adjacency.astype(bool)
         rows, cols = np.nonzero(adj)
-        self.slot_offsets = tuple(sorted({int(c - r) for r, c in zip(rows, cols)}))
+        self.slot_offsets = tuple(sorted({int(c - r) for r, c in zip(rows, cols, strict=True)}))
         self.layout = observation_layout(self.slot_offsets, cfg.observe_emergency)
         self._column = {name: k for k, (_, name) in enumerate(self.layout)}
         self.obs_dim = len(self.layout)
@@ -182,8 +204,18 @@ class PlatoonCore:
         self.cruise = self.plant.leader_cruise_batch(self.route)
         max_delay = max(cfg.delay_range_s) if cfg.rand("delay") else cfg.delay_s
         channel_needed = max_delay > 0.0 or cfg.packet_loss > 0.0 or cfg.beacon_period_s > 0.0
-        self.channel = (ChannelBatch(self.B, self.links, sample_period_s=cfg.beacon_period_s, packet_loss=cfg.packet_loss,
-                                     max_delay_s=max_delay, min_call_interval_s=self.dt) if channel_needed else None)
+        self.channel = (
+            ChannelBatch(
+                self.B,
+                self.links,
+                sample_period_s=cfg.beacon_period_s,
+                packet_loss=cfg.packet_loss,
+                max_delay_s=max_delay,
+                min_call_interval_s=self.dt,
+            )
+            if channel_needed
+            else None
+        )
         self.law = AdaptiveSpacingLaw(self.topology, self.policy, MULTIBODY_LAW_PARAMS, n_platoons=self.B)
         # per-platoon episode state
         self.rngs: list = [None] * self.B
@@ -200,8 +232,10 @@ class PlatoonCore:
         self.emergency = np.zeros(self.B, dtype=bool)  # the leader's emergency brake is on
         self.overspeed = np.zeros((self.B, self.V))  # speed above the lowest limit over each vehicle [m/s]
         self.limit_scale = np.ones(self.B)  # the speed-limit scaling of each platoon's episode
-        self.terms = {k: np.zeros((self.B, self.N))
-                      for k in ("spacing", "relative_speed", "jerk", "energy", "safety", "overspeed")}
+        self.terms = {
+            k: np.zeros((self.B, self.N))
+            for k in ("spacing", "relative_speed", "jerk", "energy", "safety", "overspeed")
+        }
         self.spacing_error = np.zeros((self.B, self.N))
         self.bumper_gap = np.zeros((self.B, self.N))
         self.gap_rate = np.zeros((self.B, self.N))
@@ -236,9 +270,13 @@ class PlatoonCore:
         vehicle = self.plant.base
         if not self.train and can_be_wet:
             vehicle = vehicle.on_surface("wet")
-        check_route_feasible(self.route, vehicle, surface="wet" if can_be_wet else "dry",
-                             traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
-                             owner=type(cfg).__name__ + ".route")
+        check_route_feasible(
+            self.route,
+            vehicle,
+            surface="wet" if can_be_wet else "dry",
+            traction_fraction=LeaderCruiseControl.DEFAULT_TRACTION_RESERVE,
+            owner=type(cfg).__name__ + ".route",
+        )
 
     def _pool_seeds(self) -> list:
         cfg = self.cfg
@@ -338,7 +376,11 @@ class PlatoonCore:
         # Every factor is drawn, always in this order, and the switches only decide whether the
         # draw is used: turning one randomisation off leaves every other draw of a seed unchanged
         # (ablations compare like with like).
-        reserve = float(np.max(self.route.speed_limit_mps)) * cfg.episode_length_s + V * (self.policy.desired_gap(30.0)) + 50.0
+        reserve = (
+            float(np.max(self.route.speed_limit_mps)) * cfg.episode_length_s
+            + V * (self.policy.desired_gap(30.0))
+            + 50.0
+        )
         hi = max(L - reserve, start_default)
         u_start = float(rng.uniform(0.0, 1.0))
         k_mode = int(rng.integers(len(cfg.leader_drive_modes)))
@@ -366,11 +408,19 @@ class PlatoonCore:
         delay = u_delay if cfg.rand("delay") else cfg.delay_s
         # initial speed: a fraction of the lower of the limit at the last vehicle and the next one
         k_seg = int(np.searchsorted(self.route.speed_limit_start_m, x_last, "right")) - 1
-        v0 = frac * float(np.min(self.route.speed_limit_mps[k_seg:k_seg + 2] * scale))
-        return {"start_m": x_last, "leader_drive_mode": mode_name, "speed_limit_scale": scale,
-                "initial_speed_mps": v0, "initial_spacing_error_m": err0, "mass_factor": mass_f,
-                "friction": "wet" if wet else "dry", "irregularity_index": k_pool, "delay_s": delay,
-                "channel_seed": channel_seed}
+        v0 = frac * float(np.min(self.route.speed_limit_mps[k_seg : k_seg + 2] * scale))
+        return {
+            "start_m": x_last,
+            "leader_drive_mode": mode_name,
+            "speed_limit_scale": scale,
+            "initial_speed_mps": v0,
+            "initial_spacing_error_m": err0,
+            "mass_factor": mass_f,
+            "friction": "wet" if wet else "dry",
+            "irregularity_index": k_pool,
+            "delay_s": delay,
+            "channel_seed": channel_seed,
+        }
 
     def _place_platoon(self, b: int, ep: dict) -> None:
         """Platoon ``b``'s vehicles at their start (the last one first, each behind the one
@@ -385,16 +435,22 @@ class PlatoonCore:
             x[i] = x[i + 1] + float(self.policy.desired_gap(v0)) + float(err0[i])
         self.limit_scale[b] = ep["speed_limit_scale"]
         self.plant.reset_platoon(b, x, v0, ep["mass_factor"], ep["friction"] == "wet", ep["irregularity_index"])
-        self.plant.reset_leader(self.cruise, b, self.modes[ep["leader_drive_mode"]],
-                                limit_scale=ep["speed_limit_scale"])
+        self.plant.reset_leader(
+            self.cruise, b, self.modes[ep["leader_drive_mode"]], limit_scale=ep["speed_limit_scale"]
+        )
         if self.channel is not None:
             self.channel.reset_platoon(b, ep["delay_s"], ep["channel_seed"])
         self.law.reset(b)
-        self.episode[b] = {"start_m": ep["start_m"], "leader_drive_mode": ep["leader_drive_mode"],
-                           "speed_limit_scale": ep["speed_limit_scale"], "initial_speed_mps": v0,
-                           "mass_factor": ep["mass_factor"].tolist(), "friction": ep["friction"],
-                           "irregularity_seed": self.plant.pool_seeds[ep["irregularity_index"]],
-                           "delay_s": ep["delay_s"]}
+        self.episode[b] = {
+            "start_m": ep["start_m"],
+            "leader_drive_mode": ep["leader_drive_mode"],
+            "speed_limit_scale": ep["speed_limit_scale"],
+            "initial_speed_mps": v0,
+            "mass_factor": ep["mass_factor"].tolist(),
+            "friction": ep["friction"],
+            "irregularity_seed": self.plant.pool_seeds[ep["irregularity_index"]],
+            "delay_s": ep["delay_s"],
+        }
 
     def _clear_episode_state(self, b: int) -> None:
         """Platoon ``b``'s clock, actuators, rewards and flags at the start of an episode."""
@@ -472,8 +528,13 @@ class PlatoonCore:
         own_x, own_v, own_a = x[:, 1:], v[:, 1:], a[:, 1:]
         err, gap_rate = self.spacing_error[which], self.gap_rate[which]
         scale = self.limit_scale[which, None]
-        ps, vs, rvs, acs, ags = (cfg.position_scale_m, cfg.speed_scale_mps, cfg.relative_speed_scale_mps,
-                                 cfg.accel_scale_mps2, cfg.age_scale_s)
+        ps, vs, rvs, acs, ags = (
+            cfg.position_scale_m,
+            cfg.speed_scale_mps,
+            cfg.relative_speed_scale_mps,
+            cfg.accel_scale_mps2,
+            cfg.age_scale_s,
+        )
         col = self._column
         o = np.zeros((nb, self.N, self.obs_dim))
         o[:, :, col["speed"]] = own_v / vs
@@ -563,9 +624,15 @@ class PlatoonCore:
         # in an emergency brake the followers may brake as hard as their brakes allow, with no jerk limit
         jerk = np.where(emergency, np.inf, self.mode.max_jerk_mps3) if cfg.jerk_limit else None
         cmd, delivered, lag_state = actuate_acceleration(
-            demand, self.prev_cmd, self.lag_state, max_accel_mps2=self.max_accel,
-            max_decel_mps2=np.where(emergency, np.inf, self.max_decel), period_s=dt, max_jerk_mps3=jerk,
-            lag_s=cfg.actuator_lag_s)
+            demand,
+            self.prev_cmd,
+            self.lag_state,
+            max_accel_mps2=self.max_accel,
+            max_decel_mps2=np.where(emergency, np.inf, self.max_decel),
+            period_s=dt,
+            max_jerk_mps3=jerk,
+            lag_s=cfg.actuator_lag_s,
+        )
         plant.advance(leader_force, delivered, active=None if skip is None else active)
         which = np.flatnonzero(active)
         if which.size == 0:
@@ -574,7 +641,11 @@ class PlatoonCore:
         self.prev_cmd[which] = cmd[which]
         self.delivered[which] = delivered[which]
         self.lag_state[which] = lag_state[which]
-        act = self.accel_to_action(demand) if actions is None else np.asarray(actions, dtype=float).reshape(self.B, self.N)
+        act = (
+            self.accel_to_action(demand)
+            if actions is None
+            else np.asarray(actions, dtype=float).reshape(self.B, self.N)
+        )
         self.prev_action[which] = np.clip(act[which], -1.0, 1.0)
         self.t[which] = self.steps[which] * dt + dt
         self.steps[which] += 1
@@ -602,11 +673,18 @@ class PlatoonCore:
         cruise control (the limits back to the last vehicle's rear; the acceleration every vehicle
         can follow with the reserve of its traction on the worst grade along the platoon)."""
         plant, cruise = self.plant, self.cruise
-        ceiling = plant.accel_ceiling_mps2(self.route, rear_m[:, -1], front_m[:, 0], cruise.preview_m(v[:, 0]), v,
-                                           cruise.traction_reserve)
-        forces = cruise.force_demand(front_m[:, 0], v[:, 0], self.dt, rear_m=rear_m[:, -1],
-                                     accel_ceiling_mps2=ceiling, resistance_n=plant.resistance_n(v)[:, 0],
-                                     active=active & ~self.emergency)
+        ceiling = plant.accel_ceiling_mps2(
+            self.route, rear_m[:, -1], front_m[:, 0], cruise.preview_m(v[:, 0]), v, cruise.traction_reserve
+        )
+        forces = cruise.force_demand(
+            front_m[:, 0],
+            v[:, 0],
+            self.dt,
+            rear_m=rear_m[:, -1],
+            accel_ceiling_mps2=ceiling,
+            resistance_n=plant.resistance_n(v)[:, 0],
+            active=active & ~self.emergency,
+        )
         return np.where(self.emergency, -plant.max_brake_force_n(v)[:, 0], forces)
 
     def _rewards(self, which: np.ndarray) -> None:
@@ -641,8 +719,8 @@ class PlatoonCore:
             "jerk": cfg.w_jerk * np.minimum((jerk / cfg.jerk_scale_mps3) ** 2, 100.0),
             "energy": cfg.w_energy * np.minimum(power / cfg.power_scale_w, 100.0),
             "safety": cfg.w_safety * (np.clip((cfg.safety_gap_m - gap) / cfg.safety_gap_m, 0.0, 1.0) ** 2),
-            "overspeed": cfg.w_overspeed * np.minimum(
-                (np.maximum(clean(self.overspeed[which, 1:]), 0.0) / cfg.overspeed_scale_mps) ** 2, 100.0),
+            "overspeed": cfg.w_overspeed
+            * np.minimum((np.maximum(clean(self.overspeed[which, 1:]), 0.0) / cfg.overspeed_scale_mps) ** 2, 100.0),
         }
         # a failed platoon's gaps are not physical (NaN reads as -1): no collision there
         collided = (gap < cfg.min_gap_m) & ~failed[:, None]
@@ -686,11 +764,18 @@ class PlatoonCore:
 
         rear, front = self.plant.extent_m()
         return RenderSnapshot(
-            time_s=float(self.t[b]), rear_m=_finite(rear[b]).copy(), front_m=_finite(front[b]).copy(),
-            speed_mps=_finite(self.plant.speeds()[b]).copy(), spacing_error_m=_finite(self.spacing_error[b]).copy(),
-            gap_m=_finite(self.bumper_gap[b]).copy(), collided=self.collided[b].copy(), route=self.route,
-            leader_route=self.leader_route(b), vehicle_height_m=3.5 if self.train else 1.5,
-            numerical_failure=bool(self.plant.status[b] != 0))
+            time_s=float(self.t[b]),
+            rear_m=_finite(rear[b]).copy(),
+            front_m=_finite(front[b]).copy(),
+            speed_mps=_finite(self.plant.speeds()[b]).copy(),
+            spacing_error_m=_finite(self.spacing_error[b]).copy(),
+            gap_m=_finite(self.bumper_gap[b]).copy(),
+            collided=self.collided[b].copy(),
+            route=self.route,
+            leader_route=self.leader_route(b),
+            vehicle_height_m=3.5 if self.train else 1.5,
+            numerical_failure=bool(self.plant.status[b] != 0),
+        )
 
     # ------------------------------------------------------------------ global state / infos
     def global_state(self, b: int) -> np.ndarray:
@@ -705,11 +790,19 @@ class PlatoonCore:
         front = self.plant.body_positions()[b, 0] + self.plant.front_offset_m
         scale = self.limit_scale[b]
         _, nxt = self.route.next_limit_change(front)
-        s = np.concatenate([(x - x[0]) / (10.0 * cfg.position_scale_m), v / cfg.speed_scale_mps,
-                            a / cfg.accel_scale_mps2, err / cfg.position_scale_m,
-                            [self.t[b] / cfg.episode_length_s,
-                             float(self.route.speed_limit_at(front)) * scale / cfg.speed_scale_mps,
-                             float(nxt) * scale / cfg.speed_scale_mps]])
+        s = np.concatenate(
+            [
+                (x - x[0]) / (10.0 * cfg.position_scale_m),
+                v / cfg.speed_scale_mps,
+                a / cfg.accel_scale_mps2,
+                err / cfg.position_scale_m,
+                [
+                    self.t[b] / cfg.episode_length_s,
+                    float(self.route.speed_limit_at(front)) * scale / cfg.speed_scale_mps,
+                    float(nxt) * scale / cfg.speed_scale_mps,
+                ],
+            ]
+        )
         s = _finite(s, nan=0.0, posinf=cfg.obs_clip, neginf=-cfg.obs_clip)
         return np.clip(s, -cfg.obs_clip, cfg.obs_clip).astype(np.float32)
 
@@ -774,8 +867,10 @@ def check_actions(actions, names) -> np.ndarray:
     if not np.isfinite(a).all():
         flat = a.reshape(len(names), -1)
         k = int(np.flatnonzero(~np.isfinite(flat).all(axis=1))[0])
-        raise ValueError(f"action of {names[k]} is not finite ({flat[k].tolist()}); actions must be finite "
-                         "numbers in [-1, 1] (values outside are clipped)")
+        raise ValueError(
+            f"action of {names[k]} is not finite ({flat[k].tolist()}); actions must be finite "
+            "numbers in [-1, 1] (values outside are clipped)"
+        )
     return a
 
 

@@ -31,6 +31,7 @@ SB3's attribute calls reach the one environment object behind all slots: ``get_a
 attribute once per requested index, ``set_attr`` sets it for all slots, ``env_method`` calls the
 method once and returns its result once per index.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,8 +40,8 @@ from gymnasium.utils import seeding
 
 from .._validation import ParameterError
 from ..control import follower_name
-from .core import PlatoonCore, check_actions
 from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
+from .core import PlatoonCore, check_actions
 from .gym_envs import _config
 
 
@@ -108,8 +109,10 @@ class _FollowerSlots:
         core = self.core
         a = np.asarray(actions, dtype=float)
         if a.size != self.n_slots:
-            raise ValueError(f"{type(self).__name__}.step: {a.size} actions for {self.n_slots} slots "
-                             f"({self.n_platoons} platoons x {self.n_followers} followers), one per slot")
+            raise ValueError(
+                f"{type(self).__name__}.step: {a.size} actions for {self.n_slots} slots "
+                f"({self.n_platoons} platoons x {self.n_followers} followers), one per slot"
+            )
         a = a.reshape(self.n_platoons, self.n_followers)
         bad = ~np.isfinite(a).all(axis=1)
         if bad.any():
@@ -117,8 +120,9 @@ class _FollowerSlots:
             try:
                 check_actions(a[b], self.agent_names)
             except ValueError as e:
-                raise ValueError(f"platoon {b} (slots {b * self.n_followers}..{(b + 1) * self.n_followers - 1}): "
-                                 f"{e}") from None
+                raise ValueError(
+                    f"platoon {b} (slots {b * self.n_followers}..{(b + 1) * self.n_followers - 1}): {e}"
+                ) from None
         a = np.clip(a, -1.0, 1.0)
         if core.residual:
             # the law's demands: computed at the end of the last step when observed (the state
@@ -162,9 +166,11 @@ def _sb3_vec_base():
     try:
         from stable_baselines3.common.vec_env import VecEnv
     except ImportError:  # pragma: no cover - the train/dev extras bring SB3
+
         class VecEnv:  # the Gymnasium front below stays usable without SB3
             def __init__(self, *args, **kwargs):
                 raise ImportError("FollowerVecEnv needs Stable-Baselines3: pip install -e '.[train]'")
+
     return VecEnv
 
 
@@ -178,8 +184,15 @@ class FollowerVecEnv(_FollowerSlots, _sb3_vec_base()):
         config / keyword arguments: the environment configuration (as the parallel env's).
     """
 
-    def __init__(self, n_platoons: int = 1, *, config: PlatoonEnvConfig | None = None, seed: int | None = None,
-                 observe_law_action: bool = False, **kwargs) -> None:
+    def __init__(
+        self,
+        n_platoons: int = 1,
+        *,
+        config: PlatoonEnvConfig | None = None,
+        seed: int | None = None,
+        observe_law_action: bool = False,
+        **kwargs,
+    ) -> None:
         self._setup(n_platoons, config, kwargs, observe_law_action)
         self.render_mode = None
         super().__init__(self.n_slots, self.slot_observation_space, self.slot_action_space)
@@ -190,7 +203,8 @@ class FollowerVecEnv(_FollowerSlots, _sb3_vec_base()):
     def seed(self, seed: int | None = None) -> list:
         """Seeds of the next reset: platoon b gets ``seed + b`` (returned once per slot)."""
         if seed is None:
-            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+            # as SB3's VecEnv.seed: from NumPy's global state, which SB3's set_random_seed seeds
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))  # noqa: NPY002
         self._next_seeds = self._platoon_seeds(int(seed))
         return [s for s in self._next_seeds for _ in range(self.n_followers)]
 
@@ -268,8 +282,9 @@ class FollowerGymVectorEnv(_FollowerSlots, _gym_vector_base()):
     the last one in ``infos["final_obs"]`` (mask ``infos["_final_obs"]``). ``infos`` carries per
     slot ``spacing_error_m``, ``gap_m``, ``collision`` and ``numerical_failure``."""
 
-    def __init__(self, n_platoons: int = 1, *, config: PlatoonEnvConfig | None = None,
-                 observe_law_action: bool = False, **kwargs) -> None:
+    def __init__(
+        self, n_platoons: int = 1, *, config: PlatoonEnvConfig | None = None, observe_law_action: bool = False, **kwargs
+    ) -> None:
         from gymnasium.vector import AutoresetMode
         from gymnasium.vector.utils import batch_space
 
@@ -287,10 +302,14 @@ class FollowerGymVectorEnv(_FollowerSlots, _gym_vector_base()):
         ok = np.ones(self.num_envs, dtype=bool)
         n = self.n_followers
         return {
-            "spacing_error_m": np.nan_to_num(core.spacing_error).reshape(-1).copy(), "_spacing_error_m": ok,
-            "gap_m": np.nan_to_num(core.bumper_gap).reshape(-1).copy(), "_gap_m": ok,
-            "collision": core.collided.reshape(-1).copy(), "_collision": ok,
-            "numerical_failure": np.repeat(core.plant.status != 0, n), "_numerical_failure": ok,
+            "spacing_error_m": np.nan_to_num(core.spacing_error).reshape(-1).copy(),
+            "_spacing_error_m": ok,
+            "gap_m": np.nan_to_num(core.bumper_gap).reshape(-1).copy(),
+            "_gap_m": ok,
+            "collision": core.collided.reshape(-1).copy(),
+            "_collision": ok,
+            "numerical_failure": np.repeat(core.plant.status != 0, n),
+            "_numerical_failure": ok,
         }
 
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
@@ -299,8 +318,7 @@ class FollowerGymVectorEnv(_FollowerSlots, _gym_vector_base()):
 
     def step(self, actions):
         before = {}
-        obs, final, rewards, terminated, truncated, ended = self._advance(
-            actions, lambda: before.update(self._infos()))
+        obs, final, rewards, terminated, truncated, ended = self._advance(actions, lambda: before.update(self._infos()))
         if not ended.size:
             return obs, rewards, terminated, truncated, before
         infos = self._infos()  # the new episodes where a platoon restarted

@@ -5,6 +5,7 @@ Registered on ``import platoon_env`` as ``platoon_env/CarPlatoon-v0``, ``platoon
 ``platoon_env/CarPlatoonSingleFollower-v0`` and ``platoon_env/TrainPlatoonSingleFollower-v0``, each
 with a batched ``vector_entry_point`` (:mod:`platoon_env.envs.vector`).
 """
+
 from __future__ import annotations
 
 import gymnasium as gym
@@ -13,10 +14,10 @@ from gymnasium import spaces
 
 from .._validation import ParameterError, check_choice, check_range
 from ..control import follower_name
-from .core import PlatoonCore, check_actions
-from .rendering import RenderingMixin
 from .car_platoon import _COMMON_DOC
 from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
+from .core import PlatoonCore, check_actions
+from .rendering import RenderingMixin
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -34,8 +35,9 @@ def _config(cls, config, kwargs, owner):
 def learner_index(owner: str, learning_follower, n_followers: int) -> int:
     """Array index of the learning follower from its 1-based rank (a named error if outside)."""
     if isinstance(learning_follower, bool) or not isinstance(learning_follower, (int, np.integer)):
-        raise ParameterError(f"{owner}.learning_follower must be an integer rank in [1, {n_followers}], "
-                             f"got {learning_follower!r}")
+        raise ParameterError(
+            f"{owner}.learning_follower must be an integer rank in [1, {n_followers}], got {learning_follower!r}"
+        )
     check_range(owner, "learning_follower", learning_follower, 1, n_followers)
     return int(learning_follower) - 1
 
@@ -44,16 +46,20 @@ def single_platoon_spaces(core: PlatoonCore, obs_clip: float, learner: int | Non
     """Observation and action space of one platoon: all followers' observations concatenated
     and one action each, or (``learner`` set) that follower's alone."""
     n = core.N if learner is None else 1
-    return (spaces.Box(-obs_clip, obs_clip, (n * core.obs_dim,), np.float32),
-            spaces.Box(-1.0, 1.0, (n,), np.float32))
+    return (spaces.Box(-obs_clip, obs_clip, (n * core.obs_dim,), np.float32), spaces.Box(-1.0, 1.0, (n,), np.float32))
 
 
 class _PlatoonGymEnv(RenderingMixin, gym.Env):
     config_class: type[PlatoonEnvConfig] = PlatoonEnvConfig
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, render_mode: str | None = None, config: PlatoonEnvConfig | None = None,
-                 learning_follower: int | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        config: PlatoonEnvConfig | None = None,
+        learning_follower: int | None = None,
+        **kwargs,
+    ) -> None:
         owner = type(self).__name__
         self.config = _config(self.config_class, config, kwargs, owner)
         if render_mode is not None:
@@ -67,7 +73,8 @@ class _PlatoonGymEnv(RenderingMixin, gym.Env):
         self.agent_names = [follower_name(i) for i in range(n)]
         self.learner = None if learning_follower is None else learner_index(owner, learning_follower, n)
         self.observation_space, self.action_space = single_platoon_spaces(
-            self.core, float(self.config.obs_clip), self.learner)
+            self.core, float(self.config.obs_clip), self.learner
+        )
         self._init_rendering(render_mode)
 
     @property
@@ -108,7 +115,7 @@ class _PlatoonGymEnv(RenderingMixin, gym.Env):
             a = check_actions(np.asarray(action, dtype=float).reshape(1), [self.agent_names[self.learner]])
             a = np.clip(a, -1.0, 1.0)
             demand = self._law_demand()
-            demand[self.learner] = core.demand_from_actions(a, demand[self.learner:self.learner + 1])[0]
+            demand[self.learner] = core.demand_from_actions(a, demand[self.learner : self.learner + 1])[0]
             acts = core.accel_to_action(demand)
             if not core.residual:
                 acts[self.learner] = a[0]
@@ -137,11 +144,10 @@ class _PlatoonGymEnv(RenderingMixin, gym.Env):
             acts = np.zeros(self.core.N, dtype=np.float32)
         else:
             acts = np.clip(self.core.accel_to_action(self._law_demand()), -1.0, 1.0).astype(np.float32)
-        return acts if self.learner is None else acts[self.learner:self.learner + 1]
+        return acts if self.learner is None else acts[self.learner : self.learner + 1]
 
     def state(self) -> np.ndarray:
         return self.core.global_state(0)
-
 
 
 _GYM_DOC = """
@@ -154,13 +160,15 @@ _GYM_DOC = """
     follower, reward its own; every other follower runs the adaptive spacing law
     (:class:`~platoon_env.control.AdaptiveSpacingLaw`, the simulation driver's controller) on what its
     topology lets it receive. ``info`` carries the platoon's spacing errors and gaps (arrays, every
-    variant) and, in the single-follower variants, the learner's physical quantities under ``"learner"``. Arguments: ``render_mode`` plus the
-    config fields as keyword arguments (or ``config=``).
+    variant) and, in the single-follower variants, the learner's physical quantities under
+    ``"learner"``. Arguments: ``render_mode`` plus the config fields as keyword arguments (or
+    ``config=``).
 """
 
 
 class CarPlatoonEnv(_PlatoonGymEnv):
-    __doc__ = """Car platoon, one policy for all followers (``platoon_env/CarPlatoon-v0``).
+    __doc__ = (
+        """Car platoon, one policy for all followers (``platoon_env/CarPlatoon-v0``).
 
     ## Description
 
@@ -169,16 +177,25 @@ class CarPlatoonEnv(_PlatoonGymEnv):
     as a single-agent Gymnasium environment. ``platoon_env/CarPlatoonSingleFollower-v0`` is this class
     registered with ``learning_follower=1``: only the follower of that rank is the policy's, the others
     run the adaptive spacing law.
-""" + _GYM_DOC + _COMMON_DOC
+"""
+        + _GYM_DOC
+        + _COMMON_DOC
+    )
     config_class = CarPlatoonConfig
 
-    def __init__(self, render_mode: str | None = None, config: CarPlatoonConfig | None = None,
-                 learning_follower: int | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        config: CarPlatoonConfig | None = None,
+        learning_follower: int | None = None,
+        **kwargs,
+    ) -> None:
         super().__init__(render_mode=render_mode, config=config, learning_follower=learning_follower, **kwargs)
 
 
 class TrainPlatoonEnv(_PlatoonGymEnv):
-    __doc__ = """Train platoon (virtual coupling), one policy for all follower trains (``platoon_env/TrainPlatoon-v0``).
+    __doc__ = (
+        """Train platoon (virtual coupling), one policy for all follower trains (``platoon_env/TrainPlatoon-v0``).
 
     ## Description
 
@@ -186,11 +203,19 @@ class TrainPlatoonEnv(_PlatoonGymEnv):
     train under cruise control, 2 follower trains of 6 carriages, 49 m carriage-centre spacing) as a
     single-agent Gymnasium environment. ``platoon_env/TrainPlatoonSingleFollower-v0`` is this class
     registered with ``learning_follower=1``.
-""" + _GYM_DOC + _COMMON_DOC
+"""
+        + _GYM_DOC
+        + _COMMON_DOC
+    )
     config_class = TrainPlatoonConfig
 
-    def __init__(self, render_mode: str | None = None, config: TrainPlatoonConfig | None = None,
-                 learning_follower: int | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        render_mode: str | None = None,
+        config: TrainPlatoonConfig | None = None,
+        learning_follower: int | None = None,
+        **kwargs,
+    ) -> None:
         super().__init__(render_mode=render_mode, config=config, learning_follower=learning_follower, **kwargs)
 
 

@@ -16,6 +16,7 @@ error leaves the error axis' range).
 window and blits it (no ``plt.pause``: its event loop costs tens of milliseconds), so it keeps up
 with the 10 Hz control rate.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -58,8 +59,9 @@ class PlatoonRenderer:
     #: samples kept in the history ring (30 s at 10 Hz is 300; the ring holds up to 100 Hz)
     HISTORY_CAPACITY = 3000
 
-    def __init__(self, mode: str, width_px: int = 800, height_px: int = 500, history_s: float = 30.0,
-                 platoon: int = 0) -> None:
+    def __init__(
+        self, mode: str, width_px: int = 800, height_px: int = 500, history_s: float = 30.0, platoon: int = 0
+    ) -> None:
         self.mode = mode
         self.size = (width_px, height_px)
         self.history_s = history_s
@@ -120,21 +122,24 @@ class PlatoonRenderer:
         ax_side, ax_speed, ax_err = fig.subplots(3, 1, gridspec_kw={"height_ratios": [1.3, 0.9, 1.0]})
         fig.subplots_adjust(left=0.09, right=0.98, top=0.94, bottom=0.09, hspace=0.55)
         self.axes = (ax_side, ax_speed, ax_err)
-        V, N = snap.speed_mps.size, snap.spacing_error_m.size
+        N = snap.spacing_error_m.size
         anim = {"animated": True}
         self.ground = Polygon(np.zeros((4, 2)), closed=True, facecolor="0.85", edgecolor="none", **anim)
         ax_side.add_patch(self.ground)
         (self.road_line,) = ax_side.plot([], [], color="0.3", lw=1.0, **anim)
         colors = ["tab:red"] + ["tab:blue"] * N
-        self.bodies = [Polygon(np.zeros((4, 2)), closed=True, facecolor=c, edgecolor="k", lw=0.5, alpha=0.9, **anim)
-                       for c in colors]
+        self.bodies = [
+            Polygon(np.zeros((4, 2)), closed=True, facecolor=c, edgecolor="k", lw=0.5, alpha=0.9, **anim)
+            for c in colors
+        ]
         for p in self.bodies:
             ax_side.add_patch(p)
         self.glyphs = _GlyphAtlas()
         ax_side.set_ylabel("elevation [m]\n(rel. leader)", fontsize=7)
         ax_side.set_xlabel("position relative to the leader's front [m]", fontsize=7, labelpad=1)
-        (self.limit_line,) = ax_speed.plot([], [], color="tab:gray", lw=1.2, drawstyle="steps-post",
-                                           label="leader's limit", **anim)
+        (self.limit_line,) = ax_speed.plot(
+            [], [], color="tab:gray", lw=1.2, drawstyle="steps-post", label="leader's limit", **anim
+        )
         (self.leader_dot,) = ax_speed.plot([], [], "o", color="tab:red", ms=4, zorder=3, label="speed", **anim)
         (self.follower_dots,) = ax_speed.plot([], [], "o", color="tab:blue", ms=4, zorder=3, **anim)
         ax_speed.set_ylabel("speed [km/h]", fontsize=7)
@@ -147,8 +152,15 @@ class PlatoonRenderer:
         ax_err.legend(fontsize=6, ncol=min(N, 6), loc="upper left", framealpha=0.6)
         for ax in self.axes:
             ax.tick_params(labelsize=6, pad=1)
-        self._animated = [self.ground, self.road_line, *self.bodies, self.limit_line, self.leader_dot,
-                          self.follower_dots, *self.err_lines]
+        self._animated = [
+            self.ground,
+            self.road_line,
+            *self.bodies,
+            self.limit_line,
+            self.leader_dot,
+            self.follower_dots,
+            *self.err_lines,
+        ]
         self._err_range = 0.5
         self._window = None
         self._background = None
@@ -215,16 +227,26 @@ class PlatoonRenderer:
             body.set_xy([[rear[k], z_r[k]], [front[k], z_f[k]], [front[k], z_f[k] + hgt], [rear[k], z_r[k] + hgt]])
             if k:
                 body.set_facecolor("tab:orange" if snap.collided[k - 1] else "tab:blue")
-            labels.append((f"{'L' if k == 0 else k} {snap.speed_mps[k] * 3.6:.0f} km/h", 0.5 * (rear[k] + front[k]),
-                           max(z_r[k], z_f[k]) + 1.3 * hgt, "bottom", _BLACK))
+            labels.append(
+                (
+                    f"{'L' if k == 0 else k} {snap.speed_mps[k] * 3.6:.0f} km/h",
+                    0.5 * (rear[k] + front[k]),
+                    max(z_r[k], z_f[k]) + 1.3 * hgt,
+                    "bottom",
+                    _BLACK,
+                )
+            )
         for i in range(snap.gap_m.size):
-            labels.append((f"{snap.gap_m[i]:.1f} m", 0.5 * (front[i + 1] + rear[i]), min(z_r[i], z_f[i + 1]) - 0.5,
-                           "top", _GREY))
+            labels.append(
+                (f"{snap.gap_m[i]:.1f} m", 0.5 * (front[i + 1] + rear[i]), min(z_r[i], z_f[i + 1]) - 0.5, "top", _GREY)
+            )
         grade = float(route.grade_at(lead)) * 100.0
         limit = float(snap.leader_route.speed_limit_at(lead)) * 3.6
         state = "  NUMERICAL FAILURE" if snap.numerical_failure else ""
-        title = (f"t = {snap.time_s:6.1f} s  leader {snap.speed_mps[0] * 3.6:3.0f} km/h  limit {limit:3.0f} km/h  "
-                 f"grade {grade:+4.1f} %  (gaps: bumper to bumper){state}")
+        title = (
+            f"t = {snap.time_s:6.1f} s  leader {snap.speed_mps[0] * 3.6:3.0f} km/h  limit {limit:3.0f} km/h  "
+            f"grade {grade:+4.1f} %  (gaps: bumper to bumper){state}"
+        )
 
         # speeds under the leader's limit profile over the window
         self.limit_line.set_data(xs, np.asarray(snap.leader_route.speed_limit_at(lead + xs)) * 3.6)
@@ -247,11 +269,19 @@ class PlatoonRenderer:
         ax_side = self.axes[0]
         clip = _pixel_box(ax_side, buf.shape[0])
         pts = ax_side.transData.transform(np.array([(x, y) for _, x, y, _, _ in labels]))
-        for (text, _, _, anchor, color), (px, py) in zip(labels, pts):
+        for (text, _, _, anchor, color), (px, py) in zip(labels, pts, strict=True):
             self.glyphs.stamp(buf, text, px, buf.shape[0] - py, color, ha="center", va=anchor, clip=clip)
         bx = ax_side.bbox
-        self.glyphs.stamp(buf, title, 0.5 * (bx.x0 + bx.x1), buf.shape[0] - bx.y1 - 3, _BLACK, ha="center",
-                          va="bottom", clip=(0, 0, buf.shape[1], buf.shape[0]))
+        self.glyphs.stamp(
+            buf,
+            title,
+            0.5 * (bx.x0 + bx.x1),
+            buf.shape[0] - bx.y1 - 3,
+            _BLACK,
+            ha="center",
+            va="bottom",
+            clip=(0, 0, buf.shape[1], buf.shape[0]),
+        )
         if self.mode == "rgb_array":
             return np.take(buf, (0, 1, 2), axis=2)  # a copy; faster than the strided buf[..., :3].copy()
         canvas.blit(self.fig.bbox)
@@ -349,14 +379,32 @@ class _GlyphAtlas:
         canvas = FigureCanvasAgg(fig)
         for i in range(n):
             # integer pixel positions: Agg rounds the origin, so every cell is rasterised alike
-            fig.text(i * self.cell_w / width, self.baseline / self.cell_h, chr(self.FIRST + i), fontsize=fontsize_pt,
-                     family="DejaVu Sans Mono", ha="left", va="baseline", color="k")
+            fig.text(
+                i * self.cell_w / width,
+                self.baseline / self.cell_h,
+                chr(self.FIRST + i),
+                fontsize=fontsize_pt,
+                family="DejaVu Sans Mono",
+                ha="left",
+                va="baseline",
+                color="k",
+            )
         canvas.draw()
         alpha = (255 - np.asarray(canvas.buffer_rgba())[..., 0]).astype(np.float32) / 255.0
         self.cells = alpha.reshape(self.cell_h, n, self.cell_w).transpose(1, 0, 2).copy()  # (n, h, w)
 
-    def stamp(self, buf: np.ndarray, text: str, x_px: float, y_px: float, color: np.ndarray, *,
-              ha: str = "left", va: str = "top", clip: tuple[int, int, int, int]) -> None:
+    def stamp(
+        self,
+        buf: np.ndarray,
+        text: str,
+        x_px: float,
+        y_px: float,
+        color: np.ndarray,
+        *,
+        ha: str = "left",
+        va: str = "top",
+        clip: tuple[int, int, int, int],
+    ) -> None:
         """Blend ``text`` into ``buf`` (H, W, 4) at column ``x_px``, row ``y_px`` (from the top),
         anchored by ``ha`` ("left", "center") and ``va`` ("top", "bottom"), inside ``clip``."""
         codes = np.frombuffer(text.encode("ascii", "replace"), dtype=np.uint8).astype(np.intp) - self.FIRST
@@ -369,7 +417,7 @@ class _GlyphAtlas:
         a1, b1 = min(c0 + w, clip[2]), min(r0 + h, clip[3])
         if a1 <= a0 or b1 <= b0:
             return
-        a = alpha[b0 - r0:b1 - r0, a0 - c0:a1 - c0, None]
+        a = alpha[b0 - r0 : b1 - r0, a0 - c0 : a1 - c0, None]
         region = buf[b0:b1, a0:a1, :3]
         region[...] = (region * (1.0 - a) + color * a).astype(np.uint8)
 

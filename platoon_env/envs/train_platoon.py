@@ -1,4 +1,5 @@
 """PettingZoo parallel environment of a train platoon (virtual coupling; each follower train is an agent)."""
+
 from __future__ import annotations
 
 from ._parallel import PlatoonParallelEnv
@@ -7,7 +8,8 @@ from .config import TrainPlatoonConfig
 
 
 class TrainPlatoonParallelEnv(PlatoonParallelEnv):
-    __doc__ = """Train platoon (virtual coupling): the follower trains of a platoon of metro trains are the agents.
+    __doc__ = (
+        """Train platoon (virtual coupling): the follower trains of a platoon of metro trains are the agents.
 
     ## Description
 
@@ -28,8 +30,14 @@ class TrainPlatoonParallelEnv(PlatoonParallelEnv):
     ``spacing_m`` 49, ``irregularity`` "low"/"high"/None, ``drive_mode`` "normal"/"fast", position scale
     20 m, acceleration scale 1 m/s^2, power scale 2 MW, ``min_gap_m`` 2, ``safety_gap_m`` 15) plus
     ``train`` (TrainParams). Mass randomisation scales each train's carbody masses.
-""" + _COMMON_DOC
+"""
+        + _COMMON_DOC
+    )
 
     config_class = TrainPlatoonConfig
-    metadata = {"render_modes": ["human", "rgb_array"], "name": "train_platoon_v0", "is_parallelizable": True,
-                "render_fps": 10}
+    metadata = {
+        "render_modes": ["human", "rgb_array"],
+        "name": "train_platoon_v0",
+        "is_parallelizable": True,
+        "render_fps": 10,
+    }

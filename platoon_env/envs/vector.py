@@ -7,6 +7,7 @@ steps B platoons together. Sub-environment ``i`` behaves exactly like the single
 Gymnasium default): the step after a sub-environment ended resets it and returns its first
 observation with reward 0 and ``terminated = truncated = False``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,10 +17,10 @@ from gymnasium.vector.utils import batch_space
 
 from .._validation import ParameterError
 from ..control import follower_name
-from .core import PlatoonCore, check_actions
-from .rendering import RenderingMixin
 from .config import CarPlatoonConfig, PlatoonEnvConfig, TrainPlatoonConfig
+from .core import PlatoonCore, check_actions
 from .gym_envs import _config, learner_index, single_platoon_spaces
+from .rendering import RenderingMixin
 
 #: per-platoon infos of a vector step (arrays with a leading num_envs axis)
 INFO_KEYS = ("spacing_error_m", "gap_m")
@@ -40,14 +41,24 @@ class PlatoonVectorEnv(RenderingMixin, VectorEnv):
     config_class: type[PlatoonEnvConfig] = PlatoonEnvConfig
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, *, learning_follower: int | None = None, render_mode: str | None = None,
-                 config: PlatoonEnvConfig | None = None, max_episode_steps: int | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        learning_follower: int | None = None,
+        render_mode: str | None = None,
+        config: PlatoonEnvConfig | None = None,
+        max_episode_steps: int | None = None,
+        **kwargs,
+    ) -> None:
         owner = type(self).__name__
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ParameterError(f"{owner}.num_envs = {num_envs!r} must be an integer >= 1")
         self.config = _config(self.config_class, config, kwargs, owner)
         if render_mode not in (None, "rgb_array"):
-            raise ParameterError(f"{owner}.render_mode = {render_mode!r} is not one of the allowed values (None, 'rgb_array')")
+            raise ParameterError(
+                f"{owner}.render_mode = {render_mode!r} is not one of the allowed values (None, 'rgb_array')"
+            )
         self.render_mode = render_mode
         # one rendered frame per control period, in simulated time
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.control_period_s}
@@ -59,7 +70,8 @@ class PlatoonVectorEnv(RenderingMixin, VectorEnv):
         self.agent_names = [follower_name(i) for i in range(n)]
         self.learner = None if learning_follower is None else learner_index(owner, learning_follower, n)
         self.single_observation_space, self.single_action_space = single_platoon_spaces(
-            self.core, float(self.config.obs_clip), self.learner)
+            self.core, float(self.config.obs_clip), self.learner
+        )
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list = [None] * self.num_envs
@@ -76,10 +88,14 @@ class PlatoonVectorEnv(RenderingMixin, VectorEnv):
         core = self.core
         ok = np.ones(self.num_envs, dtype=bool)
         infos = {
-            "spacing_error_m": np.nan_to_num(core.spacing_error).copy(), "_spacing_error_m": ok,
-            "gap_m": np.nan_to_num(core.bumper_gap).copy(), "_gap_m": ok,
-            "collision": core.collided.any(axis=1), "_collision": ok,
-            "numerical_failure": core.plant.status != 0, "_numerical_failure": ok,
+            "spacing_error_m": np.nan_to_num(core.spacing_error).copy(),
+            "_spacing_error_m": ok,
+            "gap_m": np.nan_to_num(core.bumper_gap).copy(),
+            "_gap_m": ok,
+            "collision": core.collided.any(axis=1),
+            "_collision": ok,
+            "numerical_failure": core.plant.status != 0,
+            "_numerical_failure": ok,
         }
         if self.learner is not None:
             i = self.learner

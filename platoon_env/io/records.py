@@ -9,19 +9,30 @@ Layout of a run file::
 
 Channel names end with their unit (``_m``, ``_mps``, ``_n`` ...), so a reader needs no schema.
 """
+
 from __future__ import annotations
 
 import json
 import platform
 import sys
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
 _UNIT_SUFFIXES = {
-    "_m": "m", "_mps": "m/s", "_mps2": "m/s^2", "_rad": "rad", "_radps": "rad/s", "_radps2": "rad/s^2",
-    "_n": "N", "_nm": "N m", "_s": "s", "_j": "J", "_w": "W", "_kg": "kg",
+    "_m": "m",
+    "_mps": "m/s",
+    "_mps2": "m/s^2",
+    "_rad": "rad",
+    "_radps": "rad/s",
+    "_radps2": "rad/s^2",
+    "_n": "N",
+    "_nm": "N m",
+    "_s": "s",
+    "_j": "J",
+    "_w": "W",
+    "_kg": "kg",
 }
 
 
@@ -39,12 +50,18 @@ def software_versions() -> dict[str, str]:
 
     from .. import __version__
 
-    return {"platoon_env": __version__, "python": sys.version.split()[0], "numpy": np.__version__,
-            "numba": numba.__version__, "platform": platform.platform()}
+    return {
+        "platoon_env": __version__,
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "platform": platform.platform(),
+    }
 
 
-def write_run_hdf5(path: str | Path, time_s: np.ndarray, groups: Mapping[str, Mapping[str, np.ndarray]],
-                   metadata: Mapping) -> Path:
+def write_run_hdf5(
+    path: str | Path, time_s: np.ndarray, groups: Mapping[str, Mapping[str, np.ndarray]], metadata: Mapping
+) -> Path:
     """Write one run. ``groups[group][channel]`` are 1-D arrays as long as ``time_s``."""
     import h5py
 

@@ -14,12 +14,13 @@ Layout::
     attrs of /  "channels": JSON list of the C channel names (unit suffixes as in records.py);
                 "metadata": JSON text; "failure": JSON text, present when the run failed
 """
+
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -29,8 +30,14 @@ from .records import _json_default
 class RecordStream:
     """Append ``(B, N, n, C)`` record blocks to ``path`` (created or truncated on construction)."""
 
-    def __init__(self, path: str | Path, channels: Sequence[str], shape: tuple[int, int], metadata: Mapping,
-                 flush_interval_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        channels: Sequence[str],
+        shape: tuple[int, int],
+        metadata: Mapping,
+        flush_interval_s: float = 1.0,
+    ) -> None:
         import h5py
 
         self.path = Path(path)
@@ -47,16 +54,21 @@ class RecordStream:
             f.attrs["channels"] = json.dumps(list(self.channels))
             f.attrs["metadata"] = json.dumps(metadata, default=_json_default, sort_keys=True)
             f.create_dataset("time_s", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,))
-            chunk = max(1, min(1024, 2 ** 20 // max(1, 8 * n_b * n_v * len(self.channels))))
-            f.create_dataset("records", shape=(0, n_b, n_v, len(self.channels)),
-                             maxshape=(None, n_b, n_v, len(self.channels)), dtype="f8",
-                             chunks=(chunk, n_b, n_v, len(self.channels)))
+            chunk = max(1, min(1024, 2**20 // max(1, 8 * n_b * n_v * len(self.channels))))
+            f.create_dataset(
+                "records",
+                shape=(0, n_b, n_v, len(self.channels)),
+                maxshape=(None, n_b, n_v, len(self.channels)),
+                dtype="f8",
+                chunks=(chunk, n_b, n_v, len(self.channels)),
+            )
 
     def append(self, time_s: np.ndarray, data: np.ndarray) -> None:
         """Queue one call's records (``data`` (B, N, n, C)); write when the interval has passed."""
         if data.shape[:2] != self.shape or data.shape[3] != len(self.channels):
-            raise ValueError(f"record block of shape {data.shape} does not fit the stream's "
-                             f"{self.shape + ('n', len(self.channels))}")
+            raise ValueError(
+                f"record block of shape {data.shape} does not fit the stream's {self.shape + ('n', len(self.channels))}"
+            )
         if time_s.size:
             self._time.append(np.asarray(time_s, dtype=float))
             self._data.append(np.moveaxis(data, 2, 0))

@@ -9,6 +9,7 @@
 All functions are numpy-only and take signals sampled at a fixed rate, time along the last
 axis.
 """
+
 from .comfort import (
     comfort_category_iso2631,
     iso2631_weighted_rms,

@@ -36,10 +36,12 @@ Both weighted RMS values are computed in the frequency domain (see
 :func:`iso2631_weighted_rms`), which applies the weighting's exact magnitude at every FFT bin
 instead of a discretised filter.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

@@ -19,6 +19,7 @@ Array conventions (all SI units, samples at a fixed rate ``fs_hz``, time along t
 The metrics do not depend on the sign convention of the spacing error (actual minus desired
 or the reverse) except where stated.
 """
+
 from __future__ import annotations
 
 import math

@@ -28,6 +28,7 @@ The two scalings differ only in the normalisation of ``|X_k|^2``:
   square (Parseval); with a taper, ``sum(M)`` overstates broadband mean square by the window's
   equivalent noise bandwidth in bins (1.5 for Hann).
 """
+
 from __future__ import annotations
 
 import math
@@ -110,8 +111,9 @@ def _window(name: str, n: int) -> np.ndarray:
     return np.ones(n)
 
 
-def _welch(owner: str, x: Any, fs_hz: float, segment_s: float | None, overlap: float, window: str,
-           scaling: str) -> tuple[np.ndarray, np.ndarray]:
+def _welch(
+    owner: str, x: Any, fs_hz: float, segment_s: float | None, overlap: float, window: str, scaling: str
+) -> tuple[np.ndarray, np.ndarray]:
     fs = check_positive(owner, "fs_hz", fs_hz, unit="Hz")
     sig = _as_signals(owner, "x", x, min_samples=2)
     overlap = check_range(owner, "overlap", overlap, 0.0, 1.0, hi_open=True)

@@ -8,6 +8,7 @@ whose vehicles are integrated by the MPI ranks (see :mod:`platoon_env.parallel.m
 cars or whole trains per rank; ``parallel=MPIOptions(grouping="carriages")`` splits trains
 across the ranks (see :mod:`platoon_env.parallel.split`).
 """
+
 from __future__ import annotations
 
 from pathlib import Path

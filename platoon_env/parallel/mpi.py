@@ -48,6 +48,7 @@ driver has written its own ``records.h5``.
 numba cache: rank 0 compiles (or loads) the kernel first, then one rank per host, then the
 others, so that no two ranks write one cache directory at once.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -71,8 +72,9 @@ from ..dynamics.platoon_base import checked_inputs, whole_multiple
 from ..dynamics.train_platoon import TrainPlatoonDynamics
 from .split import CarriageGroupDynamics, MPIOptions, SplitCarriages, split_layout
 
-(TAG_BUILD, TAG_ACK, TAG_WARM, TAG_RESET, TAG_ADVANCE, TAG_REPLY, TAG_ERROR, TAG_PING, TAG_STOP,
- TAG_CUT_PING) = range(11, 21)
+(TAG_BUILD, TAG_ACK, TAG_WARM, TAG_RESET, TAG_ADVANCE, TAG_REPLY, TAG_ERROR, TAG_PING, TAG_STOP, TAG_CUT_PING) = range(
+    11, 21
+)
 
 #: Seconds the master waits for a worker's reply to a control step before it declares the
 #: worker dead (override with the environment variable PLATOON_MPI_REPLY_TIMEOUT_S).
@@ -95,8 +97,10 @@ def _mpi():
     try:
         from mpi4py import MPI
     except ImportError as exc:
-        raise ImportError("parallel='mpi' needs mpi4py: install the extra, pip install -e '.[mpi]' "
-                          "(mpi4py and the MPICH wheel, which brings mpiexec)") from exc
+        raise ImportError(
+            "parallel='mpi' needs mpi4py: install the extra, pip install -e '.[mpi]' "
+            "(mpi4py and the MPICH wheel, which brings mpiexec)"
+        ) from exc
     if _MASTER.comm is None and MPI.COMM_WORLD.Get_rank() == 0:
         # from the first contact on, rank 0 releases the workers however it exits (an error
         # before any proxy is built would otherwise leave them, and the job, waiting for ever)
@@ -124,12 +128,13 @@ def is_worker(comm=None) -> bool:
 # What differs between cars and trains
 # ---------------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class _Kind:
     cls: type
-    unit: str                      # what a rank owns whole: a car or a train
-    inputs: tuple[str, str, str]   # names of advance's two inputs and their unit
-    channels: tuple[str, ...]      # record channels
+    unit: str  # what a rank owns whole: a car or a train
+    inputs: tuple[str, str, str]  # names of advance's two inputs and their unit
+    channels: tuple[str, ...]  # record channels
 
     def n_units(self, sim) -> int:
         return sim.n_cars if self.cls is CarPlatoonDynamics else sim.n_trains
@@ -184,13 +189,16 @@ class _CarriageKind(_Kind):
 
 
 _KINDS = {
-    CarPlatoonDynamics: _Kind(CarPlatoonDynamics, "car", ("drive_torque_nm", "brake_torque_nm", "N m"),
-                                 car_kernel.RECORD_NAMES),
-    TrainPlatoonDynamics: _Kind(TrainPlatoonDynamics, "train", ("traction_force_n", "brake_force_n", "N"),
-                                     rail_kernel.RECORD_NAMES),
+    CarPlatoonDynamics: _Kind(
+        CarPlatoonDynamics, "car", ("drive_torque_nm", "brake_torque_nm", "N m"), car_kernel.RECORD_NAMES
+    ),
+    TrainPlatoonDynamics: _Kind(
+        TrainPlatoonDynamics, "train", ("traction_force_n", "brake_force_n", "N"), rail_kernel.RECORD_NAMES
+    ),
 }
-_CARRIAGES = _CarriageKind(TrainPlatoonDynamics, "carriage", ("traction_force_n", "brake_force_n", "N"),
-                           rail_kernel.RECORD_NAMES)
+_CARRIAGES = _CarriageKind(
+    TrainPlatoonDynamics, "carriage", ("traction_force_n", "brake_force_n", "N"), rail_kernel.RECORD_NAMES
+)
 
 
 def assign_blocks(n_units: int, n_ranks: int) -> list[tuple[int, int]]:
@@ -242,6 +250,7 @@ def _wait_for(comm, source: int, tag: int, status, deadline: float | None) -> bo
 # Master side
 # ---------------------------------------------------------------------------------------------
 
+
 class _Master:
     """Rank 0's bookkeeping across proxies: live proxies, dead ranks, shutdown at exit."""
 
@@ -251,7 +260,7 @@ class _Master:
         self.comm = None
         self.stopped = False
 
-    def register(self, proxy: "MPIPlatoonDynamics") -> None:
+    def register(self, proxy: MPIPlatoonDynamics) -> None:
         self.comm = proxy._comm
         for old in self.proxies:
             old._discard_stream()
@@ -261,7 +270,7 @@ class _Master:
 _MASTER = _Master()
 
 
-def active_dynamics() -> "MPIPlatoonDynamics | None":
+def active_dynamics() -> MPIPlatoonDynamics | None:
     """The proxy built last on this rank 0 (for benchmarks and diagnostics: ``timings``,
     ``assignment``, ``measure_exchange``), or None."""
     return _MASTER.proxies[-1] if _MASTER.proxies else None
@@ -306,33 +315,79 @@ class MPIPlatoonDynamics:
     """
 
     # the accessors of the wrapped class that only read its state
-    _READ = frozenset({
-        "n_platoons", "n_cars", "n_trains", "n_carriages", "dt_s", "record_interval_s", "record_every",
-        "cars", "train", "params", "routes", "samples", "road", "road_dx", "road_index", "road_grid_m",
-        "track", "track_dx", "track_index", "track_grid_m", "coupled", "rail", "implicit_creep",
-        "state", "status", "positions_m", "speeds_mps", "centre_of_mass_m", "centre_of_mass_speed_mps",
-        "train_speeds_mps", "train_centre_of_mass_m", "train_centre_of_mass_speed_mps", "default_positions",
-        "distribute", "carriage_forces", "carriage_masses_kg", "failure_message",
-    })
+    _READ = frozenset(
+        {
+            "n_platoons",
+            "n_cars",
+            "n_trains",
+            "n_carriages",
+            "dt_s",
+            "record_interval_s",
+            "record_every",
+            "cars",
+            "train",
+            "params",
+            "routes",
+            "samples",
+            "road",
+            "road_dx",
+            "road_index",
+            "road_grid_m",
+            "track",
+            "track_dx",
+            "track_index",
+            "track_grid_m",
+            "coupled",
+            "rail",
+            "implicit_creep",
+            "state",
+            "status",
+            "positions_m",
+            "speeds_mps",
+            "centre_of_mass_m",
+            "centre_of_mass_speed_mps",
+            "train_speeds_mps",
+            "train_centre_of_mass_m",
+            "train_centre_of_mass_speed_mps",
+            "default_positions",
+            "distribute",
+            "carriage_forces",
+            "carriage_masses_kg",
+            "failure_message",
+        }
+    )
 
-    def __init__(self, cls, *args, comm=None, stream_path: str | Path | None = None,
-                 reply_timeout_s: float | None = None, options: MPIOptions | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        cls,
+        *args,
+        comm=None,
+        stream_path: str | Path | None = None,
+        reply_timeout_s: float | None = None,
+        options: MPIOptions | None = None,
+        **kwargs,
+    ) -> None:
         if cls not in _KINDS:
-            raise ParameterError(f"MPIPlatoonDynamics.cls = {cls!r} is not one of the allowed values "
-                                 f"(CarPlatoonDynamics, TrainPlatoonDynamics)")
+            raise ParameterError(
+                f"MPIPlatoonDynamics.cls = {cls!r} is not one of the allowed values "
+                f"(CarPlatoonDynamics, TrainPlatoonDynamics)"
+            )
         self.options = options = options or MPIOptions()
         if not isinstance(options, MPIOptions):
             raise ParameterError(f"MPIPlatoonDynamics.options must be an MPIOptions, got {type(options).__name__}")
         split = options.grouping == "carriages"
         if split and cls is not TrainPlatoonDynamics:
-            raise ParameterError(f"MPIOptions.grouping = 'carriages' applies to trains; for {cls.__name__} "
-                                 "the allowed value is 'whole'")
+            raise ParameterError(
+                f"MPIOptions.grouping = 'carriages' applies to trains; for {cls.__name__} the allowed value is 'whole'"
+            )
         MPI = _mpi()
         self._MPI = MPI
         self._comm = comm or MPI.COMM_WORLD
         if self._comm.Get_rank() != 0:
-            raise RuntimeError(f"MPIPlatoonDynamics is built on rank 0; rank {self._comm.Get_rank()} "
-                               "must run platoon_env.parallel.mpi.serve()")
+            raise RuntimeError(
+                f"MPIPlatoonDynamics is built on rank 0; rank {self._comm.Get_rank()} "
+                "must run platoon_env.parallel.mpi.serve()"
+            )
         if _MASTER.stopped:
             raise RuntimeError("the MPI workers were shut down; no new parallel dynamics in this job")
         self._kind = kind = _CARRIAGES if split else _KINDS[cls]
@@ -355,15 +410,24 @@ class MPIPlatoonDynamics:
         built = self.layout.extended if split else self.blocks  # the blocks' ranges in the kind's units
         self._failure: str | None = None
         self._stream = None
-        self.timings = {"steps": 0, "advance_s": 0.0, "master_compute_s": 0.0, "master_wait_s": 0.0,
-                        "master_exchange_s": 0.0, "master_exchanges": 0,
-                        "worker_compute_s": {r: 0.0 for r in self._workers},
-                        "worker_exchange_s": {r: 0.0 for r in self._workers}}
+        self.timings = {
+            "steps": 0,
+            "advance_s": 0.0,
+            "master_compute_s": 0.0,
+            "master_wait_s": 0.0,
+            "master_exchange_s": 0.0,
+            "master_exchanges": 0,
+            "worker_compute_s": {r: 0.0 for r in self._workers},
+            "worker_exchange_s": {r: 0.0 for r in self._workers},
+        }
         _MASTER.register(self)
         if n_ranks > 1:
             # the map from rank to vehicles (MPICH's message on a dead process names the rank)
-            print("platoon_env MPI: " + "; ".join(f"rank {r}: {a}" for r, a in self.assignment.items()),
-                  file=sys.stderr, flush=True)
+            print(
+                "platoon_env MPI: " + "; ".join(f"rank {r}: {a}" for r, a in self.assignment.items()),
+                file=sys.stderr,
+                flush=True,
+            )
 
         # build the blocks: every worker gets its constructor arguments (or None: idle)
         for r in range(1, n_ranks):
@@ -375,16 +439,25 @@ class MPIPlatoonDynamics:
             self._comm.send(spec, dest=r, tag=TAG_BUILD)
         b_args, b_kwargs = kind.block_args(sim, kwargs, *built[0])
         if split:
-            self._local = SplitCarriages(CarriageGroupDynamics(*b_args, **b_kwargs), self.layout, 0, self._comm,
-                                         self.reply_timeout_s, describe=self.assignment.get)
+            self._local = SplitCarriages(
+                CarriageGroupDynamics(*b_args, **b_kwargs),
+                self.layout,
+                0,
+                self._comm,
+                self.reply_timeout_s,
+                describe=self.assignment.get,
+            )
         else:
             self._local = cls(*b_args, **b_kwargs)
         acks = self._acks(range(1, n_ranks), "building its vehicles")
         reference = _table_hash(kind.table(sim))
         for r in self._workers:
             if acks[r][1] != reference:
-                self._fail(f"MPI rank {r} ({self.assignment[r]}) on host {acks[r][0]} built a different "
-                           "route table than rank 0 (different numpy or platoon_env version?)", dead=())
+                self._fail(
+                    f"MPI rank {r} ({self.assignment[r]}) on host {acks[r][0]} built a different "
+                    "route table than rank 0 (different numpy or platoon_env version?)",
+                    dead=(),
+                )
         # compile in turns: rank 0, then the first rank on every other host, then the rest
         _warm_up(self._local)
         hosts = {acks[r][0]: r for r in reversed(self._workers)}
@@ -398,11 +471,20 @@ class MPIPlatoonDynamics:
         if stream_path is not None:
             from ..io.stream import RecordStream
 
-            self._stream = RecordStream(stream_path, kind.channels, (sim.n_platoons, kind.n_vehicles(sim)),
-                                        {"backend": "mpi", "kind": kind.unit, "ranks": n_ranks,
-                                         "assignment": {str(r): a for r, a in self.assignment.items()},
-                                         "dt_s": sim.dt_s, "record_interval_s": sim.record_interval_s},
-                                        flush_interval_s=STREAM_FLUSH_S)
+            self._stream = RecordStream(
+                stream_path,
+                kind.channels,
+                (sim.n_platoons, kind.n_vehicles(sim)),
+                {
+                    "backend": "mpi",
+                    "kind": kind.unit,
+                    "ranks": n_ranks,
+                    "assignment": {str(r): a for r, a in self.assignment.items()},
+                    "dt_s": sim.dt_s,
+                    "record_interval_s": sim.record_interval_s,
+                },
+                flush_interval_s=STREAM_FLUSH_S,
+            )
         self._scatter_state()
 
     # ---- read-only interface of the wrapped class ----
@@ -411,8 +493,10 @@ class MPIPlatoonDynamics:
             return getattr(self._shadow, name)
         if name.startswith("_"):
             raise AttributeError(name)
-        raise AttributeError(f"MPIPlatoonDynamics has no {name!r}: it offers reset, advance and the read-only "
-                             f"accessors of {self._kind.cls.__name__} ({', '.join(sorted(self._READ))})")
+        raise AttributeError(
+            f"MPIPlatoonDynamics has no {name!r}: it offers reset, advance and the read-only "
+            f"accessors of {self._kind.cls.__name__} ({', '.join(sorted(self._READ))})"
+        )
 
     @property
     def time_s(self) -> float:
@@ -467,10 +551,15 @@ class MPIPlatoonDynamics:
         if local_error is not None:
             errors = {0: local_error, **errors}
         if errors or dead:
-            parts = [f"MPI rank {r} ({self.assignment[r]}) raised in the control step to t = {t_end:.2f} s:\n{text}"
-                     for r, text in errors.items()]
-            parts += [f"MPI rank {r} ({self.assignment[r]}) gave no reply within {self.reply_timeout_s:g} s "
-                      f"in the control step to t = {t_end:.2f} s (dead or hung)" for r in dead]
+            parts = [
+                f"MPI rank {r} ({self.assignment[r]}) raised in the control step to t = {t_end:.2f} s:\n{text}"
+                for r, text in errors.items()
+            ]
+            parts += [
+                f"MPI rank {r} ({self.assignment[r]}) gave no reply within {self.reply_timeout_s:g} s "
+                f"in the control step to t = {t_end:.2f} s (dead or hung)"
+                for r in dead
+            ]
             self._fail("\n".join(parts), dead=dead, step_to_s=t_end)
 
         n_b, n_v = shape
@@ -488,9 +577,9 @@ class MPIPlatoonDynamics:
             self.timings["worker_compute_s"][r] += reply[1]
             self.timings["worker_exchange_s"][r] += reply[2]
             o = 3
-            worker_status = reply[o:o + n_b].astype(np.int64)
+            worker_status = reply[o : o + n_b].astype(np.int64)
             o += n_b
-            state[:, :, sl] = reply[o:o + n_state * n_b * n].reshape(n_state, n_b, n)
+            state[:, :, sl] = reply[o : o + n_state * n_b * n].reshape(n_state, n_b, n)
             o += n_state * n_b * n
             data[:, sl] = reply[o:].reshape(n_b, n, n_rec, data.shape[3])
             # a platoon's status: the code of its lowest-ranked failed block
@@ -542,8 +631,7 @@ class MPIPlatoonDynamics:
         if self.layout is None or self.layout.n_cuts == 0:
             return {}
         linked = [r for r in range(self.n_ranks) if self.layout.front[r] is not None or self.layout.rear[r] is not None]
-        sends = [(self._comm.Isend(np.array([float(repeats)]), dest=r, tag=TAG_CUT_PING), r)
-                 for r in linked if r != 0]
+        sends = [(self._comm.Isend(np.array([float(repeats)]), dest=r, tag=TAG_CUT_PING), r) for r in linked if r != 0]
         result = {0: self._local.measure_exchange(repeats)} if 0 in linked else {}
         replies, errors, dead = self._replies([r for r in linked if r != 0], TAG_CUT_PING, self.reply_timeout_s)
         if errors or dead:
@@ -630,6 +718,7 @@ class MPIPlatoonDynamics:
 # Worker side
 # ---------------------------------------------------------------------------------------------
 
+
 def serve(comm=None) -> None:
     """Run a worker rank (rank >= 1) until rank 0 shuts the workers down.
 
@@ -693,11 +782,12 @@ def serve(comm=None) -> None:
                 n = shape[0] * shape[1]
                 t0 = time.perf_counter()
                 exchanged = getattr(sim, "exchange_s", 0.0)
-                rec = sim.advance(buf[1:1 + n].reshape(shape), buf[1 + n:].reshape(shape), float(buf[0]))
+                rec = sim.advance(buf[1 : 1 + n].reshape(shape), buf[1 + n :].reshape(shape), float(buf[0]))
                 compute = time.perf_counter() - t0
                 exchange = getattr(sim, "exchange_s", 0.0) - exchanged
-                reply = np.concatenate(([0.0, compute, exchange], sim.status.astype(float),
-                                        _owned_state(sim).ravel(), rec.data.ravel()))
+                reply = np.concatenate(
+                    ([0.0, compute, exchange], sim.status.astype(float), _owned_state(sim).ravel(), rec.data.ravel())
+                )
             except Exception:
                 comm.Send(np.array([1.0, 0.0, 0.0]), dest=0, tag=TAG_REPLY)
                 comm.send(traceback.format_exc(), dest=0, tag=TAG_ERROR)

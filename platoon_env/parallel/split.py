@@ -26,6 +26,7 @@ control period, and ``g`` ghost carriages integrated twice per cut side; ``g`` i
 the neighbour's own block). Each exchange is one kernel call and one neighbour message from
 Python; ``bench/bench_mpi.py`` measures what that costs.
 """
+
 from __future__ import annotations
 
 import os
@@ -74,8 +75,10 @@ class MPIOptions:
     def __post_init__(self) -> None:
         check_choice("MPIOptions", "grouping", self.grouping, GROUPINGS)
         if not isinstance(self.exchange_every, (int, np.integer)) or not 1 <= self.exchange_every <= 100:
-            raise ParameterError(f"MPIOptions.exchange_every = {self.exchange_every!r} must be an integer "
-                                 "in [1, 100] (substeps between two exchanges at a cut)")
+            raise ParameterError(
+                f"MPIOptions.exchange_every = {self.exchange_every!r} must be an integer "
+                "in [1, 100] (substeps between two exchanges at a cut)"
+            )
 
 
 class CarriageGroupDynamics(TrainPlatoonDynamics):
@@ -90,10 +93,13 @@ class CarriageGroupDynamics(TrainPlatoonDynamics):
     def __init__(self, train=None, *, first: int, stop: int, **kwargs) -> None:
         super().__init__(train, **kwargs)
         total = self.n_carriages
-        if not (isinstance(first, (int, np.integer)) and isinstance(stop, (int, np.integer))
-                and 0 <= first < stop <= total):
-            raise ParameterError(f"CarriageGroupDynamics: first = {first!r}, stop = {stop!r} must satisfy "
-                                 f"0 <= first < stop <= n_carriages = {total}")
+        if not (
+            isinstance(first, (int, np.integer)) and isinstance(stop, (int, np.integer)) and 0 <= first < stop <= total
+        ):
+            raise ParameterError(
+                f"CarriageGroupDynamics: first = {first!r}, stop = {stop!r} must satisfy "
+                f"0 <= first < stop <= n_carriages = {total}"
+            )
         self.first_carriage = int(first)
         self.n_carriages = int(stop) - int(first)
         sl = slice(self.first_carriage, int(stop))
@@ -157,8 +163,9 @@ class SplitCarriages:
     neighbours wait for each other's states, up to ``timeout_s``).
     """
 
-    def __init__(self, part: CarriageGroupDynamics, layout: SplitLayout, rank: int, comm, timeout_s: float,
-                 describe=str) -> None:
+    def __init__(
+        self, part: CarriageGroupDynamics, layout: SplitLayout, rank: int, comm, timeout_s: float, describe=str
+    ) -> None:
         from mpi4py import MPI
 
         self._MPI = MPI
@@ -219,8 +226,14 @@ class SplitCarriages:
         part = self.part
         n = whole_multiple("SplitCarriages.advance", "duration_s", duration_s, part.dt_s)
         # checked once per control step here; the short calls below skip the checks
-        trac, fric = checked_inputs((part.n_platoons, part.n_carriages), traction_force_n, "traction_force_n",
-                                    brake_force_n, "brake_force_n", "N")
+        trac, fric = checked_inputs(
+            (part.n_platoons, part.n_carriages),
+            traction_force_n,
+            "traction_force_n",
+            brake_force_n,
+            "brake_force_n",
+            "N",
+        )
         times, pieces = [], []
         done = 0
         while done < n:
@@ -262,7 +275,8 @@ class SplitCarriages:
                     peers = ", ".join(f"rank {p} ({self._describe(p)})" for p, _, _ in self._links)
                     raise CutExchangeTimeout(
                         f"MPI rank {self.rank}: no coupler-cut states from its neighbours ({peers}) within "
-                        f"{self.timeout_s:g} s at t = {self.part.time_s:.4f} s (dead, hung or failed)")
+                        f"{self.timeout_s:g} s at t = {self.part.time_s:.4f} s (dead, hung or failed)"
+                    )
                 time.sleep(5e-5)
         for (_, _, ghosts), buf in zip(self._links, self._recv, strict=True):
             state[:, :, ghosts] = buf
@@ -281,5 +295,12 @@ class SplitCarriages:
         return float(np.median(samples)) if samples else 0.0
 
 
-__all__ = ["GROUPINGS", "MPIOptions", "CarriageGroupDynamics", "SplitLayout", "split_layout", "SplitCarriages",
-           "CutExchangeTimeout"]
+__all__ = [
+    "GROUPINGS",
+    "MPIOptions",
+    "CarriageGroupDynamics",
+    "SplitLayout",
+    "split_layout",
+    "SplitCarriages",
+    "CutExchangeTimeout",
+]

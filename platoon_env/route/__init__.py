@@ -1,5 +1,6 @@
 """Routes for car and train platoons: elevation, speed limits, curvature, friction and
 vertical irregularity, with loaders for JSON/CSV files and two shipped default routes."""
+
 from platoon_env.route.io import (
     default_metro_line,
     default_road,

@@ -4,6 +4,7 @@ The tests of the speed supervision and of the platoon-aware leader run on these
 (``tests/test_simulate_hard_routes.py``), and so do the README's hard-route figures
 (``bench/hard_routes.py``); users may run them with ``platoon simulate`` from Python.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,12 +27,18 @@ def hard_road(friction: str = "wet") -> Route:
     ISO 8608 class C surface (a worse road than the built-in one's B)."""
     d = np.arange(0.0, 1601.0, 10.0)
     kmh = [50, 100, 20, 100, 30, 90]
-    return Route(name=f"hard road ({friction})", distance_m=d,
-                 elevation_m=_elevation(d, [(300, 550, 0.07), (900, 1150, -0.07)]),
-                 speed_limit_start_m=[0, 150, 550, 700, 1150, 1300], speed_limit_mps=[k / 3.6 for k in kmh],
-                 curvature_start_m=[0, 600, 700, 1350], curvature_1pm=[0, 1 / 40.0, 0, -1 / 30.0],
-                 friction=friction, kind="road",
-                 irregularity=IrregularitySpec(kind="iso8608", road_class="C", seed=7))
+    return Route(
+        name=f"hard road ({friction})",
+        distance_m=d,
+        elevation_m=_elevation(d, [(300, 550, 0.07), (900, 1150, -0.07)]),
+        speed_limit_start_m=[0, 150, 550, 700, 1150, 1300],
+        speed_limit_mps=[k / 3.6 for k in kmh],
+        curvature_start_m=[0, 600, 700, 1350],
+        curvature_1pm=[0, 1 / 40.0, 0, -1 / 30.0],
+        friction=friction,
+        kind="road",
+        irregularity=IrregularitySpec(kind="iso8608", road_class="C", seed=7),
+    )
 
 
 def hard_track(friction: str = "wet") -> Route:
@@ -39,11 +46,18 @@ def hard_track(friction: str = "wet") -> Route:
     acceleration at the traction envelope), a 3 % descent, 250 m and 200 m radius curves, the
     "high" irregularity level of the German track spectrum."""
     d = np.arange(0.0, 2501.0, 10.0)
-    return Route(name=f"hard track ({friction})", distance_m=d,
-                 elevation_m=_elevation(d, [(400, 1300, 0.03), (1700, 2200, -0.03)]),
-                 speed_limit_start_m=[0, 500, 1400, 1800], speed_limit_mps=[k / 3.6 for k in (45, 80, 40, 70)],
-                 curvature_start_m=[0, 800, 1100, 1900, 2100], curvature_1pm=[0, 1 / 250.0, 0, -1 / 200.0, 0],
-                 friction=friction, kind="track", irregularity=IrregularitySpec(kind="track", level="high", seed=7))
+    return Route(
+        name=f"hard track ({friction})",
+        distance_m=d,
+        elevation_m=_elevation(d, [(400, 1300, 0.03), (1700, 2200, -0.03)]),
+        speed_limit_start_m=[0, 500, 1400, 1800],
+        speed_limit_mps=[k / 3.6 for k in (45, 80, 40, 70)],
+        curvature_start_m=[0, 800, 1100, 1900, 2100],
+        curvature_1pm=[0, 1 / 250.0, 0, -1 / 200.0, 0],
+        friction=friction,
+        kind="track",
+        irregularity=IrregularitySpec(kind="track", level="high", seed=7),
+    )
 
 
 __all__ = ["hard_road", "hard_track"]

@@ -50,6 +50,7 @@ A CSV file carries no name, kind or friction: :func:`load_route` takes them as k
 (the header is row 1, the first data row is row 2; this is also the line number in a text
 editor) and the column, e.g. ``route.csv row 17, field 'elevation_m': 'abc' is not a number``.
 """
+
 from __future__ import annotations
 
 import csv
@@ -59,8 +60,9 @@ import functools
 import importlib.resources
 import json
 import math
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 from platoon_env._validation import ParameterError
 from platoon_env.route.irregularity import IrregularitySpec, IrregularityTable
@@ -113,7 +115,8 @@ def _radius_to_curvature(radius: float | None, where: str, field: str) -> float:
         return 0.0
     if abs(radius) < _MIN_ABS_RADIUS_M:
         raise _error(
-            where, field,
+            where,
+            field,
             f"{radius:g} is outside the allowed range |radius| >= {_MIN_ABS_RADIUS_M:g} m (null or inf for straight)",
         )
     return 1.0 / radius
@@ -458,7 +461,7 @@ def _route_from_json_text(text: str, source: str) -> Route:
     return route_from_dict(data, source)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _packaged_route(filename: str) -> Route:
     # importlib.resources finds the file inside an installed wheel as well as in a checkout.
     resource = importlib.resources.files("platoon_env.route").joinpath("data", filename)

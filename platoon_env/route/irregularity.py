@@ -39,11 +39,12 @@ Synthesis (sum of cosines, evaluated by an inverse real FFT):
 Output grid (shared with :meth:`platoon_env.route.Route.sample`): ``x_i = i * dx`` for
 ``i = 0 .. ceil(length / dx)``, so the last point is at or just beyond ``length``.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -202,9 +203,7 @@ def iso8608_profile(
     check_choice(owner, "road_class", road_class, ISO8608_CLASSES)
     seed = _check_seed(owner, seed)
     n_min_cpm, n_max_cpm, waviness = _check_iso_band(owner, n_min_cpm, n_max_cpm, waviness)
-    return _synthesise(
-        length_m, dx_m, lambda n: iso8608_psd(n, road_class, waviness), n_min_cpm, n_max_cpm, seed
-    )
+    return _synthesise(length_m, dx_m, lambda n: iso8608_psd(n, road_class, waviness), n_min_cpm, n_max_cpm, seed)
 
 
 def german_track_profile(
@@ -329,7 +328,9 @@ class IrregularitySpec:
         object.__setattr__(self, "seed", _check_seed(owner, self.seed))
         if self.kind == "iso8608":
             if self.level is not None:
-                raise ParameterError(f"{owner}.level = {self.level!r} is only used by kind 'track'; leave it None for kind 'iso8608'")
+                raise ParameterError(
+                    f"{owner}.level = {self.level!r} is only used by kind 'track'; leave it None for kind 'iso8608'"
+                )
             check_choice(owner, "road_class", self.road_class, ISO8608_CLASSES)
             n_min = ISO8608_N_MIN_CPM if self.n_min_cpm is None else self.n_min_cpm
             n_max = ISO8608_N_MAX_CPM if self.n_max_cpm is None else self.n_max_cpm
@@ -337,26 +338,30 @@ class IrregularitySpec:
             object.__setattr__(self, "waviness", w)
         else:
             if self.road_class is not None:
-                raise ParameterError(f"{owner}.road_class = {self.road_class!r} is only used by kind 'iso8608'; "
-                                     "leave it None for kind 'track'")
+                raise ParameterError(
+                    f"{owner}.road_class = {self.road_class!r} is only used by kind 'iso8608'; "
+                    "leave it None for kind 'track'"
+                )
             check_choice(owner, "level", self.level, GERMAN_LEVELS)
             n_min = 1.0 / TRACK_WAVELENGTH_MAX_M if self.n_min_cpm is None else self.n_min_cpm
             n_max = 1.0 / TRACK_WAVELENGTH_MIN_M if self.n_max_cpm is None else self.n_max_cpm
             n_min = check_range(owner, "n_min_cpm", n_min, 0.0, None, lo_open=True, unit="cycle/m")
             n_max = check_range(owner, "n_max_cpm", n_max, n_min, None, lo_open=True, unit="cycle/m")
             if self.waviness != 2.0:
-                raise ParameterError(f"{owner}.waviness = {self.waviness!r} is only used by kind 'iso8608'; "
-                                     "leave it 2.0 for kind 'track'")
+                raise ParameterError(
+                    f"{owner}.waviness = {self.waviness!r} is only used by kind 'iso8608'; "
+                    "leave it 2.0 for kind 'track'"
+                )
         object.__setattr__(self, "n_min_cpm", n_min)
         object.__setattr__(self, "n_max_cpm", n_max)
 
     @classmethod
-    def iso8608(cls, road_class: str, seed: int = 0, **band) -> "IrregularitySpec":
+    def iso8608(cls, road_class: str, seed: int = 0, **band) -> IrregularitySpec:
         """Road profile of ISO 8608 class ``road_class`` ("A" .. "E")."""
         return cls(kind="iso8608", road_class=road_class, seed=seed, **band)
 
     @classmethod
-    def track(cls, level: str, seed: int = 0, **band) -> "IrregularitySpec":
+    def track(cls, level: str, seed: int = 0, **band) -> IrregularitySpec:
         """Track profile from the German spectrum, ``level`` "low" or "high"."""
         return cls(kind="track", level=level, seed=seed, **band)
 
@@ -364,12 +369,8 @@ class IrregularitySpec:
         """Profile (m) on the grid ``x_i = i dx`` up to ``length_m``; ``seed`` overrides ``self.seed``."""
         seed = self.seed if seed is None else seed
         if self.kind == "iso8608":
-            return iso8608_profile(
-                length_m, dx_m, self.road_class, seed, self.n_min_cpm, self.n_max_cpm, self.waviness
-            )
-        return german_track_profile(
-            length_m, dx_m, self.level, seed, 1.0 / self.n_max_cpm, 1.0 / self.n_min_cpm
-        )
+            return iso8608_profile(length_m, dx_m, self.road_class, seed, self.n_min_cpm, self.n_max_cpm, self.waviness)
+        return german_track_profile(length_m, dx_m, self.level, seed, 1.0 / self.n_max_cpm, 1.0 / self.n_min_cpm)
 
 
 def _frozen_float_array(owner: str, name: str, values) -> np.ndarray:

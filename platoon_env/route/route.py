@@ -8,6 +8,7 @@ every lookup at ``x > length_m`` answers as at the end of the route (elevation a
 the last station, last speed-limit and curvature segment). A vehicle that runs past the end
 therefore sees a route that continues with the end values rather than an error.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -52,9 +53,9 @@ def _sparse_table(values: np.ndarray, op) -> np.ndarray:
         levels.append(op(prev[:-half], prev[half:]))
     table = np.empty((len(levels), values.size))
     for j, level in enumerate(levels):
-        table[j, :level.size] = level
+        table[j, : level.size] = level
         if level.size:
-            table[j, level.size:] = level[-1]
+            table[j, level.size :] = level[-1]
     table.setflags(write=False)
     return table
 
@@ -265,7 +266,7 @@ class Route:
         kind: str = "road",
         friction: str = "dry",
         irregularity: Irregularity = None,
-    ) -> "Route":
+    ) -> Route:
         """A route of constant ``grade`` (dz/dx) and one speed limit (m/s), straight."""
         length_m = check_range("Route.uniform", "length_m", length_m, 0.0, None, lo_open=True, unit="m")
         return cls(
@@ -279,11 +280,11 @@ class Route:
             kind=kind,
         )
 
-    def with_irregularity(self, irregularity: Irregularity) -> "Route":
+    def with_irregularity(self, irregularity: Irregularity) -> Route:
         """A copy with another irregularity (``None`` for a smooth surface)."""
         return dataclasses.replace(self, irregularity=irregularity)
 
-    def with_friction(self, friction: str) -> "Route":
+    def with_friction(self, friction: str) -> Route:
         """A copy with another surface condition."""
         return dataclasses.replace(self, friction=friction)
 
@@ -425,11 +426,12 @@ class Route:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Route):
             return NotImplemented
-        return (
-            (self.name, self.kind, self.friction, self.irregularity)
-            == (other.name, other.kind, other.friction, other.irregularity)
-            and all(np.array_equal(getattr(self, f), getattr(other, f)) for f in self._ARRAY_FIELDS)
-        )
+        return (self.name, self.kind, self.friction, self.irregularity) == (
+            other.name,
+            other.kind,
+            other.friction,
+            other.irregularity,
+        ) and all(np.array_equal(getattr(self, f), getattr(other, f)) for f in self._ARRAY_FIELDS)
 
     def __hash__(self) -> int:
         return hash(

@@ -20,6 +20,7 @@ same label) and scenarios, from ``rliable`` (Agarwal et al., NeurIPS 2021); the 
 as a mean with its interval; ``min_gap_m``, ``min_ttc_s`` and ``max_overspeed_mps`` also as the
 worst case over episodes.
 """
+
 from __future__ import annotations
 
 import csv
@@ -27,20 +28,35 @@ import json
 import math
 import time
 import warnings
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
 
 from .._validation import ParameterError
 from .suites import Scenario
 
-ROW_METRICS = ("spacing_rms_m", "spacing_max_m", "jerk_rms_mps3", "iso2631_wk_rms_mps2", "energy_j", "min_gap_m",
-               "min_ttc_s", "collision", "max_overspeed_mps")
+ROW_METRICS = (
+    "spacing_rms_m",
+    "spacing_max_m",
+    "jerk_rms_mps3",
+    "iso2631_wk_rms_mps2",
+    "energy_j",
+    "min_gap_m",
+    "min_ttc_s",
+    "collision",
+    "max_overspeed_mps",
+)
 #: aggregated as IQM with an interval
-IQM_METRICS = ("spacing_rms_m", "spacing_max_m", "jerk_rms_mps3", "iso2631_wk_rms_mps2", "energy_j",
-               "max_overspeed_mps")
+IQM_METRICS = (
+    "spacing_rms_m",
+    "spacing_max_m",
+    "jerk_rms_mps3",
+    "iso2631_wk_rms_mps2",
+    "energy_j",
+    "max_overspeed_mps",
+)
 #: the ride-comfort records' sampling interval [s] (the paper's 100 Hz)
 COMFORT_RECORD_INTERVAL_S = 0.01
 
@@ -67,10 +83,16 @@ def parse_policy_args(values: Sequence[str]) -> list[PolicyEntry]:
     return out
 
 
-def _episode_metrics(steps: list[dict], az: list[np.ndarray], fs_az: float, limits: list[np.ndarray],
-                     dt: float) -> dict:
-    from ..metrics import (iso2631_weighted_rms, jerk_stats, min_gap_m, time_to_collision_s,
-                           traction_and_regenerated_energy)
+def _episode_metrics(
+    steps: list[dict], az: list[np.ndarray], fs_az: float, limits: list[np.ndarray], dt: float
+) -> dict:
+    from ..metrics import (
+        iso2631_weighted_rms,
+        jerk_stats,
+        min_gap_m,
+        time_to_collision_s,
+        traction_and_regenerated_energy,
+    )
 
     def col(key):  # (N, T)
         return np.array([s[key] for s in steps]).T
@@ -80,15 +102,18 @@ def _episode_metrics(steps: list[dict], az: list[np.ndarray], fs_az: float, limi
     jerk = np.atleast_1d(jerk_stats(accel, 1.0 / dt)["rms_mps3"]) if err.shape[1] >= 2 else np.zeros(1)
     wk = np.atleast_1d(iso2631_weighted_rms(np.concatenate(az, axis=1), fs_az, "Wk"))
     # traction power is force x speed: integrated as a "force" at unit speed
-    energy = np.atleast_1d(traction_and_regenerated_energy(power, np.ones_like(power), 1.0 / dt)["traction_j"]) \
-        if err.shape[1] >= 2 else power.sum(axis=1) * dt
+    energy = (
+        np.atleast_1d(traction_and_regenerated_energy(power, np.ones_like(power), 1.0 / dt)["traction_j"])
+        if err.shape[1] >= 2
+        else power.sum(axis=1) * dt
+    )
     _, ttc = time_to_collision_s(gap, -rel)
     ttc_min = float(np.min(ttc))
     over = float(np.max(speed - np.array(limits).T))
     return {
-        "spacing_rms_m": float(np.sqrt(np.mean(err ** 2))),
+        "spacing_rms_m": float(np.sqrt(np.mean(err**2))),
         "spacing_max_m": float(np.max(np.abs(err))),
-        "jerk_rms_mps3": float(np.sqrt(np.mean(jerk ** 2))),
+        "jerk_rms_mps3": float(np.sqrt(np.mean(jerk**2))),
         "iso2631_wk_rms_mps2": float(np.mean(wk)),
         "energy_j": float(np.sum(energy)),
         "min_gap_m": float(np.min(min_gap_m(gap))),
@@ -109,9 +134,20 @@ def rollout(env, policy, seed: int) -> dict:
     fs_az, failed = 0.0, False
     while env.agents:
         obs, _, _, _, infos = env.step(policy.act(obs))
-        steps.append({k: [infos[a][k] for a in agents] for k in ("spacing_error_m", "gap_m", "relative_speed_mps",
-                                                                 "speed_mps", "accel_mps2", "traction_power_w",
-                                                                 "collision")})
+        steps.append(
+            {
+                k: [infos[a][k] for a in agents]
+                for k in (
+                    "spacing_error_m",
+                    "gap_m",
+                    "relative_speed_mps",
+                    "speed_mps",
+                    "accel_mps2",
+                    "traction_power_w",
+                    "collision",
+                )
+            }
+        )
         fs_az, chunk = core.vertical_accel_last_step(0)
         az.append(chunk)
         limits.append(core.follower_speed_limits(0))
@@ -121,8 +157,15 @@ def rollout(env, policy, seed: int) -> dict:
     return row
 
 
-def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], episodes: int, *,
-             episode_length_s: float | None = None, dt_s: float | None = None, progress: bool = False):
+def evaluate(
+    scenarios: Iterable[Scenario],
+    policies: Sequence[PolicyEntry],
+    episodes: int,
+    *,
+    episode_length_s: float | None = None,
+    dt_s: float | None = None,
+    progress: bool = False,
+):
     """Run every policy on every scenario for ``episodes`` episodes (the scenario's first seeds);
     ``episode_length_s`` / ``dt_s`` (None: the scenario's) shorten the episodes / set the
     dynamics step of every env.
@@ -148,8 +191,9 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
 
     def skip_scenario(sc, reason: str) -> None:
         """Every policy of ``sc`` listed as not run, with ``reason``."""
-        skipped.extend({"scenario": sc.name, "policy": p.label, "policy_spec": p.spec, "reason": reason}
-                       for p in policies)
+        skipped.extend(
+            {"scenario": sc.name, "policy": p.label, "policy_spec": p.spec, "reason": reason} for p in policies
+        )
         if bar:
             bar.update(len(policies) * episodes)
 
@@ -186,10 +230,22 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
             for seed in sc.seeds[:episodes]:
                 t = time.perf_counter()
                 row = rollout(penv, policy, seed)
-                rows.append({"suite": sc.suite, "suite_version": sc.suite_version, "split": sc.split,
-                             "scenario": sc.name, "condition": sc.condition, "route": sc.route or "builtin",
-                             "policy": p.label, "policy_spec": p.spec, "policy_instance": p.instance,
-                             "seed": int(seed), **row, "wall_s": time.perf_counter() - t})
+                rows.append(
+                    {
+                        "suite": sc.suite,
+                        "suite_version": sc.suite_version,
+                        "split": sc.split,
+                        "scenario": sc.name,
+                        "condition": sc.condition,
+                        "route": sc.route or "builtin",
+                        "policy": p.label,
+                        "policy_spec": p.spec,
+                        "policy_instance": p.instance,
+                        "seed": int(seed),
+                        **row,
+                        "wall_s": time.perf_counter() - t,
+                    }
+                )
                 if bar:
                     bar.update(1)
     if bar:
@@ -200,6 +256,7 @@ def evaluate(scenarios: Iterable[Scenario], policies: Sequence[PolicyEntry], epi
 # --------------------------------------------------------------------------------------------
 # aggregation
 # --------------------------------------------------------------------------------------------
+
 
 def _score_matrix(rows: list[dict], metric: str) -> np.ndarray | None:
     """(runs, scenarios) matrix of one policy's rows: runs = instance x seed; None if ragged."""
@@ -220,7 +277,7 @@ def _iqm_rows(a: np.ndarray) -> np.ndarray:
     dominate. ``tests/scenarios`` checks it against ``rliable.metrics.aggregate_iqm``."""
     a = np.sort(a, axis=1)
     cut = int(0.25 * a.shape[1])
-    return a[:, cut:a.shape[1] - cut].mean(axis=1)
+    return a[:, cut : a.shape[1] - cut].mean(axis=1)
 
 
 def aggregate(rows: list[dict], *, by: str = "suite", reps: int = 2000, seed: int = 0) -> list[dict]:
@@ -240,8 +297,13 @@ def aggregate(rows: list[dict], *, by: str = "suite", reps: int = 2000, seed: in
         groups.setdefault((r[by], r["policy"]), []).append(r)
     out = []
     for (key, label), rs in groups.items():
-        agg = {by: key, "policy": label, "episodes": len(rs), "scenarios": len({r["scenario"] for r in rs}),
-               "instances": len({r["policy_instance"] for r in rs})}
+        agg = {
+            by: key,
+            "policy": label,
+            "episodes": len(rs),
+            "scenarios": len({r["scenario"] for r in rs}),
+            "instances": len({r["policy_instance"] for r in rs}),
+        }
         blocks = [_score_matrix(rs, m) for m in names]
         if any(b is None for b in blocks):  # ragged: not every scenario has the same runs
             for m in names:
@@ -251,14 +313,15 @@ def aggregate(rows: list[dict], *, by: str = "suite", reps: int = 2000, seed: in
             joined = np.concatenate(blocks, axis=1)
 
             def stats(x, width=width):
-                parts = [x[:, k * width:(k + 1) * width] for k in range(len(names))]
+                parts = [x[:, k * width : (k + 1) * width] for k in range(len(names))]
                 iqm = _iqm_rows(np.stack([p.ravel() for p in parts[:-1]]))
                 return np.append(iqm, rlm.aggregate_mean(parts[-1]))
 
             with warnings.catch_warnings():  # arch (under rliable) deprecates the RandomState argument
                 warnings.simplefilter("ignore", FutureWarning)
-                point, ci = rly.get_interval_estimates({label: joined}, stats, reps=reps,
-                                                       random_state=np.random.RandomState(seed))
+                point, ci = rly.get_interval_estimates(
+                    {label: joined}, stats, reps=reps, random_state=np.random.RandomState(seed)
+                )
             for k, m in enumerate(names):
                 agg[f"{m}_{'rate' if m == 'collision' else 'iqm'}"] = float(point[label][k])
                 agg[f"{m}_ci95"] = [float(ci[label][0, k]), float(ci[label][1, k])]
@@ -275,6 +338,7 @@ def aggregate(rows: list[dict], *, by: str = "suite", reps: int = 2000, seed: in
 # outputs
 # --------------------------------------------------------------------------------------------
 
+
 def _fmt_ci(a: dict, metric: str, kind: str, digits: int) -> str:
     v = a.get(f"{metric}_{kind}")
     if v is None:
@@ -285,9 +349,11 @@ def _fmt_ci(a: dict, metric: str, kind: str, digits: int) -> str:
 
 def markdown_table(aggregates: list[dict], by: str = "suite") -> str:
     """The aggregates as a Markdown table (IQM [95 % CI]; collision rate; worst gap and TTC)."""
-    head = (f"| {by} | policy | episodes | spacing RMS [m] | spacing max [m] | jerk RMS [m/s^3] | "
-            "ISO 2631 Wk RMS [m/s^2] | energy [kJ] | collision rate | min gap [m] | min TTC [s] | "
-            "max overspeed [m/s] |")
+    head = (
+        f"| {by} | policy | episodes | spacing RMS [m] | spacing max [m] | jerk RMS [m/s^3] | "
+        "ISO 2631 Wk RMS [m/s^2] | energy [kJ] | collision rate | min gap [m] | min TTC [s] | "
+        "max overspeed [m/s] |"
+    )
     lines = [head, "|" + "---|" * 2 + "---:|" * 10]
     # overspeed: IQM [CI] of the episodes' maxima, then the worst episode
     for a in sorted(aggregates, key=lambda a: (a[by], a["policy"])):
@@ -296,11 +362,13 @@ def markdown_table(aggregates: list[dict], by: str = "suite") -> str:
             if e.get(k) is not None:
                 e[k] = [x / 1e3 for x in e[k]] if isinstance(e[k], list) else e[k] / 1e3
         ttc = "none" if a["min_ttc_s_worst"] is None else f"{a['min_ttc_s_worst']:.1f}"
-        lines.append(f"| {a[by]} | {a['policy']} | {a['episodes']} | {_fmt_ci(e, 'spacing_rms_m', 'iqm', 3)} | "
-                     f"{_fmt_ci(e, 'spacing_max_m', 'iqm', 3)} | {_fmt_ci(e, 'jerk_rms_mps3', 'iqm', 3)} | "
-                     f"{_fmt_ci(e, 'iso2631_wk_rms_mps2', 'iqm', 3)} | {_fmt_ci(e, 'energy_j', 'iqm', 0)} | "
-                     f"{_fmt_ci(e, 'collision', 'rate', 2)} | {a['min_gap_m_worst']:.2f} | {ttc} | "
-                     f"{_fmt_ci(e, 'max_overspeed_mps', 'iqm', 2)}, worst {a['max_overspeed_mps_worst']:.2f} |")
+        lines.append(
+            f"| {a[by]} | {a['policy']} | {a['episodes']} | {_fmt_ci(e, 'spacing_rms_m', 'iqm', 3)} | "
+            f"{_fmt_ci(e, 'spacing_max_m', 'iqm', 3)} | {_fmt_ci(e, 'jerk_rms_mps3', 'iqm', 3)} | "
+            f"{_fmt_ci(e, 'iso2631_wk_rms_mps2', 'iqm', 3)} | {_fmt_ci(e, 'energy_j', 'iqm', 0)} | "
+            f"{_fmt_ci(e, 'collision', 'rate', 2)} | {a['min_gap_m_worst']:.2f} | {ttc} | "
+            f"{_fmt_ci(e, 'max_overspeed_mps', 'iqm', 2)}, worst {a['max_overspeed_mps_worst']:.2f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -312,8 +380,11 @@ def _plots(out: Path, aggregates: list[dict]) -> list[Path]:
 
     files = []
     suites = sorted({a["suite"] for a in aggregates})
-    panels = (("spacing_rms_m", "spacing RMS [m]"), ("jerk_rms_mps3", "jerk RMS [m/s^3]"),
-              ("iso2631_wk_rms_mps2", "Wk RMS [m/s^2]"))
+    panels = (
+        ("spacing_rms_m", "spacing RMS [m]"),
+        ("jerk_rms_mps3", "jerk RMS [m/s^3]"),
+        ("iso2631_wk_rms_mps2", "Wk RMS [m/s^2]"),
+    )
     for suite in suites:
         rs = sorted((a for a in aggregates if a["suite"] == suite), key=lambda a: a["policy"])
         fig, axes = plt.subplots(1, len(panels), figsize=(4.0 * len(panels), 3.2), constrained_layout=True)
@@ -335,8 +406,9 @@ def _plots(out: Path, aggregates: list[dict]) -> list[Path]:
     return files
 
 
-def write_outputs(out_dir, rows: list[dict], skipped: list[dict], meta: dict, *, reps: int = 2000,
-                  figures: bool = True) -> dict:
+def write_outputs(
+    out_dir, rows: list[dict], skipped: list[dict], meta: dict, *, reps: int = 2000, figures: bool = True
+) -> dict:
     """``results.json`` (the rows), ``results.csv``, ``aggregates.json``, ``results.md`` and
     ``fig_<suite>.png`` into ``out_dir``; returns the paths and the aggregates."""
     out = Path(out_dir)
@@ -350,20 +422,44 @@ def write_outputs(out_dir, rows: list[dict], skipped: list[dict], meta: dict, *,
             w.writerow({k: ("" if r[k] is None else r[k]) for k in cols})
     by_suite = aggregate(rows, by="suite", reps=reps) if rows else []
     by_scenario = aggregate(rows, by="scenario", reps=reps) if rows else []
-    (out / "aggregates.json").write_text(json.dumps({"meta": meta, "by_suite": by_suite, "by_scenario": by_scenario,
-                                                     "skipped": skipped}, indent=1))
-    md = [f"# platoon evaluate: {meta.get('suites')} ({meta.get('split')})", "",
-          f"{meta.get('episodes')} episode(s) per scenario and policy, seeds from the split's list; "
-          "IQM with 95 % stratified-bootstrap intervals (rliable); collision rate: mean; min gap / TTC: worst case.",
-          "", "## Per suite", "", markdown_table(by_suite, "suite"), "## Per scenario", "",
-          markdown_table(by_scenario, "scenario")]
+    (out / "aggregates.json").write_text(
+        json.dumps({"meta": meta, "by_suite": by_suite, "by_scenario": by_scenario, "skipped": skipped}, indent=1)
+    )
+    md = [
+        f"# platoon evaluate: {meta.get('suites')} ({meta.get('split')})",
+        "",
+        f"{meta.get('episodes')} episode(s) per scenario and policy, seeds from the split's list; "
+        "IQM with 95 % stratified-bootstrap intervals (rliable); collision rate: mean; min gap / TTC: worst case.",
+        "",
+        "## Per suite",
+        "",
+        markdown_table(by_suite, "suite"),
+        "## Per scenario",
+        "",
+        markdown_table(by_scenario, "scenario"),
+    ]
     if skipped:
         md += ["## Not run", ""] + [f"- {s['scenario']} / {s['policy']}: {s['reason']}" for s in skipped] + [""]
     (out / "results.md").write_text("\n".join(md))
     figs = _plots(out, by_suite) if figures and by_suite else []
-    return {"results_json": out / "results.json", "results_csv": out / "results.csv",
-            "aggregates": by_suite, "markdown": out / "results.md", "figures": figs}
+    return {
+        "results_json": out / "results.json",
+        "results_csv": out / "results.csv",
+        "aggregates": by_suite,
+        "markdown": out / "results.md",
+        "figures": figs,
+    }
 
 
-__all__ = ["COMFORT_RECORD_INTERVAL_S", "IQM_METRICS", "ROW_METRICS", "PolicyEntry", "aggregate", "evaluate",
-           "markdown_table", "parse_policy_args", "rollout", "write_outputs"]
+__all__ = [
+    "COMFORT_RECORD_INTERVAL_S",
+    "IQM_METRICS",
+    "ROW_METRICS",
+    "PolicyEntry",
+    "aggregate",
+    "evaluate",
+    "markdown_table",
+    "parse_policy_args",
+    "rollout",
+    "write_outputs",
+]

@@ -26,12 +26,12 @@ which every result row records.
 Joins and leaves mid-episode are not in the suites: the parallel envs keep a fixed set of agents
 (the simulation driver's ``MembershipEvent`` does it for cars, outside the envs).
 """
+
 from __future__ import annotations
 
 import dataclasses
 import importlib.resources
 from dataclasses import dataclass, field
-from typing import Any
 
 from .._validation import ParameterError
 
@@ -93,7 +93,7 @@ class Scenario:
         mod = car_platoon_v0 if self.family == "car" else train_platoon_v0
         return mod.parallel_env(**self.env_kwargs(**overrides))
 
-    def on_route(self, route: str) -> "Scenario":
+    def on_route(self, route: str) -> Scenario:
         """The same condition and seeds on another route (a JSON/CSV file)."""
         from pathlib import Path
 
@@ -135,9 +135,19 @@ class Suite:
         for cond, kw in self.conditions:
             for r in routes:
                 where = "builtin" if r is None else r.rsplit(".", 1)[0]
-                out.append(Scenario(name=f"{self.name}/{split}/{cond}@{where}", suite=self.name,
-                                    suite_version=self.version, split=split, family=self.family, condition=cond,
-                                    route=r, config={**_BASE, **kw}, seeds=seeds))
+                out.append(
+                    Scenario(
+                        name=f"{self.name}/{split}/{cond}@{where}",
+                        suite=self.name,
+                        suite_version=self.version,
+                        split=split,
+                        family=self.family,
+                        condition=cond,
+                        route=r,
+                        config={**_BASE, **kw},
+                        seeds=seeds,
+                    )
+                )
         return tuple(out)
 
 
@@ -150,35 +160,63 @@ def _family_suites(family: str) -> list[Suite]:
     vehicle = "car" if car else "train"
     lag_name = "CAR_ACTUATOR_LAG_S" if car else "TRAIN_ACTUATOR_LAG_S"
     return [
-        Suite(p + "nominal", 1, family,
-              f"the paper's {vehicle} case: ideal V2V, ideal actuation, dry, nominal masses, +-0.25 m initial "
-              "errors; PF and PLF",
-              (("PF", {"topology": "PF"}), ("PLF", {"topology": "PLF"}))),
-        Suite(p + "actuator", 1, family,
-              f"first-order powertrain/brake lag ({lag:g} s = {lag_name}, and {2 * lag:g} s), with and "
-              "without the drive mode's jerk limit; PF",
-              ((f"lag{lag:g}", {"actuator_lag_s": lag}),
-               (f"lag{lag:g}-jerk", {"actuator_lag_s": lag, "jerk_limit": True}),
-               (f"lag{2 * lag:g}-jerk", {"actuator_lag_s": 2 * lag, "jerk_limit": True}))),
-        Suite(p + "v2v", 1, family,
-              "degraded V2V: delay 0.1-0.3 s with 10-30 % packet loss; PF",
-              (("delay0.1-loss0.1", {"delay_s": 0.1, "packet_loss": 0.1}),
-               ("delay0.2-loss0.2", {"delay_s": 0.2, "packet_loss": 0.2}),
-               ("delay0.3-loss0.3", {"delay_s": 0.3, "packet_loss": 0.3}))),
-        Suite(p + "errors", 1, family,
-              "large initial spacing errors, uniform in +-1 m and +-3 m; PF",
-              (("err1", {"initial_spacing_error_m": (-1.0, 1.0)}),
-               ("err3", {"initial_spacing_error_m": (-3.0, 3.0)}))),
-        Suite(p + "mismatch", 1, family,
-              "model mismatch: masses drawn per vehicle (x0.8-1.0, x1.2-1.5), wet surface, heavy and wet; PF",
-              (("light", {"randomize_mass": True, "mass_factor": (0.8, 1.0)}),
-               ("heavy", {"randomize_mass": True, "mass_factor": (1.2, 1.5)}),
-               ("wet", {"friction": "wet"}),
-               ("heavy-wet", {"randomize_mass": True, "mass_factor": (1.2, 1.5), "friction": "wet"}))),
-        Suite(p + "emergency", 1, family,
-              "leader emergency braking to standstill at its maximum deceleration, 20 s or 40 s into the "
-              "episode; PF",
-              (("brake20", {EMERGENCY_FIELD: 20.0}), ("brake40", {EMERGENCY_FIELD: 40.0}))),
+        Suite(
+            p + "nominal",
+            1,
+            family,
+            f"the paper's {vehicle} case: ideal V2V, ideal actuation, dry, nominal masses, +-0.25 m initial "
+            "errors; PF and PLF",
+            (("PF", {"topology": "PF"}), ("PLF", {"topology": "PLF"})),
+        ),
+        Suite(
+            p + "actuator",
+            1,
+            family,
+            f"first-order powertrain/brake lag ({lag:g} s = {lag_name}, and {2 * lag:g} s), with and "
+            "without the drive mode's jerk limit; PF",
+            (
+                (f"lag{lag:g}", {"actuator_lag_s": lag}),
+                (f"lag{lag:g}-jerk", {"actuator_lag_s": lag, "jerk_limit": True}),
+                (f"lag{2 * lag:g}-jerk", {"actuator_lag_s": 2 * lag, "jerk_limit": True}),
+            ),
+        ),
+        Suite(
+            p + "v2v",
+            1,
+            family,
+            "degraded V2V: delay 0.1-0.3 s with 10-30 % packet loss; PF",
+            (
+                ("delay0.1-loss0.1", {"delay_s": 0.1, "packet_loss": 0.1}),
+                ("delay0.2-loss0.2", {"delay_s": 0.2, "packet_loss": 0.2}),
+                ("delay0.3-loss0.3", {"delay_s": 0.3, "packet_loss": 0.3}),
+            ),
+        ),
+        Suite(
+            p + "errors",
+            1,
+            family,
+            "large initial spacing errors, uniform in +-1 m and +-3 m; PF",
+            (("err1", {"initial_spacing_error_m": (-1.0, 1.0)}), ("err3", {"initial_spacing_error_m": (-3.0, 3.0)})),
+        ),
+        Suite(
+            p + "mismatch",
+            1,
+            family,
+            "model mismatch: masses drawn per vehicle (x0.8-1.0, x1.2-1.5), wet surface, heavy and wet; PF",
+            (
+                ("light", {"randomize_mass": True, "mass_factor": (0.8, 1.0)}),
+                ("heavy", {"randomize_mass": True, "mass_factor": (1.2, 1.5)}),
+                ("wet", {"friction": "wet"}),
+                ("heavy-wet", {"randomize_mass": True, "mass_factor": (1.2, 1.5), "friction": "wet"}),
+            ),
+        ),
+        Suite(
+            p + "emergency",
+            1,
+            family,
+            "leader emergency braking to standstill at its maximum deceleration, 20 s or 40 s into the episode; PF",
+            (("brake20", {EMERGENCY_FIELD: 20.0}), ("brake40", {EMERGENCY_FIELD: 40.0})),
+        ),
     ]
 
 
@@ -197,5 +235,17 @@ def list_suites() -> list[Suite]:
     return list(SUITES.values())
 
 
-__all__ = ["EMERGENCY_FIELD", "HELD_OUT_ROUTES", "HELD_OUT_SEEDS", "SPLITS", "SUITES", "TRAIN_SEEDS",
-           "VALIDATION_SEEDS", "Scenario", "Suite", "get_suite", "list_suites", "route_path"]
+__all__ = [
+    "EMERGENCY_FIELD",
+    "HELD_OUT_ROUTES",
+    "HELD_OUT_SEEDS",
+    "SPLITS",
+    "SUITES",
+    "TRAIN_SEEDS",
+    "VALIDATION_SEEDS",
+    "Scenario",
+    "Suite",
+    "get_suite",
+    "list_suites",
+    "route_path",
+]

@@ -2,6 +2,7 @@
 vector env; needs the ``train`` extra) or ``--backend rllib`` (Ray RLlib, multi-agent, locally or
 on a Ray cluster; needs the ``rllib`` extra, see :mod:`.rllib_backend`). See :mod:`.trainer` for what a run writes and
 :mod:`.config` for the configuration file."""
+
 from __future__ import annotations
 
 

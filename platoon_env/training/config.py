@@ -26,6 +26,7 @@ listing the allowed ones, a bad value names the key and the allowed range. The r
 configuration (defaults filled in) is written as ``OUT/config.toml``, so that
 ``platoon train OUT/config.toml`` repeats the run.
 """
+
 from __future__ import annotations
 
 import copy
@@ -66,8 +67,15 @@ DEFAULTS: dict[str, Any] = {
     #: eval.envs: hand-written eval envs (seeds eval.seed ..); eval.suites: scenario suites whose
     #: conditions (on eval.split, seeds from the split's list) are eval envs too; neither given:
     #: one env, the training env ("default")
-    "eval": {"every_steps": 200_000, "episodes": 4, "seed": 1_000_000, "deterministic": True,
-             "envs": [], "suites": [], "split": "validation"},
+    "eval": {
+        "every_steps": 200_000,
+        "episodes": 4,
+        "seed": 1_000_000,
+        "deterministic": True,
+        "envs": [],
+        "suites": [],
+        "split": "validation",
+    },
     "checkpoint": {"every_steps": 200_000},
     #: "sb3" (this process, Stable-Baselines3) or "rllib" (Ray RLlib, see .rllib_backend)
     "backend": "sb3",
@@ -78,12 +86,28 @@ DEFAULTS: dict[str, Any] = {
 #: the algorithms' defaults we change (SB3's own apply to everything else): small networks,
 #: a start close to the mean action (the residual mode then starts from the adaptive law)
 ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
-    "PPO": {"learning_rate": 3e-4, "n_steps": 128, "batch_size": 1024, "n_epochs": 5, "gamma": 0.98,
-            "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
-            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5}},
-    "SAC": {"learning_rate": 3e-4, "buffer_size": 200_000, "batch_size": 256, "gamma": 0.98, "tau": 0.01,
-            "learning_starts": 2_000, "train_freq": 1, "gradient_steps": 1,
-            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5}},
+    "PPO": {
+        "learning_rate": 3e-4,
+        "n_steps": 128,
+        "batch_size": 1024,
+        "n_epochs": 5,
+        "gamma": 0.98,
+        "gae_lambda": 0.95,
+        "clip_range": 0.2,
+        "ent_coef": 0.0,
+        "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5},
+    },
+    "SAC": {
+        "learning_rate": 3e-4,
+        "buffer_size": 200_000,
+        "batch_size": 256,
+        "gamma": 0.98,
+        "tau": 0.01,
+        "learning_starts": 2_000,
+        "train_freq": 1,
+        "gradient_steps": 1,
+        "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.5},
+    },
 }
 
 
@@ -97,8 +121,9 @@ def _check_int(owner: str, name: str, value, lo: int, hi: int | None = None) -> 
 def _unknown(owner: str, table: dict, allowed) -> None:
     extra = sorted(set(table) - set(allowed))
     if extra:
-        raise ParameterError(f"{owner}: unknown key(s) {', '.join(map(repr, extra))}; allowed: "
-                             f"{', '.join(sorted(allowed))}")
+        raise ParameterError(
+            f"{owner}: unknown key(s) {', '.join(map(repr, extra))}; allowed: {', '.join(sorted(allowed))}"
+        )
 
 
 def env_config_class(family: str):
@@ -146,8 +171,10 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
     _check_int(owner, "n_processes", cfg["n_processes"], 1, 64)
     _check_int(owner, "torch_threads", cfg["torch_threads"], 1, 64)
     if cfg["n_platoons"] % cfg["n_processes"]:
-        raise ParameterError(f"{owner}.n_platoons = {cfg['n_platoons']} must be a multiple of n_processes = "
-                             f"{cfg['n_processes']} (each process steps as many platoons)")
+        raise ParameterError(
+            f"{owner}.n_platoons = {cfg['n_platoons']} must be a multiple of n_processes = "
+            f"{cfg['n_processes']} (each process steps as many platoons)"
+        )
     if not isinstance(cfg["out"], str) or not cfg["out"]:
         raise ParameterError(f"{owner}.out must be a directory path (string), got {cfg['out']!r}")
     check_choice(owner, "device", cfg["device"], ("cpu", "auto", "cuda"))
@@ -230,23 +257,26 @@ def _suite_eval_envs(cfg: dict, owner: str = "training config") -> list[dict]:
     for name in ev["suites"]:
         suite = get_suite(name)
         if suite.family != cfg["family"]:
-            raise ParameterError(f"{owner}.eval.suites: {name!r} is a {suite.family} suite, the run trains "
-                                 f"family = {cfg['family']!r}")
+            raise ParameterError(
+                f"{owner}.eval.suites: {name!r} is a {suite.family} suite, the run trains family = {cfg['family']!r}"
+            )
         for sc in suite.scenarios(ev["split"]):
             where = f"{owner}.eval.suites: {sc.name}"
             missing = sc.missing_fields()
             if missing:
                 raise ParameterError(f"{where} needs env field(s) {', '.join(missing)}, not in this version")
             if ev["episodes"] > len(sc.seeds):
-                raise ParameterError(f"{where}: eval.episodes = {ev['episodes']} is more than its "
-                                     f"{len(sc.seeds)} seeds")
+                raise ParameterError(
+                    f"{where}: eval.episodes = {ev['episodes']} is more than its {len(sc.seeds)} seeds"
+                )
             over = sc.env_kwargs()
             try:
                 cls(**_env_kwargs({**cfg["env"], **over}))
             except ParameterError as e:  # e.g. a leader event after the end of the training episode
                 raise ParameterError(f"{where} with the training [env]: {e}") from None
-            out.append({"name": f"{sc.suite}/{sc.condition}", "overrides": over, "seed": sc.seeds.start,
-                        "scenario": sc.name})
+            out.append(
+                {"name": f"{sc.suite}/{sc.condition}", "overrides": over, "seed": sc.seeds.start, "scenario": sc.name}
+            )
     return out
 
 
@@ -268,13 +298,15 @@ def train_conditions(cfg: dict, owner: str = "training config") -> list[dict]:
             continue
         suite = get_suite(name)
         if suite.family != cfg["family"]:
-            raise ParameterError(f"{owner}.train_suites: {name!r} is a {suite.family} suite, the run trains "
-                                 f"family = {cfg['family']!r}")
+            raise ParameterError(
+                f"{owner}.train_suites: {name!r} is a {suite.family} suite, the run trains family = {cfg['family']!r}"
+            )
         for sc in suite.scenarios("train"):
             missing = sc.missing_fields()
             if missing:
-                raise ParameterError(f"{owner}.train_suites: {sc.name} needs env field(s) {', '.join(missing)}, "
-                                     "not in this version")
+                raise ParameterError(
+                    f"{owner}.train_suites: {sc.name} needs env field(s) {', '.join(missing)}, not in this version"
+                )
             over = sc.env_kwargs()
             try:
                 cls(**_env_kwargs({**cfg["env"], **over}))
@@ -282,8 +314,10 @@ def train_conditions(cfg: dict, owner: str = "training config") -> list[dict]:
                 raise ParameterError(f"{owner}.train_suites: {sc.name} with the training [env]: {e}") from None
             conds.append({"name": f"{sc.suite}/{sc.condition}", "overrides": over})
     if conds and cfg["n_platoons"] < len(conds):
-        raise ParameterError(f"{owner}.n_platoons = {cfg['n_platoons']} must be >= the {len(conds)} conditions of "
-                             f"train_suites (one platoon each at least)")
+        raise ParameterError(
+            f"{owner}.n_platoons = {cfg['n_platoons']} must be >= the {len(conds)} conditions of "
+            f"train_suites (one platoon each at least)"
+        )
     if conds and cfg["n_processes"] != 1:
         raise ParameterError(f"{owner}.train_suites needs n_processes = 1 (the mixture runs in this process)")
     n, c = cfg["n_platoons"], len(conds)
@@ -297,8 +331,10 @@ def eval_envs(cfg: dict) -> list[dict]:
     ``eval.seed ..``), then the conditions of ``eval.suites``; each ``{"name", "overrides",
     "seed"}`` (and ``"scenario"`` for a suite's), episode b seeded ``seed + b``."""
     ev = cfg["eval"]
-    hand = [{"name": e["name"], "overrides": {k: v for k, v in e.items() if k != "name"}, "seed": ev["seed"]}
-            for e in ev["envs"]]
+    hand = [
+        {"name": e["name"], "overrides": {k: v for k, v in e.items() if k != "name"}, "seed": ev["seed"]}
+        for e in ev["envs"]
+    ]
     return hand + _suite_eval_envs(cfg)
 
 
@@ -320,6 +356,7 @@ def load(path, overrides: dict | None = None) -> dict:
 # ------------------------------------------------------------------------------------------
 # writing (the resolved config next to the model): the TOML subset the configs use
 # ------------------------------------------------------------------------------------------
+
 
 def _value(v) -> str:
     if isinstance(v, bool):
@@ -366,5 +403,19 @@ def write(cfg: dict, path) -> Path:
     return p
 
 
-__all__ = ["ALGORITHMS", "ALGO_DEFAULTS", "BACKENDS", "DEFAULTS", "EVAL_SPLITS", "FAMILIES", "dumps", "env_config",
-           "eval_envs", "load", "train_conditions", "read_toml", "resolve", "write"]
+__all__ = [
+    "ALGORITHMS",
+    "ALGO_DEFAULTS",
+    "BACKENDS",
+    "DEFAULTS",
+    "EVAL_SPLITS",
+    "FAMILIES",
+    "dumps",
+    "env_config",
+    "eval_envs",
+    "load",
+    "train_conditions",
+    "read_toml",
+    "resolve",
+    "write",
+]

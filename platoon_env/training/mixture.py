@@ -8,6 +8,7 @@ limit next to degraded V2V). Platoon ``b`` of the mixture (the conditions' plato
 seeded ``seed + b``, as in one ``FollowerVecEnv``; every condition must give the same observation
 layout (the same family, number of followers and observation options).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -37,15 +38,23 @@ class MixtureFollowerVecEnv(VecEnv):
         self.envs = []
         offset = 0
         for config, n in parts:
-            self.envs.append(cls(n, config=config, seed=None if seed is None else seed + offset,
-                                 observe_law_action=observe_law_action))
+            self.envs.append(
+                cls(
+                    n,
+                    config=config,
+                    seed=None if seed is None else seed + offset,
+                    observe_law_action=observe_law_action,
+                )
+            )
             offset += n
         first = self.envs[0]
         for k, env in enumerate(self.envs[1:], 1):
             if env.observation_names != first.observation_names:
-                raise ParameterError(f"{type(self).__name__}: part {k}'s observation layout differs from part 0's "
-                                     f"({len(env.observation_names)} against {len(first.observation_names)} "
-                                     "entries): every condition needs the same observation options")
+                raise ParameterError(
+                    f"{type(self).__name__}: part {k}'s observation layout differs from part 0's "
+                    f"({len(env.observation_names)} against {len(first.observation_names)} "
+                    "entries): every condition needs the same observation options"
+                )
         self.n_followers = first.n_followers
         self.n_platoons = offset
         self.observation_names = first.observation_names
@@ -66,7 +75,8 @@ class MixtureFollowerVecEnv(VecEnv):
 
     def seed(self, seed: int | None = None) -> list:
         if seed is None:
-            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+            # as SB3's VecEnv.seed: from NumPy's global state, which SB3's set_random_seed seeds
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))  # noqa: NPY002
         out, offset = [], 0
         for env in self.envs:
             out += env.seed(int(seed) + offset)
@@ -80,7 +90,7 @@ class MixtureFollowerVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         for k, env in enumerate(self.envs):
-            env.step_async(actions[self._bounds[k]:self._bounds[k + 1]])
+            env.step_async(actions[self._bounds[k] : self._bounds[k + 1]])
 
     def step_wait(self):
         obs, rew, dones, infos = [], [], [], []
@@ -102,8 +112,11 @@ class MixtureFollowerVecEnv(VecEnv):
             self.envs[k].set_attr(attr_name, value, local)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
-        return [v for k, local in self._part_indices(indices)
-                for v in self.envs[k].env_method(method_name, *method_args, indices=local, **method_kwargs)]
+        return [
+            v
+            for k, local in self._part_indices(indices)
+            for v in self.envs[k].env_method(method_name, *method_args, indices=local, **method_kwargs)
+        ]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

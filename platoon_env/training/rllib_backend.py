@@ -27,6 +27,7 @@ A run directory ``OUT`` receives ``config.toml`` (the resolved configuration), `
 evaluations on ``eval.envs``, with the adaptive law on the same episodes, as on the SB3 path) and
 ``train_log.json``. Ray is imported only here, and only when a run starts.
 """
+
 from __future__ import annotations
 
 import copy
@@ -55,13 +56,28 @@ POLICY_LAYOUTS = ("shared", "per_rank")
 #: platoon, as in SB3) sets ``train_batch_size_per_learner``: an iteration samples ``n_steps``
 #: control steps of each of the ``n_platoons`` platoons of every env runner (RLlib counts env
 #: steps; agent steps are ``n_followers`` times more).
-PPO_KEYS = {"learning_rate": "lr", "gamma": "gamma", "gae_lambda": "lambda_", "clip_range": "clip_param",
-            "ent_coef": "entropy_coeff", "vf_coef": "vf_loss_coeff", "max_grad_norm": "grad_clip",
-            "n_epochs": "num_epochs", "batch_size": "minibatch_size", "n_steps": None}
+PPO_KEYS = {
+    "learning_rate": "lr",
+    "gamma": "gamma",
+    "gae_lambda": "lambda_",
+    "clip_range": "clip_param",
+    "ent_coef": "entropy_coeff",
+    "vf_coef": "vf_loss_coeff",
+    "max_grad_norm": "grad_clip",
+    "n_epochs": "num_epochs",
+    "batch_size": "minibatch_size",
+    "n_steps": None,
+}
 #: SAC: one learning rate for actor, critic and temperature as in SB3; ``batch_size`` is the
 #: sampled minibatch; ``buffer_size`` the replay capacity (agent steps)
-SAC_KEYS = {"learning_rate": None, "gamma": "gamma", "tau": "tau", "batch_size": "train_batch_size_per_learner",
-            "buffer_size": None, "learning_starts": "num_steps_sampled_before_learning_starts"}
+SAC_KEYS = {
+    "learning_rate": None,
+    "gamma": "gamma",
+    "tau": "tau",
+    "batch_size": "train_batch_size_per_learner",
+    "buffer_size": None,
+    "learning_starts": "num_steps_sampled_before_learning_starts",
+}
 #: SB3 defaults of .config.ALGO_DEFAULTS that RLlib's runs do not take (train_freq/gradient_steps
 #: of SAC: RLlib's SAC trains once per sampled fragment at its own replay ratio)
 _SB3_ONLY_DEFAULTS = {"train_freq", "gradient_steps"}
@@ -75,12 +91,14 @@ def resolve_rllib(cfg: dict, raw: dict) -> None:
     user = copy.deepcopy(cfg["rllib"])
     extra = sorted(set(user) - set(RLLIB_DEFAULTS))
     if extra:
-        raise ParameterError(f"{owner}.rllib: unknown key(s) {', '.join(map(repr, extra))}; allowed: "
-                             f"{', '.join(sorted(RLLIB_DEFAULTS))}")
+        raise ParameterError(
+            f"{owner}.rllib: unknown key(s) {', '.join(map(repr, extra))}; allowed: {', '.join(sorted(RLLIB_DEFAULTS))}"
+        )
     rl = {**copy.deepcopy(RLLIB_DEFAULTS), **user}
     if not isinstance(rl["address"], str):
-        raise ParameterError(f"{owner}.rllib.address must be a string (\"\", \"auto\" or \"HOST:PORT\"), "
-                             f"got {rl['address']!r}")
+        raise ParameterError(
+            f'{owner}.rllib.address must be a string ("", "auto" or "HOST:PORT"), got {rl["address"]!r}'
+        )
     for k, lo, hi in (("num_env_runners", 0, 1024), ("num_learners", 0, 256), ("num_cpus_per_env_runner", 1, 64)):
         v = rl[k]
         if isinstance(v, bool) or not isinstance(v, int):
@@ -89,38 +107,50 @@ def resolve_rllib(cfg: dict, raw: dict) -> None:
     check_choice(f"{owner}.rllib", "policies", rl["policies"], POLICY_LAYOUTS)
     frag = rl["rollout_fragment_length"]
     if frag != "auto" and (isinstance(frag, bool) or not isinstance(frag, int) or frag < 1):
-        raise ParameterError(f"{owner}.rllib.rollout_fragment_length = {frag!r} must be \"auto\" or an integer >= 1")
+        raise ParameterError(f'{owner}.rllib.rollout_fragment_length = {frag!r} must be "auto" or an integer >= 1')
     if not isinstance(rl["training"], dict):
         raise ParameterError(f"{owner}.rllib.training must be a table of AlgorithmConfig.training arguments")
     cfg["rllib"] = rl
     if cfg["n_processes"] != 1:
-        raise ParameterError(f"{owner}.n_processes = {cfg['n_processes']} applies to the sb3 backend; on rllib "
-                             "the env runners (rllib.num_env_runners) are the processes")
+        raise ParameterError(
+            f"{owner}.n_processes = {cfg['n_processes']} applies to the sb3 backend; on rllib "
+            "the env runners (rllib.num_env_runners) are the processes"
+        )
     if cfg.get("train_suites"):
-        raise ParameterError(f"{owner}.train_suites = {cfg['train_suites']!r} applies to the sb3 backend (its mixture "
-                             "vector env); on rllib train on [env] and evaluate on eval.suites")
+        raise ParameterError(
+            f"{owner}.train_suites = {cfg['train_suites']!r} applies to the sb3 backend (its mixture "
+            "vector env); on rllib train on [env] and evaluate on eval.suites"
+        )
     if cfg["observe_law_action"]:
-        raise ParameterError(f"{owner}.observe_law_action = true is not available on the rllib backend "
-                             "(the PettingZoo envs observe what the env documents)")
+        raise ParameterError(
+            f"{owner}.observe_law_action = true is not available on the rllib backend "
+            "(the PettingZoo envs observe what the env documents)"
+        )
     norm = raw.get("normalize", {}) if isinstance(raw.get("normalize"), dict) else {}
     for k in ("obs", "reward"):
         if norm.get(k):
-            raise ParameterError(f"{owner}.normalize.{k} = true is an sb3-backend feature (VecNormalize); the rllib "
-                                 "backend trains on the env's scaled observations and rewards: set it false")
+            raise ParameterError(
+                f"{owner}.normalize.{k} = true is an sb3-backend feature (VecNormalize); the rllib "
+                "backend trains on the env's scaled observations and rewards: set it false"
+            )
     cfg["normalize"] = {**cfg["normalize"], "obs": False, "reward": False}
     # [algo]: only the keys with an RLlib counterpart (and the SB3 defaults we do not take)
     keys = PPO_KEYS if cfg["algorithm"] == "PPO" else SAC_KEYS
     user_algo = raw.get("algo", {}) if isinstance(raw.get("algo"), dict) else {}
     bad = sorted(k for k in user_algo if k not in keys and k != "policy_kwargs")
     if bad:
-        raise ParameterError(f"{owner}.algo: {', '.join(map(repr, bad))} has no RLlib counterpart; the rllib "
-                             f"backend takes {', '.join(sorted(keys))} and policy_kwargs ({', '.join(POLICY_KWARGS)})"
-                             " here, and RLlib's own names in [rllib.training]")
+        raise ParameterError(
+            f"{owner}.algo: {', '.join(map(repr, bad))} has no RLlib counterpart; the rllib "
+            f"backend takes {', '.join(sorted(keys))} and policy_kwargs ({', '.join(POLICY_KWARGS)})"
+            " here, and RLlib's own names in [rllib.training]"
+        )
     pk = user_algo.get("policy_kwargs", {})
     bad = sorted(set(pk) - set(POLICY_KWARGS)) if isinstance(pk, dict) else ["policy_kwargs"]
     if bad:
-        raise ParameterError(f"{owner}.algo.policy_kwargs: {', '.join(map(repr, bad))} not taken by the rllib "
-                             f"backend; allowed: {', '.join(POLICY_KWARGS)}")
+        raise ParameterError(
+            f"{owner}.algo.policy_kwargs: {', '.join(map(repr, bad))} not taken by the rllib "
+            f"backend; allowed: {', '.join(POLICY_KWARGS)}"
+        )
     net = cfg["algo"]["policy_kwargs"].get("net_arch", [64, 64])
     if not isinstance(net, list) or not net or not all(isinstance(n, int) and n >= 1 for n in net):
         raise ParameterError(f"{owner}.algo.policy_kwargs.net_arch = {net!r} must be a list of layer sizes (>= 1)")
@@ -129,13 +159,15 @@ def resolve_rllib(cfg: dict, raw: dict) -> None:
         if k in cfg["algo"]:
             v = cfg["algo"][k]
             if isinstance(v, bool) or not isinstance(v, int) or v < (0 if k == "learning_starts" else 1):
-                raise ParameterError(f"{owner}.algo.{k} = {v!r} must be an integer >= "
-                                     f"{0 if k == 'learning_starts' else 1}")
+                raise ParameterError(
+                    f"{owner}.algo.{k} = {v!r} must be an integer >= {0 if k == 'learning_starts' else 1}"
+                )
 
 
 # ------------------------------------------------------------------------------------------
 # the env
 # ------------------------------------------------------------------------------------------
+
 
 def make_multi_agent_env(env_config: dict):
     """RLlib env creator: ``env_config = {"family": "car"|"train", "config": <Car|TrainPlatoonConfig>}``
@@ -148,6 +180,7 @@ def make_multi_agent_env(env_config: dict):
 # ------------------------------------------------------------------------------------------
 # the algorithm configuration
 # ------------------------------------------------------------------------------------------
+
 
 def module_ids(policies: str, agents: list[str]) -> list[str]:
     """RLModule ids: ``["shared"]``, or one per follower rank (the agent names)."""
@@ -186,11 +219,12 @@ def training_kwargs(cfg: dict, n_followers: int) -> dict:
             if name is not None and sb3 in algo:
                 out[name] = algo[sb3]
         if "learning_rate" in algo:
-            out.update(actor_lr=algo["learning_rate"], critic_lr=algo["learning_rate"],
-                       alpha_lr=algo["learning_rate"])
+            out.update(actor_lr=algo["learning_rate"], critic_lr=algo["learning_rate"], alpha_lr=algo["learning_rate"])
         if "buffer_size" in algo:
-            out["replay_buffer_config"] = {"type": "MultiAgentEpisodeReplayBuffer",
-                                           "capacity": int(algo["buffer_size"])}
+            out["replay_buffer_config"] = {
+                "type": "MultiAgentEpisodeReplayBuffer",
+                "capacity": int(algo["buffer_size"]),
+            }
     out.update(cfg["rllib"]["training"])
     return out
 
@@ -216,25 +250,28 @@ def algorithm_config(cfg: dict):
     net = list(cfg["algo"]["policy_kwargs"].get("net_arch", [64, 64]))
     if cfg["algorithm"] == "PPO":
         # SB3's PPO: tanh MLP, a state-independent log std (initialised in build_algorithm)
-        model = DefaultModelConfig(fcnet_hiddens=net, fcnet_activation="tanh", free_log_std=True,
-                                   vf_share_layers=False)
+        model = DefaultModelConfig(fcnet_hiddens=net, fcnet_activation="tanh", free_log_std=True, vf_share_layers=False)
     else:
         model = DefaultModelConfig(fcnet_hiddens=net, fcnet_activation="relu")
     ids = module_ids(rl["policies"], agents)
     config = (
         Config()
         .api_stack(enable_rl_module_and_learner=True, enable_env_runner_and_connector_v2=True)
-        .environment(env=PlatoonMultiAgentEnv, env_config={"family": cfg["family"], "config": env_cfg},
-                     disable_env_checking=True)
+        .environment(
+            env=PlatoonMultiAgentEnv, env_config={"family": cfg["family"], "config": env_cfg}, disable_env_checking=True
+        )
         .framework("torch")
-        .env_runners(num_env_runners=rl["num_env_runners"], num_envs_per_env_runner=cfg["n_platoons"],
-                     num_cpus_per_env_runner=rl["num_cpus_per_env_runner"],
-                     rollout_fragment_length=rl["rollout_fragment_length"])
+        .env_runners(
+            num_env_runners=rl["num_env_runners"],
+            num_envs_per_env_runner=cfg["n_platoons"],
+            num_cpus_per_env_runner=rl["num_cpus_per_env_runner"],
+            rollout_fragment_length=rl["rollout_fragment_length"],
+        )
         .learners(num_learners=rl["num_learners"])
-        .multi_agent(policies=set(ids), policy_mapping_fn=policy_mapping(rl["policies"]),
-                     policies_to_train=list(ids))
-        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={m: RLModuleSpec() for m in ids}),
-                   model_config=model)
+        .multi_agent(policies=set(ids), policy_mapping_fn=policy_mapping(rl["policies"]), policies_to_train=list(ids))
+        .rl_module(
+            rl_module_spec=MultiRLModuleSpec(rl_module_specs={m: RLModuleSpec() for m in ids}), model_config=model
+        )
         .debugging(seed=cfg["seed"], log_level="ERROR")
         .reporting(metrics_num_episodes_for_smoothing=20)
     )
@@ -248,6 +285,7 @@ def algorithm_config(cfg: dict):
 # ------------------------------------------------------------------------------------------
 # inference: the trained modules on observation rows (training's evaluations, agents.rllib)
 # ------------------------------------------------------------------------------------------
+
 
 class ModuleActor:
     """Deterministic (mean) or sampled actions of RLlib modules for observation rows.
@@ -299,12 +337,18 @@ def write_metadata(path: Path, cfg: dict, ids: list[str], agents: list[str], age
     from . import config as tc
 
     rl = cfg["rllib"]
-    meta = {"backend": "rllib", "algorithm": cfg["algorithm"], "family": cfg["family"], "policies": rl["policies"],
-            "module_ids": ids, "agents": agents,
-            "module_of_rank": [policy_mapping(rl["policies"])(a) for a in agents],
-            "action_mode": tc.env_config(cfg).action_mode,
-            "residual_scale_mps2": tc.env_config(cfg).residual_scale_mps2,
-            "agent_steps": int(agent_steps)}
+    meta = {
+        "backend": "rllib",
+        "algorithm": cfg["algorithm"],
+        "family": cfg["family"],
+        "policies": rl["policies"],
+        "module_ids": ids,
+        "agents": agents,
+        "module_of_rank": [policy_mapping(rl["policies"])(a) for a in agents],
+        "action_mode": tc.env_config(cfg).action_mode,
+        "residual_scale_mps2": tc.env_config(cfg).residual_scale_mps2,
+        "agent_steps": int(agent_steps),
+    }
     (Path(path) / METADATA).write_text(json.dumps(meta, indent=1))
 
 
@@ -315,8 +359,10 @@ def find_checkpoint(path) -> Path:
         return p
     if (p / "checkpoint" / METADATA).is_file():
         return p / "checkpoint"
-    raise ParameterError(f"rllib checkpoint {str(p)!r}: no {METADATA} there nor in {str(p / 'checkpoint')!r} "
-                         "(give a run directory of platoon train --backend rllib or one of its checkpoints)")
+    raise ParameterError(
+        f"rllib checkpoint {str(p)!r}: no {METADATA} there nor in {str(p / 'checkpoint')!r} "
+        "(give a run directory of platoon train --backend rllib or one of its checkpoints)"
+    )
 
 
 def load_actor(path) -> tuple[ModuleActor, dict]:
@@ -338,6 +384,7 @@ def load_actor(path) -> tuple[ModuleActor, dict]:
 # training
 # ------------------------------------------------------------------------------------------
 
+
 def init_ray(address: str, quiet: bool = True) -> None:
     """``ray.init`` on a local Ray (address "") or joining the cluster at ``address`` ("auto",
     "HOST:PORT"); nothing if Ray is already initialised."""
@@ -345,8 +392,12 @@ def init_ray(address: str, quiet: bool = True) -> None:
 
     if ray.is_initialized():
         return
-    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": not quiet,
-                              "configure_logging": True, "logging_level": "ERROR"}
+    kwargs: dict[str, Any] = {
+        "include_dashboard": False,
+        "log_to_driver": not quiet,
+        "configure_logging": True,
+        "logging_level": "ERROR",
+    }
     if address:
         ray.init(address=address, **kwargs)
     else:
@@ -368,7 +419,8 @@ def build_algorithm(cfg: dict, resume=None):
         init = cfg["algo"]["policy_kwargs"].get("log_std_init")
         if init is not None:
             algo.learner_group.foreach_learner(
-                lambda learner, v=float(init): [_log_std_init(learner.module[m], v) for m in learner.module.keys()])
+                lambda learner, v=float(init): [_log_std_init(learner.module[m], v) for m in learner.module.keys()]
+            )
             algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group)
     return algo
 
@@ -388,8 +440,9 @@ def _actor_of(algo, ids: list[str], module_of_rank: list[str]) -> ModuleActor:
     return ModuleActor({m: algo.get_module(m) for m in ids}, module_of_rank)
 
 
-def evaluate_actor(cfg: dict, actor: ModuleActor, history: list, baseline: dict, steps: int, t0: float,
-                   quiet: bool) -> dict:
+def evaluate_actor(
+    cfg: dict, actor: ModuleActor, history: list, baseline: dict, steps: int, t0: float, quiet: bool
+) -> dict:
     """One evaluation row as on the SB3 path (same episodes, same metrics, the law beside it)."""
     from . import config as tc
     from .trainer import adaptive_law_metrics, rollout_metrics, summarize
@@ -408,13 +461,20 @@ def evaluate_actor(cfg: dict, actor: ModuleActor, history: list, baseline: dict,
         if name not in baseline:
             baseline[name] = summarize(adaptive_law_metrics(cfg["family"], env_cfg, ev["episodes"], e["seed"]))
         pol = summarize(rollout_metrics(cfg["family"], env_cfg, ev["episodes"], e["seed"], act))
-        row["envs"][name] = {"policy": pol, "adaptive_law": baseline[name], "first_seed": e["seed"],
-                             **({"scenario": e["scenario"]} if "scenario" in e else {})}
+        row["envs"][name] = {
+            "policy": pol,
+            "adaptive_law": baseline[name],
+            "first_seed": e["seed"],
+            **({"scenario": e["scenario"]} if "scenario" in e else {}),
+        }
         if not quiet:
             b = baseline[name]
-            print(f"[eval {row['timesteps']:>9d} steps] {name}: spacing RMS {pol['spacing_rms_m']:.3f} m "
-                  f"(law {b['spacing_rms_m']:.3f}), jerk RMS {pol['jerk_rms_mps3']:.3f} m/s^3 "
-                  f"(law {b['jerk_rms_mps3']:.3f}), collisions {pol['collisions']}/{ev['episodes']}", flush=True)
+            print(
+                f"[eval {row['timesteps']:>9d} steps] {name}: spacing RMS {pol['spacing_rms_m']:.3f} m "
+                f"(law {b['spacing_rms_m']:.3f}), jerk RMS {pol['jerk_rms_mps3']:.3f} m/s^3 "
+                f"(law {b['jerk_rms_mps3']:.3f}), collisions {pol['collisions']}/{ev['episodes']}",
+                flush=True,
+            )
     history.append(row)
     return row
 
@@ -426,8 +486,9 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
         import ray  # noqa: F401
         import ray.rllib  # noqa: F401
     except ImportError as e:
-        raise ParameterError(f"training config.backend = 'rllib' needs the rllib extra "
-                             f"(pip install 'platoon_env[rllib]'): {e}") from None
+        raise ParameterError(
+            f"training config.backend = 'rllib' needs the rllib extra (pip install 'platoon_env[rllib]'): {e}"
+        ) from None
     import torch
 
     from . import config as tc
@@ -479,12 +540,23 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
             agent_steps = int(env_steps) * n_agents  # every follower acts at every env step
             steps += agent_steps
             wall = time.perf_counter() - t_it
-            rec = {"iteration": len(iterations) + 1, "agent_steps": steps, "iteration_s": wall,
-                   "agent_steps_per_s": agent_steps / wall if wall > 0 else float("nan"),
-                   "episode_return_mean": _metric(result, "env_runners", "episode_return_mean"),
-                   "losses": {m: {k: float(v) for k, v in _metric(result, "learners", m, default={}).items()
-                                  if k in ("total_loss", "policy_loss", "vf_loss", "entropy", "qf_loss",
-                                           "actor_loss", "alpha_loss") and np.isscalar(v)} for m in ids}}
+            rec = {
+                "iteration": len(iterations) + 1,
+                "agent_steps": steps,
+                "iteration_s": wall,
+                "agent_steps_per_s": agent_steps / wall if wall > 0 else float("nan"),
+                "episode_return_mean": _metric(result, "env_runners", "episode_return_mean"),
+                "losses": {
+                    m: {
+                        k: float(v)
+                        for k, v in _metric(result, "learners", m, default={}).items()
+                        if k
+                        in ("total_loss", "policy_loss", "vf_loss", "entropy", "qf_loss", "actor_loss", "alpha_loss")
+                        and np.isscalar(v)
+                    }
+                    for m in ids
+                },
+            }
             iterations.append(rec)
             if writer is not None:
                 writer.add_scalar("time/agent_steps_per_s", rec["agent_steps_per_s"], steps)
@@ -519,20 +591,46 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
             writer.close()
         algo.stop()
     done = steps - steps0
-    log = {"backend": "rllib", "algorithm": cfg["algorithm"], "family": cfg["family"], "seed": cfg["seed"],
-           "n_platoons": cfg["n_platoons"], "num_env_runners": rl["num_env_runners"],
-           "num_learners": rl["num_learners"], "policies": rl["policies"], "address": rl["address"],
-           "agents": n_agents, "agent_steps": int(steps), "agent_steps_this_run": int(done), "wall_s": wall,
-           "agent_steps_per_s": done / wall if wall > 0 else float("nan"),
-           "resumed_from": None if resume is None else str(resume), "iterations": iterations,
-           "final_evaluation": final}
+    log = {
+        "backend": "rllib",
+        "algorithm": cfg["algorithm"],
+        "family": cfg["family"],
+        "seed": cfg["seed"],
+        "n_platoons": cfg["n_platoons"],
+        "num_env_runners": rl["num_env_runners"],
+        "num_learners": rl["num_learners"],
+        "policies": rl["policies"],
+        "address": rl["address"],
+        "agents": n_agents,
+        "agent_steps": int(steps),
+        "agent_steps_this_run": int(done),
+        "wall_s": wall,
+        "agent_steps_per_s": done / wall if wall > 0 else float("nan"),
+        "resumed_from": None if resume is None else str(resume),
+        "iterations": iterations,
+        "final_evaluation": final,
+    }
     log_path.write_text(json.dumps(log, indent=1))
     if not quiet:
-        print(f"trained {done} agent steps in {wall:.0f} s ({log['agent_steps_per_s']:.0f} agent steps/s); "
-              f"checkpoint: {final_dir}", flush=True)
+        print(
+            f"trained {done} agent steps in {wall:.0f} s ({log['agent_steps_per_s']:.0f} agent steps/s); "
+            f"checkpoint: {final_dir}",
+            flush=True,
+        )
     return log
 
 
-__all__ = ["METADATA", "ModuleActor", "RLLIB_DEFAULTS", "algorithm_config",
-           "build_algorithm", "find_checkpoint", "init_ray", "load_actor", "make_multi_agent_env", "resolve_rllib",
-           "train", "training_kwargs"]
+__all__ = [
+    "METADATA",
+    "ModuleActor",
+    "RLLIB_DEFAULTS",
+    "algorithm_config",
+    "build_algorithm",
+    "find_checkpoint",
+    "init_ray",
+    "load_actor",
+    "make_multi_agent_env",
+    "resolve_rllib",
+    "train",
+    "training_kwargs",
+]

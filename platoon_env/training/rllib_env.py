@@ -1,4 +1,5 @@
 """The platoon PettingZoo parallel envs as RLlib ``MultiAgentEnv`` s (needs the rllib extra)."""
+
 from __future__ import annotations
 
 from ray.rllib.env.multi_agent_env import MultiAgentEnv

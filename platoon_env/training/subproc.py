@@ -6,6 +6,7 @@ compiled call per step in each), and concatenates their slots: it behaves exactl
 ``FollowerVecEnv(n_platoons)`` (platoon ``b`` seeded ``seed + b``; tested), with the dynamics of
 the groups running in parallel.
 """
+
 from __future__ import annotations
 
 import multiprocessing as mp
@@ -62,11 +63,21 @@ class SubprocFollowerVecEnv(VecEnv):
         observe_law_action: as :class:`~platoon_env.envs.follower_vec.FollowerVecEnv`'s.
     """
 
-    def __init__(self, family: str, n_platoons: int, n_processes: int, config, seed: int | None = None,
-                 start_method: str = "forkserver", observe_law_action: bool = False) -> None:
+    def __init__(
+        self,
+        family: str,
+        n_platoons: int,
+        n_processes: int,
+        config,
+        seed: int | None = None,
+        start_method: str = "forkserver",
+        observe_law_action: bool = False,
+    ) -> None:
         if n_processes < 1 or n_platoons % n_processes:
-            raise ParameterError(f"SubprocFollowerVecEnv: n_platoons = {n_platoons} must be a multiple of "
-                                 f"n_processes = {n_processes} (>= 1)")
+            raise ParameterError(
+                f"SubprocFollowerVecEnv: n_platoons = {n_platoons} must be a multiple of "
+                f"n_processes = {n_processes} (>= 1)"
+            )
         self.per = n_platoons // n_processes
         self.n_platoons = n_platoons
         self.n_followers = config.n_followers
@@ -75,7 +86,9 @@ class SubprocFollowerVecEnv(VecEnv):
         for k in range(n_processes):
             here, there = ctx.Pipe()
             s = None if seed is None else seed + k * self.per
-            p = ctx.Process(target=_worker, args=(there, here, family, self.per, config, s, observe_law_action), daemon=True)
+            p = ctx.Process(
+                target=_worker, args=(there, here, family, self.per, config, s, observe_law_action), daemon=True
+            )
             p.start()
             there.close()
             self.remotes.append(here)
@@ -108,7 +121,7 @@ class SubprocFollowerVecEnv(VecEnv):
     def step_async(self, actions) -> None:
         a = np.asarray(actions).reshape(self.num_envs, -1)
         for k, r in enumerate(self.remotes):
-            r.send(("step", a[k * self.slots_per:(k + 1) * self.slots_per]))
+            r.send(("step", a[k * self.slots_per : (k + 1) * self.slots_per]))
         self._waiting = True
 
     def step_wait(self):

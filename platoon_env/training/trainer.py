@@ -18,6 +18,7 @@ shared network drives all followers; ``VecMonitor`` records the episode returns 
   seeds, by default the validation split), with the adaptive law on the same episodes;
 * ``train_log.json`` - wall time, agent steps, throughput, the last evaluation.
 """
+
 from __future__ import annotations
 
 import json
@@ -49,8 +50,14 @@ def make_train_env(cfg: dict, seed: int | None):
     else:
         from .subproc import SubprocFollowerVecEnv
 
-        venv = SubprocFollowerVecEnv(cfg["family"], cfg["n_platoons"], cfg["n_processes"], env_cfg, seed=seed,
-                                     observe_law_action=cfg["observe_law_action"])
+        venv = SubprocFollowerVecEnv(
+            cfg["family"],
+            cfg["n_platoons"],
+            cfg["n_processes"],
+            env_cfg,
+            seed=seed,
+            observe_law_action=cfg["observe_law_action"],
+        )
     return VecMonitor(venv)
 
 
@@ -84,9 +91,14 @@ def rollout_metrics(family: str, env_cfg, episodes: int, seed: int, act, observe
         coll[m] |= c[m]
         steps[m] += 1
         live = live & ~dones.reshape(episodes, n)[:, 0]
-    return {"spacing_rms_m": np.sqrt(e2 / steps).tolist(), "spacing_max_m": emax.tolist(),
-            "jerk_rms_mps3": np.sqrt(j2 / steps).tolist(), "collision": coll.tolist(),
-            "return_per_follower": ret.tolist(), "steps": steps.astype(int).tolist()}
+    return {
+        "spacing_rms_m": np.sqrt(e2 / steps).tolist(),
+        "spacing_max_m": emax.tolist(),
+        "jerk_rms_mps3": np.sqrt(j2 / steps).tolist(),
+        "collision": coll.tolist(),
+        "return_per_follower": ret.tolist(),
+        "steps": steps.astype(int).tolist(),
+    }
 
 
 def adaptive_law_metrics(family: str, env_cfg, episodes: int, seed: int) -> dict:
@@ -99,9 +111,13 @@ def adaptive_law_metrics(family: str, env_cfg, episodes: int, seed: int) -> dict
 
 def summarize(m: dict) -> dict:
     """Means over episodes (and the collision count)."""
-    return {"spacing_rms_m": float(np.mean(m["spacing_rms_m"])), "spacing_max_m": float(np.max(m["spacing_max_m"])),
-            "jerk_rms_mps3": float(np.mean(m["jerk_rms_mps3"])), "collisions": int(np.sum(m["collision"])),
-            "return_per_follower": float(np.mean(m["return_per_follower"]))}
+    return {
+        "spacing_rms_m": float(np.mean(m["spacing_rms_m"])),
+        "spacing_max_m": float(np.max(m["spacing_max_m"])),
+        "jerk_rms_mps3": float(np.mean(m["jerk_rms_mps3"])),
+        "collisions": int(np.sum(m["collision"])),
+        "return_per_follower": float(np.mean(m["return_per_follower"])),
+    }
 
 
 def _policy_act(model, vecnorm, deterministic: bool):
@@ -119,15 +135,20 @@ def _callbacks(cfg: dict, out: Path, quiet: bool):
         """A tqdm bar over the agent steps (SB3's own needs the rich package)."""
 
         def _on_training_start(self) -> None:
-            from tqdm.auto import tqdm
-
             import sys
+
+            from tqdm.auto import tqdm
 
             # a log file gets a line every 30 s, a terminal a live bar
             tty = hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
-            self.bar = tqdm(total=cfg["total_timesteps"], initial=self.model.num_timesteps, unit="agent steps",
-                            dynamic_ncols=True, mininterval=0.5 if tty else 30.0,
-                            disable=quiet or not cfg["progress_bar"])
+            self.bar = tqdm(
+                total=cfg["total_timesteps"],
+                initial=self.model.num_timesteps,
+                unit="agent steps",
+                dynamic_ncols=True,
+                mininterval=0.5 if tty else 30.0,
+                disable=quiet or not cfg["progress_bar"],
+            )
 
         def _on_step(self) -> bool:
             self.bar.update(self.model.num_timesteps - self.bar.n)
@@ -171,12 +192,18 @@ def _callbacks(cfg: dict, out: Path, quiet: bool):
                 env_cfg = tc.env_config(cfg, e["overrides"])
                 name = e["name"]
                 if name not in self.baseline:
-                    self.baseline[name] = summarize(adaptive_law_metrics(cfg["family"], env_cfg, ev["episodes"],
-                                                                         e["seed"]))
-                pol = summarize(rollout_metrics(cfg["family"], env_cfg, ev["episodes"], e["seed"], act,
-                                                cfg["observe_law_action"]))
-                row["envs"][name] = {"policy": pol, "adaptive_law": self.baseline[name], "first_seed": e["seed"],
-                                     **({"scenario": e["scenario"]} if "scenario" in e else {})}
+                    self.baseline[name] = summarize(
+                        adaptive_law_metrics(cfg["family"], env_cfg, ev["episodes"], e["seed"])
+                    )
+                pol = summarize(
+                    rollout_metrics(cfg["family"], env_cfg, ev["episodes"], e["seed"], act, cfg["observe_law_action"])
+                )
+                row["envs"][name] = {
+                    "policy": pol,
+                    "adaptive_law": self.baseline[name],
+                    "first_seed": e["seed"],
+                    **({"scenario": e["scenario"]} if "scenario" in e else {}),
+                }
                 if logging:
                     for k, v in pol.items():
                         self.logger.record(f"eval/{name}/{k}", v)
@@ -184,10 +211,12 @@ def _callbacks(cfg: dict, out: Path, quiet: bool):
                         self.logger.record(f"eval/{name}/{k}_vs_law", pol[k] / max(self.baseline[name][k], 1e-12))
                 if not quiet:
                     b = self.baseline[name]
-                    print(f"[eval {row['timesteps']:>9d} steps] {name}: spacing RMS {pol['spacing_rms_m']:.3f} m "
-                          f"(law {b['spacing_rms_m']:.3f}), jerk RMS {pol['jerk_rms_mps3']:.3f} m/s^3 "
-                          f"(law {b['jerk_rms_mps3']:.3f}), collisions {pol['collisions']}/{ev['episodes']}",
-                          flush=True)
+                    print(
+                        f"[eval {row['timesteps']:>9d} steps] {name}: spacing RMS {pol['spacing_rms_m']:.3f} m "
+                        f"(law {b['spacing_rms_m']:.3f}), jerk RMS {pol['jerk_rms_mps3']:.3f} m/s^3 "
+                        f"(law {b['jerk_rms_mps3']:.3f}), collisions {pol['collisions']}/{ev['episodes']}",
+                        flush=True,
+                    )
             if logging:
                 self.logger.dump(self.model.num_timesteps)
             self.history.append(row)
@@ -198,9 +227,15 @@ def _callbacks(cfg: dict, out: Path, quiet: bool):
     every = cfg["checkpoint"]["every_steps"]
     if every:
         n_slots = cfg["n_platoons"] * tc.env_config(cfg).n_followers
-        callbacks.append(CheckpointCallback(save_freq=max(every // n_slots, 1), save_path=str(out / "checkpoints"),
-                                            name_prefix="model", save_vecnormalize=True,
-                                            save_replay_buffer=cfg["algorithm"] == "SAC"))
+        callbacks.append(
+            CheckpointCallback(
+                save_freq=max(every // n_slots, 1),
+                save_path=str(out / "checkpoints"),
+                name_prefix="model",
+                save_vecnormalize=True,
+                save_replay_buffer=cfg["algorithm"] == "SAC",
+            )
+        )
     return callbacks
 
 
@@ -212,7 +247,7 @@ def checkpoint_files(path) -> dict:
         p = p / "model.zip"
     if not p.is_file():
         raise ParameterError(f"checkpoint {str(p)!r} does not exist (give a model .zip or a run directory)")
-    stem = p.name[:-len(".zip")] if p.name.endswith(".zip") else p.name
+    stem = p.name[: -len(".zip")] if p.name.endswith(".zip") else p.name
     if stem == "model":
         vn, rb = p.parent / "vecnormalize.pkl", p.parent / "replay_buffer.pkl"
     else:  # SB3's CheckpointCallback names: model_<n>_steps.zip, model_vecnormalize_<n>_steps.pkl
@@ -243,27 +278,42 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
             venv = VecNormalize.load(str(files["vecnormalize"]), venv)
             venv.training = True
         elif nz["obs"] or nz["reward"]:
-            raise ParameterError(f"--resume {resume}: no VecNormalize statistics next to it "
-                                 f"(expected {files['model'].parent}/..vecnormalize..pkl)")
-        model = algo_cls.load(str(files["model"]), env=venv, device=cfg["device"],
-                              tensorboard_log=str(out / "tb"))
+            raise ParameterError(
+                f"--resume {resume}: no VecNormalize statistics next to it "
+                f"(expected {files['model'].parent}/..vecnormalize..pkl)"
+            )
+        model = algo_cls.load(str(files["model"]), env=venv, device=cfg["device"], tensorboard_log=str(out / "tb"))
         if files["replay_buffer"] is not None and hasattr(model, "load_replay_buffer"):
             model.load_replay_buffer(str(files["replay_buffer"]))
         reset = False
     else:
         if nz["obs"] or nz["reward"]:
-            venv = VecNormalize(venv, norm_obs=nz["obs"], norm_reward=nz["reward"], clip_obs=nz["clip_obs"],
-                                clip_reward=nz["clip_reward"], gamma=gamma)
-        model = algo_cls("MlpPolicy", venv, seed=cfg["seed"], device=cfg["device"], verbose=0,
-                         tensorboard_log=str(out / "tb"), **cfg["algo"])
+            venv = VecNormalize(
+                venv,
+                norm_obs=nz["obs"],
+                norm_reward=nz["reward"],
+                clip_obs=nz["clip_obs"],
+                clip_reward=nz["clip_reward"],
+                gamma=gamma,
+            )
+        model = algo_cls(
+            "MlpPolicy",
+            venv,
+            seed=cfg["seed"],
+            device=cfg["device"],
+            verbose=0,
+            tensorboard_log=str(out / "tb"),
+            **cfg["algo"],
+        )
         reset = True
     remaining = cfg["total_timesteps"] - (0 if reset else model.num_timesteps)
     t_start = time.perf_counter()
     steps0 = model.num_timesteps
     callbacks = _callbacks(cfg, out, quiet)
     if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=reset,
-                    tb_log_name=cfg["algorithm"])
+        model.learn(
+            total_timesteps=remaining, callback=callbacks, reset_num_timesteps=reset, tb_log_name=cfg["algorithm"]
+        )
     wall = time.perf_counter() - t_start
     model.save(out / "model.zip")
     vn = model.get_vec_normalize_env()
@@ -273,16 +323,28 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
         callbacks[1].init_callback(model)
     final = callbacks[1].run()
     steps = model.num_timesteps - steps0
-    log = {"algorithm": cfg["algorithm"], "family": cfg["family"], "seed": cfg["seed"],
-           "n_platoons": cfg["n_platoons"], "n_processes": cfg["n_processes"],
-           "slots": int(venv.num_envs), "agent_steps": int(model.num_timesteps), "agent_steps_this_run": int(steps),
-           "wall_s": wall, "agent_steps_per_s": steps / wall if wall > 0 else float("nan"),
-           "resumed_from": None if resume is None else str(resume), "final_evaluation": final}
+    log = {
+        "algorithm": cfg["algorithm"],
+        "family": cfg["family"],
+        "seed": cfg["seed"],
+        "n_platoons": cfg["n_platoons"],
+        "n_processes": cfg["n_processes"],
+        "slots": int(venv.num_envs),
+        "agent_steps": int(model.num_timesteps),
+        "agent_steps_this_run": int(steps),
+        "wall_s": wall,
+        "agent_steps_per_s": steps / wall if wall > 0 else float("nan"),
+        "resumed_from": None if resume is None else str(resume),
+        "final_evaluation": final,
+    }
     (out / "train_log.json").write_text(json.dumps(log, indent=1))
     venv.close()
     if not quiet:
-        print(f"trained {steps} agent steps in {wall:.0f} s ({log['agent_steps_per_s']:.0f} agent steps/s); "
-              f"model: {out / 'model.zip'}", flush=True)
+        print(
+            f"trained {steps} agent steps in {wall:.0f} s ({log['agent_steps_per_s']:.0f} agent steps/s); "
+            f"model: {out / 'model.zip'}",
+            flush=True,
+        )
     return log
 
 

@@ -1,4 +1,5 @@
 """Baseline policies: one interface, valid actions, decoding of the observations."""
+
 import numpy as np
 import pytest
 
@@ -28,8 +29,9 @@ def _episode(env, policy, seed):
 def test_every_policy_drives_an_episode(cls):
     # ACC and Ploeg are time-headway laws: they run on a CTH env (and use its policy)
     cth = cls in (ACCPolicy, PloegCACCPolicy)
-    env = car_platoon_v0.parallel_env(n_followers=3, topology="PLF", episode_length_s=8.0,
-                                      spacing_policy="cth" if cth else "constant")
+    env = car_platoon_v0.parallel_env(
+        n_followers=3, topology="PLF", episode_length_s=8.0, spacing_policy="cth" if cth else "constant"
+    )
     policy = cls(env)
     assert isinstance(policy, Policy)
     steps, collided, errs = _episode(env, policy, seed=2)
@@ -42,8 +44,9 @@ def test_every_policy_drives_an_episode(cls):
 def test_adaptive_policy_matches_the_envs_internal_law():
     """The policy's law, fed from the observations only, equals the env's law fed the true data
     (PLF with a 60 ms V2V delay: leader slot, neighbour slots and ages are all decoded)."""
-    env = car_platoon_v0.parallel_env(n_followers=4, topology="TPLF", delay_s=0.06, randomize_delay=False,
-                                      episode_length_s=4.0)
+    env = car_platoon_v0.parallel_env(
+        n_followers=4, topology="TPLF", delay_s=0.06, randomize_delay=False, episode_length_s=4.0
+    )
     policy = AdaptiveLawPolicy(env)
     obs, _ = env.reset(seed=9)
     policy.reset(9)

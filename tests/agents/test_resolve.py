@@ -1,4 +1,5 @@
 """Policies by name (``agents.resolve.make_policy``)."""
+
 import importlib.util
 
 import pytest
@@ -11,8 +12,13 @@ from platoon_env._validation import ParameterError
 
 def test_baselines_by_name():
     env = car_platoon_v0.parallel_env(n_followers=2, topology="PLF")
-    for name, cls in [("adaptive", AdaptiveLawPolicy), ("acc", ACCPolicy), ("path", PathCACCPolicy),
-                      ("ploeg", PloegCACCPolicy), ("random", RandomPolicy)]:
+    for name, cls in [
+        ("adaptive", AdaptiveLawPolicy),
+        ("acc", ACCPolicy),
+        ("path", PathCACCPolicy),
+        ("ploeg", PloegCACCPolicy),
+        ("random", RandomPolicy),
+    ]:
         assert type(make_policy(name, env)) is cls
     # a baseline that cannot run on the configuration says why
     with pytest.raises(ParameterError, match="must receive from the leader"):

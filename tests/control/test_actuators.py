@@ -3,6 +3,7 @@
 The lag is checked against the analytic step response of ``tau dy/dt = u - y`` (the function
 alone) and on the multibody car (the delivered acceleration measured on the vehicle).
 """
+
 import numpy as np
 import pytest
 
@@ -15,8 +16,16 @@ def _run(demands, lag_s, period_s=0.1, jerk=None, limits=(1.5, 3.0)):
     state = np.zeros_like(cmd)
     means, ends, cmds = [], [], []
     for d in demands:
-        cmd, mean, state = actuate_acceleration(d, cmd, state, max_accel_mps2=limits[0], max_decel_mps2=limits[1],
-                                                period_s=period_s, max_jerk_mps3=jerk, lag_s=lag_s)
+        cmd, mean, state = actuate_acceleration(
+            d,
+            cmd,
+            state,
+            max_accel_mps2=limits[0],
+            max_decel_mps2=limits[1],
+            period_s=period_s,
+            max_jerk_mps3=jerk,
+            lag_s=lag_s,
+        )
         means.append(mean)
         ends.append(state)
         cmds.append(cmd)
@@ -71,8 +80,9 @@ def test_car_in_the_env_accelerates_with_the_configured_time_constant(tau):
     must be the configured one (the tyres' own relaxation adds a little lag)."""
     from platoon_env import car_platoon_v0
 
-    env = car_platoon_v0.parallel_env(n_followers=1, randomize=False, irregularity=None, episode_length_s=4.0,
-                                      actuator_lag_s=tau)
+    env = car_platoon_v0.parallel_env(
+        n_followers=1, randomize=False, irregularity=None, episode_length_s=4.0, actuator_lag_s=tau
+    )
     env.reset(seed=0)
     u = 0.5  # action: 0.5 x 1.5 m/s^2
     acc = []
@@ -85,7 +95,9 @@ def test_car_in_the_env_accelerates_with_the_configured_time_constant(tau):
     t0 = T * np.arange(acc.size)
     taus = np.linspace(0.05, 2.0, 391)
     # period-mean of a_ss (1 - exp(-t / tau)) over [t0, t0 + T]
-    model = a_ss * (1.0 - (taus[:, None] / T) * np.exp(-t0[None, :] / taus[:, None]) * (1.0 - np.exp(-T / taus[:, None])))
+    model = a_ss * (
+        1.0 - (taus[:, None] / T) * np.exp(-t0[None, :] / taus[:, None]) * (1.0 - np.exp(-T / taus[:, None]))
+    )
     best = taus[int(np.argmin(((model - acc[None, :]) ** 2).sum(axis=1)))]
     assert abs(best - tau) <= 0.1 * tau + 0.02, (best, tau)
     assert abs(acc[-5:].mean() - a_ss) < 0.05 * a_ss

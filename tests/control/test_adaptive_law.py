@@ -9,6 +9,7 @@ from 5 s to 10 s (25 m/s), -1 m/s^2 from 35 s to 40 s (20 m/s), through the same
 
 Run with ``-s`` to see the measured figures.
 """
+
 from __future__ import annotations
 
 import functools
@@ -152,13 +153,20 @@ def test_are_solver_matches_scipy():
     a_t, b_t, x_t, _ = AdaptiveLawParams().unit_design()
     ref = scipy_linalg.solve_continuous_are(a_t, b_t, np.diag([1.0, 20.0, 20.0]), np.array([[0.5]]))
     np.testing.assert_allclose(x_t, ref, rtol=1e-9)
-    np.testing.assert_allclose(solve_are(a_t, b_t, np.eye(3), 2.0) - scipy_linalg.solve_continuous_are(a_t, b_t, np.eye(3), np.array([[0.5]])), 0.0, atol=1e-9)
+    np.testing.assert_allclose(
+        solve_are(a_t, b_t, np.eye(3), 2.0) - scipy_linalg.solve_continuous_are(a_t, b_t, np.eye(3), np.array([[0.5]])),
+        0.0,
+        atol=1e-9,
+    )
 
 
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(bandwidth_rad_s=0.0), r"AdaptiveLawParams.bandwidth_rad_s = 0 rad/s is outside the allowed range \(0, inf\)"),
+        (
+            dict(bandwidth_rad_s=0.0),
+            r"AdaptiveLawParams.bandwidth_rad_s = 0 rad/s is outside the allowed range \(0, inf\)",
+        ),
         (dict(actuator_lag_s=-0.1), r"AdaptiveLawParams.actuator_lag_s = -0.1 s is outside"),
         (dict(state_weights=(1.0, 2.0)), r"state_weights must have 3 entries \(position, speed, acceleration\)"),
         (dict(state_weights=(1.0, 0.0, 2.0)), r"state_weights\[1\] = 0 is outside"),
@@ -190,13 +198,19 @@ def test_spacing_policy_offsets():
     # a pair is evaluated at the speed of its rear vehicle: both ends of a link agree
     assert cth.pair_offset(2, 18.0) == pytest.approx(-cth.pair_offset(-2, 18.0)) == pytest.approx(28.0)
     # equal to the true sum at a common speed
-    np.testing.assert_allclose(cth.offset_behind_leader(np.arange(1, 4), 20.0), cth.cumulative_offsets(np.full(3, 20.0)))
+    np.testing.assert_allclose(
+        cth.offset_behind_leader(np.arange(1, 4), 20.0), cth.cumulative_offsets(np.full(3, 20.0))
+    )
 
 
 def test_spacing_policy_validation():
-    with pytest.raises(ParameterError, match=r"ConstantSpacing.spacing_m = 0 m is outside the allowed range \(0, inf\) m"):
+    with pytest.raises(
+        ParameterError, match=r"ConstantSpacing.spacing_m = 0 m is outside the allowed range \(0, inf\) m"
+    ):
         ConstantSpacing(0.0)
-    with pytest.raises(ParameterError, match=r"ConstantTimeHeadway.headway_s = -1 s is outside the allowed range \[0, inf\) s"):
+    with pytest.raises(
+        ParameterError, match=r"ConstantTimeHeadway.headway_s = -1 s is outside the allowed range \[0, inf\) s"
+    ):
         ConstantTimeHeadway(5.0, -1.0)
     with pytest.raises(ParameterError, match=r"ConstantTimeHeadway.standstill_m"):
         ConstantTimeHeadway(float("nan"), 1.0)
@@ -217,8 +231,10 @@ def test_pf_errors_do_not_grow_along_the_platoon():
     ts, errs, _, _ = run_named("PF")
     mx, _, l2 = figures(ts, errs)
     ratios_inf, ratios_l2 = mx[1:] / mx[:-1], l2[1:] / l2[:-1]
-    print(f"\nPF ratios Linf {np.round(ratios_inf, 4)} L2 {np.round(ratios_l2, 4)}; head-to-tail "
-          f"Linf {mx[-1] / mx[0]:.4f} L2 {l2[-1] / l2[0]:.4f}")
+    print(
+        f"\nPF ratios Linf {np.round(ratios_inf, 4)} L2 {np.round(ratios_l2, 4)}; head-to-tail "
+        f"Linf {mx[-1] / mx[0]:.4f} L2 {l2[-1] / l2[0]:.4f}"
+    )
     # a relative-only PF law cannot be strictly string stable (Seiler et al. 2004); the
     # growth is bounded to a fraction of a percent per vehicle
     assert ratios_inf.max() < 1.01 and ratios_l2.max() < 1.01
@@ -275,6 +291,7 @@ def _insert_midway(index):
         before = (law.c.copy(), law.beta.copy())
         law.insert_follower(index)
         event.check = (before, (law.c.copy(), law.beta.copy()))
+
     return event
 
 
@@ -284,6 +301,7 @@ def _remove(index):
         before = (law.c.copy(), law.beta.copy())
         law.remove_follower(index)
         event.check = (before, (law.c.copy(), law.beta.copy()))
+
     return event
 
 
@@ -309,8 +327,10 @@ def test_join_and_leave_mid_run(kind):
     mx = np.abs(post).max(axis=0)
     others = np.delete(mx, hit)
     settle = ts[k + np.flatnonzero(np.abs(post).max(axis=1) > 0.05)[-1]] - t_ev
-    print(f"\n{kind}: max |e| after the change {np.round(mx, 3)}, back within 0.05 m after {settle:.1f} s, "
-          f"largest demand {np.abs(np.array(us[k:])).max():.0f} m/s^2 (clipped by the vehicle)")
+    print(
+        f"\n{kind}: max |e| after the change {np.round(mx, 3)}, back within 0.05 m after {settle:.1f} s, "
+        f"largest demand {np.abs(np.array(us[k:])).max():.0f} m/s^2 (clipped by the vehicle)"
+    )
     assert mx.max() < step_error + 0.1  # no overshoot beyond the gap the change created
     assert others.max() < 0.2  # the others are barely disturbed
     assert np.abs(post[-1]).max() < 0.05 and settle < 25.0
@@ -333,12 +353,20 @@ def _full(topology: Topology, seed=0) -> Received:
     rng = np.random.default_rng(seed)
     n = topology.n_followers
     lead = np.array([0.0, 20.0, 0.2])
-    fol = np.column_stack([-12.0 * np.arange(1, n + 1) + rng.normal(0, 0.3, n), 20 + rng.normal(0, 0.3, n), rng.normal(0, 0.2, n)])
+    fol = np.column_stack(
+        [-12.0 * np.arange(1, n + 1) + rng.normal(0, 0.3, n), 20 + rng.normal(0, 0.3, n), rng.normal(0, 0.2, n)]
+    )
     rx = Received.from_platoon(lead, fol, topology)
     # fill every entry, allowed or not, with plausible numbers
     full_nb = np.broadcast_to(fol[None], (n, n, 3)).copy()
-    return Received(rx.own, full_nb, np.broadcast_to(lead, (n, 3)).copy(), rx.gap_m, rx.gap_rate_mps,
-                    age_s=np.full((n, n + 1), 0.05))
+    return Received(
+        rx.own,
+        full_nb,
+        np.broadcast_to(lead, (n, 3)).copy(),
+        rx.gap_m,
+        rx.gap_rate_mps,
+        age_s=np.full((n, n + 1), 0.05),
+    )
 
 
 @pytest.mark.parametrize("name", TOPOLOGY_NAMES)
@@ -361,11 +389,16 @@ def test_reads_only_the_allowed_entries(name, lag):
         nb, ld = m.neighbours.copy(), m.leader.copy()
         nb[..., 2] = np.nan
         ld[..., 2] = np.nan
-        fresh = AdaptiveSpacingLaw(top, params=params).step(Received(rx.own, m.neighbours, m.leader, m.gap_m,
-                                                                     m.gap_rate_mps, age_s=None), 0.01)
-        u_pv = AdaptiveSpacingLaw(top, params=params).step(Received(own, nb, ld, m.gap_m, m.gap_rate_mps, age_s=None), 0.01)
+        fresh = AdaptiveSpacingLaw(top, params=params).step(
+            Received(rx.own, m.neighbours, m.leader, m.gap_m, m.gap_rate_mps, age_s=None), 0.01
+        )
+        u_pv = AdaptiveSpacingLaw(top, params=params).step(
+            Received(own, nb, ld, m.gap_m, m.gap_rate_mps, age_s=None), 0.01
+        )
         np.testing.assert_array_equal(u_pv, fresh)
-        aged = AdaptiveSpacingLaw(top, params=params).step(Received(own, nb, ld, m.gap_m, m.gap_rate_mps, age_s=m.age_s), 0.01)
+        aged = AdaptiveSpacingLaw(top, params=params).step(
+            Received(own, nb, ld, m.gap_m, m.gap_rate_mps, age_s=m.age_s), 0.01
+        )
         assert np.isfinite(aged).all()
         if np.nanmax(m.age_s) > 0.0 and np.any(np.asarray(m.neighbours)[..., 2][np.isfinite(m.neighbours[..., 2])]):
             assert not np.array_equal(aged, u_full)  # with accelerations the prediction differs
@@ -377,7 +410,9 @@ def test_nan_in_a_read_entry_names_the_follower():
     law = AdaptiveSpacingLaw(top)
     nb = rx.neighbours.copy()
     nb[3, 2, 0] = np.nan  # follower_4's copy of follower_3's position
-    with pytest.raises(ParameterError, match=r"follower_4: position/speed/acceleration received from follower_3 is not finite"):
+    with pytest.raises(
+        ParameterError, match=r"follower_4: position/speed/acceleration received from follower_3 is not finite"
+    ):
         law.step(Received(rx.own, nb, rx.leader, rx.gap_m, rx.gap_rate_mps, age_s=rx.age_s), 0.01)
     own = rx.own.copy()
     own[1, 1] = np.inf
@@ -387,7 +422,9 @@ def test_nan_in_a_read_entry_names_the_follower():
     rx2 = _masked(_full(plf), plf)
     ld = rx2.leader.copy()
     ld[4, 1] = np.nan
-    with pytest.raises(ParameterError, match=r"follower_5: position/speed/acceleration received from the leader is not finite"):
+    with pytest.raises(
+        ParameterError, match=r"follower_5: position/speed/acceleration received from the leader is not finite"
+    ):
         AdaptiveSpacingLaw(plf).step(Received(rx2.own, rx2.neighbours, ld, rx2.gap_m, rx2.gap_rate_mps), 0.01)
     age = rx.age_s.copy()
     age[0, 0] = np.nan
@@ -440,9 +477,14 @@ def test_batched_law_equals_independent_laws(topology_name):
         for b in range(b_count):
             if not active[b]:
                 continue
-            rec = Received(own=states[b, 1:], neighbours=np.where(links[:, 1:, None], rx[b, :, 1:], np.nan),
-                           leader=np.where(links[:, :1], rx[b, :, 0], np.nan), gap_m=x[b, :-1] - x[b, 1:],
-                           gap_rate_mps=v[b, :-1] - v[b, 1:], age_s=np.where(links, age[b], np.nan))
+            rec = Received(
+                own=states[b, 1:],
+                neighbours=np.where(links[:, 1:, None], rx[b, :, 1:], np.nan),
+                leader=np.where(links[:, :1], rx[b, :, 0], np.nan),
+                gap_m=x[b, :-1] - x[b, 1:],
+                gap_rate_mps=v[b, :-1] - v[b, 1:],
+                age_s=np.where(links, age[b], np.nan),
+            )
             want = singles[b].step(rec, 0.1)
             np.testing.assert_allclose(got[b], want, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(batched.c[b], singles[b].c, rtol=1e-12)

@@ -6,6 +6,7 @@ the acceleration demand into force including resistance; with uncompensated resi
 their PD laws keep an offset of resistance / kp: 0.7 m ACC, 0.24 m PATH, 1.2 m Ploeg).
 Leader: 20 m/s, +1 m/s^2 from 5 s to 10 s, -1 m/s^2 from 35 s to 40 s; control period 10 ms.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -102,7 +103,9 @@ def test_cacc_read_only_their_links_and_name_bad_entries():
     assert np.isfinite(ploeg.step(rx_pf, DT)).all()
     nb = rx_pf.neighbours.copy()
     nb[4, 3, 2] = np.nan
-    with pytest.raises(ParameterError, match=r"PloegCACC: follower_5: acceleration received from the vehicle ahead is not finite"):
+    with pytest.raises(
+        ParameterError, match=r"PloegCACC: follower_5: acceleration received from the vehicle ahead is not finite"
+    ):
         ploeg.step(Received(rx_pf.own, nb, rx_pf.leader, rx_pf.gap_m, rx_pf.gap_rate_mps), DT)
     ld = rx.leader.copy()
     ld[2, 1] = np.nan

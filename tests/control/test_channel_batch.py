@@ -1,4 +1,5 @@
 """ChannelBatch equals B independent CommunicationChannels called at the same times."""
+
 import numpy as np
 import pytest
 
@@ -13,15 +14,16 @@ def test_batch_equals_independent_channels(period_s, loss):
     delays = [0.0, 0.1, 0.25, 0.3]
     seeds = [1, 2, 3, 4]
     dt = 0.1
-    batch = ChannelBatch(4, links, sample_period_s=period_s, packet_loss=loss, max_delay_s=0.3,
-                         min_call_interval_s=dt, draw_block=7)  # refills within the run
+    batch = ChannelBatch(
+        4, links, sample_period_s=period_s, packet_loss=loss, max_delay_s=0.3, min_call_interval_s=dt, draw_block=7
+    )  # refills within the run
     singles = []
-    for b, (d, s) in enumerate(zip(delays, seeds)):
+    for b, (d, s) in enumerate(zip(delays, seeds, strict=True)):
         batch.reset_platoon(b, d, s)
         singles.append(CommunicationChannel(sample_period_s=period_s, delay_s=d, packet_loss=loss, seed=s))
     rng = np.random.default_rng(0)
     steps = np.zeros(4, dtype=int)
-    for k in range(60):
+    for _ in range(60):
         active = rng.random(4) < 0.8  # platoons that skip a call keep their state
         t = steps * dt
         payload = rng.normal(size=(4, 5, 3))
@@ -44,5 +46,5 @@ def test_reset_platoon_restarts_its_stream_only():
     first = [batch.transmit(np.full(2, 0.1 * k), pay + k)[1].copy() for k in range(10)]
     batch.reset_platoon(0, 0.2, 7)
     again = [batch.transmit(np.array([0.1 * k, 0.1 * (k + 10)]), pay + k)[1].copy() for k in range(10)]
-    for a, b in zip(first, again):
+    for a, b in zip(first, again, strict=True):
         np.testing.assert_array_equal(a[0], b[0])  # platoon 0 replays its stream

@@ -1,4 +1,5 @@
 """The V2V channel (delay, loss, sampling, hold, determinism) and the per-follower Received data."""
+
 import numpy as np
 import pytest
 

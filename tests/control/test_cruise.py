@@ -1,4 +1,5 @@
 """Leader cruise control and car brake blending."""
+
 import pytest
 
 from platoon_env._validation import ParameterError
@@ -7,8 +8,13 @@ from platoon_env.control.cruise import CAR_DRIVE_MODES, TRAIN_DRIVE_MODES, Drive
 from platoon_env.dynamics.car_params import CarParams
 from platoon_env.route import Route
 
-ROUTE = Route(name="r", distance_m=[0, 3000], elevation_m=[0, 0], speed_limit_start_m=[0, 1000, 1500],
-              speed_limit_mps=[25.0, 10.0, 20.0])
+ROUTE = Route(
+    name="r",
+    distance_m=[0, 3000],
+    elevation_m=[0, 0],
+    speed_limit_start_m=[0, 1000, 1500],
+    speed_limit_mps=[25.0, 10.0, 20.0],
+)
 
 
 def _cruise(mode=CAR_DRIVE_MODES["normal"], length=5.0):

@@ -1,15 +1,27 @@
 """Speed supervision of every vehicle, the platoon-wide traction reserve, and the route's range queries."""
+
 import numpy as np
 import pytest
 
 from platoon_env._validation import ParameterError
 from platoon_env.control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
-from platoon_env.control.supervision import (SpeedSupervision, overspeed_mps, permitted_speed_mps,
-                                             platoon_accel_ceiling_mps2, sustainable_accel_mps2, violation_stats)
+from platoon_env.control.supervision import (
+    SpeedSupervision,
+    overspeed_mps,
+    permitted_speed_mps,
+    platoon_accel_ceiling_mps2,
+    sustainable_accel_mps2,
+    violation_stats,
+)
 from platoon_env.route import Route
 
-ROUTE = Route(name="r", distance_m=[0, 1000, 2000, 3000], elevation_m=[0, 0, 30, 30],
-              speed_limit_start_m=[0, 1000, 1500], speed_limit_mps=[25.0, 10.0, 20.0])
+ROUTE = Route(
+    name="r",
+    distance_m=[0, 1000, 2000, 3000],
+    elevation_m=[0, 0, 30, 30],
+    speed_limit_start_m=[0, 1000, 1500],
+    speed_limit_mps=[25.0, 10.0, 20.0],
+)
 
 
 def test_speed_limit_over_a_stretch_is_the_lowest_it_touches():
@@ -22,8 +34,10 @@ def test_speed_limit_over_a_stretch_is_the_lowest_it_touches():
     rng = np.random.default_rng(1)
     a = rng.uniform(0, 3000, 500)
     b = a + rng.uniform(0, 800, 500)
-    brute = [min(ROUTE.speed_limit_mps[(ROUTE.speed_limit_start_m <= y) & (np.r_[ROUTE.speed_limit_start_m[1:], 1e9] > x)])
-             for x, y in zip(a, b, strict=True)]
+    brute = [
+        min(ROUTE.speed_limit_mps[(ROUTE.speed_limit_start_m <= y) & (np.r_[ROUTE.speed_limit_start_m[1:], 1e9] > x)])
+        for x, y in zip(a, b, strict=True)
+    ]
     np.testing.assert_array_equal(ROUTE.speed_limit_over(a, b), brute)
 
 
@@ -40,7 +54,7 @@ def test_max_grade_over_finds_stations_inside_and_ends():
 def test_permitted_speed_has_braking_curves_to_lower_limits_ahead():
     d = 1.2
     v = permitted_speed_mps(ROUTE, 800.0, 900.0, d)
-    assert v == pytest.approx(np.sqrt(10.0 ** 2 + 2 * d * 100.0))
+    assert v == pytest.approx(np.sqrt(10.0**2 + 2 * d * 100.0))
     assert permitted_speed_mps(ROUTE, 0.0, 10.0, d) == 25.0  # the braking curve is far above the limit
     assert permitted_speed_mps(ROUTE, 1400.0, 1600.0, d) == 10.0
     arr = permitted_speed_mps(ROUTE, np.array([800.0, 1400.0]), np.array([900.0, 1600.0]), d)
@@ -49,8 +63,9 @@ def test_permitted_speed_has_braking_curves_to_lower_limits_ahead():
 
 def test_accel_cap_binds_only_near_the_intervention_speed():
     sup = SpeedSupervision(decel_mps2=1.0, gain_per_s=2.0, allowance_mps=0.2)
-    cap = sup.accel_cap_mps2(ROUTE, np.array([0.0, 0.0, 1400.0]), np.array([5.0, 5.0, 1600.0]),
-                             np.array([20.0, 25.1, 11.0]))
+    cap = sup.accel_cap_mps2(
+        ROUTE, np.array([0.0, 0.0, 1400.0]), np.array([5.0, 5.0, 1600.0]), np.array([20.0, 25.1, 11.0])
+    )
     np.testing.assert_allclose(cap, [2 * 5.2, 2 * 0.1, 2 * (10.2 - 11.0)])
     with pytest.raises(ParameterError, match="tolerance_mps"):
         SpeedSupervision(decel_mps2=1.0, allowance_mps=0.6, tolerance_mps=0.5)
@@ -74,7 +89,9 @@ def test_platoon_ceiling_is_the_weakest_vehicle_on_the_steepest_grade():
     c = platoon_accel_ceiling_mps2(ROUTE, 900.0, 990.0, 20.0, trac, res, m, meq, g, 0.75)
     grade = float(ROUTE.max_grade_over(900.0, 1010.0))
     assert grade > 0.01
-    want = min((0.75 * 3000.0 - 100.0 - mi * g * grade / np.sqrt(1 + grade ** 2)) / mq for mi, mq in zip(m, meq, strict=True))
+    want = min(
+        (0.75 * 3000.0 - 100.0 - mi * g * grade / np.sqrt(1 + grade**2)) / mq for mi, mq in zip(m, meq, strict=True)
+    )
     assert c == pytest.approx(want)
     assert sustainable_accel_mps2(1000.0, 900.0, 200.0, 100.0, 1.0) == pytest.approx(-1.0)
 
@@ -89,4 +106,4 @@ def test_platoon_aware_leader_waits_for_the_rear_and_slows_for_a_negative_ceilin
         f = c2.force_demand(100.0, 15.0, 0.01, accel_ceiling_mps2=-0.5)
     grade = float(ROUTE.grade_at(100.0 - 2.5))
     assert c2.accel == pytest.approx(-0.5)
-    assert f == pytest.approx(-0.5 * 2300.0 + 2200.0 * 9.81 * grade / np.sqrt(1 + grade ** 2), rel=1e-9)
+    assert f == pytest.approx(-0.5 * 2300.0 + 2200.0 * 9.81 * grade / np.sqrt(1 + grade**2), rel=1e-9)

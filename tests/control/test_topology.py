@@ -1,4 +1,5 @@
 """Information-flow topologies: the Zheng et al. (2016) tables, validation, spectra, joining."""
+
 import numpy as np
 import pytest
 
@@ -68,7 +69,9 @@ def test_unreachable_follower_is_named():
     a = np.zeros((5, 5), int)
     a[1, 0] = a[2, 1] = 1
     a[4, 3] = 1  # follower_4 hears nobody; follower_5 hears only follower_4
-    with pytest.raises(ParameterError, match=r"follower_4, follower_5 cannot receive, directly or through others, from the leader"):
+    with pytest.raises(
+        ParameterError, match=r"follower_4, follower_5 cannot receive, directly or through others, from the leader"
+    ):
         Topology.custom(a, [1, 0, 0, 0, 0])
     a[3, 2] = 1
     t = Topology.custom(a, [1, 0, 0, 0, 0])
@@ -81,7 +84,9 @@ def test_unreachable_follower_is_named():
 def test_single_unreachable_follower_message():
     a = np.zeros((4, 4), int)
     a[1, 0] = a[2, 1] = 1
-    with pytest.raises(ParameterError, match=r"\bfollower_4 cannot receive, directly or through others, from the leader"):
+    with pytest.raises(
+        ParameterError, match=r"\bfollower_4 cannot receive, directly or through others, from the leader"
+    ):
         Topology.custom(a, [1, 0, 0, 0])
 
 
@@ -102,7 +107,10 @@ def test_bad_arrays_are_named(adj, pin, match):
 
 
 def test_bad_name_and_size():
-    with pytest.raises(ParameterError, match=r"Topology.name = 'XYZ' is not one of the allowed values \('PF', 'PLF', 'BD', 'BDL', 'TPF', 'TPLF'\)"):
+    with pytest.raises(
+        ParameterError,
+        match=r"Topology.name = 'XYZ' is not one of the allowed values \('PF', 'PLF', 'BD', 'BDL', 'TPF', 'TPLF'\)",
+    ):
         Topology.named("XYZ", 3)
     with pytest.raises(ParameterError, match=r"n_followers = 0 is outside the allowed range \[1, inf\)"):
         Topology.named("PF", 0)

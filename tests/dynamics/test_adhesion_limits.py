@@ -3,6 +3,7 @@
 The limits are checked against the force laws themselves: the Magic Formula and Polach's law
 evaluated on a fine slip grid, independently of how the methods find their peaks.
 """
+
 import numpy as np
 import pytest
 
@@ -43,7 +44,9 @@ def test_car_adhesion_limit_uses_the_driven_axles_for_traction_and_both_for_brak
     awd = CarParams(front_drive_share=0.5)
     assert awd.adhesion_force_limit_n("wet") == pytest.approx(awd.adhesion_force_limit_n("wet", braking=True))
     # about mu g for all-axle braking; wet below dry by the surfaces' peak ratio 0.82
-    assert fwd.adhesion_force_limit_n("dry", braking=True) / (fwd.mass_kg * fwd.gravity_mps2) == pytest.approx(1.2, abs=0.01)
+    assert fwd.adhesion_force_limit_n("dry", braking=True) / (fwd.mass_kg * fwd.gravity_mps2) == pytest.approx(
+        1.2, abs=0.01
+    )
     assert fwd.adhesion_force_limit_n("wet") / fwd.adhesion_force_limit_n("dry") == pytest.approx(0.82, rel=1e-9)
 
 

@@ -5,6 +5,7 @@ The reference evaluates the Magic Formula with the NumPy twins of the kernel's p
 agree to 1e-9; a second test bounds what the polynomials change in a trajectory against
 NumPy's exact functions.
 """
+
 import numpy as np
 import pytest
 
@@ -16,8 +17,11 @@ from platoon_env.dynamics.tyre import MagicFormulaParams
 
 def _scenario():
     """Two platoons of three cars: standstill launch, braking, cruising; rough road and a 3 % grade."""
-    cars = [CarParams(), CarParams(mass_kg=1600.0, front_drive_share=0.5, tyre=MagicFormulaParams.simple("wet")),
-            CarParams(front_drive_share=0.0, tyre=MagicFormulaParams.mf52("wet"))]
+    cars = [
+        CarParams(),
+        CarParams(mass_kg=1600.0, front_drive_share=0.5, tyre=MagicFormulaParams.simple("wet")),
+        CarParams(front_drive_share=0.0, tyre=MagicFormulaParams.mf52("wet")),
+    ]
     n_plat, n_car = 2, 3
     state = np.zeros((ck.N_STATE, n_plat, n_car))
     params = np.zeros((ck.N_PARAM, n_plat, n_car))
@@ -65,8 +69,12 @@ def _relative_differences(s_a, s_b, recs_a, recs_b):
     rel_state = np.abs(s_a - s_b) / np.maximum(np.abs(s_b), 1e-3)
     peak = np.maximum(np.abs(recs_b).max(axis=2, keepdims=True), 1e-6)
     rel_rec = np.abs(recs_a - recs_b) / peak
-    return (rel_state.max(), ck.STATE_NAMES[np.unravel_index(rel_state.argmax(), rel_state.shape)[0]],
-            rel_rec.max(), ck.RECORD_NAMES[np.unravel_index(rel_rec.argmax(), rel_rec.shape)[3]])
+    return (
+        rel_state.max(),
+        ck.STATE_NAMES[np.unravel_index(rel_state.argmax(), rel_state.shape)[0]],
+        rel_rec.max(),
+        ck.RECORD_NAMES[np.unravel_index(rel_rec.argmax(), rel_rec.shape)[3]],
+    )
 
 
 def test_polynomial_functions_change_a_trajectory_by_less_than_1e_minus_6():

@@ -1,4 +1,5 @@
 """Physics of the 2D car against analytic results. Every assertion here can fail."""
+
 import math
 
 import numpy as np
@@ -60,8 +61,10 @@ def test_free_decay_bounce_and_wheel_hop_match_two_dof_quarter_cars():
     k_f = 63e3
     p = CarParams(
         pitch_inertia_kgm2=base.sprung_mass_kg * a_s * b_s,
-        susp_vertical_stiffness_front_npm=k_f, susp_vertical_stiffness_rear_npm=k_f * a_s / b_s,
-        susp_vertical_damping_front_nspm=0.0, susp_vertical_damping_rear_nspm=0.0,
+        susp_vertical_stiffness_front_npm=k_f,
+        susp_vertical_stiffness_rear_npm=k_f * a_s / b_s,
+        susp_vertical_damping_front_nspm=0.0,
+        susp_vertical_damping_rear_nspm=0.0,
         tyre_vertical_damping_per_tyre_nspm=0.0,
     )
     sim = _single(p, rec=1e-3)
@@ -75,7 +78,9 @@ def test_free_decay_bounce_and_wheel_hop_match_two_dof_quarter_cars():
     assert fz_f.min() > 0.0  # the tyre never left the road: the linear analysis applies
     fs = 1000.0
     kt = 2 * p.tyre_vertical_stiffness_per_tyre_npm
-    f_bounce, f_hop = _quarter_car_frequencies(p.sprung_mass_kg * b_s / p.wheelbase_m, p.unsprung_mass_front_kg, k_f, kt)
+    f_bounce, f_hop = _quarter_car_frequencies(
+        p.sprung_mass_kg * b_s / p.wheelbase_m, p.unsprung_mass_front_kg, k_f, kt
+    )
     assert 1.0 < f_bounce < 1.6 and 9.0 < f_hop < 13.0
     measured_bounce = _peak_frequency(z_body, fs, 0.5, 3.0)
     measured_hop = _peak_frequency(fz_f, fs, 6.0, 20.0)

@@ -1,4 +1,5 @@
 """Tests of the polymer draft-gear coupler force (sign: + = tension, +F on the rear car)."""
+
 from __future__ import annotations
 
 import math
@@ -90,8 +91,11 @@ def test_odd_symmetry():
         np.testing.assert_array_equal(grid(-xs, -vs, p), -grid(xs, vs, p))
 
 
-@pytest.mark.parametrize("p", [DEFAULT, replace(DEFAULT, slack_m=0.0), replace(DEFAULT, slack_m=0.002)],
-                         ids=["default", "no-slack", "2mm-slack"])
+@pytest.mark.parametrize(
+    "p",
+    [DEFAULT, replace(DEFAULT, slack_m=0.0), replace(DEFAULT, slack_m=0.002)],
+    ids=["default", "no-slack", "2mm-slack"],
+)
 def test_continuous_in_displacement(p):
     """Neighbouring samples on a 1 um grid differ by at most the tangent-stiffness bound times the
     step. Without the damping ramp the step at the slack edge would be c v (3 kN at 0.1 m/s)

@@ -5,12 +5,20 @@ wrong coefficient, a range reduction off by a branch or a lost sign breaks them 
 magnitude. The twins must agree with the compiled functions to rounding, because the reference
 kernel uses them.
 """
+
 import math
 
 import numpy as np
 
-from platoon_env.dynamics.fastmath import (atan_ratio_nonnegative, fast_atan_np, fast_exp_small, fast_exp_small_np,
-                                           fast_sin_np, sin_nonnegative, small_angle_sin_cos)
+from platoon_env.dynamics.fastmath import (
+    atan_ratio_nonnegative,
+    fast_atan_np,
+    fast_exp_small,
+    fast_exp_small_np,
+    fast_sin_np,
+    sin_nonnegative,
+    small_angle_sin_cos,
+)
 
 
 def test_atan_all_reals():

@@ -5,6 +5,7 @@ and b (lateral) contact semi-axes, G shear modulus, mu(w) = mu0((1 - A) exp(-B|w
 eps = G pi a b c11 |s| / (4 Q mu), h(eps) = kA eps/(1 + (kA eps)^2) + atan(kS eps) and
 F = (2 Q mu / pi) h(eps) sgn(s).
 """
+
 from __future__ import annotations
 
 import math
@@ -57,11 +58,22 @@ def slope(s, v, p=POLACH_DRY, q=Q, a=A_M, b=B_M, c11=C11):
 # Parameters
 # --------------------------------------------------------------------------------------------
 
+
 def test_polach_sets_are_the_published_ones():
     assert (POLACH_DRY.k_a, POLACH_DRY.k_s, POLACH_DRY.mu0, POLACH_DRY.a_ratio, POLACH_DRY.b_sm) == (
-        1.00, 0.40, 0.55, 0.40, 0.60)
+        1.00,
+        0.40,
+        0.55,
+        0.40,
+        0.60,
+    )
     assert (POLACH_WET.k_a, POLACH_WET.k_s, POLACH_WET.mu0, POLACH_WET.a_ratio, POLACH_WET.b_sm) == (
-        0.30, 0.10, 0.30, 0.40, 0.20)
+        0.30,
+        0.10,
+        0.30,
+        0.40,
+        0.20,
+    )
     assert PolachParams.dry() == POLACH_DRY and PolachParams.wet() == POLACH_WET
     assert POLACH_DRY.shear_modulus_pa == 8.4e10 and POLACH_DRY.poisson == 0.28
     assert POLACH_KERNEL_FIELDS == ("k_a", "k_s", "mu0", "a_ratio", "b_sm", "shear_modulus_pa")
@@ -95,6 +107,7 @@ def test_parameter_errors_name_the_field_value_and_range(kwargs, field):
 # Hertz contact patch
 # --------------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("kp", [1.0, 0.999999, 0.95, 0.7, 0.4, 0.1, 1e-3])
 def test_elliptic_integrals_match_scipy(kp):
     k, s_over_e2 = _elliptic_agm(kp)
@@ -106,8 +119,13 @@ def test_elliptic_integrals_match_scipy(kp):
 
 # Timoshenko and Goodier, Theory of Elasticity (3rd ed.), section 140: theta [deg] -> (m, n).
 TIMOSHENKO_MN = {
-    30: (2.731, 0.493), 40: (2.136, 0.567), 50: (1.754, 0.641), 60: (1.486, 0.717),
-    70: (1.284, 0.802), 80: (1.128, 0.893), 90: (1.000, 1.000),
+    30: (2.731, 0.493),
+    40: (2.136, 0.567),
+    50: (1.754, 0.641),
+    60: (1.486, 0.717),
+    70: (1.284, 0.802),
+    80: (1.128, 0.893),
+    90: (1.000, 1.000),
 }
 
 
@@ -186,8 +204,14 @@ def test_constant_semi_axes_option_and_contact_patch():
 # Kalker (1990), Table E3, c11, written out here independently of the module's copy:
 # (a/b, nu) -> c11. Right half of the table is indexed by b/a in the source.
 KALKER_POINTS = {
-    (0.1, 0.25): 3.31, (0.5, 0.25): 3.62, (1.0, 0.25): 4.12, (1.0 / 0.5, 0.25): 5.10,
-    (1.0 / 0.1, 0.25): 11.7, (0.3, 0.0): 2.68, (1.0, 0.0): 3.40, (1.0 / 0.8, 0.5): 5.42,
+    (0.1, 0.25): 3.31,
+    (0.5, 0.25): 3.62,
+    (1.0, 0.25): 4.12,
+    (1.0 / 0.5, 0.25): 5.10,
+    (1.0 / 0.1, 0.25): 11.7,
+    (0.3, 0.0): 2.68,
+    (1.0, 0.0): 3.40,
+    (1.0 / 0.8, 0.5): 5.42,
     (0.6, 0.5): 4.91,
 }
 
@@ -235,6 +259,7 @@ def test_kalker_fit_stands_for_poisson_0_3_and_diverges_beyond_its_range():
 # Creep force
 # --------------------------------------------------------------------------------------------
 
+
 def _hand_force(s, w, q, a, b, c11, ka, ks, mu0, ar, bsm, g):
     """The law written out with ``math`` only, term by term."""
     friction = mu0 * ((1.0 - ar) * math.exp(-bsm * abs(w)) + ar)
@@ -248,16 +273,26 @@ def _hand_force(s, w, q, a, b, c11, ka, ks, mu0, ar, bsm, g):
 # (s, w, Q, a, b, c11, kA, kS, mu0, A, B, G) -> (mu, eps, F), the last three evaluated with
 # 30-digit arithmetic (mpmath) when the test was written.
 HAND_POINTS = [
-    ((0.001, 0.02, 65e3, 6e-3, 5e-3, 4.3, 1.0, 0.4, 0.55, 0.4, 0.6, 8.4e10),
-     (0.54606366524443712, 0.23977408440841559, 7284.036222172716)),
-    ((0.004, 0.08, 65e3, 6e-3, 5e-3, 4.3, 1.0, 0.4, 0.55, 0.4, 0.6, 8.4e10),
-     (0.53453414973557661, 0.97978335286872034, 19319.141754557536)),
-    ((-0.02, -0.4, 65e3, 6e-3, 5e-3, 4.3, 1.0, 0.4, 0.55, 0.4, 0.6, 8.4e10),
-     (0.47958719415196267, 5.4601923053517227, -26168.732456279974)),
-    ((0.15, 3.0, 60e3, 5.9e-3, 4.7e-3, 4.47, 1.0, 0.4, 0.55, 0.4, 0.6, 8.4e10),
-     (0.27454863311312359, 74.464157976465313, 16261.775800403419)),
-    ((0.01, 0.2, 65e3, 6e-3, 5e-3, 4.3, 0.3, 0.1, 0.3, 0.4, 0.2, 8.4e10),
-     (0.29294209904741817, 4.4695492996209698, 10904.434456296656)),
+    (
+        (0.001, 0.02, 65e3, 6e-3, 5e-3, 4.3, 1.0, 0.4, 0.55, 0.4, 0.6, 8.4e10),
+        (0.54606366524443712, 0.23977408440841559, 7284.036222172716),
+    ),
+    (
+        (0.004, 0.08, 65e3, 6e-3, 5e-3, 4.3, 1.0, 0.4, 0.55, 0.4, 0.6, 8.4e10),
+        (0.53453414973557661, 0.97978335286872034, 19319.141754557536),
+    ),
+    (
+        (-0.02, -0.4, 65e3, 6e-3, 5e-3, 4.3, 1.0, 0.4, 0.55, 0.4, 0.6, 8.4e10),
+        (0.47958719415196267, 5.4601923053517227, -26168.732456279974),
+    ),
+    (
+        (0.15, 3.0, 60e3, 5.9e-3, 4.7e-3, 4.47, 1.0, 0.4, 0.55, 0.4, 0.6, 8.4e10),
+        (0.27454863311312359, 74.464157976465313, 16261.775800403419),
+    ),
+    (
+        (0.01, 0.2, 65e3, 6e-3, 5e-3, 4.3, 0.3, 0.1, 0.3, 0.4, 0.2, 8.4e10),
+        (0.29294209904741817, 4.4695492996209698, 10904.434456296656),
+    ),
 ]
 
 
@@ -363,7 +398,10 @@ def test_adhesion_term_alone_peaks_at_mu0_over_pi():
     ka, mu0, g = 0.7, 0.5, 8.4e10
     res = minimize_scalar(
         lambda s: -polach_creep_force(s, 0.0, Q, A_M, B_M, C11, ka, 0.0, mu0, 0.4, 0.6, g) / Q,
-        bounds=(1e-5, 0.1), method="bounded", options={"xatol": 1e-12})
+        bounds=(1e-5, 0.1),
+        method="bounded",
+        options={"xatol": 1e-12},
+    )
     assert -res.fun == pytest.approx(mu0 / math.pi, rel=1e-12)
     assert res.x == pytest.approx(4.0 * Q * mu0 / (ka * g * math.pi * A_M * B_M * C11), rel=1e-5)
 
@@ -385,7 +423,10 @@ def test_peak_matches_independent_maximisation_and_has_zero_slope(p):
         s_grid, f_grid = _grid_peak(v, p)
         res = minimize_scalar(
             lambda s, v=v: -float(polach_creep_force_reference(s, s * v, Q, A_M, B_M, C11, *p.kernel_args())),
-            bounds=(1e-5, 1.0), method="bounded", options={"xatol": 1e-12})
+            bounds=(1e-5, 1.0),
+            method="bounded",
+            options={"xatol": 1e-12},
+        )
         assert f_grid == pytest.approx(-res.fun, rel=1e-9)
         assert s_grid == pytest.approx(res.x, rel=2e-3)
         assert abs(slope(res.x, v, p)) < 1e-5 * slope(0.0, v, p)
@@ -444,8 +485,12 @@ def test_fast_polach_matches_the_exact_law():
     """The kernels' polynomial variant against the libm one over creepage, speed and load."""
     import numpy as np
 
-    from platoon_env.dynamics.polach import (POLACH_DRY, POLACH_WET, polach_creep_force_and_slope,
-                                             polach_creep_force_and_slope_fast)
+    from platoon_env.dynamics.polach import (
+        POLACH_DRY,
+        POLACH_WET,
+        polach_creep_force_and_slope,
+        polach_creep_force_and_slope_fast,
+    )
 
     rng = np.random.default_rng(11)
     for p in (POLACH_DRY, POLACH_WET):

@@ -1,4 +1,5 @@
 """The compiled train kernel against the plain NumPy reference (exact elementary functions)."""
+
 import numpy as np
 import pytest
 
@@ -52,8 +53,9 @@ def _scenario(min_speed=0.0):
         for i in range(N_CAR):
             k = i % N_PER
             coupled[b, i] = k < N_PER - 1
-            params[:, b, i] = rk.rail_param_vector(c, train.layout[k] == "M", k == 0, train,
-                                                   rail="wet" if b == 1 else None)
+            params[:, b, i] = rk.rail_param_vector(
+                c, train.layout[k] == "M", k == 0, train, rail="wet" if b == 1 else None
+            )
             state[:, b, i] = rk.carriage_rest_state(c, x_m=x[i], v_mps=speeds[b, i])
     n = 3001
     xs = np.arange(n) * 0.1
@@ -87,10 +89,12 @@ def _run_both(min_speed=0.0, implicit=True, n=1000, beyond_adhesion=False):
     s_kernel, s_ref = state.copy(), state.copy()
     recs = np.zeros((N_PLAT, N_CAR, n, rk.N_REC))
     status = np.zeros(N_PLAT, dtype=np.int64)
-    written = rk.advance_train_platoons(s_kernel, params, track, dx, ti, cpl, trac, brake, n, DT, 1, 0,
-                                        1 if implicit else 0, recs, status)
-    recs_ref = reference_advance_trains(s_ref, params, track, dx, ti, cpl, trac, brake, n, DT, 1,
-                                        implicit_creep=implicit)
+    written = rk.advance_train_platoons(
+        s_kernel, params, track, dx, ti, cpl, trac, brake, n, DT, 1, 0, 1 if implicit else 0, recs, status
+    )
+    recs_ref = reference_advance_trains(
+        s_ref, params, track, dx, ti, cpl, trac, brake, n, DT, 1, implicit_creep=implicit
+    )
     assert written == n
     assert np.all(status == rk.STATUS_OK)
     return s_kernel, s_ref, recs, recs_ref
@@ -110,8 +114,12 @@ def _errors(s_kernel, s_ref, recs, recs_ref):
     peak = np.maximum(np.maximum(peak, 0.1 * peak.max(axis=(0, 1), keepdims=True)), 1e-6)
     rel_rec = np.abs(recs - recs_ref) / peak
     i_r = np.unravel_index(rel_rec.argmax(), rel_rec.shape)
-    return (rel_state.max(), f"{rk.STATE_NAMES[i_s[0]]} of carriage {i_s[1:]}",
-            rel_rec.max(), f"{rk.RECORD_NAMES[i_r[3]]} of carriage {i_r[:2]} at record {i_r[2]}")
+    return (
+        rel_state.max(),
+        f"{rk.STATE_NAMES[i_s[0]]} of carriage {i_s[1:]}",
+        rel_rec.max(),
+        f"{rk.RECORD_NAMES[i_r[3]]} of carriage {i_r[:2]} at record {i_r[2]}",
+    )
 
 
 def _wheelset_rows(field):
@@ -125,8 +133,8 @@ def test_kernel_matches_reference_over_1000_substeps():
     assert s_ref[rk.S_VXC, 0, 3:].mean() > 0.02  # the standstill train moves off
     # the creeping train: wheels locked by the brake (spin exactly 0), sliding below v_floor
     assert np.all(s_ref[_wheelset_rows(rk.W_SPIN), 1, :2] == 0.0) and np.all(s_ref[rk.S_VXC, 1, :2] > 0.0)
-    assert recs_ref[1, 0, :, rk.R_S1:rk.R_S1 + 4].min() < -0.3  # s = -v / v_floor
-    assert recs_ref[..., rk.R_FZ1:rk.R_FZ1 + 4].min() == 0.0  # a wheel off the rail for a while
+    assert recs_ref[1, 0, :, rk.R_S1 : rk.R_S1 + 4].min() < -0.3  # s = -v / v_floor
+    assert recs_ref[..., rk.R_FZ1 : rk.R_FZ1 + 4].min() == 0.0  # a wheel off the rail for a while
     # couplers: the starting motor carriage pushes the one ahead and pulls the one behind; in the
     # braking train the lightly braked rear trailer pushes the motor carriage
     assert recs_ref[0, 3, :, rk.R_CPL_F_REAR].min() < -1e3 and recs_ref[0, 4, :, rk.R_CPL_F_REAR].max() > 1e3
@@ -135,7 +143,8 @@ def test_kernel_matches_reference_over_1000_substeps():
     e_state, n_state, e_rec, n_rec = _errors(s_kernel, s_ref, recs, recs_ref)
     assert e_state < 1e-9 and e_rec < 1e-9, (
         f"kernel != reference: state {e_state:.3g} ({n_state}), records {e_rec:.3g} ({n_rec}). "
-        f"If this is a low-speed wheelset (|v| < 5 cm/s): {SLIP_VELOCITY_BUG}")
+        f"If this is a low-speed wheelset (|v| < 5 cm/s): {SLIP_VELOCITY_BUG}"
+    )
 
 
 def test_kernel_matches_reference_above_the_creep_speed_floor():
@@ -144,7 +153,7 @@ def test_kernel_matches_reference_above_the_creep_speed_floor():
     s_kernel, s_ref, recs, recs_ref = _run_both(min_speed=1.0)
     assert np.abs(s_ref[_wheelset_rows(rk.W_VX)]).min() > 0.2
     assert np.all(s_ref[_wheelset_rows(rk.W_SPIN), 1, 0] == 0.0)  # locked at speed, sliding
-    assert recs_ref[1, 0, :, rk.R_S1:rk.R_S1 + 4].min() == -1.0
+    assert recs_ref[1, 0, :, rk.R_S1 : rk.R_S1 + 4].min() == -1.0
     e_state, n_state, e_rec, n_rec = _errors(s_kernel, s_ref, recs, recs_ref)
     assert e_state < 1e-9, f"state error {e_state:.3g} in {n_state}"
     assert e_rec < 1e-9, f"record error {e_rec:.3g} in {n_rec}"
@@ -154,7 +163,7 @@ def test_kernel_matches_reference_with_the_slip_control_acting():
     """Demands beyond adhesion: wheel-slide protection dumps the brakes of the wet train and
     anti-slip control the motor torque of the dry one, within the first 600 substeps."""
     s_kernel, s_ref, recs, recs_ref = _run_both(n=600, beyond_adhesion=True)
-    factors = recs_ref[..., rk.R_SC1:rk.R_SC1 + 4]
+    factors = recs_ref[..., rk.R_SC1 : rk.R_SC1 + 4]
     assert factors[0, 1].min() < 0.9  # anti-slip on the motor carriage
     assert factors[1, 3:].min() < 0.9  # wheel-slide protection on the braking train
     assert np.all(factors[0, 3:] == 1.0)  # the standstill start within adhesion is untouched
@@ -185,16 +194,46 @@ def test_polach_friction_sees_the_true_slip_velocity_below_the_speed_floor():
     track[..., rk.T_COS] = 1.0
     recs = np.zeros((1, 1, 1, rk.N_REC))
     status = np.zeros(1, dtype=np.int64)
-    rk.advance_train_platoons(state, params, track, np.array([0.1]), np.array([0]), np.zeros((1, 1), np.bool_),
-                              np.zeros((1, 1)), np.array([[1e6]]), 1, DT, 1, 0, 0, recs, status)
+    rk.advance_train_platoons(
+        state,
+        params,
+        track,
+        np.array([0.1]),
+        np.array([0]),
+        np.zeros((1, 1), np.bool_),
+        np.zeros((1, 1)),
+        np.array([[1e6]]),
+        1,
+        DT,
+        1,
+        0,
+        0,
+        recs,
+        status,
+    )
     R = recs[0, 0, 0]
     p = params[:, 0, 0]
     creep = -0.02 / rk.CREEP_SPEED_FLOOR_MPS
     assert R[rk.R_S1] == pytest.approx(creep, rel=1e-12)
-    expected = [2.0 * polach_creep_force(creep, 0.02, 0.5 * R[rk.R_FZ1 + q], p[rk.P_CP_A], p[rk.P_CP_B], p[rk.P_C11],
-                                         p[rk.P_K_A], p[rk.P_K_S], p[rk.P_MU0], p[rk.P_A_RATIO], p[rk.P_B_SM],
-                                         p[rk.P_SHEAR]) for q in range(4)]
-    np.testing.assert_allclose(R[rk.R_FX1:rk.R_FX1 + 4], expected, rtol=1e-12, err_msg=SLIP_VELOCITY_BUG)
+    expected = [
+        2.0
+        * polach_creep_force(
+            creep,
+            0.02,
+            0.5 * R[rk.R_FZ1 + q],
+            p[rk.P_CP_A],
+            p[rk.P_CP_B],
+            p[rk.P_C11],
+            p[rk.P_K_A],
+            p[rk.P_K_S],
+            p[rk.P_MU0],
+            p[rk.P_A_RATIO],
+            p[rk.P_B_SM],
+            p[rk.P_SHEAR],
+        )
+        for q in range(4)
+    ]
+    np.testing.assert_allclose(R[rk.R_FX1 : rk.R_FX1 + 4], expected, rtol=1e-12, err_msg=SLIP_VELOCITY_BUG)
 
 
 @pytest.mark.parametrize("case", ["held", "reversing"])
@@ -223,8 +262,17 @@ def test_friction_brake_is_coulomb_at_a_spin_reversal(case):
         bug = BRAKE_REVERSAL_BUG
     track = np.zeros((1, 1001, rk.N_TABLE))
     track[..., rk.T_COS] = 1.0
-    args = (params, track, np.array([0.1]), np.array([0]), np.zeros((1, 1), np.bool_), np.array([[trac]]),
-            np.array([[brake]]), 5, DT)
+    args = (
+        params,
+        track,
+        np.array([0.1]),
+        np.array([0]),
+        np.zeros((1, 1), np.bool_),
+        np.array([[trac]]),
+        np.array([[brake]]),
+        5,
+        DT,
+    )
     s_kernel, s_ref = state.copy(), state.copy()
     recs = np.zeros((1, 1, 5, rk.N_REC))
     rk.advance_train_platoons(s_kernel, *args, 1, 0, 1, recs, np.zeros(1, dtype=np.int64))
@@ -238,7 +286,8 @@ def test_friction_brake_is_coulomb_at_a_spin_reversal(case):
     assert np.all(np.abs(s_kernel - s_ref) < 1e-9 * scale), (
         f"{case}: kernel spin {s_kernel[_wheelset_rows(rk.W_SPIN), 0, 0]}, brake record "
         f"{recs[0, 0, :, rk.R_BRAKE]} N; reference spin {spin}, brake record {recs_ref[0, 0, :, rk.R_BRAKE]} N. "
-        f"{bug}")
+        f"{bug}"
+    )
     np.testing.assert_allclose(recs, recs_ref, rtol=1e-9, atol=1e-9 * np.abs(recs_ref).max(), err_msg=bug)
 
 
@@ -248,7 +297,9 @@ def test_record_phase_spans_calls():
     s_one, s_split = state.copy(), state.copy()
     status = np.zeros(N_PLAT, dtype=np.int64)
     r_one = np.zeros((N_PLAT, N_CAR, 10, rk.N_REC))
-    assert rk.advance_train_platoons(s_one, params, track, dx, ti, cpl, trac, brake, 70, DT, 7, 0, 1, r_one, status) == 10
+    assert (
+        rk.advance_train_platoons(s_one, params, track, dx, ti, cpl, trac, brake, 70, DT, 7, 0, 1, r_one, status) == 10
+    )
     r_a = np.zeros((N_PLAT, N_CAR, 10, rk.N_REC))
     r_b = np.zeros((N_PLAT, N_CAR, 10, rk.N_REC))
     na = rk.advance_train_platoons(s_split, params, track, dx, ti, cpl, trac, brake, 30, DT, 7, 0, 1, r_a, status)
@@ -267,7 +318,9 @@ def test_non_finite_input_flags_the_platoon_and_freezes_it_only(which, bad):
     status = np.zeros(N_PLAT, dtype=np.int64)
     r_clean = np.zeros((N_PLAT, N_CAR, 10, rk.N_REC))
     recs = np.zeros((N_PLAT, N_CAR, 10, rk.N_REC))
-    rk.advance_train_platoons(s_clean, params, track, dx, ti, cpl, trac, brake, 100, DT, 10, 0, 1, r_clean, status_clean)
+    rk.advance_train_platoons(
+        s_clean, params, track, dx, ti, cpl, trac, brake, 100, DT, 10, 0, 1, r_clean, status_clean
+    )
     (trac if which == "traction" else brake)[1, 2] = bad
     rk.advance_train_platoons(s_bad, params, track, dx, ti, cpl, trac, brake, 100, DT, 10, 0, 1, recs, status)
     assert status[1] == rk.STATUS_INPUT and status[0] == rk.STATUS_OK

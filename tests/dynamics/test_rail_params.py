@@ -3,6 +3,7 @@
 Every error must name the parameter set, the field, the value and the allowed range (or the
 limiting mode), like the car's parameters do.
 """
+
 from __future__ import annotations
 
 import math
@@ -60,20 +61,28 @@ def test_draft_gear_slack_beyond_the_travel_is_a_named_error():
     """``slack_m`` is the TOTAL free play (half of it either side of the centre) and ``travel_m``
     the |deflection| at which the gear goes solid, slack included: the gear needs travel > slack/2.
     So a slack larger than the travel is refused once half of it reaches the travel."""
-    with pytest.raises(ParameterError, match=r"DraftGearParams\.travel_m = 0\.02 m is outside the allowed range "
-                                             r"\(slack_m/2, 0\.2\] = \(0\.025, 0\.2\] m: the travel must exceed half the slack"):
+    with pytest.raises(
+        ParameterError,
+        match=r"DraftGearParams\.travel_m = 0\.02 m is outside the allowed range "
+        r"\(slack_m/2, 0\.2\] = \(0\.025, 0\.2\] m: the travel must exceed half the slack",
+    ):
         DraftGearParams(slack_m=0.05, travel_m=0.02)
     with pytest.raises(ParameterError, match=r"travel must exceed half the slack"):
         DraftGearParams(slack_m=0.04, travel_m=0.02)  # exactly at the limit: no gear left
     ok = DraftGearParams(slack_m=0.03, travel_m=0.02)  # 15 mm of free play either side, 5 mm of gear
     assert ok.effective_travel_m == pytest.approx(0.005)
-    with pytest.raises(ParameterError, match=r"DraftGearParams\.slack_m = 0\.06 m is outside the allowed range \[0, 0\.05\] m"):
+    with pytest.raises(
+        ParameterError, match=r"DraftGearParams\.slack_m = 0\.06 m is outside the allowed range \[0, 0\.05\] m"
+    ):
         DraftGearParams(slack_m=0.06, travel_m=0.1)
 
 
 def test_motor_layout_outside_the_consist_is_a_named_error():
-    with pytest.raises(ParameterError, match=r"TrainParams motor index 7 is outside the consist of 6 carriages: "
-                                             r"allowed range \[0, 5\]"):
+    with pytest.raises(
+        ParameterError,
+        match=r"TrainParams motor index 7 is outside the consist of 6 carriages: "
+        r"allowed range \[0, 5\]",
+    ):
         TrainParams.with_motors(6, (0, 7))
     with pytest.raises(ParameterError, match=r"motor index -1 is outside"):
         TrainParams.with_motors(6, (-1,))
@@ -87,24 +96,38 @@ def test_motor_layout_outside_the_consist_is_a_named_error():
 
 
 def test_negative_or_inconsistent_envelope_is_a_named_error():
-    with pytest.raises(ParameterError, match=r"TractionEnvelope\.max_force_n = -1 N is outside the allowed range \[0, inf\) N"):
+    with pytest.raises(
+        ParameterError, match=r"TractionEnvelope\.max_force_n = -1 N is outside the allowed range \[0, inf\) N"
+    ):
         TractionEnvelope(max_force_n=-1, base_speed_mps=10.0)
-    with pytest.raises(ParameterError, match=r"TractionEnvelope\.base_speed_mps = 0 m/s is outside the allowed range \(0, inf\)"):
+    with pytest.raises(
+        ParameterError, match=r"TractionEnvelope\.base_speed_mps = 0 m/s is outside the allowed range \(0, inf\)"
+    ):
         TractionEnvelope(max_force_n=1e3, base_speed_mps=0.0)
-    with pytest.raises(ParameterError, match=r"TractionEnvelope\.cutoff_speed_mps = 5 m/s is outside the allowed range \[10, inf\)"):
+    with pytest.raises(
+        ParameterError, match=r"TractionEnvelope\.cutoff_speed_mps = 5 m/s is outside the allowed range \[10, inf\)"
+    ):
         TractionEnvelope(max_force_n=1e3, base_speed_mps=10.0, cutoff_speed_mps=5.0)
-    with pytest.raises(ParameterError, match=r"TractionEnvelope\.fade_speed_mps = 12 m/s is outside the allowed range \[0, 10\]"):
+    with pytest.raises(
+        ParameterError, match=r"TractionEnvelope\.fade_speed_mps = 12 m/s is outside the allowed range \[0, 10\]"
+    ):
         TractionEnvelope(max_force_n=1e3, base_speed_mps=10.0, fade_speed_mps=12.0)
     with pytest.raises(ParameterError, match=r"TractionEnvelope\.max_force_n = nan"):
         TractionEnvelope(max_force_n=math.nan, base_speed_mps=10.0)
 
 
 def test_unknown_rail_condition_is_a_named_error():
-    with pytest.raises(ParameterError, match=r"TrainParams\.rail = 'mud' is not one of the allowed values \('dry', 'wet'\)"):
+    with pytest.raises(
+        ParameterError, match=r"TrainParams\.rail = 'mud' is not one of the allowed values \('dry', 'wet'\)"
+    ):
         TrainParams(rail="mud")
-    with pytest.raises(ParameterError, match=r"TrainPlatoonDynamics\.rail = 'mud' is not one of the allowed values \('dry', 'wet'\)"):
+    with pytest.raises(
+        ParameterError, match=r"TrainPlatoonDynamics\.rail = 'mud' is not one of the allowed values \('dry', 'wet'\)"
+    ):
         TrainPlatoonDynamics(n_trains=1, routes=TRACK, rail="mud")
-    with pytest.raises(ParameterError, match=r"Route\.friction = 'mud' is not one of the allowed values \('dry', 'wet'\)"):
+    with pytest.raises(
+        ParameterError, match=r"Route\.friction = 'mud' is not one of the allowed values \('dry', 'wet'\)"
+    ):
         Route.uniform(100.0, 10.0, kind="track", friction="mud")
 
 
@@ -119,11 +142,18 @@ def test_a_road_surface_condition_is_not_silently_run_as_dry_rail():
 
 
 def test_carriage_parameter_ranges_are_named():
-    with pytest.raises(ParameterError, match=r"RailCarriageParams\.carbody_mass_kg = -1 is outside the allowed range \(0, inf\)"):
+    with pytest.raises(
+        ParameterError, match=r"RailCarriageParams\.carbody_mass_kg = -1 is outside the allowed range \(0, inf\)"
+    ):
         RailCarriageParams(carbody_mass_kg=-1.0)
-    with pytest.raises(ParameterError, match=r"RailCarriageParams\.contact_damping_nspm = -5 is outside the allowed range \[0, inf\)"):
+    with pytest.raises(
+        ParameterError, match=r"RailCarriageParams\.contact_damping_nspm = -5 is outside the allowed range \[0, inf\)"
+    ):
         RailCarriageParams(contact_damping_nspm=-5.0)
-    with pytest.raises(ParameterError, match=r"RailCarriageParams\.bogie_centre_spacing_m = 4 m is outside the allowed range \(4\.4, 19\) m"):
+    with pytest.raises(
+        ParameterError,
+        match=r"RailCarriageParams\.bogie_centre_spacing_m = 4 m is outside the allowed range \(4\.4, 19\) m",
+    ):
         RailCarriageParams(bogie_centre_spacing_m=4.0)  # two 2.2 m bogies would overlap
     with pytest.raises(ParameterError, match=r"RailCarriageParams\.secondary_height_m = 2 m is outside"):
         RailCarriageParams(secondary_height_m=2.0)  # above the carbody's centre of gravity
@@ -151,23 +181,34 @@ def test_step_bound_of_the_defaults_is_the_coupler_switch_and_is_derived_from_it
     assert bound == pytest.approx(_half_limit(g.lockup_stiffness_npm, damping, 0.5 * c.carbody_mass_kg), rel=1e-12)
     assert 5e-4 < bound < 8e-4
     # the wheelset on its contact spring, the next candidate, allows 3.8 ms
-    contact = _half_limit(c.contact_stiffness_npm + c.primary_vertical_stiffness_npm,
-                          c.contact_damping_nspm + c.primary_vertical_damping_nspm, c.wheelset_mass_kg)
+    contact = _half_limit(
+        c.contact_stiffness_npm + c.primary_vertical_stiffness_npm,
+        c.contact_damping_nspm + c.primary_vertical_damping_nspm,
+        c.wheelset_mass_kg,
+    )
     assert contact == pytest.approx(3.779e-3, rel=1e-3)
     soft = DraftGearParams(switch_velocity_mps=0.1)
-    assert carriage_step_bound_s(c, soft) == (pytest.approx(contact, rel=1e-12), "wheelset vertical on the contact spring")
+    assert carriage_step_bound_s(c, soft) == (
+        pytest.approx(contact, rel=1e-12),
+        "wheelset vertical on the contact spring",
+    )
 
 
 def test_a_step_beyond_the_bound_is_refused_naming_the_limiting_mode():
     train = TrainParams()
     bound, _ = carriage_step_bound_s(train.carriage, train.coupler)
-    with pytest.raises(ParameterError, match=r"dt_s = 0\.001 s is outside the allowed range \(0, 0\.000634\d*\] s: "
-                                             r"the coupler lock-up mode of these train parameters limits the explicit step"):
+    with pytest.raises(
+        ParameterError,
+        match=r"dt_s = 0\.001 s is outside the allowed range \(0, 0\.000634\d*\] s: "
+        r"the coupler lock-up mode of these train parameters limits the explicit step",
+    ):
         TrainPlatoonDynamics(train, n_trains=1, routes=TRACK, dt_s=1e-3, record_interval_s=1e-2)
     soft = TrainParams(coupler=DraftGearParams(switch_velocity_mps=0.1))
     with pytest.raises(ParameterError, match=r"dt_s = 0\.005 s .*: the wheelset vertical on the contact spring mode"):
         TrainPlatoonDynamics(soft, n_trains=1, routes=TRACK, dt_s=5e-3, record_interval_s=1e-2)
-    TrainPlatoonDynamics(train, n_trains=1, routes=TRACK, dt_s=bound, record_interval_s=10 * bound)  # at the bound: fine
+    TrainPlatoonDynamics(
+        train, n_trains=1, routes=TRACK, dt_s=bound, record_interval_s=10 * bound
+    )  # at the bound: fine
     with pytest.raises(ParameterError, match=r"record_interval_s = 0\.00015 s must be a positive whole multiple"):
         TrainPlatoonDynamics(train, n_trains=1, routes=TRACK, dt_s=1e-4, record_interval_s=1.5e-4)
 
@@ -191,11 +232,30 @@ def test_the_bound_is_half_the_real_stability_limit_of_the_limiting_mode():
         n = 1500
         records = np.zeros((1, 1, n, rk.N_REC))
         zeros = np.zeros((1, 1))
-        rk.advance_train_platoons(sim.state, sim.params, sim.track, sim.track_dx, sim.track_index, sim.coupled,
-                                  zeros, zeros, n, h, 1, 0, 1, records, sim.status)
+        rk.advance_train_platoons(
+            sim.state,
+            sim.params,
+            sim.track,
+            sim.track_dx,
+            sim.track_index,
+            sim.coupled,
+            zeros,
+            zeros,
+            n,
+            h,
+            1,
+            0,
+            1,
+            records,
+            sim.status,
+        )
         fz = records[0, 0, :, rk.R_FZ1]
-        amplitude[factor] = (np.abs(fz[:100] - q_static).max(), np.abs(fz[-100:] - q_static).max(), fz.min(),
-                             sim.status[0])
+        amplitude[factor] = (
+            np.abs(fz[:100] - q_static).max(),
+            np.abs(fz[-100:] - q_static).max(),
+            fz.min(),
+            sim.status[0],
+        )
     first, last, lowest, status = amplitude[1.9]
     assert status == rk.STATUS_OK and lowest > 0.5 * q_static and last < 2.0 * first
     first, last, lowest, status = amplitude[2.1]

@@ -5,6 +5,7 @@ positive nose-down; creep force positive when it pushes the wheelset forward (tr
 creepage ``s = (Omega r - v) / max(|v|, v_floor)``; coupler force positive in TENSION, the coupler
 behind carriage k acts with +F on carriage k + 1 and -F on carriage k. Carriage 0 leads.
 """
+
 from __future__ import annotations
 
 import functools
@@ -114,9 +115,14 @@ def test_static_wheelset_loads_are_a_quarter_of_the_carriage_weight():
 
 
 def _undamped(c: RailCarriageParams) -> RailCarriageParams:
-    return replace(c, primary_vertical_damping_nspm=0.0, secondary_vertical_damping_nspm=0.0,
-                   contact_damping_nspm=0.0, primary_longitudinal_damping_nspm=0.0,
-                   secondary_longitudinal_damping_nspm=0.0)
+    return replace(
+        c,
+        primary_vertical_damping_nspm=0.0,
+        secondary_vertical_damping_nspm=0.0,
+        contact_damping_nspm=0.0,
+        primary_longitudinal_damping_nspm=0.0,
+        secondary_longitudinal_damping_nspm=0.0,
+    )
 
 
 def _chain_frequencies_hz(c: RailCarriageParams) -> np.ndarray:
@@ -150,7 +156,9 @@ def _closed_form_estimates_hz(c: RailCarriageParams) -> tuple[float, float, floa
     k_series = 1.0 / (1.0 / k1 + 1.0 / k2 + 1.0 / k3)
     f_carbody = math.sqrt(k_series / (0.5 * c.carbody_mass_kg)) / (2 * math.pi)
     f_bogie = math.sqrt((k1 + k2 * k3 / (k2 + k3)) / c.bogie_mass_kg) / (2 * math.pi)
-    f_wheelset = math.sqrt((c.contact_stiffness_npm + c.primary_vertical_stiffness_npm) / c.wheelset_mass_kg) / (2 * math.pi)
+    f_wheelset = math.sqrt((c.contact_stiffness_npm + c.primary_vertical_stiffness_npm) / c.wheelset_mass_kg) / (
+        2 * math.pi
+    )
     return f_carbody, f_bogie, f_wheelset
 
 
@@ -179,8 +187,13 @@ def test_bounce_frequencies_from_free_decay_match_the_analytic_estimates():
     fz = r.channel("wr_fz_1_n")[0, 0]
     assert fz.min() > 0.0  # the contact never opened: the linear chain applies
     assert np.abs(r.channel("pitch_rad")[0, 0]).max() < 1e-9  # symmetric: no pitch mode excited
-    measured = np.array([_peak_frequency(z, 1000.0, 0.3, 2.0), _peak_frequency(sec, 1000.0, 3.0, 12.0),
-                         _peak_frequency(fz, 1000.0, 20.0, 80.0)])
+    measured = np.array(
+        [
+            _peak_frequency(z, 1000.0, 0.3, 2.0),
+            _peak_frequency(sec, 1000.0, 3.0, 12.0),
+            _peak_frequency(fz, 1000.0, 20.0, 80.0),
+        ]
+    )
     # measured (defaults): 0.803, 5.886, 37.22 Hz; chain 0.8034, 5.8858, 37.222 Hz
     assert np.all(np.abs(measured / estimate - 1.0) < 0.03), (measured, estimate)
     assert np.all(np.abs(measured / exact - 1.0) < 0.005), (measured, exact)
@@ -235,7 +248,7 @@ def test_coast_down_of_a_six_carriage_train_matches_davis_over_equivalent_mass()
 # --------------------------------------------------------------------------- traction start
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _full_demand_start(friction: str, implicit: bool, duration_s: float = 2.0):
     """A 6-carriage TMMMMT start from standstill at full demand, every substep recorded."""
     sim = _train(route=LEVEL_WET if friction == "wet" else LEVEL, rec=H, implicit_creep=implicit)
@@ -359,8 +372,10 @@ def test_wet_start_at_full_demand_creeps_far_more_than_dry_but_still_adheres():
             # why it adheres: the wet curve's peak at this wheel load and speed exceeds the demand
             q_wheel = 0.5 * fz[-1000:].mean()
             s_grid = np.logspace(-4, 0, 300)
-            peak = max(polach_creep_force(s, s * v_end, q_wheel, a_m, b_m, c11, *POLACH_WET.kernel_args())
-                       for s in s_grid) / q_wheel
+            peak = (
+                max(polach_creep_force(s, s * v_end, q_wheel, a_m, b_m, c11, *POLACH_WET.kernel_args()) for s in s_grid)
+                / q_wheel
+            )
             assert 0.2 < peak < POLACH_WET.mu0
             assert f_motor / fz[-1000:].mean() < peak
     assert 4.0 < min(ratios) and max(ratios) < 12.0  # measured 4.6 - 7.7
@@ -373,8 +388,11 @@ def test_wet_start_beyond_adhesion_slips_and_the_creep_force_saturates_at_mu_q()
     friction mu(w) = mu0 ((1 - A) exp(-B w) + A), w = |s| |v_wheelset|, and everything stays
     finite. (With the control on, tests/dynamics/test_slip_control.py.)"""
     base = TrainParams()
-    train = replace(base, traction=TractionEnvelope(max_force_n=200e3, base_speed_mps=base.traction.base_speed_mps),
-                    slip_control=SlipControlParams.off())
+    train = replace(
+        base,
+        traction=TractionEnvelope(max_force_n=200e3, base_speed_mps=base.traction.base_speed_mps),
+        slip_control=SlipControlParams.off(),
+    )
     sim = _train(train, route=LEVEL_WET, rec=H)
     trac, fric, _ = sim.distribute(1e9)
     assert trac.max() == pytest.approx(200e3)
@@ -420,7 +438,7 @@ def _quasi_static_coupler_forces(train: TrainParams, trac: np.ndarray, v: float)
     rr = np.array([_davis_n(c, v, lead=(i == 0)) for i in range(n)])
     t = np.array([trac[i] if train.layout[i] == "M" else 0.0 for i in range(n)])
     a = (t.sum() - rr.sum()) / (n * m_eq)
-    return np.array([np.sum(m_eq * a - t[k + 1:] + rr[k + 1:]) for k in range(n - 1)])
+    return np.array([np.sum(m_eq * a - t[k + 1 :] + rr[k + 1 :]) for k in range(n - 1)])
 
 
 @pytest.mark.parametrize("mode", ["dynamic brake", "traction"])
@@ -580,7 +598,8 @@ def test_integrate_substeps_in_short_calls_equals_one_advance_bit_for_bit():
     fric = np.zeros((1, 12))
     ref = [one.advance(trac, fric, 0.01) for _ in range(3)]
     parts = [many.integrate_substeps(trac, fric, k) for k in [7] * 42 + [6]]  # 300 substeps
-    assert np.array_equal(np.concatenate([r.data for r in ref], axis=2),
-                          np.concatenate([p.data for p in parts], axis=2))
+    assert np.array_equal(
+        np.concatenate([r.data for r in ref], axis=2), np.concatenate([p.data for p in parts], axis=2)
+    )
     assert np.array_equal(np.concatenate([r.time_s for r in ref]), np.concatenate([p.time_s for p in parts]))
     assert np.array_equal(one.state, many.state) and many.time_s == pytest.approx(0.03)

@@ -1,4 +1,5 @@
 """Tests of the Davis running resistance and Roeckl's curving resistance."""
+
 from __future__ import annotations
 
 import math
@@ -84,8 +85,13 @@ def test_defaults_are_the_modified_davis_formula():
 
 @pytest.mark.parametrize(
     "kwargs, field",
-    [(dict(a_n=-1.0), "a_n"), (dict(b_n_per_kmh=-0.1), "b_n_per_kmh"), (dict(c_n_per_kmh2=float("inf")), "c_n_per_kmh2"),
-     (dict(lead_car_c_multiplier=0.5), "lead_car_c_multiplier"), (dict(static_band_mps=1.0), "static_band_mps")],
+    [
+        (dict(a_n=-1.0), "a_n"),
+        (dict(b_n_per_kmh=-0.1), "b_n_per_kmh"),
+        (dict(c_n_per_kmh2=float("inf")), "c_n_per_kmh2"),
+        (dict(lead_car_c_multiplier=0.5), "lead_car_c_multiplier"),
+        (dict(static_band_mps=1.0), "static_band_mps"),
+    ],
 )
 def test_davis_parameter_errors(kwargs, field):
     with pytest.raises(ParameterError, match=rf"DavisParams\.{field} = .* allowed range"):
@@ -111,7 +117,8 @@ def test_roeckl_curvature_form_matches_radius_form():
     for r in (60.0, 120.0, 250.0, 299.0, 300.0, 301.0, 500.0, 1200.0, 5000.0):
         for sign in (1.0, -1.0):  # left- and right-hand curves
             assert roeckl_curving_resistance_n_from_curvature(CAR_MASS_KG, sign / r) == pytest.approx(
-                roeckl_curving_resistance_n(CAR_MASS_KG, sign * r), rel=1e-12)
+                roeckl_curving_resistance_n(CAR_MASS_KG, sign * r), rel=1e-12
+            )
 
 
 def test_roeckl_zero_on_straight_track_and_clamped_in_tight_curves():

@@ -1,6 +1,7 @@
 """Anti-lock brakes and traction control (cars), wheel-slide protection and anti-slip control
 (trains): demands beyond adhesion on wet roads and rails, against the adhesion limits of the
 parameter sets and against the same vehicles without protection."""
+
 import dataclasses
 
 import numpy as np
@@ -40,8 +41,10 @@ def _car_stop(p, brake_torque_nm, v0=25.0):
 def _locked_s(p, ch, dt):
     """Longest time any axle spent locked (rim speed below 5 % of the car's) above 2.5 m/s."""
     v = ch["v_mps"]
-    return max(_longest_run_s((ch[f"omega_{a}_radps"] * p.wheel_radius_m < 0.05 * v) & (v > 2.5), dt)
-               for a in ("front", "rear"))
+    return max(
+        _longest_run_s((ch[f"omega_{a}_radps"] * p.wheel_radius_m < 0.05 * v) & (v > 2.5), dt)
+        for a in ("front", "rear")
+    )
 
 
 def test_wet_road_full_brake_stops_near_the_adhesion_limit_without_locking():
@@ -86,7 +89,10 @@ def test_wet_road_traction_beyond_adhesion_is_held_near_the_limit():
         sim = CarPlatoonDynamics(params, n_cars=1, routes=ROAD)
         sim.reset(x_m=[[50.0]], v_mps=0.0)
         recs = [sim.advance(torque, 0.0, CHUNK_S) for _ in range(60)]  # 3 s
-        return {n: np.concatenate([r.channel(n)[0, 0] for r in recs]) for n in ("slip_front", "tyre_fx_front_n", "ax_mps2", "v_mps")}
+        return {
+            n: np.concatenate([r.channel(n)[0, 0] for r in recs])
+            for n in ("slip_front", "tyre_fx_front_n", "ax_mps2", "v_mps")
+        }
 
     ch = launch(p)
     assert ch["slip_front"].max() < 0.5 and np.abs(ch["slip_front"][-100:]).max() < 0.25
@@ -101,16 +107,19 @@ def test_wet_road_traction_beyond_adhesion_is_held_near_the_limit():
     assert ch["v_mps"][-1] > 1.5 * ch_off["v_mps"][-1]
 
 
-@pytest.mark.parametrize("slip_speed, speed, direction, expected", [
-    (-6.0, 25.0, -1.0, 0.5 - 0.1),  # braking, slip -0.24 beyond -0.20: dump
-    (-3.0, 25.0, -1.0, 0.5),  # slip -0.12, between the thresholds: hold
-    (-1.0, 25.0, -1.0, 0.5 + 0.02),  # slip -0.04: reapply
-    (6.0, 25.0, -1.0, 0.5 + 0.02),  # a wheel faster than the road under a brake demand: not locking
-    (6.0, 25.0, 1.0, 0.5 - 0.1),  # traction, slip +0.24: dump
-    (-0.5, 1.0, -1.0, 0.5 - 0.1),  # below the 2 m/s floor: a fixed 0.4 m/s slip speed
-    (-0.3, 1.0, -1.0, 0.5),
-    (-6.0, 25.0, 0.0, 0.5 + 0.02),  # no demand (or the controller off): back to 1
-])
+@pytest.mark.parametrize(
+    "slip_speed, speed, direction, expected",
+    [
+        (-6.0, 25.0, -1.0, 0.5 - 0.1),  # braking, slip -0.24 beyond -0.20: dump
+        (-3.0, 25.0, -1.0, 0.5),  # slip -0.12, between the thresholds: hold
+        (-1.0, 25.0, -1.0, 0.5 + 0.02),  # slip -0.04: reapply
+        (6.0, 25.0, -1.0, 0.5 + 0.02),  # a wheel faster than the road under a brake demand: not locking
+        (6.0, 25.0, 1.0, 0.5 - 0.1),  # traction, slip +0.24: dump
+        (-0.5, 1.0, -1.0, 0.5 - 0.1),  # below the 2 m/s floor: a fixed 0.4 m/s slip speed
+        (-0.3, 1.0, -1.0, 0.5),
+        (-6.0, 25.0, 0.0, 0.5 + 0.02),  # no demand (or the controller off): back to 1
+    ],
+)
 def test_slip_control_law_dumps_holds_and_reapplies(slip_speed, speed, direction, expected):
     from platoon_env.dynamics.slip_control import slip_control_factor
 
@@ -223,8 +232,12 @@ def test_dry_rail_service_braking_is_unchanged_by_the_protection():
         for _ in range(30):
             trac, fric, _splits = sim.distribute(-0.8 * tp.mass_kg)
             recs.append(sim.advance(trac, fric, 0.1))
-        out.append({n: _train_channels(recs, n) for n in ("v_mps", "wr_fx_1_n", "brake_force_n", "traction_force_n",
-                                                          "slip_control_1", "slip_control_4")})
+        out.append(
+            {
+                n: _train_channels(recs, n)
+                for n in ("v_mps", "wr_fx_1_n", "brake_force_n", "traction_force_n", "slip_control_1", "slip_control_4")
+            }
+        )
     assert np.all(out[0]["slip_control_1"] == 1.0) and np.all(out[0]["slip_control_4"] == 1.0)
     for name in ("v_mps", "wr_fx_1_n", "brake_force_n", "traction_force_n"):
         np.testing.assert_array_equal(out[0][name], out[1][name])

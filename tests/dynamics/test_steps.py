@@ -1,4 +1,5 @@
 """Named integration steps (``platoon_env.dynamics.steps``) and their use in the env configs."""
+
 import numpy as np
 import pytest
 
@@ -47,8 +48,9 @@ def test_env_at_the_training_step_stays_close_to_the_paper_step():
     # the adaptive law (residual mode, action 0) on the same episode at both steps, 3 s
     runs = {}
     for dt in ("paper", "training"):
-        env = car_platoon_v0.parallel_env(dt_s=dt, action_mode="residual", randomize=False, episode_length_s=3.0,
-                                          n_followers=3)
+        env = car_platoon_v0.parallel_env(
+            dt_s=dt, action_mode="residual", randomize=False, episode_length_s=3.0, n_followers=3
+        )
         env.reset(seed=0)
         errs, speeds = [], []
         while env.agents:

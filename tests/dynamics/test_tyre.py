@@ -1,4 +1,5 @@
 """Magic Formula: closed-form peaks, symmetry, MF 5.2 against an independent evaluation."""
+
 import math
 
 import numpy as np
@@ -6,8 +7,14 @@ import pytest
 from scipy.optimize import brentq
 
 from platoon_env._validation import ParameterError
-from platoon_env.dynamics.tyre import (SIMPLE_SURFACE_BCDE, MagicFormulaParams, load_dependence_limit,
-                                       magic_formula_fx_reference, magic_formula_fx_scalar, slip_stiffness_n)
+from platoon_env.dynamics.tyre import (
+    SIMPLE_SURFACE_BCDE,
+    MagicFormulaParams,
+    load_dependence_limit,
+    magic_formula_fx_reference,
+    magic_formula_fx_scalar,
+    slip_stiffness_n,
+)
 
 KAPPA = np.linspace(-1.0, 1.0, 200001)
 
@@ -44,8 +51,9 @@ def test_peak_of_dry_set_solves_the_peak_condition():
         assert magic_formula_fx_scalar(k_peak + dk, 5000.0, p) < d * 5000.0
 
 
-@pytest.mark.parametrize("params", [MagicFormulaParams.simple(s) for s in SIMPLE_SURFACE_BCDE]
-                         + [MagicFormulaParams(phx1=0.0, phx2=0.0)])
+@pytest.mark.parametrize(
+    "params", [MagicFormulaParams.simple(s) for s in SIMPLE_SURFACE_BCDE] + [MagicFormulaParams(phx1=0.0, phx2=0.0)]
+)
 def test_odd_symmetry(params):
     k = np.linspace(0.0, 0.8, 801)
     np.testing.assert_allclose(_fast(-k, 3500.0, params), -_fast(k, 3500.0, params), rtol=0, atol=1e-9)
@@ -78,8 +86,13 @@ def test_fast_kernel_formula_within_1e_minus_6_of_exact_everywhere():
     rng = np.random.default_rng(3)
     # the shipped sets, plus E's drive/brake asymmetry, a vertical shift, and loads past the clamp
     # and sets whose load clamp is tighter than 11 Fz0 (steep stiffness or peak load dependence)
-    sets = [MagicFormulaParams(), MagicFormulaParams(pex4=0.3, pvx1=0.02, pvx2=-0.01, friction_scale=0.6),
-            MagicFormulaParams(pkx3=1.0), MagicFormulaParams(pkx3=-0.8), MagicFormulaParams(pdx2=-0.3)]
+    sets = [
+        MagicFormulaParams(),
+        MagicFormulaParams(pex4=0.3, pvx1=0.02, pvx2=-0.01, friction_scale=0.6),
+        MagicFormulaParams(pkx3=1.0),
+        MagicFormulaParams(pkx3=-0.8),
+        MagicFormulaParams(pdx2=-0.3),
+    ]
     for p in sets + [MagicFormulaParams.simple(s) for s in SIMPLE_SURFACE_BCDE]:
         kappa = np.concatenate([rng.uniform(-1, 1, 3000), rng.normal(0, 0.02, 3000)])
         fz = rng.uniform(50.0, 50000.0, kappa.size)
@@ -101,9 +114,14 @@ def test_no_load_no_force_and_wet_below_dry():
     assert magic_formula_fx_scalar(0.1, 0.0, MagicFormulaParams()) == 0.0
     assert magic_formula_fx_scalar(0.1, -50.0, MagicFormulaParams()) == 0.0
     for k in (0.05, 0.1, 0.3):
-        assert magic_formula_fx_scalar(k, 4000, MagicFormulaParams.mf52("wet")) < magic_formula_fx_scalar(k, 4000, MagicFormulaParams())
+        assert magic_formula_fx_scalar(k, 4000, MagicFormulaParams.mf52("wet")) < magic_formula_fx_scalar(
+            k, 4000, MagicFormulaParams()
+        )
     # friction scaling moves the peak force, not the slip stiffness
-    assert abs(slip_stiffness_n(4000, MagicFormulaParams.mf52("ice")) / slip_stiffness_n(4000, MagicFormulaParams()) - 1) < 1e-12
+    assert (
+        abs(slip_stiffness_n(4000, MagicFormulaParams.mf52("ice")) / slip_stiffness_n(4000, MagicFormulaParams()) - 1)
+        < 1e-12
+    )
 
 
 def test_invalid_coefficients_are_named():

@@ -1,6 +1,7 @@
 """Action modes: residual action 0 is the adaptive law in every env; a residual action adds
 residual_scale_mps2 * action to the law's demand; the batched env equals single envs in residual
 mode; bad values are named."""
+
 import gymnasium as gym
 import numpy as np
 import pytest

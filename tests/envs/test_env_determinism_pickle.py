@@ -1,4 +1,5 @@
 """Seeded determinism, randomisation switches and pickling."""
+
 import pickle
 
 import numpy as np
@@ -57,8 +58,10 @@ def test_randomisation_switches():
 
 
 def test_pickle_round_trip_mid_episode():
-    for mod, kw in ((car_platoon_v0, dict(n_followers=2, episode_length_s=3.0, delay_s=0.05)),
-                    (train_platoon_v0, dict(n_followers=1, episode_length_s=1.0))):
+    for mod, kw in (
+        (car_platoon_v0, dict(n_followers=2, episode_length_s=3.0, delay_s=0.05)),
+        (train_platoon_v0, dict(n_followers=1, episode_length_s=1.0)),
+    ):
         env = mod.parallel_env(**kw)
         env.reset(seed=5)
         for _ in range(3):

@@ -1,4 +1,5 @@
 """Bad actions, bad configuration, collisions and numerical failures."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -35,19 +36,22 @@ def test_out_of_range_actions_are_clipped():
     assert o1["follower_1"][e1.observation_names.index("prev_action")] == 1.0
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    (dict(n_followers=0), "n_followers"),
-    (dict(topology="STAR"), "topology"),
-    (dict(control_period_s=0.10005), "control_period_s"),
-    (dict(spacing_policy="ttc"), "spacing_policy"),
-    (dict(irregularity="Z"), "irregularity"),
-    (dict(friction="ice"), "friction"),
-    (dict(packet_loss=1.0), "packet_loss"),
-    (dict(mass_factor=(1.2, 0.9)), "mass_factor"),
-    (dict(drive_mode="ludicrous"), "drive_mode"),
-    (dict(w_jerk=-1.0), "w_jerk"),
-    (dict(colour="red"), "unknown argument 'colour'"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(n_followers=0), "n_followers"),
+        (dict(topology="STAR"), "topology"),
+        (dict(control_period_s=0.10005), "control_period_s"),
+        (dict(spacing_policy="ttc"), "spacing_policy"),
+        (dict(irregularity="Z"), "irregularity"),
+        (dict(friction="ice"), "friction"),
+        (dict(packet_loss=1.0), "packet_loss"),
+        (dict(mass_factor=(1.2, 0.9)), "mass_factor"),
+        (dict(drive_mode="ludicrous"), "drive_mode"),
+        (dict(w_jerk=-1.0), "w_jerk"),
+        (dict(colour="red"), "unknown argument 'colour'"),
+    ],
+)
 def test_bad_config_names_field_and_allowed(kwargs, field):
     with pytest.raises(ParameterError, match=field) as err:
         car_platoon_v0.parallel_env(**kwargs)
@@ -69,8 +73,7 @@ def test_train_config_choices():
 
 
 def test_collision_terminates_everyone_with_penalty():
-    env = car_platoon_v0.parallel_env(n_followers=2, randomize=False,
-                                      episode_length_s=30.0)
+    env = car_platoon_v0.parallel_env(n_followers=2, randomize=False, episode_length_s=30.0)
     env.reset(seed=0)
     for _ in range(300):
         obs, rew, term, trunc, infos = env.step({"follower_1": np.array([-1.0]), "follower_2": np.array([1.0])})
@@ -89,6 +92,7 @@ def test_collision_terminates_everyone_with_penalty():
 def test_ramming_the_leader_scores_worse_than_doing_nothing():
     """A constant full-traction follower hits the leader within seconds; its return must be below
     that of a follower that never acts (whose spacing cost saturates at the per-step cap)."""
+
     def episode_return(action):
         env = car_platoon_v0.parallel_env(n_followers=1, randomize=False, episode_length_s=30.0)
         env.reset(seed=0)

@@ -1,6 +1,7 @@
 """Parameter-sharing vector envs (one slot per follower) equal the PettingZoo parallel env step for
 step; SB3's VecEnv contract (terminal observations, TimeLimit.truncated, autoreset, VecNormalize);
 the Gymnasium front's SAME_STEP autoreset; the PettingZoo -> SB3 path through SuperSuit."""
+
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
@@ -45,8 +46,9 @@ def test_sb3_follower_vec_env_equals_the_parallel_env_step_for_step(action_mode)
     ends = 0
     for b in range(n_platoons):
         sl = slice(b * n, (b + 1) * n)
-        first, ref = _parallel_rollout(car_platoon_v0.parallel_env, seed + b, actions[:, sl], n,
-                                       action_mode=action_mode, **KW)
+        first, ref = _parallel_rollout(
+            car_platoon_v0.parallel_env, seed + b, actions[:, sl], n, action_mode=action_mode, **KW
+        )
         np.testing.assert_array_equal(obs0[sl], first)
         for (obs, rew, dones, infos), (r_obs, r_rew, r_done, r_trunc, r_last) in zip(steps, ref, strict=True):
             np.testing.assert_array_equal(obs[sl], r_obs)
@@ -145,8 +147,9 @@ def test_gymnasium_follower_vector_env_same_step_autoreset():
         assert infos["spacing_error_m"].shape == (6,)
         if t == 9:
             assert infos["_final_obs"].all()
-            np.testing.assert_array_equal(np.stack(infos["final_obs"]),
-                                          np.stack([i["terminal_observation"] for i in s_infos]))
+            np.testing.assert_array_equal(
+                np.stack(infos["final_obs"]), np.stack([i["terminal_observation"] for i in s_infos])
+            )
         else:
             assert "final_obs" not in infos
 

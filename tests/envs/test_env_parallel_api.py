@@ -1,12 +1,12 @@
 """PettingZoo API and seed tests on both parallel envs; the AEC conversion; spaces and state."""
+
 import numpy as np
 import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 from platoon_env import car_platoon_v0, train_platoon_v0
 
-MODULES = {"car": (car_platoon_v0, dict(episode_length_s=3.0)),
-           "train": (train_platoon_v0, dict(episode_length_s=2.0))}
+MODULES = {"car": (car_platoon_v0, dict(episode_length_s=3.0)), "train": (train_platoon_v0, dict(episode_length_s=2.0))}
 
 
 @pytest.mark.parametrize("kind", list(MODULES))
@@ -48,8 +48,17 @@ def test_topology_masks():
     obs, _ = env.reset(seed=0)
     col = {k: i for i, k in enumerate(env.observation_names)}
     assert env.core.slot_offsets == (-1, 1)
-    m = np.array([[obs[a][col["leader_mask"]], obs[a][col["rank-1_mask"]], obs[a][col["rank+1_mask"]],
-                   obs[a][col["preview_mask"]]] for a in env.agents])
+    m = np.array(
+        [
+            [
+                obs[a][col["leader_mask"]],
+                obs[a][col["rank-1_mask"]],
+                obs[a][col["rank+1_mask"]],
+                obs[a][col["preview_mask"]],
+            ]
+            for a in env.agents
+        ]
+    )
     # BD: follower_1 pinned (its predecessor is the leader, in the leader slot); the last has nobody behind
     np.testing.assert_array_equal(m, [[1, 0, 1, 1], [0, 1, 1, 0], [0, 1, 1, 0], [0, 1, 0, 0]])
     assert all(obs[a][col["leader_position_error"]] == 0.0 for a in env.agents[1:])

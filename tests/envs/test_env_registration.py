@@ -1,4 +1,5 @@
 """Gymnasium registration; the Gymnasium and Stable-Baselines3 env checkers on every registered id."""
+
 import subprocess
 import sys
 import warnings
@@ -18,14 +19,20 @@ def test_ids_registered_with_vector_entry_points():
         spec = gym.spec(env_id)
         assert spec.entry_point.startswith("platoon_env.envs.gym_envs:")
         assert spec.vector_entry_point.startswith("platoon_env.envs.vector:")
-    assert set(IDS) >= {"platoon_env/CarPlatoon-v0", "platoon_env/TrainPlatoon-v0",
-                        "platoon_env/CarPlatoonSingleFollower-v0", "platoon_env/TrainPlatoonSingleFollower-v0"}
+    assert set(IDS) >= {
+        "platoon_env/CarPlatoon-v0",
+        "platoon_env/TrainPlatoon-v0",
+        "platoon_env/CarPlatoonSingleFollower-v0",
+        "platoon_env/TrainPlatoonSingleFollower-v0",
+    }
 
 
 def test_import_is_light_and_registration_idempotent():
-    code = ("import sys, importlib, platoon_env; importlib.reload(platoon_env); import gymnasium as gym; "
-            "assert 'platoon_env/CarPlatoon-v0' in gym.registry; "
-            "print('numba' in sys.modules, 'platoon_env.dynamics' in sys.modules)")
+    code = (
+        "import sys, importlib, platoon_env; importlib.reload(platoon_env); import gymnasium as gym; "
+        "assert 'platoon_env/CarPlatoon-v0' in gym.registry; "
+        "print('numba' in sys.modules, 'platoon_env.dynamics' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "already registered" not in out.stderr.lower() and "overriding" not in out.stderr.lower()

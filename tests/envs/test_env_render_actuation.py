@@ -1,4 +1,5 @@
 """Rendering (rgb_array) and the actuation chain (action scaling, jerk limit)."""
+
 import gymnasium as gym
 import numpy as np
 
@@ -45,11 +46,16 @@ def test_vectorised_car_actuation_equals_scalar():
     rng = np.random.default_rng(1)
     force = rng.uniform(-25e3, 9e3, 200)
     speed = rng.uniform(-1.0, 40.0, 200)
-    got = car_actuation_batch(force, speed, wheel_radius_m=p.wheel_radius_m, max_drive_force_n=p.max_drive_force_n,
-                              max_drive_power_w=p.max_drive_power_w,
-                              max_friction_brake_force_n=p.max_friction_brake_force_n,
-                              max_regen_brake_force_n=p.max_regen_brake_force_n,
-                              max_regen_brake_power_w=p.max_regen_brake_power_w)
+    got = car_actuation_batch(
+        force,
+        speed,
+        wheel_radius_m=p.wheel_radius_m,
+        max_drive_force_n=p.max_drive_force_n,
+        max_drive_power_w=p.max_drive_power_w,
+        max_friction_brake_force_n=p.max_friction_brake_force_n,
+        max_regen_brake_force_n=p.max_regen_brake_force_n,
+        max_regen_brake_power_w=p.max_regen_brake_power_w,
+    )
     for k in range(force.size):
         a = car_actuation(p, float(force[k]), float(speed[k]))
         want = (a.drive_torque_nm, a.brake_torque_nm, a.traction_n, a.regen_brake_n, a.friction_brake_n)

@@ -4,6 +4,7 @@ The 10 ms per frame target is measured by ``bench/bench_render.py``; here the bo
 (50 ms of CPU time) so that a loaded CI machine does not fail it, yet a full redraw per frame
 (about 250 ms of CPU) would.
 """
+
 import time
 
 import numpy as np

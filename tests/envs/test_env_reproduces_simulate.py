@@ -5,6 +5,7 @@ seed, start from standstill at the nominal spacing, PF topology, no randomisatio
 0.1 s in both, no jerk limit or actuator lag on the followers' demands (the default of both), and
 the same with a lag (and the jerk limit).
 """
+
 import numpy as np
 import pytest
 
@@ -36,27 +37,47 @@ def _driver_errors(records_summary_fn, n_followers, duration_s, out_dir):
     return errs[:, 9::10]
 
 
-@pytest.mark.parametrize("kind, lag_s, jerk_limit", [("car", 0.0, False), ("train", 0.0, False),
-                                                     ("car", 0.3, False), ("train", 0.7, True)])
+@pytest.mark.parametrize(
+    "kind, lag_s, jerk_limit", [("car", 0.0, False), ("train", 0.0, False), ("car", 0.3, False), ("train", 0.7, True)]
+)
 def test_adaptive_policy_reproduces_simulation_driver(kind, lag_s, jerk_limit, tmp_path):
     # with an actuator lag and the jerk limit too: one actuation function serves both
     act = dict(actuator_lag_s=lag_s, jerk_limit=jerk_limit)
     if kind == "car":
         n, duration = 5, 20.0
-        env = car_platoon_v0.parallel_env(n_followers=n, topology="PF", randomize=False,
-                                          episode_length_s=duration, control_period_s=0.1, **act)
+        env = car_platoon_v0.parallel_env(
+            n_followers=n, topology="PF", randomize=False, episode_length_s=duration, control_period_s=0.1, **act
+        )
 
         def run(out):
-            return simulate_car_platoon(out, n_cars=n + 1, topology="PF", controller="adaptive",
-                                        duration_s=duration, control_period_s=0.1, progress=False, **act)
+            return simulate_car_platoon(
+                out,
+                n_cars=n + 1,
+                topology="PF",
+                controller="adaptive",
+                duration_s=duration,
+                control_period_s=0.1,
+                progress=False,
+                **act,
+            )
     else:
         n, duration = 2, 10.0
-        env = train_platoon_v0.parallel_env(n_followers=n, topology="PF", randomize=False,
-                                            episode_length_s=duration, control_period_s=0.1, **act)
+        env = train_platoon_v0.parallel_env(
+            n_followers=n, topology="PF", randomize=False, episode_length_s=duration, control_period_s=0.1, **act
+        )
 
         def run(out):
-            return simulate_train_platoon(out, n_trains=n + 1, topology="PF", controller="adaptive",
-                                          duration_s=duration, control_period_s=0.1, progress=False, **act)
+            return simulate_train_platoon(
+                out,
+                n_trains=n + 1,
+                topology="PF",
+                controller="adaptive",
+                duration_s=duration,
+                control_period_s=0.1,
+                progress=False,
+                **act,
+            )
+
     got = _env_errors(env)
     want = _driver_errors(run, n, duration, tmp_path)
     assert got.shape == want.shape

@@ -1,4 +1,5 @@
 """Seeded ablations, policy random streams, the single-follower infos, baseline_action, config bounds."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -18,11 +19,17 @@ def _setup(**kw):
     return dict(env.core.episode[0])
 
 
-@pytest.mark.parametrize("switch", ["randomize_start", "randomize_friction", "randomize_mass", "randomize_speed_profile"])
+@pytest.mark.parametrize(
+    "switch", ["randomize_start", "randomize_friction", "randomize_mass", "randomize_speed_profile"]
+)
 def test_turning_one_randomisation_off_leaves_the_other_draws_of_a_seed_alone(switch):
     on, off = _setup(), _setup(**{switch: False})
-    changed = {"randomize_start": {"start_m"}, "randomize_friction": {"friction"}, "randomize_mass": {"mass_factor"},
-               "randomize_speed_profile": {"leader_drive_mode", "speed_limit_scale", "initial_speed_mps"}}[switch]
+    changed = {
+        "randomize_start": {"start_m"},
+        "randomize_friction": {"friction"},
+        "randomize_mass": {"mass_factor"},
+        "randomize_speed_profile": {"leader_drive_mode", "speed_limit_scale", "initial_speed_mps"},
+    }[switch]
     for key in set(on) - changed - {"initial_speed_mps"}:  # the initial speed depends on where the start is
         assert on[key] == off[key], key
 
@@ -73,7 +80,9 @@ def test_baseline_action_does_not_advance_the_law_twice():
 
 
 def test_desired_spacing_must_clear_the_safety_gap():
-    with pytest.raises(ParameterError, match=r"CarPlatoonConfig\.spacing_m = 7 m is outside the allowed range \[7\.9, inf\) m"):
+    with pytest.raises(
+        ParameterError, match=r"CarPlatoonConfig\.spacing_m = 7 m is outside the allowed range \[7\.9, inf\) m"
+    ):
         CarPlatoonConfig(spacing_m=7.0)
     with pytest.raises(ParameterError, match=r"standstill_m"):
         CarPlatoonConfig(standstill_m=6.0)

@@ -1,5 +1,6 @@
 """Speed supervision, the overspeed reward term, the leader's emergency brake and route
 feasibility in the environments."""
+
 import numpy as np
 import pytest
 
@@ -15,8 +16,14 @@ FLAT_ROAD = Route.uniform(3000.0, 5.0, name="flat 18 km/h", kind="road")
 
 def _full_throttle(supervision: bool):
     """One follower that asks for full acceleration every step, behind a leader at its limit."""
-    env = car_platoon_v0.parallel_env(n_followers=1, route=FLAT_ROAD, randomize=False, irregularity=None,
-                                      episode_length_s=40.0, speed_supervision=supervision)
+    env = car_platoon_v0.parallel_env(
+        n_followers=1,
+        route=FLAT_ROAD,
+        randomize=False,
+        irregularity=None,
+        episode_length_s=40.0,
+        speed_supervision=supervision,
+    )
     env.reset(seed=0)
     over, col = [], False
     while env.agents and not col:
@@ -39,8 +46,15 @@ def test_supervision_keeps_a_full_throttle_follower_within_its_limit():
 @pytest.mark.parametrize("kind", ["car", "train"])
 def test_leader_emergency_brake_in_the_env(kind):
     mod = car_platoon_v0 if kind == "car" else train_platoon_v0
-    env = mod.parallel_env(n_followers=2, randomize=False, irregularity=None, episode_length_s=40.0,
-                           leader_emergency_brake_s=20.0, randomize_start=False, observe_emergency=True)
+    env = mod.parallel_env(
+        n_followers=2,
+        randomize=False,
+        irregularity=None,
+        episode_length_s=40.0,
+        leader_emergency_brake_s=20.0,
+        randomize_start=False,
+        observe_emergency=True,
+    )
     policy = AdaptiveLawPolicy(env)
     obs, _ = env.reset(seed=0)
     policy.reset(0)
@@ -70,8 +84,9 @@ def test_emergency_observation_is_optional_and_last():
 
 
 def test_emergency_action_minus_one_is_the_full_brake():
-    env = car_platoon_v0.parallel_env(n_followers=1, randomize=False, episode_length_s=10.0,
-                                      leader_emergency_brake_s=0.0)
+    env = car_platoon_v0.parallel_env(
+        n_followers=1, randomize=False, episode_length_s=10.0, leader_emergency_brake_s=0.0
+    )
     env.reset(seed=0)
     _, _, _, _, infos = env.step({"follower_1": np.array([-1.0], dtype=np.float32)})
     # the command is the full brake, capped by the car's 20 kN brake: far beyond 3 m/s^2
@@ -80,9 +95,17 @@ def test_emergency_action_minus_one_is_the_full_brake():
 
 
 def test_env_refuses_infeasible_route_and_bad_emergency_time():
-    steep = Route(name="wall", distance_m=[0.0, 500.0, 1000.0, 4000.0], elevation_m=[0.0, 0.0, 300.0, 300.0],
-                  speed_limit_start_m=[0.0], speed_limit_mps=[20.0], kind="road")
-    with pytest.raises(ParameterError, match=r"CarPlatoonConfig.route: route 'wall' is infeasible: grade \d+\.\d\d % at station"):
+    steep = Route(
+        name="wall",
+        distance_m=[0.0, 500.0, 1000.0, 4000.0],
+        elevation_m=[0.0, 0.0, 300.0, 300.0],
+        speed_limit_start_m=[0.0],
+        speed_limit_mps=[20.0],
+        kind="road",
+    )
+    with pytest.raises(
+        ParameterError, match=r"CarPlatoonConfig.route: route 'wall' is infeasible: grade \d+\.\d\d % at station"
+    ):
         car_platoon_v0.parallel_env(route=steep)
     with pytest.raises(ParameterError, match="leader_emergency_brake_s"):
         car_platoon_v0.parallel_env(episode_length_s=10.0, leader_emergency_brake_s=11.0)

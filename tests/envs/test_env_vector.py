@@ -1,4 +1,5 @@
 """The batched vector env equals B single envs; make_vec in every mode."""
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -31,8 +32,9 @@ def _singles_next_step(env_id, n_envs, seed, actions, **kw):
     return np.array(out), np.array(rews), np.array(terms), np.array(truncs)
 
 
-@pytest.mark.parametrize("env_id", ["platoon_env/CarPlatoon-v0", "platoon_env/CarPlatoonSingleFollower-v0",
-                                    "platoon_env/TrainPlatoon-v0"])
+@pytest.mark.parametrize(
+    "env_id", ["platoon_env/CarPlatoon-v0", "platoon_env/CarPlatoonSingleFollower-v0", "platoon_env/TrainPlatoon-v0"]
+)
 def test_vector_env_equals_single_envs(env_id):
     n_envs, seed, n_steps = 3, 21, 14 if "Train" not in env_id else 12
     vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **KW)

@@ -1,4 +1,5 @@
 """HDF5 run records: round trip, units from names, clear errors."""
+
 import h5py
 import numpy as np
 import pytest

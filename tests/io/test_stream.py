@@ -1,4 +1,5 @@
 """The record stream: appended blocks read back whole, at every flush, with the failure record."""
+
 import numpy as np
 import pytest
 
@@ -19,7 +20,7 @@ def test_stream_reads_back_every_appended_block_in_order(tmp_path):
         stream.append(t, d)
         # flushed after every append: the file on disk holds everything so far
         time_s, ch, meta, failure = read_record_stream(path)
-        n = sum(b[0].size for b in blocks[:i + 1])
+        n = sum(b[0].size for b in blocks[: i + 1])
         assert time_s.size == n and ch["x_m"].shape == (2, 3, n)
     expected = np.concatenate([d for _, d in blocks], axis=2)
     assert np.array_equal(ch["x_m"], expected[..., 0]) and np.array_equal(ch["v_mps"], expected[..., 1])

@@ -4,6 +4,7 @@ Independent checks: the printed table of ISO 2631-1:1997 (Table 3), scipy.signal
 weighting polynomials built here from the Annex A formulas, a time-domain scipy filter, and
 hand arithmetic.
 """
+
 import math
 
 import numpy as np
@@ -21,12 +22,81 @@ from platoon_env.metrics import (
 
 # ISO 2631-1:1997 Table 3, weighting factors x 1000 at the nominal one-third-octave
 # frequencies (Hz).
-TABLE3_FREQ_HZ = [0.5, 0.63, 0.8, 1.0, 1.25, 1.6, 2.0, 2.5, 3.15, 4.0, 5.0, 6.3, 8.0, 10.0, 12.5, 16.0, 20.0,
-                  25.0, 31.5, 40.0, 50.0, 63.0, 80.0]
-TABLE3_WK_X1000 = [418, 459, 477, 482, 484, 494, 531, 631, 804, 967, 1039, 1054, 1036, 988, 902, 768, 636,
-                   513, 405, 314, 246, 186, 132]
-TABLE3_WD_X1000 = [853, 944, 992, 1011, 1008, 968, 890, 776, 642, 512, 409, 323, 253, 212, 161, 125, 100,
-                   80.0, 63.2, 49.4, 38.8, 29.5, 21.1]
+TABLE3_FREQ_HZ = [
+    0.5,
+    0.63,
+    0.8,
+    1.0,
+    1.25,
+    1.6,
+    2.0,
+    2.5,
+    3.15,
+    4.0,
+    5.0,
+    6.3,
+    8.0,
+    10.0,
+    12.5,
+    16.0,
+    20.0,
+    25.0,
+    31.5,
+    40.0,
+    50.0,
+    63.0,
+    80.0,
+]
+TABLE3_WK_X1000 = [
+    418,
+    459,
+    477,
+    482,
+    484,
+    494,
+    531,
+    631,
+    804,
+    967,
+    1039,
+    1054,
+    1036,
+    988,
+    902,
+    768,
+    636,
+    513,
+    405,
+    314,
+    246,
+    186,
+    132,
+]
+TABLE3_WD_X1000 = [
+    853,
+    944,
+    992,
+    1011,
+    1008,
+    968,
+    890,
+    776,
+    642,
+    512,
+    409,
+    323,
+    253,
+    212,
+    161,
+    125,
+    100,
+    80.0,
+    63.2,
+    49.4,
+    38.8,
+    29.5,
+    21.1,
+]
 
 
 def test_wk_matches_iso_table3():
@@ -63,8 +133,9 @@ def _annex_a_polynomials(weighting):
     # low-pass    w2^2 / (s^2 + sqrt2 w2 s + w2^2)
     # transition  (1 + s/w3) / (1 + s/(Q4 w4) + s^2/w4^2) = (w4^2/w3)(s + w3) / (s^2 + w4/Q4 s + w4^2)
     num = np.polymul([1.0, 0.0, 0.0], np.array([1.0, w3]) * w2**2 * w4**2 / w3)
-    den = np.polymul(np.polymul([1.0, math.sqrt(2) * w1, w1**2], [1.0, math.sqrt(2) * w2, w2**2]),
-                     [1.0, w4 / q4, w4**2])
+    den = np.polymul(
+        np.polymul([1.0, math.sqrt(2) * w1, w1**2], [1.0, math.sqrt(2) * w2, w2**2]), [1.0, w4 / q4, w4**2]
+    )
     if f5 is not None:
         w5, w6 = 2 * math.pi * f5, 2 * math.pi * f6
         # step (1 + s/(Q5 w5) + s^2/w5^2) / (1 + s/(Q6 w6) + s^2/w6^2) * (w5/w6)^2, coefficients as written
@@ -152,8 +223,8 @@ def test_sperling_index_of_1hz_sine_by_hand():
     t = np.arange(0, 60.0, 1 / fs)
     a = amplitude * np.sin(2 * np.pi * 1.0 * t)
     b1 = 0.588 * math.sqrt(1.9735 / 2.85100373)  # B(1 Hz) = 0.489212
-    a_w = amplitude / math.sqrt(2) * b1            # 0.345925 m/s^2 (weighted RMS)
-    wz = 4.42 * a_w**0.3                           # 4.42 * 0.727268 = 3.21453
+    a_w = amplitude / math.sqrt(2) * b1  # 0.345925 m/s^2 (weighted RMS)
+    wz = 4.42 * a_w**0.3  # 4.42 * 0.727268 = 3.21453
     assert wz == pytest.approx(3.21453, abs=1e-5)
     assert sperling_index(a, fs) == pytest.approx(wz, rel=1e-4)
     # Sperling's original single-tone form, peak amplitude in cm/s^2: (a_peak B)^0.3
@@ -169,12 +240,12 @@ def test_sperling_index_of_1hz_sine_by_hand():
         (0.0, "not uncomfortable", "not uncomfortable"),
         (0.3, "not uncomfortable", "not uncomfortable"),
         (0.315, "a little uncomfortable", "a little uncomfortable"),
-        (0.55, "fairly uncomfortable", "a little uncomfortable"),   # in 0.315-0.63 and 0.5-1
+        (0.55, "fairly uncomfortable", "a little uncomfortable"),  # in 0.315-0.63 and 0.5-1
         (0.7, "fairly uncomfortable", "fairly uncomfortable"),
-        (0.9, "uncomfortable", "fairly uncomfortable"),             # in 0.5-1 and 0.8-1.6
-        (1.3, "very uncomfortable", "uncomfortable"),               # in 0.8-1.6 and 1.25-2.5
+        (0.9, "uncomfortable", "fairly uncomfortable"),  # in 0.5-1 and 0.8-1.6
+        (1.3, "very uncomfortable", "uncomfortable"),  # in 0.8-1.6 and 1.25-2.5
         (1.8, "very uncomfortable", "very uncomfortable"),
-        (2.0, "extremely uncomfortable", "very uncomfortable"),     # in 1.25-2.5 and > 2
+        (2.0, "extremely uncomfortable", "very uncomfortable"),  # in 1.25-2.5 and > 2
         (3.0, "extremely uncomfortable", "extremely uncomfortable"),
     ],
 )

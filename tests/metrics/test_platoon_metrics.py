@@ -1,4 +1,5 @@
 """Platoon metrics against hand-computed cases (the arithmetic is written out)."""
+
 import math
 
 import numpy as np
@@ -17,8 +18,7 @@ from platoon_env.metrics import (
     traction_and_regenerated_energy,
 )
 
-ERR = np.array([[1.0, -2.0, 0.5],
-                [0.1, 0.2, -0.3]])
+ERR = np.array([[1.0, -2.0, 0.5], [0.1, 0.2, -0.3]])
 
 
 def test_spacing_error_stats_by_hand():

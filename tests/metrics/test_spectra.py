@@ -1,4 +1,5 @@
 """Welch PSD and mean square amplitude spectrum against scipy.signal; spectral peaks."""
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -24,8 +25,15 @@ def test_psd_welch_equals_scipy(segment_s, overlap, window):
     _, x = _noisy_record()
     f, pxx = psd_welch(x, FS, segment_s=segment_s, overlap=overlap, window=window)
     nperseg = int(round(segment_s * FS))
-    f_ref, p_ref = signal.welch(x, FS, window=window, nperseg=nperseg, noverlap=int(np.floor(overlap * nperseg)),
-                                detrend="constant", scaling="density")
+    f_ref, p_ref = signal.welch(
+        x,
+        FS,
+        window=window,
+        nperseg=nperseg,
+        noverlap=int(np.floor(overlap * nperseg)),
+        detrend="constant",
+        scaling="density",
+    )
     np.testing.assert_allclose(f, f_ref, rtol=1e-12)
     np.testing.assert_allclose(pxx, p_ref, rtol=1e-10, atol=1e-10 * p_ref.max())
 

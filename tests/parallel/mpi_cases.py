@@ -7,6 +7,7 @@ car batch), ``raise`` and ``die`` (rank 1 raises / exits on its 30th control ste
 case and a two-platoon batch, serial against parallel) and ``split_raise`` (rank 1's block of
 a split train raises in its 6th control step).
 """
+
 from __future__ import annotations
 
 import json
@@ -64,8 +65,13 @@ def equivalence(out: Path) -> dict:
         same &= bool(np.array_equal(r1.data, r2.data) and np.array_equal(r1.time_s, r2.time_s))
         same &= bool(np.array_equal(serial.centre_of_mass_speed_mps(), proxy.centre_of_mass_speed_mps()))
         same &= bool(np.array_equal(serial.status, proxy.status))
-    result["batch"] = {"identical": same, "time_s": proxy.time_s, "assignment": proxy.assignment,
-                       "steps": proxy.timings["steps"], "exchange_s": proxy.measure_exchange(repeats=20)}
+    result["batch"] = {
+        "identical": same,
+        "time_s": proxy.time_s,
+        "assignment": proxy.assignment,
+        "steps": proxy.timings["steps"],
+        "exchange_s": proxy.measure_exchange(repeats=20),
+    }
     mpi.shutdown()  # releases the workers and drops the record streams the drivers' records replace
     result["streams_left"] = sorted(str(p.relative_to(out)) for p in out.rglob("records.partial.h5"))
     return result
@@ -99,9 +105,15 @@ def fault(out: Path) -> dict:
     else:
         message = None
     time_s, channels, metadata, failure = read_record_stream(out / "run" / "records.partial.h5")
-    return {"message": message, "n_samples": int(time_s.size), "last_time_s": float(time_s[-1]),
-            "x_m_shape": list(channels["x_m"].shape), "finite": bool(np.isfinite(channels["x_m"]).all()),
-            "assignment": metadata["assignment"], "failure": failure}
+    return {
+        "message": message,
+        "n_samples": int(time_s.size),
+        "last_time_s": float(time_s[-1]),
+        "x_m_shape": list(channels["x_m"].shape),
+        "finite": bool(np.isfinite(channels["x_m"]).all()),
+        "assignment": metadata["assignment"],
+        "failure": failure,
+    }
 
 
 def split(out: Path) -> dict:
@@ -117,8 +129,11 @@ def split(out: Path) -> dict:
         d = out / f"train_{'split' if parallel else 'serial'}"
         summary = simulate_train_platoon(d, duration_s=0.3, progress=False, parallel=parallel)
         groups.append(read_run_hdf5(d / "records.h5")[1])
-    result["train"] = {**_compare(*groups), "numerical_failure": summary["numerical_failure"],
-                       "assignment": mpi.active_dynamics().assignment}
+    result["train"] = {
+        **_compare(*groups),
+        "numerical_failure": summary["numerical_failure"],
+        "assignment": mpi.active_dynamics().assignment,
+    }
     # two platoons of 3 x 6 carriages under varying traction and brakes, exchanging every 3 substeps
     kw = dict(n_trains=3, n_platoons=2, irregularity_seeds=5)
     serial = TrainPlatoonDynamics(**kw)
@@ -135,10 +150,15 @@ def split(out: Path) -> dict:
         same &= bool(np.array_equal(r1.data, r2.data) and np.array_equal(r1.time_s, r2.time_s))
         same &= bool(np.array_equal(serial.state, proxy.state) and np.array_equal(serial.status, proxy.status))
     layout = proxy.layout
-    result["batch"] = {"identical": same, "time_s": proxy.time_s, "every": layout.every, "cuts": layout.n_cuts,
-                       "extended": [list(e) for e in layout.extended],
-                       "cut_exchange_s": {str(r): t for r, t in proxy.measure_cut_exchange(20).items()},
-                       "exchanges": proxy.timings["master_exchanges"]}
+    result["batch"] = {
+        "identical": same,
+        "time_s": proxy.time_s,
+        "every": layout.every,
+        "cuts": layout.n_cuts,
+        "extended": [list(e) for e in layout.extended],
+        "cut_exchange_s": {str(r): t for r, t in proxy.measure_cut_exchange(20).items()},
+        "exchanges": proxy.timings["master_exchanges"],
+    }
     mpi.shutdown()
     return result
 
@@ -172,8 +192,13 @@ def split_fault(out: Path) -> dict:
     else:
         message = None
     time_s, channels, metadata, failure = read_record_stream(out / "run" / "records.partial.h5")
-    return {"message": message, "n_samples": int(time_s.size), "x_m_shape": list(channels["x_m"].shape),
-            "finite": bool(np.isfinite(channels["x_m"]).all()), "assignment": metadata["assignment"]}
+    return {
+        "message": message,
+        "n_samples": int(time_s.size),
+        "x_m_shape": list(channels["x_m"].shape),
+        "finite": bool(np.isfinite(channels["x_m"]).all()),
+        "assignment": metadata["assignment"],
+    }
 
 
 def main() -> int:

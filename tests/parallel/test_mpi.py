@@ -4,6 +4,7 @@ Each test launches ``mpiexec -n K python mpi_cases.py CASE DIR`` (or the ``plato
 in a subprocess and checks what rank 0 wrote. They need mpi4py and the MPICH wheel (the
 ``[mpi]`` extra); without them they skip. CI runs them in a virtual environment with the extra.
 """
+
 from __future__ import annotations
 
 import json
@@ -40,8 +41,7 @@ def _mpiexec() -> str:
 
 
 def _run(args, *, env=None, timeout=300) -> subprocess.CompletedProcess:
-    return subprocess.run(args, capture_output=True, text=True, timeout=timeout,
-                          env={**os.environ, **(env or {})})
+    return subprocess.run(args, capture_output=True, text=True, timeout=timeout, env={**os.environ, **(env or {})})
 
 
 def _case(tmp_path, case, n=2, launcher=(), env=None) -> tuple[subprocess.CompletedProcess, dict | None]:
@@ -69,8 +69,11 @@ def test_parallel_runs_equal_single_process_runs_bit_for_bit(tmp_path, n):
     assert result["streams_left"] == []
 
 
-@pytest.mark.parametrize("case, who", [("raise", "MPI rank 1 (cars 3-5)"), ("raise0", "MPI rank 0 (cars 0-2)")],
-                         ids=["worker", "master's block"])
+@pytest.mark.parametrize(
+    "case, who",
+    [("raise", "MPI rank 1 (cars 3-5)"), ("raise0", "MPI rank 0 (cars 0-2)")],
+    ids=["worker", "master's block"],
+)
 def test_worker_that_raises_ends_the_run_naming_its_vehicles(tmp_path, case, who):
     proc, result = _case(tmp_path, case)
     assert proc.returncode == 0, proc.stderr
@@ -100,11 +103,11 @@ def test_worker_that_dies_leaves_the_streamed_records_readable(tmp_path):
 def test_dead_worker_is_named_by_the_master_when_the_job_survives_it(tmp_path):
     # with -disable-auto-cleanup MPICH leaves the master alive: it waits for the reply, names
     # the silent rank's vehicles, writes the stream and aborts the job
-    proc, result = _case(tmp_path, "die", launcher=("-disable-auto-cleanup",),
-                         env={"PLATOON_MPI_REPLY_TIMEOUT_S": "3"})
+    proc, result = _case(tmp_path, "die", launcher=("-disable-auto-cleanup",), env={"PLATOON_MPI_REPLY_TIMEOUT_S": "3"})
     assert proc.returncode != 0
-    assert result["message"].startswith("MPI rank 1 (cars 3-5) gave no reply within 3 s in the control step "
-                                        "to t = 0.30 s")
+    assert result["message"].startswith(
+        "MPI rank 1 (cars 3-5) gave no reply within 3 s in the control step to t = 0.30 s"
+    )
     assert result["n_samples"] == 29 and "gave no reply" in result["failure"]["message"]
 
 
@@ -115,13 +118,28 @@ def test_cli_train_run_on_four_ranks_equals_the_one_process_run(tmp_path):
     # 3 trains on 4 ranks on this 2-core machine: oversubscribed, and rank 3 idle
     out = tmp_path / "mpi"
     common = ["--duration", "1", "--no-figures", "--no-compare", "--quiet"]
-    proc = _run([_mpiexec(), "-n", "4", str(BIN / "platoon"), "simulate", "train", "--parallel", "mpi",
-                 "--out", str(out), *common])
+    proc = _run(
+        [
+            _mpiexec(),
+            "-n",
+            "4",
+            str(BIN / "platoon"),
+            "simulate",
+            "train",
+            "--parallel",
+            "mpi",
+            "--out",
+            str(out),
+            *common,
+        ]
+    )
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)  # only the master prints
     assert summary == json.loads((out / "summary.json").read_text()) and not summary["numerical_failure"]
-    assert ("rank 0: train 0 (carriages 0-5); rank 1: train 1 (carriages 6-11); "
-            "rank 2: train 2 (carriages 12-17); rank 3: no vehicles") in proc.stderr
+    assert (
+        "rank 0: train 0 (carriages 0-5); rank 1: train 1 (carriages 6-11); "
+        "rank 2: train 2 (carriages 12-17); rank 3: no vehicles"
+    ) in proc.stderr
     assert not (out / "records.partial.h5").exists()
     assert main(["simulate", "train", "--out", str(tmp_path / "serial"), *common]) == 0
     time_mpi, groups_mpi, _ = read_run_hdf5(out / "records.h5")
@@ -141,8 +159,9 @@ def test_readme_mpi_example_runs_under_mpiexec(tmp_path):
     assert len(blocks) == 1 and "mpi.serve()" in blocks[0]
     script = tmp_path / "example.py"
     script.write_text(blocks[0])
-    proc = subprocess.run([_mpiexec(), "-n", "2", sys.executable, str(script)], capture_output=True, text=True,
-                          timeout=300, cwd=tmp_path)
+    proc = subprocess.run(
+        [_mpiexec(), "-n", "2", sys.executable, str(script)], capture_output=True, text=True, timeout=300, cwd=tmp_path
+    )
     assert proc.returncode == 0, proc.stderr
     errors = json.loads(proc.stdout.replace("'", '"'))  # rank 0's print of the two followers' errors
     assert len(errors) == 2 and all(0.0 <= e < 0.1 for e in errors)
@@ -151,8 +170,24 @@ def test_readme_mpi_example_runs_under_mpiexec(tmp_path):
 
 def test_an_error_on_rank_0_before_any_dynamics_releases_the_workers(tmp_path):
     # the route fails to load on rank 0 before a proxy exists: the job must end, not wait for ever
-    proc = _run([_mpiexec(), "-n", "2", str(BIN / "platoon"), "simulate", "train", "--parallel", "mpi", "--quiet",
-                 "--out", str(tmp_path), "--route", str(tmp_path / "missing.json")], timeout=120)
+    proc = _run(
+        [
+            _mpiexec(),
+            "-n",
+            "2",
+            str(BIN / "platoon"),
+            "simulate",
+            "train",
+            "--parallel",
+            "mpi",
+            "--quiet",
+            "--out",
+            str(tmp_path),
+            "--route",
+            str(tmp_path / "missing.json"),
+        ],
+        timeout=120,
+    )
     # the CLI reports the bad input in one line with exit status 2 (the workers exit 0)
     assert proc.returncode == 2
     assert "platoon: error: [Errno 2] route file not found" in proc.stderr and "missing.json" in proc.stderr
@@ -200,8 +235,25 @@ def test_cli_split_train_on_two_ranks_equals_the_one_process_run(tmp_path):
 
     common = ["--duration", "0.2", "--no-figures", "--no-compare", "--quiet"]
     out = tmp_path / "mpi"
-    proc = _run([_mpiexec(), "-n", "2", str(BIN / "platoon"), "simulate", "train", "--parallel", "mpi",
-                 "--mpi-grouping", "carriages", "--mpi-exchange-every", "5", "--out", str(out), *common])
+    proc = _run(
+        [
+            _mpiexec(),
+            "-n",
+            "2",
+            str(BIN / "platoon"),
+            "simulate",
+            "train",
+            "--parallel",
+            "mpi",
+            "--mpi-grouping",
+            "carriages",
+            "--mpi-exchange-every",
+            "5",
+            "--out",
+            str(out),
+            *common,
+        ]
+    )
     assert proc.returncode == 0, proc.stderr
     assert "rank 0: carriages 0-8 (trains 0-1); rank 1: carriages 9-17 (trains 1-2)" in proc.stderr
     assert main(["simulate", "train", "--out", str(tmp_path / "serial"), *common]) == 0
@@ -211,6 +263,22 @@ def test_cli_split_train_on_two_ranks_equals_the_one_process_run(tmp_path):
         for name, values in channels.items():
             assert np.array_equal(groups_mpi[group][name], values, equal_nan=True), f"{group}/{name}"
     # a car run has no carriages to split: a one-line error naming the option
-    proc = _run([_mpiexec(), "-n", "2", str(BIN / "platoon"), "simulate", "car", "--parallel", "mpi",
-                 "--mpi-grouping", "carriages", "--out", str(tmp_path / "car"), *common], timeout=120)
+    proc = _run(
+        [
+            _mpiexec(),
+            "-n",
+            "2",
+            str(BIN / "platoon"),
+            "simulate",
+            "car",
+            "--parallel",
+            "mpi",
+            "--mpi-grouping",
+            "carriages",
+            "--out",
+            str(tmp_path / "car"),
+            *common,
+        ],
+        timeout=120,
+    )
     assert proc.returncode == 2 and "MPIOptions.grouping = 'carriages' applies to trains" in proc.stderr

@@ -1,5 +1,6 @@
 """Splitting trains across ranks (platoon_env.parallel.split) without MPI: the layout of blocks,
 ghosts and cuts, the options, and the property the scheme rests on (checked in one process)."""
+
 import numpy as np
 import pytest
 
@@ -38,10 +39,15 @@ def test_ghost_width_is_clamped_to_the_smallest_block_at_a_cut():
     assert layout.owned[3:] == ((3, 3), (3, 3)) and layout.every == 1 and layout.n_cuts == 2
 
 
-@pytest.mark.parametrize("kwargs, field", [(dict(grouping="trains"), "grouping"),
-                                           (dict(exchange_every=0), "exchange_every"),
-                                           (dict(exchange_every=101), "exchange_every"),
-                                           (dict(exchange_every=2.0), "exchange_every")])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(grouping="trains"), "grouping"),
+        (dict(exchange_every=0), "exchange_every"),
+        (dict(exchange_every=101), "exchange_every"),
+        (dict(exchange_every=2.0), "exchange_every"),
+    ],
+)
 def test_options_name_the_bad_field(kwargs, field):
     with pytest.raises(ParameterError, match=f"MPIOptions.{field}"):
         MPIOptions(**kwargs)
@@ -77,8 +83,8 @@ def test_ghost_carriages_reproduce_the_whole_train_bit_for_bit():
                 for p, (a, b) in zip(parts, layout.extended, strict=True)
             ]
             pieces.append(np.concatenate([recs[0].data[:, :9], recs[1].data[:, g:]], axis=1))
-            parts[0].state[:, :, 9:] = parts[1].state[:, :, g:2 * g]  # rank 0's rear ghosts
-            parts[1].state[:, :, :g] = parts[0].state[:, :, 9 - g:9]  # rank 1's front ghosts
+            parts[0].state[:, :, 9:] = parts[1].state[:, :, g : 2 * g]  # rank 0's rear ghosts
+            parts[1].state[:, :, :g] = parts[0].state[:, :, 9 - g : 9]  # rank 1's front ghosts
             done += k
         assert np.array_equal(np.concatenate(pieces, axis=2), ref.data)
     assert np.array_equal(np.concatenate([parts[0].state[:, :, :9], parts[1].state[:, :, g:]], axis=2), whole.state)

@@ -1,4 +1,5 @@
 """Irregularity spectra, synthesis and PSD estimation (platoon_env.route.irregularity)."""
+
 from __future__ import annotations
 
 import math

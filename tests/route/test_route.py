@@ -1,4 +1,5 @@
 """Route, its loaders and the shipped default routes (platoon_env.route)."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -95,7 +96,9 @@ def test_next_limit_change_hand_cases():
 
 def test_curvature_at():
     route = _route()
-    np.testing.assert_allclose(route.curvature_at([0.0, 49.0, 50.0, 149.0, 150.0, 999.0]), [0, 0, 1 / 400, 1 / 400, 0, 0])
+    np.testing.assert_allclose(
+        route.curvature_at([0.0, 49.0, 50.0, 149.0, 150.0, 999.0]), [0, 0, 1 / 400, 1 / 400, 0, 0]
+    )
     assert Route.uniform(100.0, 10.0).curvature_at(50.0) == 0.0
 
 
@@ -148,7 +151,9 @@ def test_equality_and_hash_follow_the_values():
     assert a != _route(elevation_m=[10.0, 12.0, 12.0, 9.5])
     assert a != a.with_friction("wet")
     t1 = IrregularityTable([0, 300], [0, 1e-3])
-    assert t1 == IrregularityTable([0.0, 300.0], [0.0, 0.001]) and hash(t1) == hash(IrregularityTable([0, 300], [0, 1e-3]))
+    assert t1 == IrregularityTable([0.0, 300.0], [0.0, 0.001]) and hash(t1) == hash(
+        IrregularityTable([0, 300], [0, 1e-3])
+    )
 
 
 def test_with_irregularity_and_with_friction_return_new_routes():
@@ -168,26 +173,59 @@ def test_with_irregularity_and_with_friction_return_new_routes():
 @pytest.mark.parametrize(
     "overrides, match",
     [
-        (dict(distance_m=[0.0, 100.0, 100.0, 300.0]), r"Route.distance_m\[2\] = 100 m is not greater than the previous value 100 m"),
-        (dict(distance_m=[0.0, 130.0, 120.0, 300.0]), r"Route.distance_m\[2\] = 120 m is not greater than the previous value 130"),
+        (
+            dict(distance_m=[0.0, 100.0, 100.0, 300.0]),
+            r"Route.distance_m\[2\] = 100 m is not greater than the previous value 100 m",
+        ),
+        (
+            dict(distance_m=[0.0, 130.0, 120.0, 300.0]),
+            r"Route.distance_m\[2\] = 120 m is not greater than the previous value 130",
+        ),
         (dict(distance_m=[5.0, 100.0, 200.0, 300.0]), r"Route.distance_m\[0\] = 5 m; the first station must be at 0 m"),
         (dict(distance_m=[0.0], elevation_m=[1.0]), r"Route.distance_m has 1 point"),
         (dict(elevation_m=[1.0, 2.0]), r"Route.elevation_m has 2 points; it must match distance_m \(4 points\)"),
         (dict(elevation_m=[1.0, np.nan, 2.0, 3.0]), r"Route.elevation_m\[1\] = nan is not finite"),
-        (dict(speed_limit_mps=[10.0, -5.0, 15.0]), r"Route.speed_limit_mps\[1\] = -5 m/s is outside the allowed range \(0, 150\] m/s"),
+        (
+            dict(speed_limit_mps=[10.0, -5.0, 15.0]),
+            r"Route.speed_limit_mps\[1\] = -5 m/s is outside the allowed range \(0, 150\] m/s",
+        ),
         (dict(speed_limit_mps=[10.0, 10.0, 15.0]), r"Route.speed_limit_mps\[1\] = 10 m/s equals the previous"),
-        (dict(speed_limit_mps=[10.0, 20.0]), r"Route.speed_limit_mps has 2 values; it must match speed_limit_start_m \(3 segments\)"),
+        (
+            dict(speed_limit_mps=[10.0, 20.0]),
+            r"Route.speed_limit_mps has 2 values; it must match speed_limit_start_m \(3 segments\)",
+        ),
         (dict(speed_limit_start_m=[0.0, 250.0, 100.0]), r"Route.speed_limit_start_m\[2\] = 100 m is not greater"),
         (dict(speed_limit_start_m=[10.0, 100.0, 250.0]), r"Route.speed_limit_start_m\[0\] = 10 m"),
-        (dict(speed_limit_start_m=[0.0, 100.0, 300.0]), r"Route.speed_limit_start_m\[2\] = 300 m is outside the allowed range \[0, 300\) m"),
-        (dict(curvature_1pm=[0.0, 0.5, 0.0]), r"Route.curvature_1pm\[1\] = 0.5 1/m is outside the allowed range \[-0.1, 0.1\]"),
-        (dict(friction="mud"), r"Route.friction = 'mud' is not one of the allowed values \('dry', 'wet', 'snow', 'ice'\)"),
-        (dict(friction="snow", kind="track"), r"Route.friction = 'snow' is not one of the allowed values \('dry', 'wet'\)"),
+        (
+            dict(speed_limit_start_m=[0.0, 100.0, 300.0]),
+            r"Route.speed_limit_start_m\[2\] = 300 m is outside the allowed range \[0, 300\) m",
+        ),
+        (
+            dict(curvature_1pm=[0.0, 0.5, 0.0]),
+            r"Route.curvature_1pm\[1\] = 0.5 1/m is outside the allowed range \[-0.1, 0.1\]",
+        ),
+        (
+            dict(friction="mud"),
+            r"Route.friction = 'mud' is not one of the allowed values \('dry', 'wet', 'snow', 'ice'\)",
+        ),
+        (
+            dict(friction="snow", kind="track"),
+            r"Route.friction = 'snow' is not one of the allowed values \('dry', 'wet'\)",
+        ),
         (dict(kind="rail"), r"Route.kind = 'rail' is not one of the allowed values \('road', 'track'\)"),
         (dict(name=""), r"Route.name = ''"),
-        (dict(irregularity=IrregularitySpec.track("low")), r"Route.irregularity.kind = 'track' does not suit a road route"),
-        (dict(kind="track", irregularity=IrregularitySpec.iso8608("A")), r"Route.irregularity.kind = 'iso8608' does not suit a track"),
-        (dict(irregularity=IrregularityTable([0, 200], [0, 0])), r"Route.irregularity table covers \[0, 200\] m; it must cover the whole route \[0, 300\]"),
+        (
+            dict(irregularity=IrregularitySpec.track("low")),
+            r"Route.irregularity.kind = 'track' does not suit a road route",
+        ),
+        (
+            dict(kind="track", irregularity=IrregularitySpec.iso8608("A")),
+            r"Route.irregularity.kind = 'iso8608' does not suit a track",
+        ),
+        (
+            dict(irregularity=IrregularityTable([0, 200], [0, 0])),
+            r"Route.irregularity table covers \[0, 200\] m; it must cover the whole route \[0, 300\]",
+        ),
         (dict(irregularity="C"), r"Route.irregularity = 'C' must be None"),
     ],
 )
@@ -204,7 +242,9 @@ def test_wrong_road_class_names_the_field():
 def test_irregularity_table_validation():
     with pytest.raises(ParameterError, match=r"IrregularityTable.distance_m\[1\] = 0 m is not greater"):
         IrregularityTable([0.0, 0.0, 1.0], [0.0, 0.0, 0.0])
-    with pytest.raises(ParameterError, match=r"IrregularityTable.z_m has 1 points; it must match distance_m \(2 points\)"):
+    with pytest.raises(
+        ParameterError, match=r"IrregularityTable.z_m has 1 points; it must match distance_m \(2 points\)"
+    ):
         IrregularityTable([0.0, 1.0], [0.0])
 
 
@@ -262,7 +302,11 @@ def _json_route(**changes) -> dict:
         "kind": "road",
         "friction": "dry",
         "elevation": {"distance_m": [0, 100, 200, 300], "elevation_m": [1, 2, 3, 4]},
-        "speed_limits": [{"start_m": 0, "limit_kmh": 50}, {"start_m": 100, "limit_kmh": 70}, {"start_m": 200, "limit_kmh": 30}],
+        "speed_limits": [
+            {"start_m": 0, "limit_kmh": 50},
+            {"start_m": 100, "limit_kmh": 70},
+            {"start_m": 200, "limit_kmh": 30},
+        ],
         "curvature": [{"start_m": 0, "radius_m": None}, {"start_m": 150, "radius_m": -500}],
         "irregularity": {"kind": "iso8608", "road_class": "C", "seed": 1},
     }
@@ -290,26 +334,49 @@ def test_json_minimal_schema_loads(tmp_path):
 @pytest.mark.parametrize(
     "changes, match",
     [
-        (dict(speed_limits=[{"start_m": 0, "limit_kmh": 50}, {"start_m": 100, "limit_kmh": 70}, {"start_m": 200, "limit_kmh": -10}]),
-         r"road.json, field 'speed_limits\[2\].limit_kmh': -10 is outside the allowed range \(0, 540\] km/h"),
-        (dict(speed_limits=[{"start_m": 0, "limit_kmh": 50}, {"start_m": 100, "limit_kmh": "fast"}]),
-         r"road.json, field 'speed_limits\[1\].limit_kmh': 'fast' is not a number"),
-        (dict(speed_limits=[{"start_m": 0, "limit_kmh": 50}, {"start_m": 100}]),
-         r"road.json, field 'speed_limits\[1\]': give exactly one of 'limit_kmh' and 'limit_mps'"),
-        (dict(speed_limits=[{"start_m": 0, "limit_kmh": 50}, {"start_m": 0, "limit_kmh": 60}]),
-         r"road.json, field 'speed_limits\[1\].start_m': 0.0 is not greater than the previous 0.0"),
-        (dict(elevation={"distance_m": [0, 100, 90, 300], "elevation_m": [1, 2, 3, 4]}),
-         r"road.json, field 'elevation.distance_m\[2\]': 90.0 is not greater than the previous 100.0"),
-        (dict(elevation={"distance_m": [0, 100, 200, 300], "elevation_m": [1, 2, "abc", 4]}),
-         r"road.json, field 'elevation.elevation_m\[2\]': 'abc' is not a number"),
-        (dict(elevation={"distance_m": [0, 100, 200, 300]}),
-         r"road.json, field 'elevation': missing key 'elevation_m'"),
-        (dict(curvature=[{"start_m": 0, "radius_m": 2}]),
-         r"road.json, field 'curvature\[0\].radius_m': 2 is outside the allowed range \|radius\| >= 10 m"),
-        (dict(irregularity={"kind": "iso8608", "road_class": "F", "seed": 1}),
-         r"road.json, field 'irregularity': IrregularitySpec.road_class = 'F'"),
-        (dict(irregularity={"kind": "iso8608", "class": "C"}),
-         r"road.json, field 'irregularity': unknown key 'class'"),
+        (
+            dict(
+                speed_limits=[
+                    {"start_m": 0, "limit_kmh": 50},
+                    {"start_m": 100, "limit_kmh": 70},
+                    {"start_m": 200, "limit_kmh": -10},
+                ]
+            ),
+            r"road.json, field 'speed_limits\[2\].limit_kmh': -10 is outside the allowed range \(0, 540\] km/h",
+        ),
+        (
+            dict(speed_limits=[{"start_m": 0, "limit_kmh": 50}, {"start_m": 100, "limit_kmh": "fast"}]),
+            r"road.json, field 'speed_limits\[1\].limit_kmh': 'fast' is not a number",
+        ),
+        (
+            dict(speed_limits=[{"start_m": 0, "limit_kmh": 50}, {"start_m": 100}]),
+            r"road.json, field 'speed_limits\[1\]': give exactly one of 'limit_kmh' and 'limit_mps'",
+        ),
+        (
+            dict(speed_limits=[{"start_m": 0, "limit_kmh": 50}, {"start_m": 0, "limit_kmh": 60}]),
+            r"road.json, field 'speed_limits\[1\].start_m': 0.0 is not greater than the previous 0.0",
+        ),
+        (
+            dict(elevation={"distance_m": [0, 100, 90, 300], "elevation_m": [1, 2, 3, 4]}),
+            r"road.json, field 'elevation.distance_m\[2\]': 90.0 is not greater than the previous 100.0",
+        ),
+        (
+            dict(elevation={"distance_m": [0, 100, 200, 300], "elevation_m": [1, 2, "abc", 4]}),
+            r"road.json, field 'elevation.elevation_m\[2\]': 'abc' is not a number",
+        ),
+        (
+            dict(elevation={"distance_m": [0, 100, 200, 300]}),
+            r"road.json, field 'elevation': missing key 'elevation_m'",
+        ),
+        (
+            dict(curvature=[{"start_m": 0, "radius_m": 2}]),
+            r"road.json, field 'curvature\[0\].radius_m': 2 is outside the allowed range \|radius\| >= 10 m",
+        ),
+        (
+            dict(irregularity={"kind": "iso8608", "road_class": "F", "seed": 1}),
+            r"road.json, field 'irregularity': IrregularitySpec.road_class = 'F'",
+        ),
+        (dict(irregularity={"kind": "iso8608", "class": "C"}), r"road.json, field 'irregularity': unknown key 'class'"),
         (dict(friction="slush"), r"road.json: Route.friction = 'slush' is not one of the allowed values"),
         (dict(speeds=[]), r"road.json, field '<top level>': unknown key 'speeds'"),
     ],
@@ -368,9 +435,15 @@ def _csv_with(rows: dict[int, str], n_rows: int = 20) -> str:
     "rows, match",
     [
         ({17: "150,abc,80"}, r"route.csv row 17, field 'elevation_m': 'abc' is not a number"),
-        ({5: "120,100,60", 4: "130,100,60"}, r"route.csv row 5, field 'distance_m': 120.0 is not greater than the previous 130.0"),
+        (
+            {5: "120,100,60", 4: "130,100,60"},
+            r"route.csv row 5, field 'distance_m': 120.0 is not greater than the previous 130.0",
+        ),
         ({2: "5,100,60"}, r"route.csv row 2, field 'distance_m': 5 must be 0"),
-        ({8: "60,100,-30"}, r"route.csv row 8, field 'speed_limit_kmh': -30 is outside the allowed range \(0, 540\] km/h"),
+        (
+            {8: "60,100,-30"},
+            r"route.csv row 8, field 'speed_limit_kmh': -30 is outside the allowed range \(0, 540\] km/h",
+        ),
         ({9: "70,nan,60"}, r"route.csv row 9, field 'elevation_m': 'nan' is not a finite number"),
         ({6: "50,100"}, r"route.csv row 6: expected 3 fields \(distance_m,elevation_m,speed_limit_kmh\), got 2"),
         ({1: "distance_m,elevation,speed_limit_kmh"}, r"route.csv row 1: unknown column 'elevation'"),
@@ -401,7 +474,9 @@ def test_csv_single_station_is_an_error(tmp_path):
 def test_unknown_suffix_names_it_and_the_allowed_ones(tmp_path):
     path = tmp_path / "route.txt"
     path.write_text("x")
-    with pytest.raises(ParameterError, match=r"unsupported route file suffix '.txt'; allowed suffixes \('.csv', '.json'\)"):
+    with pytest.raises(
+        ParameterError, match=r"unsupported route file suffix '.txt'; allowed suffixes \('.csv', '.json'\)"
+    ):
         load_route(path)
 
 

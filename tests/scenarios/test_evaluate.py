@@ -1,4 +1,5 @@
 """``platoon evaluate``: rows equal a direct rollout, aggregates are rliable's IQM, CLI errors name the option."""
+
 import csv
 import json
 from pathlib import Path
@@ -33,9 +34,15 @@ def _direct(scenario, policy_cls, seed, **overrides):
     err, gap, power, acc = (np.array(x) for x in (err, gap, power, acc))
     dt = env.config.control_period_s
     jerk = np.gradient(acc, dt, axis=0)
-    return {"spacing_rms_m": np.sqrt(np.mean(err ** 2)), "spacing_max_m": np.abs(err).max(),
-            "min_gap_m": gap.min(), "collision": coll, "jerk_rms_mps3": np.sqrt(np.mean(jerk ** 2)),
-            "energy_j": np.trapezoid(power, dx=dt, axis=0).sum(), "steps": err.shape[0]}
+    return {
+        "spacing_rms_m": np.sqrt(np.mean(err**2)),
+        "spacing_max_m": np.abs(err).max(),
+        "min_gap_m": gap.min(),
+        "collision": coll,
+        "jerk_rms_mps3": np.sqrt(np.mean(jerk**2)),
+        "energy_j": np.trapezoid(power, dx=dt, axis=0).sum(),
+        "steps": err.shape[0],
+    }
 
 
 def test_two_baselines_on_two_scenarios_give_the_rows_of_a_direct_rollout():
@@ -44,7 +51,8 @@ def test_two_baselines_on_two_scenarios_give_the_rows_of_a_direct_rollout():
     assert not skipped
     assert len(rows) == 2 * 2 * 2
     assert [(r["scenario"], r["policy"], r["seed"]) for r in rows] == [
-        (sc.name, p, s) for sc in scenarios for p in ("adaptive", "acc") for s in HELD_OUT_SEEDS[:2]]
+        (sc.name, p, s) for sc in scenarios for p in ("adaptive", "acc") for s in HELD_OUT_SEEDS[:2]
+    ]
     for r in rows:
         assert set(ROW_METRICS) <= set(r)
         sc = next(s for s in scenarios if s.name == r["scenario"])
@@ -70,9 +78,19 @@ def _fake_rows(values):
     rows = []
     for k, col in enumerate(values):
         for e, v in enumerate(col):
-            rows.append({"suite": "s", "scenario": f"s/{k}", "policy": "p", "policy_instance": 0, "seed": e,
-                         **{m: float(v) for m in ROW_METRICS}, "collision": e == 0, "min_ttc_s": None,
-                         "numerical_failure": False})
+            rows.append(
+                {
+                    "suite": "s",
+                    "scenario": f"s/{k}",
+                    "policy": "p",
+                    "policy_instance": 0,
+                    "seed": e,
+                    **{m: float(v) for m in ROW_METRICS},
+                    "collision": e == 0,
+                    "min_ttc_s": None,
+                    "numerical_failure": False,
+                }
+            )
     return rows
 
 
@@ -104,21 +122,24 @@ def _cli_error(capsys, argv):
     return capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv, option", [
-    (["--suite", "car-foo", "--policy", "adaptive"], "--suite"),
-    (["--policy", "adaptive"], "--suite"),
-    (["--suite", "car-nominal"], "--policy"),
-    (["--suite", "car-nominal", "--policy", "adaptve"], "--policy"),
-    (["--suite", "car-nominal", "--policy", "pretrained:nonesuch"], "--policy"),
-    (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "0"], "--episodes"),
-    (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "two"], "--episodes"),
-    (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "21"], "--episodes"),
-    (["--suite", "car-nominal", "--policy", "adaptive", "--split", "test"], "--split"),
-    (["--suite", "car-nominal", "--policy", "adaptive", "--route", "no/such/route.json"], "--route"),
-    (["--suite", "train-nominal", "--policy", "adaptive", "--route", "ROAD"], "--route"),
-    (["--suite", "car-nominal", "--policy", "adaptive", "--episode-length", "-1"], "--episode-length"),
-    (["--suite", "car-nominal", "--policy", "adaptive", "--dt", "0.01"], "--dt"),
-])
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["--suite", "car-foo", "--policy", "adaptive"], "--suite"),
+        (["--policy", "adaptive"], "--suite"),
+        (["--suite", "car-nominal"], "--policy"),
+        (["--suite", "car-nominal", "--policy", "adaptve"], "--policy"),
+        (["--suite", "car-nominal", "--policy", "pretrained:nonesuch"], "--policy"),
+        (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "0"], "--episodes"),
+        (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "two"], "--episodes"),
+        (["--suite", "car-nominal", "--policy", "adaptive", "--episodes", "21"], "--episodes"),
+        (["--suite", "car-nominal", "--policy", "adaptive", "--split", "test"], "--split"),
+        (["--suite", "car-nominal", "--policy", "adaptive", "--route", "no/such/route.json"], "--route"),
+        (["--suite", "train-nominal", "--policy", "adaptive", "--route", "ROAD"], "--route"),
+        (["--suite", "car-nominal", "--policy", "adaptive", "--episode-length", "-1"], "--episode-length"),
+        (["--suite", "car-nominal", "--policy", "adaptive", "--dt", "0.01"], "--dt"),
+    ],
+)
 def test_cli_errors_name_the_option(capsys, argv, option):
     argv = [ROAD if a == "ROAD" else a for a in argv]
     err = _cli_error(capsys, ["evaluate", *argv])
@@ -128,13 +149,37 @@ def test_cli_errors_name_the_option(capsys, argv, option):
 
 def test_cli_writes_results_table_and_plots(tmp_path, capsys):
     out = tmp_path / "ev"
-    assert main(["evaluate", "--suite", "car-errors", "--route", ROAD, "--policy", "adaptive",
-                 "--policy", "lazy=random", "--episodes", "1", "--episode-length", "1", "--out", str(out), "--quiet",
-                 "--bootstrap-reps", "200"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--suite",
+                "car-errors",
+                "--route",
+                ROAD,
+                "--policy",
+                "adaptive",
+                "--policy",
+                "lazy=random",
+                "--episodes",
+                "1",
+                "--episode-length",
+                "1",
+                "--out",
+                str(out),
+                "--quiet",
+                "--bootstrap-reps",
+                "200",
+            ]
+        )
+        == 0
+    )
     rows = json.loads((out / "results.json").read_text())
     # --route: the suite's two conditions once each on that route (not once per held-out route)
-    assert sorted({r["scenario"] for r in rows}) == ["car-errors/held-out/err1@default_road",
-                                                     "car-errors/held-out/err3@default_road"]
+    assert sorted({r["scenario"] for r in rows}) == [
+        "car-errors/held-out/err1@default_road",
+        "car-errors/held-out/err3@default_road",
+    ]
     assert {r["policy"] for r in rows} == {"adaptive", "lazy"} and len(rows) == 4
     with open(out / "results.csv") as f:
         assert set(ROW_METRICS) <= set(next(csv.reader(f)))
@@ -191,9 +236,30 @@ net_arch = [4]
 """)
     train_from_file(cfg, quiet=True)
     out = tmp_path / "ev"
-    assert main(["evaluate", "--suite", "car-v2v", "--policy", f"tiny={run}", "--policy", "adaptive", "--episodes", "1",
-                 "--episode-length", "1", "--out", str(out), "--quiet", "--bootstrap-reps", "200",
-                 "--no-figures"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--suite",
+                "car-v2v",
+                "--policy",
+                f"tiny={run}",
+                "--policy",
+                "adaptive",
+                "--episodes",
+                "1",
+                "--episode-length",
+                "1",
+                "--out",
+                str(out),
+                "--quiet",
+                "--bootstrap-reps",
+                "200",
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
     rows = json.loads((out / "results.json").read_text())
     tiny = [r for r in rows if r["policy"] == "tiny"]
     assert len(tiny) == 6 and all(np.isfinite(r["spacing_rms_m"]) for r in tiny)

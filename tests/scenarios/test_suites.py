@@ -1,4 +1,5 @@
 """Scenario suites: the stable names, valid configurations, and splits that do not leak."""
+
 import dataclasses
 import importlib.util
 from pathlib import Path
@@ -90,7 +91,14 @@ def test_a_held_out_scenario_runs_on_its_route(family):
     obs, _ = env.reset(seed=sc.seeds[0])
     while env.agents:
         obs, *_ = env.step({a: np.zeros(1, dtype=np.float32) for a in env.agents})
-    moved = sc.on_route(str(REPO / "platoon_env" / "route" / "data" / ("default_road.json" if family == "car"
-                                                                        else "default_metro_line.json")))
+    moved = sc.on_route(
+        str(
+            REPO
+            / "platoon_env"
+            / "route"
+            / "data"
+            / ("default_road.json" if family == "car" else "default_metro_line.json")
+        )
+    )
     assert moved.name.endswith("@default_road" if family == "car" else "@default_metro_line")
     assert moved.make_env(episode_length_s=1.0).core.route.name != env.core.route.name

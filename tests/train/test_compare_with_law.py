@@ -1,4 +1,5 @@
 """train/compare_with_law.py: the policy and the law on the same seeded episodes, ratios of means."""
+
 import importlib.util
 import json
 from pathlib import Path
@@ -16,11 +17,13 @@ def test_compare_with_law_on_a_tiny_run(tmp_path):
     from platoon_env.training.trainer import adaptive_law_metrics
 
     cfg = tmp_path / "tiny.toml"
-    cfg.write_text(f'n_platoons = 1\ntotal_timesteps = 100\nprogress_bar = false\nout = "{(tmp_path / "run").as_posix()}"\n'
-                   '[env]\nn_followers = 2\nepisode_length_s = 1.0\naction_mode = "residual"\n'
-                   '[algo]\nn_steps = 25\nbatch_size = 50\nn_epochs = 1\n'
-                   '[eval]\nepisodes = 1\nenvs = [{name = "nominal"}, {name = "lossy", packet_loss = 0.3}]\n'
-                   '[checkpoint]\nevery_steps = 0\n')
+    cfg.write_text(
+        f'n_platoons = 1\ntotal_timesteps = 100\nprogress_bar = false\nout = "{(tmp_path / "run").as_posix()}"\n'
+        '[env]\nn_followers = 2\nepisode_length_s = 1.0\naction_mode = "residual"\n'
+        "[algo]\nn_steps = 25\nbatch_size = 50\nn_epochs = 1\n"
+        '[eval]\nepisodes = 1\nenvs = [{name = "nominal"}, {name = "lossy", packet_loss = 0.3}]\n'
+        "[checkpoint]\nevery_steps = 0\n"
+    )
     assert cli_main(["train", str(cfg), "--quiet"]) == 0
     spec = importlib.util.spec_from_file_location("compare_with_law", SCRIPT)
     mod = importlib.util.module_from_spec(spec)
@@ -30,8 +33,9 @@ def test_compare_with_law_on_a_tiny_run(tmp_path):
     assert set(res["envs"]) == {"nominal", "lossy"}
     for name, over in (("nominal", {}), ("lossy", {"packet_loss": 0.3})):
         row = res["envs"][name]
-        law = adaptive_law_metrics("car", CarPlatoonConfig(n_followers=2, episode_length_s=1.5, action_mode="residual",
-                                                           **over), 3, 77)
+        law = adaptive_law_metrics(
+            "car", CarPlatoonConfig(n_followers=2, episode_length_s=1.5, action_mode="residual", **over), 3, 77
+        )
         assert row["adaptive_law"]["spacing_rms_m"] == law["spacing_rms_m"]
         assert row["policy"]["steps"] == [15, 15, 15]
         p, b = row["policy"], row["adaptive_law"]

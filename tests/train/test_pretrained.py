@@ -1,5 +1,6 @@
 """The shipped trained policies load and reproduce their reference rollouts (spacing errors
 within 1e-6 m, actions within 1e-5)."""
+
 import importlib.util
 import json
 from pathlib import Path

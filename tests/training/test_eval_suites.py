@@ -1,6 +1,7 @@
 """Periodic evaluation on scenario suites (``[eval] suites = [...]``, ``split``): every condition
 of a suite is one eval env with the split's seeds, and its adaptive-law figures are those of the
 suite's scenario driven directly through the parallel env."""
+
 import json
 
 import numpy as np
@@ -60,8 +61,9 @@ def test_training_evaluates_on_the_suite_as_a_direct_rollout_of_its_scenario(tmp
         f'family = "car"\nseed = 1\ntotal_timesteps = 120\nn_platoons = 2\nprogress_bar = false\n'
         f'out = "{(tmp_path / "run").as_posix()}"\n'
         '[env]\nn_followers = 3\nepisode_length_s = 2.0\naction_mode = "residual"\n'
-        '[algo]\nn_steps = 20\nbatch_size = 60\nn_epochs = 1\n[algo.policy_kwargs]\nnet_arch = [8]\n'
-        '[eval]\nevery_steps = 0\nepisodes = 2\nsuites = ["car-v2v"]\n[checkpoint]\nevery_steps = 0\n')
+        "[algo]\nn_steps = 20\nbatch_size = 60\nn_epochs = 1\n[algo.policy_kwargs]\nnet_arch = [8]\n"
+        '[eval]\nevery_steps = 0\nepisodes = 2\nsuites = ["car-v2v"]\n[checkpoint]\nevery_steps = 0\n'
+    )
     assert cli_main(["train", str(cfg_path), "--quiet"]) == 0
     final = json.loads((tmp_path / "run" / "train_log.json").read_text())["final_evaluation"]["envs"]
     sc = next(s for s in get_suite("car-v2v").scenarios("validation") if s.condition == "delay0.3-loss0.3")

@@ -1,6 +1,7 @@
 """Training under a mixture of conditions (``train_suites``): the mixture VecEnv equals its
 parts' FollowerVecEnvs step for step (through an episode end), and the config spreads the
 platoons over the suites' train-split conditions."""
+
 import numpy as np
 import pytest
 
@@ -19,11 +20,14 @@ def test_mixture_equals_its_parts_step_for_step():
     from stable_baselines3.common.vec_env import VecNormalize
 
     nominal = CarPlatoonConfig(**BASE)
-    lagged = CarPlatoonConfig(**BASE, actuator_lag_s=0.2, jerk_limit=True, delay_s=0.2, packet_loss=0.3,
-                              randomize_delay=False)
+    lagged = CarPlatoonConfig(
+        **BASE, actuator_lag_s=0.2, jerk_limit=True, delay_s=0.2, packet_loss=0.3, randomize_delay=False
+    )
     mix = MixtureFollowerVecEnv("car", [(nominal, 2), (lagged, 1)], seed=11, observe_law_action=True)
-    parts = [CarFollowerVecEnv(2, config=nominal, seed=11, observe_law_action=True),
-             CarFollowerVecEnv(1, config=lagged, seed=13, observe_law_action=True)]
+    parts = [
+        CarFollowerVecEnv(2, config=nominal, seed=11, observe_law_action=True),
+        CarFollowerVecEnv(1, config=lagged, seed=13, observe_law_action=True),
+    ]
     assert mix.num_envs == 9 and mix.n_platoons == 3
     obs = mix.reset()
     np.testing.assert_array_equal(obs, np.concatenate([p.reset() for p in parts]))
@@ -32,7 +36,7 @@ def test_mixture_equals_its_parts_step_for_step():
     for _ in range(8):  # 5 steps per episode: one autoreset inside
         act = rng.uniform(-1, 1, (9, 1)).astype(np.float32)
         o, r, d, i = mix.step(act)
-        ref = [p.step(act[s]) for p, s in zip(parts, (slice(0, 6), slice(6, 9)))]
+        ref = [p.step(act[s]) for p, s in zip(parts, (slice(0, 6), slice(6, 9)), strict=True)]
         np.testing.assert_array_equal(o, np.concatenate([x[0] for x in ref]))
         np.testing.assert_array_equal(r, np.concatenate([x[1] for x in ref]))
         np.testing.assert_array_equal(d, np.concatenate([x[2] for x in ref]))
@@ -57,8 +61,9 @@ def test_mixture_refuses_different_observation_layouts():
 
 
 def test_train_suites_spread_the_platoons_over_the_train_split_conditions():
-    cfg = tc.resolve({"family": "car", "n_platoons": 8, "train_suites": ["env", "car-v2v"],
-                      "env": dict(BASE, w_jerk=0.05)})
+    cfg = tc.resolve(
+        {"family": "car", "n_platoons": 8, "train_suites": ["env", "car-v2v"], "env": dict(BASE, w_jerk=0.05)}
+    )
     conds = tc.train_conditions(cfg)
     assert [c["name"] for c in conds] == ["env"] + [f"car-v2v/{c}" for c, _ in get_suite("car-v2v").conditions]
     assert [c["n_platoons"] for c in conds] == [2, 2, 2, 2]

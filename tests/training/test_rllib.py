@@ -4,6 +4,7 @@ actions, and an evaluation row through ``platoon evaluate``'s Python API.
 
 They need the rllib extra and skip without it; CI's extras environment sets
 ``PLATOON_REQUIRE_RLLIB=1``, where a missing extra fails instead."""
+
 import json
 import math
 import os
@@ -24,7 +25,12 @@ from platoon_env.training import rllib_backend as rb  # noqa: E402
 
 N_FOLLOWERS = 3
 SMOKE = {
-    "family": "car", "algorithm": "PPO", "backend": "rllib", "seed": 3, "total_timesteps": 200, "n_platoons": 2,
+    "family": "car",
+    "algorithm": "PPO",
+    "backend": "rllib",
+    "seed": 3,
+    "total_timesteps": 200,
+    "n_platoons": 2,
     "progress_bar": False,
     "env": {"n_followers": N_FOLLOWERS, "episode_length_s": 2.0, "action_mode": "residual"},
     "algo": {"n_steps": 25, "batch_size": 50, "n_epochs": 2, "policy_kwargs": {"net_arch": [8, 8]}},
@@ -116,8 +122,8 @@ def test_resume_continues_from_a_checkpoint(run, tmp_path):
 
 
 def test_evaluation_row_through_platoon_evaluate(run):
-    from agents.rllib_policy import RLlibPolicy
     from agents.resolve import make_policy
+    from agents.rllib_policy import RLlibPolicy
     from platoon_env.scenarios import SUITES
     from platoon_env.scenarios.evaluate import evaluate, parse_policy_args
 
@@ -168,16 +174,32 @@ def test_platoon_train_joins_a_running_ray_cluster(tmp_path):
     import subprocess
     import sys
 
-    host = subprocess.Popen([sys.executable, "-c", CLUSTER_HOST], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            text=True)
+    host = subprocess.Popen(
+        [sys.executable, "-c", CLUSTER_HOST], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
     try:
         address = host.stdout.readline().strip()
         assert address, "the Ray host printed no address"
         cfg = tmp_path / "cluster.toml"
-        cfg.write_text(tc.dumps({k: v for k, v in {**SMOKE, "out": str(tmp_path / "run"), "checkpoint":
-                                                   {"every_steps": 0}, "rllib": {"num_env_runners": 1}}.items()}))
-        done = subprocess.run([sys.executable, "-m", "platoon_env.cli", "train", str(cfg), "--address", address,
-                               "--quiet"], capture_output=True, text=True, timeout=300)
+        cfg.write_text(
+            tc.dumps(
+                {
+                    k: v
+                    for k, v in {
+                        **SMOKE,
+                        "out": str(tmp_path / "run"),
+                        "checkpoint": {"every_steps": 0},
+                        "rllib": {"num_env_runners": 1},
+                    }.items()
+                }
+            )
+        )
+        done = subprocess.run(
+            [sys.executable, "-m", "platoon_env.cli", "train", str(cfg), "--address", address, "--quiet"],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert done.returncode == 0, done.stderr[-2000:]
         log = json.loads((tmp_path / "run" / "train_log.json").read_text())
         assert log["address"] == address and log["num_env_runners"] == 1 and log["agent_steps"] >= 150

@@ -1,13 +1,19 @@
 """The rllib backend's configuration checks and its translation of the shared [algo] keys
 (no ray needed: these run in the main environment too)."""
+
 import pytest
 
 from platoon_env._validation import ParameterError
 from platoon_env.training import config as tc
 from platoon_env.training.rllib_backend import training_kwargs
 
-BASE = {"family": "car", "backend": "rllib", "n_platoons": 4, "normalize": {"obs": False, "reward": False},
-        "env": {"n_followers": 3}}
+BASE = {
+    "family": "car",
+    "backend": "rllib",
+    "n_platoons": 4,
+    "normalize": {"obs": False, "reward": False},
+    "env": {"n_followers": 3},
+}
 
 
 def _resolve(**over):
@@ -24,8 +30,10 @@ def test_defaults_filled_and_normalisation_off():
 
 
 def test_ppo_keys_translate_to_rllib_names():
-    cfg = _resolve(algo={"n_steps": 50, "batch_size": 64, "n_epochs": 3, "learning_rate": 1e-3, "gae_lambda": 0.9},
-                   rllib={"num_env_runners": 2, "training": {"vf_loss_coeff": 0.5}})
+    cfg = _resolve(
+        algo={"n_steps": 50, "batch_size": 64, "n_epochs": 3, "learning_rate": 1e-3, "gae_lambda": 0.9},
+        rllib={"num_env_runners": 2, "training": {"vf_loss_coeff": 0.5}},
+    )
     kw = training_kwargs(cfg, 3)
     # 50 steps x 4 platoons x 2 env runners (RLlib counts env steps)
     assert kw["train_batch_size_per_learner"] == 400
@@ -41,20 +49,23 @@ def test_sac_keys_translate():
     assert kw["num_steps_sampled_before_learning_starts"] == 10
 
 
-@pytest.mark.parametrize("over, field", [
-    ({"rllib": {"num_env_runner": 1}}, "num_env_runner"),
-    ({"rllib": {"num_env_runners": -1}}, "num_env_runners"),
-    ({"rllib": {"policies": "each"}}, "policies"),
-    ({"rllib": {"address": 6379}}, "address"),
-    ({"rllib": {"rollout_fragment_length": 0}}, "rollout_fragment_length"),
-    ({"n_processes": 2}, "n_processes"),
-    ({"observe_law_action": True}, "observe_law_action"),
-    ({"normalize": {"obs": True}}, "normalize.obs"),
-    ({"algo": {"target_kl": 0.01}}, "target_kl"),
-    ({"algo": {"policy_kwargs": {"activation_fn": "relu"}}}, "activation_fn"),
-    ({"algo": {"policy_kwargs": {"net_arch": []}}}, "net_arch"),
-    ({"backend": "jax"}, "backend"),
-])
+@pytest.mark.parametrize(
+    "over, field",
+    [
+        ({"rllib": {"num_env_runner": 1}}, "num_env_runner"),
+        ({"rllib": {"num_env_runners": -1}}, "num_env_runners"),
+        ({"rllib": {"policies": "each"}}, "policies"),
+        ({"rllib": {"address": 6379}}, "address"),
+        ({"rllib": {"rollout_fragment_length": 0}}, "rollout_fragment_length"),
+        ({"n_processes": 2}, "n_processes"),
+        ({"observe_law_action": True}, "observe_law_action"),
+        ({"normalize": {"obs": True}}, "normalize.obs"),
+        ({"algo": {"target_kl": 0.01}}, "target_kl"),
+        ({"algo": {"policy_kwargs": {"activation_fn": "relu"}}}, "activation_fn"),
+        ({"algo": {"policy_kwargs": {"net_arch": []}}}, "net_arch"),
+        ({"backend": "jax"}, "backend"),
+    ],
+)
 def test_bad_keys_name_the_field(over, field):
     with pytest.raises(ParameterError, match=field):
         _resolve(**over)

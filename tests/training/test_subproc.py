@@ -1,4 +1,5 @@
 """The parameter-sharing vector env split over two processes equals the in-process one."""
+
 import numpy as np
 import pytest
 

@@ -1,6 +1,7 @@
 """``platoon train`` smoke runs per algorithm (a few thousand agent steps on short episodes and
 tiny nets): finite losses in the TensorBoard logs, the resolved config, a checkpoint that reloads
 to the same actions, resume, and the config's named errors."""
+
 import json
 import math
 from pathlib import Path
@@ -37,8 +38,10 @@ envs = [{{name = "nominal"}}, {{name = "v2v", delay_s = 0.2, packet_loss = 0.2, 
 [checkpoint]
 every_steps = 600
 """
-ALGO = {"PPO": ("n_steps = 50\nbatch_size = 100\nn_epochs = 2", ("train/value_loss", "train/policy_gradient_loss")),
-        "SAC": ("batch_size = 32\nlearning_starts = 200", ("train/actor_loss", "train/critic_loss"))}
+ALGO = {
+    "PPO": ("n_steps = 50\nbatch_size = 100\nn_epochs = 2", ("train/value_loss", "train/policy_gradient_loss")),
+    "SAC": ("batch_size = 32\nlearning_starts = 200", ("train/actor_loss", "train/critic_loss")),
+}
 LOSSES = {k: v[1] for k, v in ALGO.items()}
 
 
@@ -115,8 +118,22 @@ def test_train_smoke_run_writes_a_reloadable_model_with_finite_losses(tmp_path, 
     assert all(np.array_equal(got[a], again[a]) for a in got)
     # resume: continues the step count from the checkpoint, to the new total
     steps_ckpt = int(ckpt.stem.split("_")[1])
-    assert cli_main(["train", str(cfg_path), "--quiet", "--resume", str(ckpt), "--total-timesteps",
-                     str(steps_ckpt + 300), "--out", str(tmp_path / "resumed")]) == 0
+    assert (
+        cli_main(
+            [
+                "train",
+                str(cfg_path),
+                "--quiet",
+                "--resume",
+                str(ckpt),
+                "--total-timesteps",
+                str(steps_ckpt + 300),
+                "--out",
+                str(tmp_path / "resumed"),
+            ]
+        )
+        == 0
+    )
     log2 = json.loads((tmp_path / "resumed" / "train_log.json").read_text())
     assert steps_ckpt + 300 <= log2["agent_steps"] < steps_ckpt + 300 + 300
     assert log2["agent_steps_this_run"] == log2["agent_steps"] - steps_ckpt
@@ -144,8 +161,11 @@ def test_residual_policy_on_an_absolute_env_drives_as_on_the_residual_env(tmp_pa
     while ab.agents:
         o_r, *_, i_r = res.step(p_res.act(o_r))
         o_a, *_, i_a = ab.step(p_ab.act(o_a))
-    np.testing.assert_allclose([i_a[a]["spacing_error_m"] for a in ab.possible_agents],
-                               [i_r[a]["spacing_error_m"] for a in res.possible_agents], atol=1e-6)
+    np.testing.assert_allclose(
+        [i_a[a]["spacing_error_m"] for a in ab.possible_agents],
+        [i_r[a]["spacing_error_m"] for a in res.possible_agents],
+        atol=1e-6,
+    )
 
 
 def test_training_config_errors_are_named(tmp_path, capsys):
@@ -185,11 +205,13 @@ def test_shipped_configs_resolve_and_round_trip(tmp_path):
 def test_train_family_smoke_run(tmp_path):
     """A train-platoon run (the rail model at a 0.5 ms step)."""
     cfg = tmp_path / "rail.toml"
-    cfg.write_text(f'family = "train"\nn_platoons = 1\ntotal_timesteps = 120\nprogress_bar = false\n'
-                   f'out = "{(tmp_path / "rail").as_posix()}"\n'
-                   '[env]\nepisode_length_s = 1.0\naction_mode = "residual"\ndt_s = 5e-4\n'
-                   '[algo]\nn_steps = 20\nbatch_size = 40\nn_epochs = 1\n'
-                   '[eval]\nepisodes = 1\n[checkpoint]\nevery_steps = 0\n')
+    cfg.write_text(
+        f'family = "train"\nn_platoons = 1\ntotal_timesteps = 120\nprogress_bar = false\n'
+        f'out = "{(tmp_path / "rail").as_posix()}"\n'
+        '[env]\nepisode_length_s = 1.0\naction_mode = "residual"\ndt_s = 5e-4\n'
+        "[algo]\nn_steps = 20\nbatch_size = 40\nn_epochs = 1\n"
+        "[eval]\nepisodes = 1\n[checkpoint]\nevery_steps = 0\n"
+    )
     assert cli_main(["train", str(cfg), "--quiet"]) == 0
     log = json.loads((tmp_path / "rail" / "train_log.json").read_text())
     assert log["family"] == "train" and log["slots"] == 2 and log["agent_steps"] == 120
