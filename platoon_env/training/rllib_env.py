@@ -35,7 +35,7 @@ class PlatoonMultiAgentEnv(MultiAgentEnv):
         if module is None:
             raise ParameterError(f"PlatoonMultiAgentEnv: family = {family!r}; allowed: car, train")
         config = env_config.get("config")
-        self.par_env = module.raw_env(config=config) if config is not None else module.raw_env()
+        self.par_env = module.parallel_env(config=config) if config is not None else module.parallel_env()
         self.keep_infos = bool(env_config.get("infos", False))
         self.possible_agents = list(self.par_env.possible_agents)
         self.agents = list(self.possible_agents)

@@ -64,7 +64,7 @@ def test_wrapper_passes_rllib_checker_seeds_and_returns_final_observations():
     obs_b, _ = PlatoonMultiAgentEnv({"family": "car", "config": env_cfg}).reset(seed=11)
     assert all(np.array_equal(obs_a[a], obs_b[a]) for a in obs_a)
     # the same episode as the PettingZoo env itself, step for step, to the truncation
-    par = car_platoon_v0.raw_env(config=env_cfg)
+    par = car_platoon_v0.parallel_env(config=env_cfg)
     par_obs, _ = par.reset(seed=11)
     rng = np.random.default_rng(0)
     steps = 0
@@ -93,7 +93,8 @@ def test_one_iteration_writes_checkpoints_logs_and_an_evaluation(run):
     assert (out / "checkpoints" / f"steps_{log['agent_steps']}" / rb.METADATA).is_file()
     assert tc.load(out / "config.toml") == cfg  # the resolved config repeats the run
     ev = json.loads((out / "evaluations.json").read_text())[-1]["envs"]["default"]
-    assert set(ev) == {"policy", "adaptive_law"} and ev["policy"]["spacing_rms_m"] > 0
+    # the same evaluation row as the SB3 path: the policy, the law beside it, the first seed
+    assert set(ev) == {"policy", "adaptive_law", "first_seed"} and ev["policy"]["spacing_rms_m"] > 0
 
 
 def test_checkpoint_restores_to_the_same_actions(run):
