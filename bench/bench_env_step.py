@@ -23,19 +23,12 @@ runs, their ratios much less.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 
-
-def _median_rate(run, repeats: int) -> float:
-    rates = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        n = run()
-        rates.append(n / (time.perf_counter() - t))
-    return statistics.median(rates)
+# the timing helper of the env throughput script beside this one (bench/ is on the path when a
+# script of it runs)
+from bench_envs import _median_rate
 
 
 def parallel_env_rate(module, steps: int, repeats: int, **kwargs) -> tuple[float, float]:
