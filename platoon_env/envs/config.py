@@ -108,6 +108,12 @@ class PlatoonEnvConfig:
     #: append the observation entry ``emergency`` (1 while the leader's emergency brake is on);
     #: off by default so that the observation layout of policies trained without it is kept
     observe_emergency: bool = False
+    #: append the observation entries ``accel_command`` (the actuator's command of the last
+    #: period, after the mode's limits and the jerk limit) and ``accel_delivered`` (the lagged
+    #: acceleration the powertrain and brakes deliver at the period's end), both / ``accel_scale_mps2``:
+    #: the actuator state, without which a jerk-limited, lagged follower is not Markov in its
+    #: observation. Off by default so that the layout of policies trained without it is kept
+    observe_actuator: bool = False
     #: first-order lag [s] from each follower's (limited) acceleration command to what its
     #: powertrain and brakes deliver (:func:`~platoon_env.control.actuators.actuate_acceleration`,
     #: the simulation driver's ``actuator_lag_s`` too). 0 (default): delivered at once, as before.
@@ -326,6 +332,7 @@ class PlatoonEnvConfig:
             "jerk_limit",
             "speed_supervision",
             "observe_emergency",
+            "observe_actuator",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{o}.{name} = {getattr(self, name)!r} must be True or False")

@@ -35,7 +35,10 @@ clipped to ``[-obs_clip, obs_clip]``); see :meth:`PlatoonCore.observation_names`
   leader and sits in the leader slot);
 * with ``observe_emergency``, a last entry ``emergency``: 1 while the leader's emergency brake
   is on (action -1 is then the full brake instead of the drive mode's deceleration). Off by
-  default, so that the layout, and every policy trained on it, stays as it was.
+  default, so that the layout, and every policy trained on it, stays as it was;
+* with ``observe_actuator``, two last entries ``accel_command`` and ``accel_delivered``: the
+  actuator's (limited) command of the last period and the lagged acceleration it delivers at
+  the period's end, / ``accel_scale_mps2`` (off by default, for the same reason).
 """
 
 from __future__ import annotations
@@ -58,10 +61,12 @@ PREVIEW_NAMES = ("preview_mask", "limit_now", "limit_next", "distance_to_next_li
 SLOT_FIELDS = ("mask", "position_error", "relative_speed", "accel", "age")
 
 
-def observation_layout(slot_offsets, observe_emergency: bool = False) -> list[tuple[str, str]]:
+def observation_layout(
+    slot_offsets, observe_emergency: bool = False, observe_actuator: bool = False
+) -> list[tuple[str, str]]:
     """The observation's columns of one follower, in order: ``(group, name)`` pairs, groups
     ``own``, ``leader``, ``preview``, ``rank<offset>`` (one per neighbour slot) and
-    ``emergency``. The one layout spec: :attr:`PlatoonCore.observation_names` and the column
+    ``emergency`` and ``actuator``. The one layout spec: :attr:`PlatoonCore.observation_names` and the column
     indices the core writes come from it."""
     cols = [("own", n) for n in OWN_NAMES] + [("leader", n) for n in LEADER_NAMES]
     cols += [("preview", n) for n in PREVIEW_NAMES]
@@ -69,6 +74,8 @@ def observation_layout(slot_offsets, observe_emergency: bool = False) -> list[tu
         cols += [(f"rank{o:+d}", f"rank{o:+d}_{f}") for f in SLOT_FIELDS]
     if observe_emergency:
         cols.append(("emergency", "emergency"))
+    if observe_actuator:
+        cols += [("actuator", "accel_command"), ("actuator", "accel_delivered")]
     return cols
 
 
@@ -196,7 +203,7 @@ class PlatoonCore:
         adj = self.topology.adjacency.astype(bool)
         rows, cols = np.nonzero(adj)
         self.slot_offsets = tuple(sorted({int(c - r) for r, c in zip(rows, cols, strict=True)}))
-        self.layout = observation_layout(self.slot_offsets, cfg.observe_emergency)
+        self.layout = observation_layout(self.slot_offsets, cfg.observe_emergency, cfg.observe_actuator)
         self._column = {name: k for k, (_, name) in enumerate(self.layout)}
         self.obs_dim = len(self.layout)
         self.state_dim = 4 * self.V + 3
@@ -545,6 +552,9 @@ class PlatoonCore:
         o[:, :, col["rank"]] = self.rank / self.N
         if cfg.observe_emergency:
             o[:, :, col["emergency"]] = self.emergency[which, None]
+        if cfg.observe_actuator:
+            o[:, :, col["accel_command"]] = self.prev_cmd[which] / acs
+            o[:, :, col["accel_delivered"]] = self.lag_state[which] / acs
         pin = self.pinned
         lead = rx[:, :, 0, :]  # (b, N, 3) leader as received by each follower
         off = self.policy.offset_behind_leader(np.broadcast_to(self.rank, own_v.shape), own_v)
