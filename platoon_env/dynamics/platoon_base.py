@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -61,6 +62,10 @@ def checked_inputs(
     b = np.empty(shape)
     a[...] = signed
     b[...] = nonnegative
+    # the usual all-valid case in three reductions: a finite sum has no NaN or inf in it (a sum
+    # that overflows from finite entries falls through to the exact checks below, which pass)
+    if math.isfinite(float(a.sum()) + float(b.sum())) and float(b.min()) >= 0.0:
+        return a, b
     if np.isfinite(a).all() and np.isfinite(b).all() and (b >= 0.0).all():
         return a, b
     for name, arr in ((signed_name, a), (nonnegative_name, b)):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -90,6 +92,32 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             raise RuntimeError(f"{type(self).__name__}.step called after the episode ended; call reset()")
+        act = self._fast_actions(actions)
+        if act is None:
+            act = self._checked_actions(actions)
+        core = self.core
+        if core.residual:
+            # the previous-action observation is the normalised demand, the same in both modes
+            core.step(core.demand_from_actions(act[None, :], core.law_accel([0])))
+        else:
+            core.step(core.action_to_accel(act)[None, :], actions=act[None, :])
+        return self._finish_step()
+
+    def _fast_actions(self, actions: dict) -> np.ndarray | None:
+        """The actions (N,) clipped to [-1, 1] when they are exactly one finite number per live
+        agent (the usual case, checked in a few array operations); None otherwise, for
+        :meth:`_checked_actions` to name what is wrong."""
+        if len(actions) != len(self.agents) or len(self.agents) != self.core.N:
+            return None
+        try:
+            act = np.array([actions[a] for a in self.possible_agents], dtype=float)
+        except (KeyError, ValueError, TypeError):
+            return None
+        if act.size != self.core.N or not math.isfinite(float(act.sum())):
+            return None
+        return np.clip(act.reshape(-1), -1.0, 1.0)
+
+    def _checked_actions(self, actions: dict) -> np.ndarray:
         n = self.core.N
         missing = [a for a in self.agents if a not in actions]
         if missing:
@@ -106,19 +134,13 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
                 raise ValueError(f"action of {a} must be one number (shape (1,)), got shape {np.shape(val)}")
             check_actions(arr, [a])
             act[self._index[a]] = arr[0]
-        act = np.clip(act, -1.0, 1.0)
-        core = self.core
-        if core.residual:
-            # the previous-action observation is the normalised demand, the same in both modes
-            core.step(core.demand_from_actions(act[None, :], core.law_accel([0])))
-        else:
-            core.step(core.action_to_accel(act)[None, :], actions=act[None, :])
-        return self._finish_step()
+        return np.clip(act, -1.0, 1.0)
 
     def _finish_step(self):
         core = self.core
         obs = self._obs()
-        rewards = {a: float(core.rewards[0, self._index[a]]) for a in self.agents}
+        reward_list = core.rewards[0].tolist()
+        rewards = {a: reward_list[self._index[a]] for a in self.agents}
         term, trunc = bool(core.terminated[0]), bool(core.truncated[0])
         terminations = {a: term for a in self.agents}
         truncations = {a: trunc for a in self.agents}

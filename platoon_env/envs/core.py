@@ -54,6 +54,7 @@ from ..control.supervision import SpeedSupervision, overspeed_mps
 from ..plant import CarPlant, TrainPlant
 from ..plant import finite as _finite
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
+from .step_kernel import COLUMN_KEYS, REWARD_KEYS, SCALE_KEYS, TERM_KEYS, observe_reward
 
 OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank")
 LEADER_NAMES = ("leader_mask", "leader_position_error", "leader_relative_speed", "leader_accel", "leader_age")
@@ -239,10 +240,6 @@ class PlatoonCore:
         self.emergency = np.zeros(self.B, dtype=bool)  # the leader's emergency brake is on
         self.overspeed = np.zeros((self.B, self.V))  # speed above the lowest limit over each vehicle [m/s]
         self.limit_scale = np.ones(self.B)  # the speed-limit scaling of each platoon's episode
-        self.terms = {
-            k: np.zeros((self.B, self.N))
-            for k in ("spacing", "relative_speed", "jerk", "energy", "safety", "overspeed")
-        }
         self.spacing_error = np.zeros((self.B, self.N))
         self.bumper_gap = np.zeros((self.B, self.N))
         self.gap_rate = np.zeros((self.B, self.N))
@@ -253,7 +250,11 @@ class PlatoonCore:
         self.mean_accel = np.zeros((self.B, self.N))
         self._rx = np.zeros((self.B, self.N, self.V, 3))
         self._age = np.zeros((self.B, self.N, self.V))
+        self._preview = np.zeros((self.B, self.N, 3))
+        self._terms = np.zeros((len(TERM_KEYS), self.B, self.N))
+        self.terms = {k: self._terms[n] for n, k in enumerate(TERM_KEYS)}
         self._precompute_slots()
+        self._kernel_constants()
 
     def observation_names(self) -> list[str]:
         """The name of every observation column of a follower (:func:`observation_layout`)."""
@@ -309,6 +310,21 @@ class PlatoonCore:
             ok &= adj[idx, jc]
             self.slot_sender.append(jc)
             self.slot_valid.append(ok)
+
+    def _kernel_constants(self) -> None:
+        """The arrays :func:`~platoon_env.envs.step_kernel.observe_reward` takes from the
+        configuration and the layout, built once."""
+        cfg = self.cfg
+        self._columns = np.array([self._column.get(k, -1) for k in COLUMN_KEYS], dtype=np.int64)
+        self._scales = np.array([float(getattr(cfg, k)) for k in SCALE_KEYS])
+        self._reward = np.array([float(getattr(cfg, k)) for k in REWARD_KEYS])
+        self._slot_offsets = np.array(self.slot_offsets, dtype=np.int64)
+        self._slot_sender = np.array(self.slot_sender, dtype=np.int64).reshape(len(self.slot_offsets), self.N)
+        self._slot_valid = np.array(self.slot_valid, dtype=bool).reshape(len(self.slot_offsets), self.N)
+        self._slot_columns = np.array([self._column[f"rank{o:+d}_mask"] for o in self.slot_offsets], dtype=np.int64)
+        self._gap_policy = np.array([self.gap_policy.standstill_m, self.gap_policy.headway_s])
+        self._policy = np.array([self.policy.standstill_m, self.policy.headway_s])
+        self._vehicle_length_m = float(self.plant.L if self.train else cfg.vehicle_length_m)
 
     @property
     def max_accel(self) -> float:
@@ -480,117 +496,94 @@ class PlatoonCore:
             v[b] = 0.0
 
     # ------------------------------------------------------------------ observation
-    def _observe(self, which: np.ndarray) -> None:
-        """Update what the platoons ``which`` (indices) receive, their spacing errors, gaps and
-        overspeeds, and their observations: array operations over them, the V2V channel of all B
-        platoons in one call."""
+    def _observe(self, which: np.ndarray, score: bool = False) -> None:
+        """What the platoons ``which`` (indices) receive (the V2V channel of all B platoons in one
+        call), their overspeeds and limit previews, then their measurements, observations and
+        (``score``: after a step) jerks, rewards, collisions and episode ends in one compiled
+        call (:func:`~platoon_env.envs.step_kernel.observe_reward`)."""
         plant = self.plant
-        x = plant.ref_positions()[which]
-        v = plant.speeds()[which]
-        a = plant.accel[which]
-        states = np.stack([x, v, a], axis=2)  # (b, V, 3)
-        rx, age = self._receive(which, states)
-        self._measure(which, v)
-        self._write_observation(which, x, v, a, rx, age)
-
-    def _receive(self, which: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """What each follower of the platoons ``which`` holds from every vehicle ``(b, N, V, 3)``
-        and its age ``(b, N, V)``: the channel's output on the topology's links, the true
-        states elsewhere (own sensors); kept for the law (:meth:`law_accel`)."""
-        nb = len(which)
-        rx = np.broadcast_to(states[:, None, :, :], (nb, self.N, self.V, 3))
-        if self.channel is not None:
-            active = np.zeros(self.B, dtype=bool)
-            active[which] = True
-            payload = np.zeros((self.B, self.V, 3))
-            payload[which] = states
-            t = np.zeros(self.B)
-            t[which] = self.t[which]
-            held, held_age = self.channel.transmit(t, payload, active)
-            rx = np.where(self.links[None, :, :, None], held[which], rx)
-            age = np.where(self.links[None], held_age[which], 0.0)
-        else:
-            age = np.zeros((nb, self.N, self.V))
-        self._rx[which] = rx
-        self._age[which] = age
-        return rx, age
-
-    def _measure(self, which: np.ndarray, v: np.ndarray) -> None:
-        """Spacing errors, bumper gaps, gap rates (range sensor) and overspeeds of the platoons ``which``."""
-        plant = self.plant
-        body = plant.body_positions()[which]
-        rear = plant.rear_positions()[which]
-        own_v = v[:, 1:]
-        self.spacing_error[which] = rear[:, :-1] - body[:, 1:] - self.gap_policy.desired_gap(own_v)
-        self.bumper_gap[which] = rear[:, :-1] - body[:, 1:] - (plant.L if self.train else self.cfg.vehicle_length_m)
-        self.gap_rate[which] = v[:, :-1] - own_v
-        rear_m, front_m = (e[which] for e in plant.extent_m())
-        self.overspeed[which] = overspeed_mps(self.route, rear_m, front_m, v, self.limit_scale[which, None])
-
-    def _write_observation(self, which: np.ndarray, x, v, a, rx, age) -> None:
-        """The observation rows of the platoons ``which``, column by column of :attr:`layout`."""
-        cfg = self.cfg
-        plant = self.plant
-        nb = len(which)
-        own_x, own_v, own_a = x[:, 1:], v[:, 1:], a[:, 1:]
-        err, gap_rate = self.spacing_error[which], self.gap_rate[which]
-        scale = self.limit_scale[which, None]
-        ps, vs, rvs, acs, ags = (
-            cfg.position_scale_m,
-            cfg.speed_scale_mps,
-            cfg.relative_speed_scale_mps,
-            cfg.accel_scale_mps2,
-            cfg.age_scale_s,
+        active = np.zeros(self.B, dtype=bool)
+        active[which] = True
+        x, v, a = plant.ref_positions(), plant.speeds(), plant.accel
+        body, rear = plant.body_positions(), plant.rear_positions()
+        self._receive(active, np.stack([x, v, a], axis=2))
+        offset = plant.front_offset_m
+        self.overspeed[which] = overspeed_mps(
+            self.route, rear[which] - offset, body[which] + offset, v[which], self.limit_scale[which, None]
         )
-        col = self._column
-        o = np.zeros((nb, self.N, self.obs_dim))
-        o[:, :, col["speed"]] = own_v / vs
-        o[:, :, col["accel"]] = own_a / acs
-        o[:, :, col["spacing_error"]] = err / ps
-        o[:, :, col["gap_rate"]] = gap_rate / rvs
-        o[:, :, col["prev_action"]] = self.prev_action[which]
-        o[:, :, col["rank"]] = self.rank / self.N
-        if cfg.observe_emergency:
-            o[:, :, col["emergency"]] = self.emergency[which, None]
-        if cfg.observe_actuator:
-            o[:, :, col["accel_command"]] = self.prev_cmd[which] / acs
-            o[:, :, col["accel_delivered"]] = self.lag_state[which] / acs
-        pin = self.pinned
-        lead = rx[:, :, 0, :]  # (b, N, 3) leader as received by each follower
-        off = self.policy.offset_behind_leader(np.broadcast_to(self.rank, own_v.shape), own_v)
-        o[:, :, col["leader_mask"]] = pin
-        o[:, :, col["leader_position_error"]] = np.where(pin, (lead[..., 0] - own_x - off) / ps, 0.0)
-        o[:, :, col["leader_relative_speed"]] = np.where(pin, (lead[..., 1] - own_v) / rvs, 0.0)
-        o[:, :, col["leader_accel"]] = np.where(pin, lead[..., 2] / acs, 0.0)
-        o[:, :, col["leader_age"]] = np.where(pin, age[:, :, 0] / ags, 0.0)
-        if pin.any():
-            # the speed-limit preview at the leader's front as received (the episode's scaled limits)
-            front = lead[..., 0] + plant.front_offset_m
-            start, nxt = self.route.next_limit_change(front)
-            now = np.asarray(self.route.speed_limit_at(front)) * scale
-            dist = np.minimum(np.asarray(start) - front, cfg.obs_clip * cfg.distance_scale_m)
-            o[:, :, col["preview_mask"]] = pin
-            o[:, :, col["limit_now"]] = np.where(pin, now / vs, 0.0)
-            o[:, :, col["limit_next"]] = np.where(pin, np.asarray(nxt) * scale / vs, 0.0)
-            o[:, :, col["distance_to_next_limit"]] = np.where(pin, dist / cfg.distance_scale_m, 0.0)
-        ranks = np.arange(self.N)
-        for s, off_rank in enumerate(self.slot_offsets):  # a few slots (the topology's offsets), not followers
-            c = col[f"rank{off_rank:+d}_mask"]
-            j = self.slot_sender[s]
-            ok = self.slot_valid[s]
-            snd = rx[:, ranks, j + 1, :]  # (b, N, 3)
-            sage = age[:, ranks, j + 1]
-            n_gaps = -float(off_rank)
-            v_rear = own_v if off_rank < 0 else snd[..., 1]
-            d = self.policy.pair_offset(np.full(own_v.shape, n_gaps), v_rear)
-            o[:, :, c] = ok
-            o[:, :, c + 1] = np.where(ok, (snd[..., 0] - own_x - d) / ps, 0.0)
-            o[:, :, c + 2] = np.where(ok, (snd[..., 1] - own_v) / rvs, 0.0)
-            o[:, :, c + 3] = np.where(ok, snd[..., 2] / acs, 0.0)
-            o[:, :, c + 4] = np.where(ok, sage / ags, 0.0)
-        if not self._healthy(which):
-            o = _finite(o, nan=0.0, posinf=cfg.obs_clip, neginf=-cfg.obs_clip)
-        self.obs[which] = np.clip(o, -cfg.obs_clip, cfg.obs_clip).astype(np.float32)
+        self._write_preview(which)
+        observe_reward(
+            active,
+            plant.status,
+            x,
+            v,
+            a,
+            body,
+            rear,
+            self._rx,
+            self._age,
+            self._preview,
+            self.overspeed,
+            self.prev_action,
+            self.prev_cmd,
+            self.lag_state,
+            self.emergency,
+            plant.traction_power[:, 1:],
+            self.steps,
+            body[:, 0] + offset,
+            self._gap_policy,
+            self._policy,
+            self._vehicle_length_m,
+            self.route.length_m,
+            self.max_steps,
+            self.dt,
+            self.rank,
+            self.pinned,
+            self._slot_offsets,
+            self._slot_sender,
+            self._slot_valid,
+            self._slot_columns,
+            self._columns,
+            self._scales,
+            self._reward,
+            self.obs,
+            self.spacing_error,
+            self.bumper_gap,
+            self.gap_rate,
+            self.jerk,
+            self.mean_accel,
+            self.rewards,
+            self._terms,
+            self.collided,
+            self.terminated,
+            self.truncated,
+            score,
+        )
+
+    def _receive(self, active: np.ndarray, states: np.ndarray) -> None:
+        """What each follower of the ``active`` platoons holds from every vehicle ``(B, N, V, 3)``
+        and its age ``(B, N, V)`` (kept for the observation and the law, :meth:`law_accel`): the
+        channel's output on the topology's links, the true states elsewhere (own sensors)."""
+        if self.channel is None:
+            self._rx[active] = states[active][:, None, :, :]
+            self._age[active] = 0.0
+            return
+        held, held_age = self.channel.transmit(np.where(active, self.t, 0.0), states, active)
+        links = self.links[None]
+        self._rx[active] = np.where(links[..., None], held, states[:, None, :, :])[active]
+        self._age[active] = np.where(links, held_age, 0.0)[active]
+
+    def _write_preview(self, which: np.ndarray) -> None:
+        """The speed-limit preview (current limit, next limit, distance to it) at the leader's
+        front as each follower of the platoons ``which`` receives it (the episode's scaled limits)."""
+        if not self.pinned.any():
+            return
+        front = self._rx[which, :, 0, 0] + self.plant.front_offset_m
+        start, nxt = self.route.next_limit_change(front)
+        scale = self.limit_scale[which, None]
+        self._preview[which, :, 0] = np.asarray(self.route.speed_limit_at(front)) * scale
+        self._preview[which, :, 1] = np.asarray(nxt) * scale
+        self._preview[which, :, 2] = np.asarray(start) - front
 
     # ------------------------------------------------------------------ law followers
     def law_accel(self, which=None) -> np.ndarray:
@@ -660,13 +653,10 @@ class PlatoonCore:
         self.t[which] = self.steps[which] * dt + dt
         self.steps[which] += 1
         self._update_emergency(which)
-        self._observe(which)
-        # jerk of the period-mean acceleration of the centre of mass: the longitudinal motion the
-        # controller makes, without the suspension vibration that an instantaneous sample aliases
-        a_mean = plant.accel[which, 1:]
-        self.jerk[which] = (a_mean - self.mean_accel[which]) / dt
-        self.mean_accel[which] = a_mean
-        self._rewards(which)
+        # observations, then the jerk of the period-mean acceleration of the centre of mass (the
+        # longitudinal motion the controller makes, without the suspension vibration that an
+        # instantaneous sample aliases), rewards and episode ends
+        self._observe(which, score=True)
 
     def _healthy(self, which) -> bool:
         """Do the platoons ``which`` all pass the kernel's health check (finite, plausible state)?"""
@@ -696,54 +686,6 @@ class PlatoonCore:
             active=active & ~self.emergency,
         )
         return np.where(self.emergency, -plant.max_brake_force_n(v)[:, 0], forces)
-
-    def _rewards(self, which: np.ndarray) -> None:
-        """Rewards, collisions and episode ends of the platoons ``which`` after a step."""
-        failed = self.plant.status[which] != 0
-        terms, collided = self._reward_terms(which, failed)
-        reward = -sum(terms.values())
-        # a collision costs its penalty plus every remaining step at the largest per-step cost,
-        # so that ending an episode by crashing never pays more than driving it to its end
-        cfg = self.cfg
-        remaining = np.maximum(self.max_steps - self.steps[which], 0)[:, None]
-        reward = reward - (cfg.collision_penalty + remaining * cfg.max_step_cost) * collided
-        self.rewards[which] = np.where(failed[:, None], 0.0, reward)
-        for k, val in terms.items():
-            self.terms[k][which] = val
-        self.collided[which] = collided
-        self._episode_ends(which, collided, failed)
-
-    def _reward_terms(self, which: np.ndarray, failed: np.ndarray) -> tuple[dict, np.ndarray]:
-        """The weighted per-step cost terms (each (b, N), >= 0) and the collisions of the platoons ``which``."""
-        cfg = self.cfg
-        # a healthy platoon (the kernel's health check passed) has finite values: sanitise the others only
-        clean = (lambda a, **kw: a) if not failed.any() else _finite
-        err = clean(self.spacing_error[which])
-        gap = clean(self.bumper_gap[which], nan=-1.0)
-        rel = clean(self.gap_rate[which])
-        jerk = clean(self.jerk[which])
-        power = clean(self.plant.traction_power[which, 1:])
-        terms = {
-            "spacing": cfg.w_spacing * np.minimum((err / cfg.position_scale_m) ** 2, 100.0),
-            "relative_speed": cfg.w_relative_speed * np.minimum((rel / cfg.relative_speed_scale_mps) ** 2, 100.0),
-            "jerk": cfg.w_jerk * np.minimum((jerk / cfg.jerk_scale_mps3) ** 2, 100.0),
-            "energy": cfg.w_energy * np.minimum(power / cfg.power_scale_w, 100.0),
-            "safety": cfg.w_safety * (np.clip((cfg.safety_gap_m - gap) / cfg.safety_gap_m, 0.0, 1.0) ** 2),
-            "overspeed": cfg.w_overspeed
-            * np.minimum((np.maximum(clean(self.overspeed[which, 1:]), 0.0) / cfg.overspeed_scale_mps) ** 2, 100.0),
-        }
-        # a failed platoon's gaps are not physical (NaN reads as -1): no collision there
-        collided = (gap < cfg.min_gap_m) & ~failed[:, None]
-        return terms, collided
-
-    def _episode_ends(self, which: np.ndarray, collided: np.ndarray, failed: np.ndarray) -> None:
-        """Termination (a collision) and truncation (time, route end, or a solver failure, which
-        is not an end of the task: flagged in infos) of the platoons ``which``."""
-        lead_front = self.plant.body_positions()[which, 0] + self.plant.front_offset_m
-        at_end = lead_front >= self.route.length_m - 1.0
-        term = collided.any(axis=1)
-        self.terminated[which] = term
-        self.truncated[which] = ~term & ((self.steps[which] >= self.max_steps) | at_end | failed)
 
     # ------------------------------------------------------------------ evaluation signals
     def vertical_accel_last_step(self, b: int) -> tuple[float, np.ndarray]:
@@ -816,37 +758,54 @@ class PlatoonCore:
         s = _finite(s, nan=0.0, posinf=cfg.obs_clip, neginf=-cfg.obs_clip)
         return np.clip(s, -cfg.obs_clip, cfg.obs_clip).astype(np.float32)
 
+    #: the physical quantities of :meth:`agent_infos`, one row each of its stacked array
+    AGENT_INFO_KEYS = (
+        "spacing_error_m",
+        "gap_m",
+        "relative_speed_mps",
+        "speed_mps",
+        "accel_mps2",
+        "accel_command_mps2",
+        "accel_delivered_mps2",
+        "force_demand_n",
+        "traction_power_w",
+        "jerk_mps3",
+        "overspeed_mps",
+    )
+
     def agent_infos(self, b: int) -> list[dict]:
         """Physical quantities of every follower of platoon ``b`` (SI units), one dict each."""
         failed = bool(self.plant.status[b] != 0)
-        cols = {
-            "spacing_error_m": self.spacing_error[b],
-            "gap_m": self.bumper_gap[b],
-            "relative_speed_mps": self.gap_rate[b],
-            "speed_mps": self.plant.speeds()[b, 1:],
-            "accel_mps2": self.plant.accel[b, 1:],
-            "accel_command_mps2": self.cmd[b],
-            "accel_delivered_mps2": self.delivered[b],
-            "force_demand_n": self.plant.force[b, 1:],
-            "traction_power_w": self.plant.traction_power[b, 1:],
-            "jerk_mps3": self.jerk[b],
-            "overspeed_mps": self.overspeed[b, 1:],
-        }
-        clean = (lambda a: a) if not failed else _finite
-        lists = {k: clean(v).tolist() for k, v in cols.items()}
-        terms = {k: (-v[b]).tolist() for k, v in self.terms.items()}
+        plant = self.plant
+        columns = (
+            self.spacing_error[b],
+            self.bumper_gap[b],
+            self.gap_rate[b],
+            plant.speeds()[b, 1:],
+            plant.accel[b, 1:],
+            self.cmd[b],
+            self.delivered[b],
+            plant.force[b, 1:],
+            plant.traction_power[b, 1:],
+            self.jerk[b],
+            self.overspeed[b, 1:],
+        )
+        clean = _finite if failed else np.asarray
+        lists = [clean(c).tolist() for c in columns]
+        term_rows = (-self._terms[:, b, :]).T.tolist()
         coll = self.collided[b].tolist()
-        t = float(self.t[b])
+        emergency, t = bool(self.emergency[b]), float(self.t[b])
+        message = self.plant.failure_message(b) if failed else None
         out = []
-        for i in range(self.N):
-            info = {k: v[i] for k, v in lists.items()}
-            info["reward_terms"] = {k: v[i] for k, v in terms.items()}
+        for i, row in enumerate(zip(*lists, strict=True)):  # a dict per follower: the API's shape
+            info = dict(zip(self.AGENT_INFO_KEYS, row, strict=True))
+            info["reward_terms"] = dict(zip(TERM_KEYS, term_rows[i], strict=True))
             info["collision"] = coll[i]
-            info["emergency"] = bool(self.emergency[b])
+            info["emergency"] = emergency
             info["numerical_failure"] = failed
             info["time_s"] = t
             if failed:
-                info["failure_message"] = self.plant.failure_message(b)
+                info["failure_message"] = message
             out.append(info)
         return out
 

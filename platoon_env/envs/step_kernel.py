@@ -1,0 +1,282 @@
+"""The compiled part of an env step after the dynamics: measurements, observations, rewards
+and episode ends of all B platoons in one call.
+
+:func:`observe_reward` is what :class:`~platoon_env.envs.core.PlatoonCore` runs once per control
+period after the dynamics kernel and the V2V channel: for every active platoon it measures the
+followers' spacing errors, bumper gaps and gap rates (range sensor), writes each follower's
+observation row column by column of the core's layout (:func:`~platoon_env.envs.core.observation_layout`),
+computes the jerk of the period-mean acceleration, the weighted reward terms, the collisions and
+the episode ends. Plain loops over platoons and followers inside numba (the layout is a few
+dozen columns): no NumPy temporaries, no Python per platoon or follower.
+
+Column indices come in as an ``int64`` array (:data:`COLUMN_KEYS` order, -1 where the layout has
+no such column), the scales and the reward parameters as ``float64`` arrays
+(:data:`SCALE_KEYS`, :data:`REWARD_KEYS` order): the core builds them once from its
+configuration (:meth:`PlatoonCore.kernel_constants <platoon_env.envs.core.PlatoonCore>`).
+Spacing policies enter as ``(standstill_m, headway_s)``: the desired gap behind a vehicle at
+speed ``v`` is ``standstill + headway v`` (constant spacing: headway 0), as
+:mod:`platoon_env.control.spacing_policy` defines it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: the observation columns the kernel writes, in the order of its ``columns`` argument
+COLUMN_KEYS = (
+    "speed",
+    "accel",
+    "spacing_error",
+    "gap_rate",
+    "prev_action",
+    "rank",
+    "leader_mask",
+    "leader_position_error",
+    "leader_relative_speed",
+    "leader_accel",
+    "leader_age",
+    "preview_mask",
+    "limit_now",
+    "limit_next",
+    "distance_to_next_limit",
+    "emergency",
+    "accel_command",
+    "accel_delivered",
+)
+#: the scales, in the order of the kernel's ``scales`` argument
+SCALE_KEYS = (
+    "position_scale_m",
+    "speed_scale_mps",
+    "relative_speed_scale_mps",
+    "accel_scale_mps2",
+    "age_scale_s",
+    "distance_scale_m",
+    "obs_clip",
+    "jerk_scale_mps3",
+    "power_scale_w",
+    "overspeed_scale_mps",
+)
+#: the reward parameters, in the order of the kernel's ``reward`` argument
+REWARD_KEYS = (
+    "w_spacing",
+    "w_relative_speed",
+    "w_jerk",
+    "w_energy",
+    "w_safety",
+    "w_overspeed",
+    "safety_gap_m",
+    "min_gap_m",
+    "collision_penalty",
+    "max_step_cost",
+)
+#: the reward terms, in the order of the kernel's ``terms`` output's first axis
+TERM_KEYS = ("spacing", "relative_speed", "jerk", "energy", "safety", "overspeed")
+
+# indices into the constant arrays (module constants: numba freezes them at compile time)
+(C_SPEED, C_ACCEL, C_ERR, C_GAP_RATE, C_PREV, C_RANK, C_LMASK, C_LPOS, C_LVEL, C_LACC, C_LAGE) = range(11)
+(C_PMASK, C_LIM_NOW, C_LIM_NEXT, C_DIST, C_EMERGENCY, C_CMD, C_DELIVERED) = range(11, 18)
+(S_POS, S_VEL, S_REL, S_ACC, S_AGE, S_DIST, S_CLIP, S_JERK, S_POWER, S_OVER) = range(10)
+(R_SPACING, R_REL, R_JERK, R_ENERGY, R_SAFETY, R_OVER, R_SAFE_GAP, R_MIN_GAP, R_PENALTY, R_MAX_COST) = range(10)
+_CAP = 100.0  # every quadratic term is capped at 100 after its scale
+
+
+@njit(cache=True)
+def _clean(value: float, nan: float, posinf: float, neginf: float) -> float:
+    if math.isnan(value):
+        return nan
+    if value == math.inf:
+        return posinf
+    if value == -math.inf:
+        return neginf
+    return value
+
+
+@njit(cache=True)
+def _put(row, column: int, value: float, clip: float) -> None:
+    """Write one observation entry: non-finite read as 0 / +-clip, then clipped (float32 row)."""
+    if column < 0:
+        return
+    v = _clean(value, 0.0, clip, -clip)
+    row[column] = min(max(v, -clip), clip)
+
+
+@njit(cache=True)
+def observe_reward(
+    active,
+    status,
+    x_m,
+    v_mps,
+    accel_mps2,
+    body_m,
+    rear_m,
+    received,
+    age_s,
+    preview,
+    overspeed_mps,
+    prev_action,
+    prev_cmd,
+    lag_state,
+    emergency,
+    traction_power_w,
+    steps,
+    lead_front_m,
+    gap_policy,
+    policy,
+    vehicle_length_m: float,
+    route_length_m: float,
+    max_steps: int,
+    dt_s: float,
+    rank,
+    pinned,
+    slot_offsets,
+    slot_sender,
+    slot_valid,
+    slot_columns,
+    columns,
+    scales,
+    reward,
+    obs,
+    spacing_error_m,
+    bumper_gap_m,
+    gap_rate_mps,
+    jerk_mps3,
+    mean_accel_mps2,
+    rewards,
+    terms,
+    collided,
+    terminated,
+    truncated,
+    score: bool,
+) -> None:
+    """Measure, observe and (``score``) reward the active platoons (B platoons, V = N + 1 vehicles, leader first).
+
+    Inputs: ``active`` (B,) bool; ``status`` (B,) the kernel's health flag (0: healthy);
+    ``x_m, v_mps, accel_mps2`` (B, V) controller coordinates, speeds, period-mean accelerations;
+    ``body_m, rear_m`` (B, V) front and rear reference positions (the gap runs from the vehicle
+    ahead's ``rear_m`` to a vehicle's ``body_m``); ``received`` (B, N, V, 3), ``age_s`` (B, N, V)
+    what each follower holds from every vehicle and its age; ``preview`` (B, N, 3) the current
+    limit, the next one and the distance to it at the leader's received front (scaled limits);
+    ``overspeed_mps`` (B, V); ``prev_action, prev_cmd, lag_state, traction_power_w`` (B, N);
+    ``emergency`` (B,) bool; ``steps`` (B,) the step count after this step; ``lead_front_m`` (B,);
+    ``gap_policy`` / ``policy`` ``(standstill_m, headway_s)`` of the physical gap and of the
+    controller coordinates; ``rank`` (N,) 1..N; ``pinned`` (N,) bool; the neighbour slots
+    ``slot_offsets`` (S,), ``slot_sender`` (S, N) int, ``slot_valid`` (S, N) bool,
+    ``slot_columns`` (S,) each slot's first column; ``columns``, ``scales``, ``reward`` as the
+    module says.
+
+    Outputs (written for the active platoons only): ``obs`` (B, N, D) float32; ``spacing_error_m,
+    bumper_gap_m, gap_rate_mps, jerk_mps3, rewards`` (B, N); ``mean_accel_mps2`` (B, N) (in/out:
+    the previous period's, then this one's); ``terms`` (6, B, N) the weighted costs
+    (:data:`TERM_KEYS`); ``collided`` (B, N) bool; ``terminated, truncated`` (B,) bool.
+    Without ``score`` (at a reset) only the measurements and the observation are written.
+    """
+    n_platoons, n_followers = spacing_error_m.shape
+    clip = scales[S_CLIP]
+    ps, vs, rvs, acs, ags = scales[S_POS], scales[S_VEL], scales[S_REL], scales[S_ACC], scales[S_AGE]
+    ds = scales[S_DIST]
+    big = np.finfo(np.float64).max
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        failed = status[b] != 0
+        any_collision = False
+        for i in range(n_followers):
+            k = i + 1  # the follower's vehicle index; the vehicle ahead is i
+            own_x, own_v, own_a = x_m[b, k], v_mps[b, k], accel_mps2[b, k]
+            err = rear_m[b, i] - body_m[b, k] - (gap_policy[0] + gap_policy[1] * own_v)
+            gap = rear_m[b, i] - body_m[b, k] - vehicle_length_m
+            rate = v_mps[b, i] - own_v
+            spacing_error_m[b, i] = err
+            bumper_gap_m[b, i] = gap
+            gap_rate_mps[b, i] = rate
+            # ---- observation row
+            row = obs[b, i]
+            for c in range(row.shape[0]):
+                row[c] = 0.0
+            _put(row, columns[C_SPEED], own_v / vs, clip)
+            _put(row, columns[C_ACCEL], own_a / acs, clip)
+            _put(row, columns[C_ERR], err / ps, clip)
+            _put(row, columns[C_GAP_RATE], rate / rvs, clip)
+            _put(row, columns[C_PREV], prev_action[b, i], clip)
+            _put(row, columns[C_RANK], rank[i] / n_followers, clip)
+            if columns[C_EMERGENCY] >= 0:
+                _put(row, columns[C_EMERGENCY], 1.0 if emergency[b] else 0.0, clip)
+            _put(row, columns[C_CMD], prev_cmd[b, i] / acs, clip)
+            _put(row, columns[C_DELIVERED], lag_state[b, i] / acs, clip)
+            if pinned[i]:
+                lead_x, lead_v, lead_a = received[b, i, 0, 0], received[b, i, 0, 1], received[b, i, 0, 2]
+                offset = rank[i] * (policy[0] + policy[1] * own_v)
+                _put(row, columns[C_LMASK], 1.0, clip)
+                _put(row, columns[C_LPOS], (lead_x - own_x - offset) / ps, clip)
+                _put(row, columns[C_LVEL], (lead_v - own_v) / rvs, clip)
+                _put(row, columns[C_LACC], lead_a / acs, clip)
+                _put(row, columns[C_LAGE], age_s[b, i, 0] / ags, clip)
+                if columns[C_PMASK] >= 0:
+                    _put(row, columns[C_PMASK], 1.0, clip)
+                    _put(row, columns[C_LIM_NOW], preview[b, i, 0] / vs, clip)
+                    _put(row, columns[C_LIM_NEXT], preview[b, i, 1] / vs, clip)
+                    _put(row, columns[C_DIST], min(preview[b, i, 2], clip * ds) / ds, clip)
+            for s in range(slot_offsets.shape[0]):
+                if not slot_valid[s, i]:
+                    continue
+                j = slot_sender[s, i] + 1
+                n_gaps = -float(slot_offsets[s])
+                snd_x, snd_v, snd_a = received[b, i, j, 0], received[b, i, j, 1], received[b, i, j, 2]
+                v_rear = own_v if slot_offsets[s] < 0 else snd_v
+                d = n_gaps * (policy[0] + policy[1] * v_rear)
+                c = slot_columns[s]
+                _put(row, c, 1.0, clip)
+                _put(row, c + 1, (snd_x - own_x - d) / ps, clip)
+                _put(row, c + 2, (snd_v - own_v) / rvs, clip)
+                _put(row, c + 3, snd_a / acs, clip)
+                _put(row, c + 4, age_s[b, i, j] / ags, clip)
+            if not score:
+                continue
+            # ---- jerk of the period-mean acceleration, then the reward terms
+            jerk = (own_a - mean_accel_mps2[b, i]) / dt_s
+            jerk_mps3[b, i] = jerk
+            mean_accel_mps2[b, i] = own_a
+            # a failed platoon's values are not physical: read as 0 (gap: -1, no collision)
+            e = _clean(err, 0.0, big, -big) if failed else err
+            g = _clean(gap, -1.0, big, -big) if failed else gap
+            r = _clean(rate, 0.0, big, -big) if failed else rate
+            jk = _clean(jerk, 0.0, big, -big) if failed else jerk
+            pw = _clean(traction_power_w[b, i], 0.0, big, -big) if failed else traction_power_w[b, i]
+            ov = _clean(overspeed_mps[b, k], 0.0, big, -big) if failed else overspeed_mps[b, k]
+            t_spacing = reward[R_SPACING] * min((e / ps) ** 2, _CAP)
+            t_rel = reward[R_REL] * min((r / rvs) ** 2, _CAP)
+            t_jerk = reward[R_JERK] * min((jk / scales[S_JERK]) ** 2, _CAP)
+            t_energy = reward[R_ENERGY] * min(pw / scales[S_POWER], _CAP)
+            short = min(max((reward[R_SAFE_GAP] - g) / reward[R_SAFE_GAP], 0.0), 1.0)
+            t_safety = reward[R_SAFETY] * short * short
+            t_over = reward[R_OVER] * min((max(ov, 0.0) / scales[S_OVER]) ** 2, _CAP)
+            terms[0, b, i] = t_spacing
+            terms[1, b, i] = t_rel
+            terms[2, b, i] = t_jerk
+            terms[3, b, i] = t_energy
+            terms[4, b, i] = t_safety
+            terms[5, b, i] = t_over
+            hit = (g < reward[R_MIN_GAP]) and not failed
+            collided[b, i] = hit
+            any_collision = any_collision or hit
+            cost = t_spacing + t_rel + t_jerk + t_energy + t_safety + t_over
+            if failed:
+                rewards[b, i] = 0.0
+            elif hit:
+                # a collision costs its penalty plus every remaining step at the largest per-step
+                # cost, so that ending an episode by crashing never pays more than driving it out
+                remaining = max(max_steps - steps[b], 0)
+                rewards[b, i] = -cost - (reward[R_PENALTY] + remaining * reward[R_MAX_COST])
+            else:
+                rewards[b, i] = -cost
+        if not score:
+            continue
+        at_end = lead_front_m[b] >= route_length_m - 1.0
+        terminated[b] = any_collision
+        truncated[b] = (not any_collision) and (steps[b] >= max_steps or at_end or failed)
+
+
+__all__ = ["COLUMN_KEYS", "REWARD_KEYS", "SCALE_KEYS", "TERM_KEYS", "observe_reward"]
