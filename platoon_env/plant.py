@@ -65,6 +65,7 @@ class _Plant:
     front_offset_m: float
 
     def _init_outputs(self) -> None:
+        self._coords = None  # the cached (ref, speed, body, rear) of the current state
         shape = (self.B, self.n_veh)
         self.accel = np.zeros(shape)  #: period-mean acceleration of each centre of mass [m/s^2]
         self.traction_power = np.zeros(shape)  #: traction power of the last period [W]
@@ -74,6 +75,49 @@ class _Plant:
     @property
     def status(self) -> np.ndarray:
         return self.sim.status
+
+    # ------------------------------------------------------------------ coordinates (cached)
+    def _coordinates(self) -> tuple:
+        """(reference positions, speeds, body positions, rear positions), each (B, V), of the
+        current state: computed once after each change of the state (a step, a reset) and shared,
+        read-only, by every caller until the next one."""
+        if self._coords is None:
+            coords = (
+                self._compute_ref_positions(),
+                self._compute_speeds(),
+                self._compute_body_positions(),
+                self._compute_rear_positions(),
+            )
+            for a in coords:
+                a.flags.writeable = False
+            self._coords = coords
+        return self._coords
+
+    def state_changed(self) -> None:
+        """The dynamics' state changed outside this plant (a driver reset the front itself)."""
+        self._coords = None
+
+    def reset(self, **kwargs) -> None:
+        """Reset every platoon of the dynamics front (``sim.reset(**kwargs)``)."""
+        self.sim.reset(**kwargs)
+        self.state_changed()
+
+    def ref_positions(self) -> np.ndarray:
+        """(B, V) controller coordinate of each vehicle (read-only)."""
+        return self._coordinates()[0]
+
+    def speeds(self) -> np.ndarray:
+        """(B, V) speed of each vehicle's centre of mass (read-only)."""
+        return self._coordinates()[1]
+
+    def body_positions(self) -> np.ndarray:
+        """(B, V) the front reference body of each vehicle (read-only; the front bumper or
+        coupler is ``front_offset_m`` ahead)."""
+        return self._coordinates()[2]
+
+    def rear_positions(self) -> np.ndarray:
+        """(B, V) the rear reference body of each vehicle (read-only)."""
+        return self._coordinates()[3]
 
     def failure_message(self, b: int) -> str:
         return self.sim.failure_message(b)
@@ -137,6 +181,7 @@ class _Plant:
         # a platoon whose state blew up gets zero forces (it is frozen and flagged by the kernel)
         forces = finite(forces, nan=0.0, posinf=0.0, neginf=0.0)
         self._actuate(forces, v, active)
+        self.state_changed()
         self._finish_advance(v, self.last_records, active)
 
 
@@ -212,6 +257,7 @@ class CarPlant(_Plant):
             self.roll[b, i] = p.rolling_resistance_coeff * p.mass_kg * p.gravity_mps2
             self.adhesion_n[b, i] = p.adhesion_force_limit_n()
         self.sim.reset_platoon(b, x_ref, v0)
+        self.state_changed()
         self.accel[b] = 0.0
         self.traction_power[b] = 0.0
         self.force[b] = 0.0
@@ -221,20 +267,22 @@ class CarPlant(_Plant):
         return np.arange(1, self.n_veh)
 
     # ------------------------------------------------------------------ what controllers see
-    def ref_positions(self) -> np.ndarray:
+    def _compute_ref_positions(self) -> np.ndarray:
         """(B, V) controller coordinate: each car's centre of mass (carbody and axles); the
         carbody alone carries the ~20 Hz fore-aft suspension mode."""
         return self.sim.centre_of_mass_m()
 
-    def speeds(self) -> np.ndarray:
+    def _compute_speeds(self) -> np.ndarray:
         """(B, V) speed of each car's centre of mass."""
         return self.sim.centre_of_mass_speed_mps()
 
-    def body_positions(self) -> np.ndarray:
+    def _compute_body_positions(self) -> np.ndarray:
         """(B, V) carbody CG positions (the records' x; the front bumper is ``front_offset_m`` ahead)."""
         return self.sim.positions_m
 
-    rear_positions = body_positions
+    def _compute_rear_positions(self) -> np.ndarray:
+        """(B, V) a car's rear reference is its carbody CG too (its extent is symmetric)."""
+        return self.sim.positions_m
 
     def resistance_n(self, v) -> np.ndarray:
         """(B, V) running resistance [N] at the speeds ``v`` (B, V): rolling plus aerodynamic
@@ -356,6 +404,7 @@ class TrainPlant(_Plant):
         # (the carriage geometry does not depend on the randomised masses)
         x_carr = (np.asarray(x_ref, dtype=float)[:, None] - self.L * np.arange(self.n_per)[None, :]).reshape(-1)
         self.sim.reset_platoon(b, x_carr, v0)
+        self.state_changed()
         self.accel[b] = 0.0
         self.traction_power[b] = 0.0
         self.force[b] = 0.0
@@ -366,20 +415,20 @@ class TrainPlant(_Plant):
         return self.fronts[1:] + min(2, self.n_per - 1)
 
     # ------------------------------------------------------------------ what controllers see
-    def ref_positions(self) -> np.ndarray:
+    def _compute_ref_positions(self) -> np.ndarray:
         """(B, V) controller coordinate: each train's centre of mass (all bodies) plus 2.5 carriage
         lengths, i.e. its front carriage's nominal centre."""
         return self.sim.train_centre_of_mass_m() + 0.5 * (self.n_per - 1) * self.L
 
-    def speeds(self) -> np.ndarray:
+    def _compute_speeds(self) -> np.ndarray:
         """(B, V) speed of each train's centre of mass."""
         return self.sim.train_centre_of_mass_speed_mps()
 
-    def body_positions(self) -> np.ndarray:
+    def _compute_body_positions(self) -> np.ndarray:
         """(B, V) carbody centre of each train's front carriage."""
         return self.sim.state[0][:, self.fronts]
 
-    def rear_positions(self) -> np.ndarray:
+    def _compute_rear_positions(self) -> np.ndarray:
         """(B, V) carbody centre of each train's rear carriage."""
         return self.sim.state[0][:, self.rears]
 

@@ -51,7 +51,7 @@ def simulate_single_car(
         route, car, 1, irregularity, seed, dt_s, drive_mode, car_length_m, control_period_s
     )
     sim = plant.sim
-    sim.reset()
+    plant.reset()
     front_offset = car_length_m / 2.0  # the records' x is the CG: the front bumper is ahead of it
     n_steps = _n_control_steps(duration_s, control_period_s)
     chunks = []
@@ -536,7 +536,7 @@ def simulate_car_platoon(
     check_actuator_lag("simulate_car_platoon", actuator_lag_s)
     joiners = {e.vehicle for e in events if e.kind == "join"}
     members = [i for i in range(n_cars) if i not in joiners]  # platoon order, leader first
-    sim.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
+    plant.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
     mode = cruise.mode
     topo = Topology.named(topology, len(members) - 1)
     headway_s, law, channel = _follower_control(controller, topo, spacing_m, headway_s, delay_s, packet_loss, seed)
@@ -824,7 +824,7 @@ def simulate_train_platoon(
     )
     plant = TrainPlant(sim, control_period_s)
     gap = spacing_m - train.carriage.length_m
-    sim.reset(gap_m=gap)
+    plant.reset(gap_m=gap)
     n_per = train.n_carriages
     c = train.carriage
     check_choice("simulate", "drive_mode", drive_mode, tuple(TRAIN_DRIVE_MODES))
