@@ -9,7 +9,8 @@ Rows (medians of ``--repeats`` timed runs of ``--steps`` steps after a warm-up):
   inputs): the kernel-only bound of the env step;
 * car vector env, B = 64 (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``),
   against its kernel-only bound;
-* train parallel env, B = 1 (2 followers x 6 carriages), against its kernel-only bound;
+* train parallel env, B = 1 (2 followers x 6 carriages), against its kernel-only bound, at the
+  paper's step and at the validated training step;
 * ``gymnasium.make_vec("platoon_env/CarPlatoon-v0", num_envs=2)`` with ``"async"`` (two worker
   processes) against ``"sync"``;
 * ``Ant-v5`` (random actions) when MuJoCo is installed (``pip install "gymnasium[mujoco]"``).
@@ -136,6 +137,8 @@ def main(argv=None) -> None:
     rows.append(("car vector env B=64 (platoon steps/s)", vec, vec_kernel))
     train, train_kernel = parallel_env_rate(train_platoon_v0, max(2, steps // 4), repeats)
     rows.append(("train parallel env B=1", train, train_kernel))
+    train_t, train_t_kernel = parallel_env_rate(train_platoon_v0, max(2, steps // 4), repeats, dt_s="training")
+    rows.append(("train parallel env B=1, training step", train_t, train_t_kernel))
     sync, _ = vector_env_rate("platoon_env/CarPlatoon-v0", 2, steps, repeats, "sync", with_kernel=False)
     asyn, _ = vector_env_rate("platoon_env/CarPlatoon-v0", 2, steps, repeats, "async", with_kernel=False)
     rows.append(("CarPlatoon-v0 make_vec sync, 2 envs", sync, None))
@@ -157,7 +160,10 @@ def main(argv=None) -> None:
         )
     print(f"  car vector env B=64 / its kernel-only bound: {vec / vec_kernel:.2f} (target >= 0.85)")
     print(f"  async / sync make_vec on 2 processes: {asyn / sync:.2f} (target >= 1.7)")
-    print(f"  train parallel env B=1: {train:.0f} env steps/s (issue 11 measured 462 before the rework)")
+    print(
+        f"  train parallel env B=1: {train:.0f} env steps/s at 0.1 ms (its kernel alone: {train_kernel:.0f}), "
+        f"{train_t:.0f} at the training step (issue 11 measured 462 before the rework; target >= 2x that)"
+    )
     print(f"medians of {repeats} runs of {steps} steps; one env step = 0.1 s of simulated time")
 
 
