@@ -88,11 +88,12 @@ class _PlatoonGymEnv(RenderingMixin, gym.Env):
         o = self.core.obs[0]
         return o[self.learner].copy() if self.learner is not None else o.reshape(-1).copy()
 
-    def _info(self) -> dict:
+    def _info(self, reset: bool = False) -> dict:
         info = self.core.platoon_info(0)  # platoon-wide arrays, the same in every variant
         if self.learner is not None:
             info["learner"] = self.core.agent_info(0, self.learner)
-        info["episode_setup"] = dict(self.core.episode[0])
+        if reset:  # the episode's drawn conditions, fixed for the episode: given once
+            info["episode_setup"] = dict(self.core.episode[0])
         return info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -102,7 +103,7 @@ class _PlatoonGymEnv(RenderingMixin, gym.Env):
         self._render_reset()
         if self.render_mode == "human":
             self.render()
-        return self._obs(), self._info()
+        return self._obs(), self._info(reset=True)
 
     def step(self, action):
         core = self.core
@@ -161,7 +162,8 @@ _GYM_DOC = """
     (:class:`~platoon_env.control.AdaptiveSpacingLaw`, the simulation driver's controller) on what its
     topology lets it receive. ``info`` carries the platoon's spacing errors and gaps (arrays, every
     variant) and, in the single-follower variants, the learner's physical quantities under
-    ``"learner"``. Arguments: ``render_mode`` plus the config fields as keyword arguments (or
+    ``"learner"``; the reset's ``info`` also has the episode's drawn conditions under
+    ``"episode_setup"`` (start, drive mode, limit scaling, masses, surface, delay). Arguments: ``render_mode`` plus the config fields as keyword arguments (or
     ``config=``).
 """
 
