@@ -9,9 +9,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .._validation import ParameterError, check_nonnegative, check_positive, check_range
-from .communication import ACC, POS, VEL, Received
+from .communication import ACC, N_FIELDS, POS, VEL, Received
 from .spacing_policy import ConstantSpacing, SpacingPolicy
 from .topology import Topology, follower_name
 
@@ -311,12 +312,26 @@ class AdaptiveSpacingLaw:
         if params is not None and not isinstance(params, AdaptiveLawParams):
             raise ParameterError(f"AdaptiveSpacingLaw.params must be an AdaptiveLawParams, got {type(params).__name__}")
         self.policy = policy if policy is not None else ConstantSpacing()
-        if not all(hasattr(self.policy, f) for f in ("pair_offset", "offset_behind_leader", "desired_gap")):
+        if not all(
+            hasattr(self.policy, f)
+            for f in ("pair_offset", "offset_behind_leader", "desired_gap", "standstill_m", "headway_s")
+        ):
             raise ParameterError(
                 f"AdaptiveSpacingLaw.policy must be a spacing policy (ConstantSpacing, ConstantTimeHeadway), "
                 f"got {type(self.policy).__name__}"
             )
-        self._cth = float(getattr(self.policy, "headway_s", 0.0)) > 0.0 and hasattr(self.policy, "pair_offset_rate")
+        # the kernel evaluates the policy's gap as standstill_m + headway_s * v_rear: check that
+        # this policy is one of that affine family
+        self._standstill_m = float(self.policy.standstill_m)
+        self._headway_s = float(self.policy.headway_s)
+        probe_gaps, probe_speeds = np.array([1.0, -2.0, 3.0]), np.array([0.0, 10.0, 25.0])
+        probe = self._standstill_m + self._headway_s * probe_speeds
+        if not np.allclose(self.policy.pair_offset(probe_gaps, probe_speeds), probe_gaps * probe, rtol=1e-12, atol=0.0):
+            raise ParameterError(
+                f"AdaptiveSpacingLaw.policy: {type(self.policy).__name__}.pair_offset(n, v) must be "
+                "n * (standstill_m + headway_s * v), as for ConstantSpacing and ConstantTimeHeadway"
+            )
+        self._cth = self._headway_s > 0.0 and hasattr(self.policy, "pair_offset_rate")
         self.params = params if params is not None else AdaptiveLawParams()
         _, _, self._x_unit, _ = self.params.unit_design()
         self._s = np.diag(self.params.scaling()).copy()
@@ -324,31 +339,31 @@ class AdaptiveSpacingLaw:
         self._set_topology(topology)
         n = topology.n_followers
         shape = self.batch_shape + (n,)
-        self.c = np.full(shape, self.params.c_initial)
-        self.beta = np.full(shape, self.params.beta_initial_mps2)
+        self.c = np.full(shape, self.params.c_initial, dtype=float)
+        self.beta = np.full(shape, self.params.beta_initial_mps2, dtype=float)
         m = self.params.n_states
         self.last_xi = np.zeros(shape + (m,))
         self.last_rho = np.zeros(shape)
         self.last_u = np.zeros(shape)
+        self._all_active = np.ones(self.batch_shape[0] if self.batch_shape else 1, dtype=bool)
 
     def _set_topology(self, topology: Topology) -> None:
         self.topology = topology
         n = topology.n_followers
         adj = topology.adjacency.astype(bool)
-        self._rows, self._cols = np.nonzero(adj)  # link k: follower rows[k] receives from cols[k]
-        self._lead = np.flatnonzero(topology.pinning)
+        rows, cols = np.nonzero(adj)  # link k: follower rows[k] receives from follower cols[k]
+        self._rows = np.ascontiguousarray(rows, dtype=np.int64)
+        self._cols = np.ascontiguousarray(cols, dtype=np.int64)
+        self._lead = np.ascontiguousarray(np.flatnonzero(topology.pinning), dtype=np.int64)
         rank = np.arange(1, n + 1, dtype=float)
-        self._rank = rank
-        self._n_gaps = rank[self._rows] - rank[self._cols]  # > 0: the sender is ahead
-        self._ahead = self._n_gaps > 0
-        self._incidence = np.zeros((n, self._rows.size))
-        self._incidence[self._rows, np.arange(self._rows.size)] = 1.0
+        n_gaps = rank[self._rows] - rank[self._cols]  # > 0: the sender is ahead
+        ahead = n_gaps > 0
         self._deg = adj.sum(axis=1) + topology.pinning.astype(float)
         # gaps behind a vehicle ahead (neighbour or leader) whose CTH offset uses the own speed
         n_rear = np.zeros(n)
-        np.add.at(n_rear, self._rows[self._ahead], self._n_gaps[self._ahead])
+        np.add.at(n_rear, self._rows[ahead], n_gaps[ahead])
         n_rear[self._lead] += rank[self._lead]
-        h = float(getattr(self.policy, "headway_s", 0.0))
+        h = self._headway_s
         k = self._k
         if self.params.n_states == 3:  # own-acceleration feedback weight of K xi
             self._own_gain = k[2] * self._deg + (k[1] * h * n_rear if self._cth else 0.0)
@@ -368,6 +383,15 @@ class AdaptiveSpacingLaw:
     # ------------------------------------------------------------------ observer
     def neighbourhood_error(self, received: Received) -> np.ndarray:
         """``xi`` (N, n) [m, m/s(, m/s^2)] from what each follower is allowed to read."""
+        own, rx, age, predict = self._single_platoon_inputs(received)
+        xi = np.empty((1, self.n_followers, self.params.n_states))
+        neighbourhood_error_kernel(own, rx, age, self._all_active, *self._observer_args(predict), xi)
+        return xi[0]
+
+    def _single_platoon_inputs(self, received: Received):
+        """Check what one platoon's followers read (a non-finite entry that is read is an error
+        naming the follower) and lay it out as the kernels' B = 1 arrays ``own (1, N, 3),
+        received (1, N, N + 1, 3), age_s (1, N, N + 1)`` plus the prediction flag."""
         n = self.n_followers
         if not isinstance(received, Received):
             raise ParameterError(f"AdaptiveSpacingLaw: received must be a Received, got {type(received).__name__}")
@@ -378,47 +402,24 @@ class AdaptiveSpacingLaw:
         m = self.params.n_states
         what = FIELD_LIST[m]
         rows, cols, lead = self._rows, self._cols, self._lead
-        own = received.own[:, :m]
-        nb = received.neighbours[rows, cols, :m]  # only the allowed entries are read
-        ld = received.leader[lead, :m]
-        _check_rows(own, np.arange(n), None, f"own {what}")
-        _check_rows(nb, rows, cols, f"{what} received from")
-        _check_rows(ld, lead, None, f"{what} received from the leader")
-        age_nb = age_ld = None
-        if self.params.predict_received and received.age_s is not None:
-            age_nb = received.age_s[rows, cols + 1]
-            age_ld = received.age_s[lead, 0]
-            _check_rows(age_nb[:, None], rows, cols, "age of the data received from")
-            _check_rows(age_ld[:, None], lead, None, "age of the data received from the leader")
-        acc_nb = received.neighbours[rows, cols, ACC] if m == 2 else None
-        acc_ld = received.leader[lead, ACC] if m == 2 else None
-        return self._xi(own, nb, ld, age_nb, age_ld, acc_nb, acc_ld)
+        _check_rows(received.own[:, :m], np.arange(n), None, f"own {what}")
+        _check_rows(received.neighbours[rows, cols, :m], rows, cols, f"{what} received from")
+        _check_rows(received.leader[lead, :m], lead, None, f"{what} received from the leader")
+        predict = self.params.predict_received and received.age_s is not None
+        age = np.zeros((1, n, n + 1))
+        if predict:
+            _check_rows(received.age_s[rows, cols + 1][:, None], rows, cols, "age of the data received from")
+            _check_rows(received.age_s[lead, 0][:, None], lead, None, "age of the data received from the leader")
+            age[0] = received.age_s
+        rx = np.empty((1, n, n + 1, received.own.shape[1]))
+        rx[0, :, 0] = received.leader
+        rx[0, :, 1:] = received.neighbours
+        return np.ascontiguousarray(received.own)[None], rx, age, predict
 
-    def _xi(self, own, nb, ld, age_nb, age_ld, acc_nb, acc_ld) -> np.ndarray:
-        """``xi`` (..., N, n) from the entries a follower reads, with any leading batch
-        dimensions: own (..., N, n), neighbours' (..., links, n), leader's (..., pinned, n), and
-        their ages (None: no prediction) and broadcast accelerations (n = 2 only)."""
-        m = self.params.n_states
-        rows, lead = self._rows, self._lead
-        if age_nb is not None:
-            # without the lag model the broadcast acceleration, where the sender provides one,
-            # still serves the prediction (constant acceleration; constant speed where it is NaN)
-            nb = _predict(nb, age_nb, acc_nb)
-            ld = _predict(ld, age_ld, acc_ld)
-        own_rows = own[..., rows, :]
-        v_rear = np.where(self._ahead, own_rows[..., VEL], nb[..., VEL])  # the pair's rear vehicle
-        diff = own_rows - nb
-        diff[..., POS] += self.policy.pair_offset(self._n_gaps, v_rear)
-        own_lead = own[..., lead, :]
-        lead_err = own_lead - ld
-        lead_err[..., POS] += self.policy.offset_behind_leader(self._rank[lead], own_lead[..., VEL])
-        if m == 3 and self._cth:  # the offset's rate enters the speed error (CTH)
-            a_rear = np.where(self._ahead, own_rows[..., ACC], nb[..., ACC])
-            diff[..., VEL] += self.policy.pair_offset_rate(self._n_gaps, a_rear)
-            lead_err[..., VEL] += self.policy.pair_offset_rate(self._rank[lead], own_lead[..., ACC])
-        xi = self._incidence @ diff
-        xi[..., lead, :] += lead_err
-        return xi
+    def _observer_args(self, predict: bool) -> tuple:
+        """The topology and policy arguments of :func:`neighbourhood_error_kernel`."""
+        offset_rate = self.params.n_states == 3 and self._cth
+        return (self._rows, self._cols, self._lead, self._standstill_m, self._headway_s, offset_rate, bool(predict))
 
     def gain_limit(self, dt: float) -> np.ndarray:
         """Per-follower cap (N,) of the gain multiplier at control period ``dt`` (inf when
@@ -452,7 +453,9 @@ class AdaptiveSpacingLaw:
             dt = check_positive("AdaptiveSpacingLaw.step", "dt", dt, "s")
         if self.batch_shape:
             raise ParameterError("AdaptiveSpacingLaw.step: a batched law (n_platoons given) steps with step_arrays()")
-        return self._step_xi(self.neighbourhood_error(received), float(dt))
+        own, rx, age, predict = self._single_platoon_inputs(received)
+        adaptive_law_kernel(own, rx, age, self._all_active, *self._kernel_args(float(dt), predict))
+        return self.last_u.copy()
 
     def step_arrays(self, own, received_states, age_s, dt: float, active=None) -> np.ndarray:
         """The law of a batched law (``n_platoons`` given) for B platoons at once: ``own``
@@ -462,49 +465,72 @@ class AdaptiveSpacingLaw:
         entries are read), ``age_s`` (B, N, N + 1) their ages. Returns the demands (B, N)
         [m/s^2]; the gains advance where ``active`` (B,) bool (default: everywhere). No input
         check (the caller's data come from the simulation): non-finite inputs give non-finite
-        demands in their platoon only."""
-        m = self.params.n_states
-        rows, cols, lead = self._rows, self._cols, self._lead
-        own = np.asarray(own, dtype=float)[..., :m]
-        nb = received_states[..., rows, cols + 1, :m]
-        ld = received_states[..., lead, 0, :m]
-        age_nb = age_ld = None
-        if self.params.predict_received:
-            age_nb = age_s[..., rows, cols + 1]
-            age_ld = age_s[..., lead, 0]
-        acc_nb = received_states[..., rows, cols + 1, ACC] if m == 2 else None
-        acc_ld = received_states[..., lead, 0, ACC] if m == 2 else None
-        xi = self._xi(own, nb, ld, age_nb, age_ld, acc_nb, acc_ld)
-        return self._step_xi(xi, float(dt), active)
+        demands in their platoon only.
 
-    def _step_xi(self, xi: np.ndarray, dt: float, active=None) -> np.ndarray:
+        One call of :func:`adaptive_law_kernel` (the shapes are checked, the values are not).
+        The returned array is a copy of :attr:`last_u`: a platoon that is not active keeps its
+        previous demand there and its gains, errors and demands are not computed."""
+        if not self.batch_shape:
+            raise ParameterError("AdaptiveSpacingLaw.step_arrays: only a batched law (n_platoons given)")
+        n_platoons, n = self.batch_shape[0], self.n_followers
+        own = np.asarray(own, dtype=float)
+        received_states = np.asarray(received_states, dtype=float)
+        age_s = np.asarray(age_s, dtype=float)
+        act = self._all_active if active is None else np.asarray(active, dtype=bool)
+        m = self.params.n_states
+        for name, arr, want in (
+            ("own", own, (n_platoons, n, N_FIELDS)),
+            ("received_states", received_states, (n_platoons, n, n + 1, N_FIELDS)),
+            ("age_s", age_s, (n_platoons, n, n + 1)),
+            ("active", act, (n_platoons,)),
+        ):
+            if arr.shape != want and not (name == "own" and arr.shape[:2] == want[:2] and arr.shape[2:] >= (m,)):
+                raise ParameterError(f"AdaptiveSpacingLaw.step_arrays: {name} must have shape {want}, got {arr.shape}")
+        adaptive_law_kernel(own, received_states, age_s, act, *self.kernel_args(dt))
+        return self.last_u.copy()
+
+    def kernel_args(self, dt: float) -> tuple:
+        """Everything :func:`adaptive_law_kernel` takes after ``(own, received, age_s, active)``,
+        in its argument order, for control period ``dt`` [s]: ``(dt, link_follower,
+        link_sender, pinned, standstill_m, headway_s, offset_rate_in_speed, predict, gain_k,
+        scale, x_unit, gain_cap, c_initial, gamma_c, sigma_c_per_s, c_max, beta_initial_mps2,
+        gamma_beta, sigma_beta_per_s, beta_max_mps2, saturation_eps_mps2, bandwidth_rad_s,
+        error_scale_m, c, beta, xi_out, rho_out, u_out)``.
+
+        The last five are this law's own state and output arrays (:attr:`c`, :attr:`beta`,
+        :attr:`last_xi`, :attr:`last_rho`, :attr:`last_u`; an unbatched law's as B = 1 views),
+        which the kernel updates in place: a compiled control step calls
+        ``adaptive_law_kernel(own, received, age_s, active, *law.kernel_args(dt))``. The tuple
+        stays valid across :meth:`reset`; fetch it again after :meth:`insert_follower` or
+        :meth:`remove_follower` (new topology, new arrays)."""
+        dt = check_positive("AdaptiveSpacingLaw.kernel_args", "dt", dt, "s")
+        return self._kernel_args(float(dt), self.params.predict_received)
+
+    def _kernel_args(self, dt: float, predict: bool) -> tuple:
         pr = self.params
-        w = pr.bandwidth_rad_s
-        ell = pr.error_scale_m
-        z = xi @ self._k  # K xi [m/s^2]
-        xs = xi * self._s  # scaled error
-        rho = np.einsum("...ni,ij,...nj->...n", xs, self._x_unit, xs)
-        mult = self.c + rho + self.beta / (np.abs(z) + pr.saturation_eps_mps2)
-        if pr.sampled_gain_limit is not None:
-            mult = np.minimum(mult, self.gain_limit(dt))
-        u = -mult * z  # = -(c + rho) K xi - beta sat_eps(K xi) below the limit
-        # adaptive gains: explicit drive, implicit leakage, then projection
-        zs = z / (ell * w * w)
-        c = (self.c + dt * (pr.gamma_c * w * zs * zs + pr.sigma_c_per_s * pr.c_initial)) / (1.0 + dt * pr.sigma_c_per_s)
-        b = (self.beta + dt * (pr.gamma_beta * w * np.abs(z) + pr.sigma_beta_per_s * pr.beta_initial_mps2)) / (
-            1.0 + dt * pr.sigma_beta_per_s
+        state = (self.c, self.beta, self.last_xi, self.last_rho, self.last_u)
+        if not self.batch_shape:  # B = 1 views: the kernel writes through them
+            state = tuple(a[None] for a in state)
+        return (
+            dt,
+            *self._observer_args(predict),
+            self._k,
+            self._s,
+            self._x_unit,
+            self.gain_limit(dt),
+            float(pr.c_initial),
+            float(pr.gamma_c),
+            float(pr.sigma_c_per_s),
+            math.inf if pr.c_max is None else float(pr.c_max),
+            float(pr.beta_initial_mps2),
+            float(pr.gamma_beta),
+            float(pr.sigma_beta_per_s),
+            math.inf if pr.beta_max_mps2 is None else float(pr.beta_max_mps2),
+            float(pr.saturation_eps_mps2),
+            float(pr.bandwidth_rad_s),
+            float(pr.error_scale_m),
+            *state,
         )
-        c = np.maximum(c, pr.c_initial)
-        b = np.maximum(b, pr.beta_initial_mps2)
-        c = c if pr.c_max is None else np.minimum(c, pr.c_max)
-        b = b if pr.beta_max_mps2 is None else np.minimum(b, pr.beta_max_mps2)
-        if active is None:
-            self.c, self.beta = c, b
-            self.last_xi, self.last_rho, self.last_u = xi, rho, u
-        else:
-            self.c[active], self.beta[active] = c[active], b[active]
-            self.last_xi[active], self.last_rho[active], self.last_u[active] = xi[active], rho[active], u[active]
-        return u
 
     # ------------------------------------------------------------------ joining / leaving
     def insert_follower(self, index: int, topology: Topology | None = None) -> None:
@@ -550,30 +576,273 @@ class AdaptiveSpacingLaw:
         self.last_u = np.delete(self.last_u, i)
 
     def reset(self, platoon: int | None = None) -> None:
-        """Gains back to their initial values (of one platoon of a batched law, or all)."""
+        """Gains back to their initial values (of one platoon of a batched law, or all), in
+        place (a :meth:`kernel_args` tuple stays valid)."""
         if platoon is None:
-            self.c = np.full(self.batch_shape + (self.n_followers,), self.params.c_initial)
-            self.beta = np.full(self.batch_shape + (self.n_followers,), self.params.beta_initial_mps2)
+            self.c[...] = self.params.c_initial
+            self.beta[...] = self.params.beta_initial_mps2
         else:
             self.c[platoon] = self.params.c_initial
             self.beta[platoon] = self.params.beta_initial_mps2
 
 
-def _predict(x: np.ndarray, age: np.ndarray, accel=None) -> np.ndarray:
-    """Extrapolate received states ``(..., L, n)`` over their ages ``(..., L)`` (the receiver's
-    delay/hold compensation): constant acceleration with ``n = 3``; with ``n = 2`` constant
-    acceleration where ``accel`` (the broadcast accelerations, ``(..., L)``) is finite, else
-    constant speed."""
-    if not age.any():
-        return x
-    out = x.copy()
-    if x.shape[-1] == 3:
-        a = x[..., 2]
-    else:
-        a = np.zeros(x.shape[:-1]) if accel is None else np.nan_to_num(accel, nan=0.0, posinf=0.0, neginf=0.0)
-    out[..., POS] += x[..., VEL] * age + 0.5 * a * age * age
-    out[..., VEL] += a * age
-    return out
+# ---------------------------------------------------------------------- compiled kernels
+# Plain njit functions over B platoons (arrays in, results written in place, no allocation),
+# callable from Python and from other njit functions (a compiled control step). They follow the
+# NumPy expressions they replace operation for operation, so that results agree to rounding.
+
+
+@njit(cache=True)
+def _predicted(state, age_s, accel_is_state, predict):
+    """``(position, speed, acceleration)`` of one received ``state`` (3,) extrapolated over
+    its age ``age_s`` [s] at constant acceleration (the receiver's delay/hold compensation).
+    The acceleration is the received one where ``accel_is_state`` (the lag model's state);
+    otherwise the broadcast acceleration where it is finite, else 0 (constant speed)."""
+    pos, vel, acc = state[POS], state[VEL], state[ACC]
+    if predict and age_s != 0.0:
+        a = acc if (accel_is_state or math.isfinite(acc)) else 0.0
+        pos = pos + (vel * age_s + 0.5 * a * age_s * age_s)
+        vel = vel + a * age_s
+    return pos, vel, acc
+
+
+@njit(cache=True)
+def _pair_offset_m(n_gaps, standstill_m, headway_s, rear_speed_mps):
+    """The spacing policy's ``pair_offset(n_gaps, v_rear) = n_gaps (r + h v_rear)``
+    (:class:`~platoon_env.control.spacing_policy.ConstantTimeHeadway`; constant spacing,
+    ``h = 0``, never reads the speed)."""
+    if headway_s == 0.0:
+        return n_gaps * standstill_m
+    return n_gaps * (standstill_m + headway_s * rear_speed_mps)
+
+
+@njit(cache=True)
+def neighbourhood_error_kernel(
+    own,
+    received,
+    age_s,
+    active,
+    link_follower,
+    link_sender,
+    pinned,
+    standstill_m,
+    headway_s,
+    offset_rate_in_speed,
+    predict,
+    xi_out,
+):
+    """The observer's ``xi`` of every follower of the active platoons, written into ``xi_out``.
+
+    Signature (float64 unless said; B platoons, N followers, L links, P pinned followers,
+    n = ``xi_out.shape[2]`` the design's state count, 2 or 3):
+
+    - ``own`` (B, N, >= n): each follower's own ``[position m, speed m/s(, acceleration m/s^2)]``;
+    - ``received`` (B, N, N + 1, 3): what follower i holds from ``[leader, follower_1..N]``
+      (``[position, speed, acceleration]``; only the linked entries are read);
+    - ``age_s`` (B, N, N + 1): the ages of those entries [s] (read only if ``predict``);
+    - ``active`` (B,) bool: platoons to compute; the others' ``xi_out`` rows are untouched;
+    - ``link_follower``, ``link_sender`` (L,) int64: link k makes follower ``link_follower[k]``
+      read follower ``link_sender[k]`` (0-based follower indices, ``a_ij = 1``), in the order
+      of ``np.nonzero(adjacency)``;
+    - ``pinned`` (P,) int64: the followers that read the leader (``g_i = 1``);
+    - ``standstill_m``, ``headway_s``: the spacing policy's gap ``r + h v_rear`` [m, s];
+    - ``offset_rate_in_speed`` bool: add the CTH offset rate ``n h a_rear`` to the speed error
+      (lag model with a time headway);
+    - ``predict`` bool: extrapolate each received state over its age first;
+    - ``xi_out`` (B, N, n): output.
+
+    Non-finite inputs give non-finite errors only for the followers that read them."""
+    n_platoons, n_followers, n_states = xi_out.shape
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        for i in range(n_followers):
+            for q in range(n_states):
+                xi_out[b, i, q] = 0.0
+        # sum over the links of (e_i - e_j): [p_i - p_j + (D_i - D_j), v_i - v_j(, a_i - a_j)]
+        for k in range(link_follower.size):
+            i, j = link_follower[k], link_sender[k]
+            pos, vel, acc = _predicted(received[b, i, j + 1], age_s[b, i, j + 1], n_states == 3, predict)
+            n_gaps = float(i - j)  # rank difference, > 0: the sender is ahead
+            ahead = n_gaps > 0.0
+            v_rear = own[b, i, VEL] if ahead else vel  # the pair's rear vehicle
+            xi_out[b, i, POS] += own[b, i, POS] - pos + _pair_offset_m(n_gaps, standstill_m, headway_s, v_rear)
+            d_vel = own[b, i, VEL] - vel
+            if offset_rate_in_speed:
+                a_rear = own[b, i, ACC] if ahead else acc
+                d_vel += n_gaps * headway_s * a_rear
+            xi_out[b, i, VEL] += d_vel
+            if n_states == 3:
+                xi_out[b, i, ACC] += own[b, i, ACC] - acc
+        # + g_i e_i, e_i = [p_i + D_i - p_0, v_i - v_0(, a_i - a_0)] with D_i = k_i (r + h v_i)
+        for k in range(pinned.size):
+            i = pinned[k]
+            pos, vel, acc = _predicted(received[b, i, 0], age_s[b, i, 0], n_states == 3, predict)
+            rank = float(i + 1)
+            xi_out[b, i, POS] += own[b, i, POS] - pos + _pair_offset_m(rank, standstill_m, headway_s, own[b, i, VEL])
+            d_vel = own[b, i, VEL] - vel
+            if offset_rate_in_speed:
+                d_vel += rank * headway_s * own[b, i, ACC]
+            xi_out[b, i, VEL] += d_vel
+            if n_states == 3:
+                xi_out[b, i, ACC] += own[b, i, ACC] - acc
+
+
+@njit(cache=True)
+def adaptive_gain_kernel(
+    xi,
+    active,
+    dt,
+    gain_k,
+    scale,
+    x_unit,
+    gain_cap,
+    c_initial,
+    gamma_c,
+    sigma_c_per_s,
+    c_max,
+    beta_initial_mps2,
+    gamma_beta,
+    sigma_beta_per_s,
+    beta_max_mps2,
+    saturation_eps_mps2,
+    bandwidth_rad_s,
+    error_scale_m,
+    c,
+    beta,
+    rho_out,
+    u_out,
+):
+    """The demand ``u = -min(c + rho + beta / (|K xi| + eps), cap) K xi`` and the gain update
+    (explicit drive, implicit leakage, projection) of every follower of the active platoons.
+
+    Signature (float64 unless said; B platoons, N followers, n states): ``xi`` (B, N, n) the
+    neighbourhood errors; ``active`` (B,) bool (the others are untouched); ``dt`` the control
+    period [s]; ``gain_k`` (n,) ``K_w``; ``scale`` (n,) the diagonal of ``S``; ``x_unit`` (n, n)
+    ``P~^-1``; ``gain_cap`` (N,) the multiplier cap (:meth:`AdaptiveSpacingLaw.gain_limit`, inf:
+    none); the :class:`AdaptiveLawParams` scalars ``c_initial, gamma_c, sigma_c_per_s, c_max,
+    beta_initial_mps2, gamma_beta, sigma_beta_per_s, beta_max_mps2, saturation_eps_mps2,
+    bandwidth_rad_s, error_scale_m`` (an absent bound as inf); ``c``, ``beta`` (B, N) the
+    adaptive gains, updated in place; outputs ``rho_out`` and ``u_out`` (B, N) [-, m/s^2]."""
+    n_platoons, n_followers, n_states = xi.shape
+    z_scale = error_scale_m * bandwidth_rad_s * bandwidth_rad_s  # K xi [m/s^2] -> unit problem
+    c_leak = 1.0 + dt * sigma_c_per_s
+    beta_leak = 1.0 + dt * sigma_beta_per_s
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        for i in range(n_followers):
+            z = 0.0  # K xi [m/s^2]
+            for q in range(n_states):
+                z += xi[b, i, q] * gain_k[q]
+            rho = 0.0  # xi~' P~^-1 xi~ with xi~ = S xi
+            for q in range(n_states):
+                xs_q = xi[b, i, q] * scale[q]
+                for r in range(n_states):
+                    rho += xs_q * x_unit[q, r] * (xi[b, i, r] * scale[r])
+            mult = c[b, i] + rho + beta[b, i] / (abs(z) + saturation_eps_mps2)
+            if mult > gain_cap[i]:  # (a NaN multiplier stays NaN, as with np.minimum)
+                mult = gain_cap[i]
+            rho_out[b, i] = rho
+            u_out[b, i] = -mult * z  # = -(c + rho) K xi - beta sat_eps(K xi) below the cap
+            zs = z / z_scale
+            c_new = (c[b, i] + dt * (gamma_c * bandwidth_rad_s * zs * zs + sigma_c_per_s * c_initial)) / c_leak
+            beta_new = (
+                beta[b, i] + dt * (gamma_beta * bandwidth_rad_s * abs(z) + sigma_beta_per_s * beta_initial_mps2)
+            ) / beta_leak
+            # projection onto [c_0, c_max] and [beta_0, beta_max] (comparisons keep a NaN)
+            if c_new < c_initial:
+                c_new = c_initial
+            if c_new > c_max:
+                c_new = c_max
+            if beta_new < beta_initial_mps2:
+                beta_new = beta_initial_mps2
+            if beta_new > beta_max_mps2:
+                beta_new = beta_max_mps2
+            c[b, i] = c_new
+            beta[b, i] = beta_new
+
+
+@njit(cache=True)
+def adaptive_law_kernel(
+    own,
+    received,
+    age_s,
+    active,
+    dt,
+    link_follower,
+    link_sender,
+    pinned,
+    standstill_m,
+    headway_s,
+    offset_rate_in_speed,
+    predict,
+    gain_k,
+    scale,
+    x_unit,
+    gain_cap,
+    c_initial,
+    gamma_c,
+    sigma_c_per_s,
+    c_max,
+    beta_initial_mps2,
+    gamma_beta,
+    sigma_beta_per_s,
+    beta_max_mps2,
+    saturation_eps_mps2,
+    bandwidth_rad_s,
+    error_scale_m,
+    c,
+    beta,
+    xi_out,
+    rho_out,
+    u_out,
+):
+    """One control step of :class:`AdaptiveSpacingLaw` over B platoons: the neighbourhood
+    errors (:func:`neighbourhood_error_kernel`) into ``xi_out`` (B, N, n), then the demands and
+    the gain update (:func:`adaptive_gain_kernel`): ``u_out``, ``rho_out`` (B, N), ``c``,
+    ``beta`` (B, N) in place, for the platoons where ``active`` (B,) is True; the others'
+    arrays are untouched. The arguments are those of the two kernels, in this order;
+    everything after ``(own, received, age_s, active)`` is
+    :meth:`AdaptiveSpacingLaw.kernel_args`."""
+    neighbourhood_error_kernel(
+        own,
+        received,
+        age_s,
+        active,
+        link_follower,
+        link_sender,
+        pinned,
+        standstill_m,
+        headway_s,
+        offset_rate_in_speed,
+        predict,
+        xi_out,
+    )
+    adaptive_gain_kernel(
+        xi_out,
+        active,
+        dt,
+        gain_k,
+        scale,
+        x_unit,
+        gain_cap,
+        c_initial,
+        gamma_c,
+        sigma_c_per_s,
+        c_max,
+        beta_initial_mps2,
+        gamma_beta,
+        sigma_beta_per_s,
+        beta_max_mps2,
+        saturation_eps_mps2,
+        bandwidth_rad_s,
+        error_scale_m,
+        c,
+        beta,
+        rho_out,
+        u_out,
+    )
 
 
 FIELD_LIST = {2: "position/speed", 3: "position/speed/acceleration"}
@@ -590,4 +859,11 @@ def _check_rows(values: np.ndarray, rows: np.ndarray, cols: np.ndarray | None, w
     raise ParameterError(f"AdaptiveSpacingLaw: {who}: {what}{src} is not finite ({bad!r})")
 
 
-__all__ = ["AdaptiveLawParams", "AdaptiveSpacingLaw", "solve_are"]
+__all__ = [
+    "AdaptiveLawParams",
+    "AdaptiveSpacingLaw",
+    "adaptive_gain_kernel",
+    "adaptive_law_kernel",
+    "neighbourhood_error_kernel",
+    "solve_are",
+]
