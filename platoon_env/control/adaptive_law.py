@@ -370,6 +370,7 @@ class AdaptiveSpacingLaw:
         else:  # own-speed feedback weight of K xi
             self._own_gain = k[1] * self._deg + k[0] * h * n_rear
         self._limit_cache: dict[float, np.ndarray] = {}
+        self._gain_params_cache: dict[float, tuple] = {}
 
     @property
     def gain(self) -> np.ndarray:
@@ -383,15 +384,11 @@ class AdaptiveSpacingLaw:
     # ------------------------------------------------------------------ observer
     def neighbourhood_error(self, received: Received) -> np.ndarray:
         """``xi`` (N, n) [m, m/s(, m/s^2)] from what each follower is allowed to read."""
-        own, rx, age, predict = self._single_platoon_inputs(received)
-        xi = np.empty((1, self.n_followers, self.params.n_states))
-        neighbourhood_error_kernel(own, rx, age, self._all_active, *self._observer_args(predict), xi)
-        return xi[0]
+        return self._checked_error(received)[0]
 
-    def _single_platoon_inputs(self, received: Received):
-        """Check what one platoon's followers read (a non-finite entry that is read is an error
-        naming the follower) and lay it out as the kernels' B = 1 arrays ``own (1, N, 3),
-        received (1, N, N + 1, 3), age_s (1, N, N + 1)`` plus the prediction flag."""
+    def _checked_error(self, received: Received) -> np.ndarray:
+        """``xi`` (1, N, n) of one platoon (:func:`neighbourhood_error_kernel` at B = 1); a
+        non-finite entry that a follower reads is an error naming the follower."""
         n = self.n_followers
         if not isinstance(received, Received):
             raise ParameterError(f"AdaptiveSpacingLaw: received must be a Received, got {type(received).__name__}")
@@ -399,22 +396,32 @@ class AdaptiveSpacingLaw:
             raise ParameterError(
                 f"AdaptiveSpacingLaw: received data for {received.n_followers} followers, the law has {n}"
             )
+        predict = self.params.predict_received and received.age_s is not None
+        # the kernels' B = 1 layout: own (1, N, 3), received (1, N, N + 1, 3), age_s (1, N, N + 1)
+        rx = np.empty((1, n, n + 1, received.own.shape[1]))
+        rx[0, :, 0] = received.leader
+        rx[0, :, 1:] = received.neighbours
+        age = np.ascontiguousarray(received.age_s)[None] if predict else np.zeros((1, n, n + 1))
+        xi = np.empty((1, n, self.params.n_states))
+        own = np.ascontiguousarray(received.own)[None]
+        neighbourhood_error_kernel(own, rx, age, self._all_active, *self._observer_args(predict), xi)
+        # every non-finite entry that is read makes xi non-finite: only then look for it
+        if not np.isfinite(xi).all():
+            self._check_finite(received, predict)
+        return xi
+
+    def _check_finite(self, received: Received, predict: bool) -> None:
+        """Raise naming the first follower that reads a non-finite entry."""
+        n = self.n_followers
         m = self.params.n_states
         what = FIELD_LIST[m]
         rows, cols, lead = self._rows, self._cols, self._lead
         _check_rows(received.own[:, :m], np.arange(n), None, f"own {what}")
         _check_rows(received.neighbours[rows, cols, :m], rows, cols, f"{what} received from")
         _check_rows(received.leader[lead, :m], lead, None, f"{what} received from the leader")
-        predict = self.params.predict_received and received.age_s is not None
-        age = np.zeros((1, n, n + 1))
         if predict:
             _check_rows(received.age_s[rows, cols + 1][:, None], rows, cols, "age of the data received from")
             _check_rows(received.age_s[lead, 0][:, None], lead, None, "age of the data received from the leader")
-            age[0] = received.age_s
-        rx = np.empty((1, n, n + 1, received.own.shape[1]))
-        rx[0, :, 0] = received.leader
-        rx[0, :, 1:] = received.neighbours
-        return np.ascontiguousarray(received.own)[None], rx, age, predict
 
     def _observer_args(self, predict: bool) -> tuple:
         """The topology and policy arguments of :func:`neighbourhood_error_kernel`."""
@@ -453,8 +460,19 @@ class AdaptiveSpacingLaw:
             dt = check_positive("AdaptiveSpacingLaw.step", "dt", dt, "s")
         if self.batch_shape:
             raise ParameterError("AdaptiveSpacingLaw.step: a batched law (n_platoons given) steps with step_arrays()")
-        own, rx, age, predict = self._single_platoon_inputs(received)
-        adaptive_law_kernel(own, rx, age, self._all_active, *self._kernel_args(float(dt), predict))
+        xi = self._checked_error(received)
+        dt = float(dt)
+        self.last_xi[...] = xi[0]
+        adaptive_gain_kernel(
+            self.last_xi[None],
+            self._all_active,
+            dt,
+            *self._gain_params(dt),
+            self.c[None],
+            self.beta[None],
+            self.last_rho[None],
+            self.last_u[None],
+        )
         return self.last_u.copy()
 
     def step_arrays(self, own, received_states, age_s, dt: float, active=None) -> np.ndarray:
@@ -504,16 +522,18 @@ class AdaptiveSpacingLaw:
         stays valid across :meth:`reset`; fetch it again after :meth:`insert_follower` or
         :meth:`remove_follower` (new topology, new arrays)."""
         dt = check_positive("AdaptiveSpacingLaw.kernel_args", "dt", dt, "s")
-        return self._kernel_args(float(dt), self.params.predict_received)
-
-    def _kernel_args(self, dt: float, predict: bool) -> tuple:
-        pr = self.params
         state = (self.c, self.beta, self.last_xi, self.last_rho, self.last_u)
         if not self.batch_shape:  # B = 1 views: the kernel writes through them
             state = tuple(a[None] for a in state)
-        return (
-            dt,
-            *self._observer_args(predict),
+        return (dt, *self._observer_args(self.params.predict_received), *self._gain_params(dt), *state)
+
+    def _gain_params(self, dt: float) -> tuple:
+        """The constant arguments of :func:`adaptive_gain_kernel` between ``dt`` and ``c``."""
+        cached = self._gain_params_cache.get(dt)
+        if cached is not None:
+            return cached
+        pr = self.params
+        out = (
             self._k,
             self._s,
             self._x_unit,
@@ -529,8 +549,9 @@ class AdaptiveSpacingLaw:
             float(pr.saturation_eps_mps2),
             float(pr.bandwidth_rad_s),
             float(pr.error_scale_m),
-            *state,
         )
+        self._gain_params_cache[dt] = out
+        return out
 
     # ------------------------------------------------------------------ joining / leaving
     def insert_follower(self, index: int, topology: Topology | None = None) -> None:
