@@ -266,6 +266,13 @@ class AdaptiveSpacingLaw:
     the followers behind) and add or drop one follower's ``c, beta``; every other follower
     keeps its gains and its law.
 
+    **Compiled step.** The observer and the law run as numba kernels over B platoons
+    (:func:`neighbourhood_error_kernel`, :func:`adaptive_gain_kernel`, both in one
+    :func:`adaptive_law_kernel`); ``step`` is the B = 1 case, ``step_arrays`` the batched one,
+    and a compiled control step calls ``adaptive_law_kernel(own, received, age_s, active,
+    *law.kernel_args(dt))`` (:meth:`kernel_args`). The state ``c``, ``beta``, ``last_xi``,
+    ``last_rho``, ``last_u`` is updated in place.
+
     **Measured figures** with the defaults (``tests/control/test_adaptive_law.py``: 6
     point-mass cars of 2.2 t, lag 0.3 s, limits +2 / -3.5 m/s^2, rolling and air resistance
     not compensated, 12 m constant spacing, leader 20 -> 25 -> 20 m/s at 1 m/s^2, control
@@ -481,11 +488,11 @@ class AdaptiveSpacingLaw:
         follower holds from ``[leader, followers]`` (as :meth:`ChannelBatch.transmit
         <platoon_env.control.communication.ChannelBatch.transmit>` returns it; only the linked
         entries are read), ``age_s`` (B, N, N + 1) their ages. Returns the demands (B, N)
-        [m/s^2]; the gains advance where ``active`` (B,) bool (default: everywhere). No input
-        check (the caller's data come from the simulation): non-finite inputs give non-finite
-        demands in their platoon only.
+        [m/s^2]; the gains advance where ``active`` (B,) bool (default: everywhere). No check
+        of the values (the caller's data come from the simulation; the shapes are checked):
+        non-finite inputs give non-finite demands in their platoon only.
 
-        One call of :func:`adaptive_law_kernel` (the shapes are checked, the values are not).
+        One call of :func:`adaptive_law_kernel`.
         The returned array is a copy of :attr:`last_u`: a platoon that is not active keeps its
         previous demand there and its gains, errors and demands are not computed."""
         if not self.batch_shape:
@@ -496,13 +503,16 @@ class AdaptiveSpacingLaw:
         age_s = np.asarray(age_s, dtype=float)
         act = self._all_active if active is None else np.asarray(active, dtype=bool)
         m = self.params.n_states
+        if own.ndim != 3 or own.shape[:2] != (n_platoons, n) or own.shape[2] < m:
+            raise ParameterError(
+                f"AdaptiveSpacingLaw.step_arrays: own must have shape {(n_platoons, n, N_FIELDS)}, got {own.shape}"
+            )
         for name, arr, want in (
-            ("own", own, (n_platoons, n, N_FIELDS)),
             ("received_states", received_states, (n_platoons, n, n + 1, N_FIELDS)),
             ("age_s", age_s, (n_platoons, n, n + 1)),
             ("active", act, (n_platoons,)),
         ):
-            if arr.shape != want and not (name == "own" and arr.shape[:2] == want[:2] and arr.shape[2:] >= (m,)):
+            if arr.shape != want:
                 raise ParameterError(f"AdaptiveSpacingLaw.step_arrays: {name} must have shape {want}, got {arr.shape}")
         adaptive_law_kernel(own, received_states, age_s, act, *self.kernel_args(dt))
         return self.last_u.copy()
