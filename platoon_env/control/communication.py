@@ -26,8 +26,9 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from .._validation import ParameterError, check_nonnegative, check_range
+from .._validation import ParameterError, check_nonnegative, check_positive, check_range
 from .topology import Topology
 
 POS, VEL, ACC = 0, 1, 2
@@ -247,9 +248,145 @@ class CommunicationChannel:
         )
 
 
+@njit(cache=True)
+def channel_transmit(
+    t_s,
+    payload,
+    active,
+    links,
+    sample_period_s,
+    packet_loss,
+    delay_s,
+    held,
+    held_t,
+    t0,
+    next_k,
+    ring_t,
+    ring_payload,
+    ring_mask,
+    head,
+    count,
+    draws,
+    draw_pos,
+    states_out,
+    age_out,
+):
+    """One call of B platoons' channels (the kernel of :meth:`ChannelBatch.transmit`).
+
+    ``channel_transmit(t_s, payload, active, *batch.kernel_args())``; B platoons, R receivers,
+    S senders, F fields, H ring slots, D rows per block of loss draws. Platoon ``b`` with
+    ``active[b]`` False is skipped: none of its state or outputs is read or written.
+
+    Per-call inputs:
+        t_s: ``(B,)`` float, the platoons' times [s] (not decreasing between a platoon's calls).
+        payload: ``(B, S, F)`` float, what every sender broadcasts now.
+        active: ``(B,)`` bool, the platoons that call now.
+
+    Parameters (read only):
+        links: ``(R, S)`` bool, receiver ``r`` receives from sender ``s``.
+        sample_period_s: broadcast period [s] (0: every call).
+        packet_loss: loss probability per link and packet (0: no draw is read).
+        delay_s: ``(B,)`` float, each platoon's transport delay [s].
+
+    State (read and written in place):
+        held: ``(B, R, S, F)`` last value received on each link (NaN before any).
+        held_t: ``(B, R, S)`` its sending time [s] (-inf before any: the link is primed).
+        t0: ``(B,)`` time of the first call (NaN before it) [s].
+        next_k: ``(B,)`` int64, index of the next broadcast instant ``t0 + k * period``.
+        ring_t, ring_payload, ring_mask: ``(B, H)``, ``(B, H, S, F)``, ``(B, H, R, S)`` bool,
+            the pending packets' sending times (inf when free), payloads and delivered links.
+        head, count: ``(B,)`` int64, the oldest pending slot and the number of pending packets.
+        draws: ``(B, D, R, S)`` uniform loss draws, drawn ahead from each platoon's stream.
+        draw_pos: ``(B,)`` int64, the next unused row of ``draws`` (one row per broadcast).
+
+    Outputs (written for the active platoons):
+        states_out: ``(B, R, S, F)`` what every receiver holds now (NaN where no link).
+        age_out: ``(B, R, S)`` its age, now minus its sending time [s] (NaN where no link).
+
+    Returns True when some platoon has used up its block of loss draws: the caller refills it
+    (:meth:`ChannelBatch.refill_draws`) before the next call. Raises ValueError when a
+    broadcasting platoon finds no unused draw row or a full ring (calls closer than the
+    ``min_call_interval_s`` the batch was sized for).
+    """
+    n_b = t_s.shape[0]
+    n_r, n_s = links.shape
+    n_f = held.shape[3]
+    capacity = ring_t.shape[1]
+    draw_block = draws.shape[1]
+    refill = False
+    for b in range(n_b):
+        if not active[b]:
+            continue
+        t = t_s[b]
+        # priming of links that never delivered anything
+        for r in range(n_r):
+            for s in range(n_s):
+                if links[r, s] and not math.isfinite(held_t[b, r, s]):
+                    for f in range(n_f):
+                        held[b, r, s, f] = payload[b, s, f]
+                    held_t[b, r, s] = t
+        # broadcast instant?
+        if math.isnan(t0[b]):
+            t0[b] = t
+        due = True
+        if sample_period_s > 0.0:
+            due = t >= t0[b] + next_k[b] * sample_period_s - _T_EPS
+            if due:
+                next_k[b] = np.int64(math.floor((t - t0[b]) / sample_period_s + _T_EPS)) + 1
+        if due:
+            if count[b] >= capacity:
+                raise ValueError("ChannelBatch: ring buffer full (calls closer than min_call_interval_s)")
+            slot = (head[b] + count[b]) % capacity
+            ring_t[b, slot] = t
+            for s in range(n_s):
+                for f in range(n_f):
+                    ring_payload[b, slot, s, f] = payload[b, s, f]
+            if packet_loss > 0.0:
+                row = draw_pos[b]
+                if row >= draw_block:
+                    raise ValueError("ChannelBatch: no loss draws left (reset_platoon, then refill_draws)")
+                for r in range(n_r):
+                    for s in range(n_s):
+                        ring_mask[b, slot, r, s] = links[r, s] and draws[b, row, r, s] >= packet_loss
+                draw_pos[b] = row + 1
+                refill = refill or row + 1 >= draw_block
+            else:
+                for r in range(n_r):
+                    for s in range(n_s):
+                        ring_mask[b, slot, r, s] = links[r, s]
+            count[b] += 1
+        # arrivals, oldest first (constant delay: arrival order = sending order)
+        while count[b] > 0:
+            h = head[b]
+            t_send = ring_t[b, h]
+            if not t_send + delay_s[b] <= t + _T_EPS:
+                break
+            for r in range(n_r):
+                for s in range(n_s):
+                    if ring_mask[b, h, r, s] and links[r, s]:
+                        for f in range(n_f):
+                            held[b, r, s, f] = ring_payload[b, h, s, f]
+                        held_t[b, r, s] = t_send
+            ring_t[b, h] = np.inf
+            head[b] = (h + 1) % capacity
+            count[b] -= 1
+        # what every receiver holds, NaN where there is no link
+        for r in range(n_r):
+            for s in range(n_s):
+                if links[r, s]:
+                    for f in range(n_f):
+                        states_out[b, r, s, f] = held[b, r, s, f]
+                    age_out[b, r, s] = t - held_t[b, r, s]
+                else:
+                    for f in range(n_f):
+                        states_out[b, r, s, f] = np.nan
+                    age_out[b, r, s] = np.nan
+    return refill
+
+
 class ChannelBatch:
-    """B independent :class:`CommunicationChannel` s of one link pattern, one array operation
-    per call for all of them.
+    """B independent :class:`CommunicationChannel` s of one link pattern, one compiled call
+    (:func:`channel_transmit`) for all of them.
 
     Platoon ``b``'s channel behaves exactly as ``CommunicationChannel(sample_period_s,
     delay_s[b], packet_loss, seed[b])`` called at the same times (tested): the same priming, the
@@ -258,6 +395,10 @@ class ChannelBatch:
     hold. Pending packets sit in a ring buffer per platoon: with a constant delay and at most
     one broadcast per call, at most one packet arrives per call, so the buffer never holds more
     than ``ceil(max_delay_s / min_call_interval_s) + 2`` packets.
+
+    All state lives in arrays (:meth:`kernel_args`), so a compiled caller can run the channel
+    inside its own step; the outputs ``states`` ``(B, R, S, F)`` and ``age_s`` ``(B, R, S)``
+    are arrays of the batch, overwritten by every call for the platoons that call.
 
     Args:
         n_platoons: B.
@@ -286,11 +427,12 @@ class ChannelBatch:
         self.draw_block = int(draw_block)
         self.sample_period_s = check_nonnegative(o, "sample_period_s", sample_period_s, "s")
         self.packet_loss = check_range(o, "packet_loss", packet_loss, 0.0, 1.0, hi_open=True)
-        check_nonnegative(o, "max_delay_s", max_delay_s, "s")
-        self.links = np.asarray(links, dtype=bool)
+        self.max_delay_s = check_nonnegative(o, "max_delay_s", max_delay_s, "s")
+        self.links = np.ascontiguousarray(links, dtype=bool)
         b, (r, s_), f = int(n_platoons), self.links.shape, int(n_fields)
         self.shape = (b, r, s_, f)
-        self.capacity = int(math.ceil(max_delay_s / min_call_interval_s + _T_EPS)) + 2
+        interval = check_positive(o, "min_call_interval_s", min_call_interval_s, "s")
+        self.capacity = int(math.ceil(self.max_delay_s / interval + _T_EPS)) + 2
         h = self.capacity
         self.delay_s = np.zeros(b)
         self.held = np.full((b, r, s_, f), np.nan)
@@ -303,13 +445,36 @@ class ChannelBatch:
         self._head = np.zeros(b, dtype=np.int64)
         self._count = np.zeros(b, dtype=np.int64)
         self._rngs: list = [None] * b
-        self._draws = np.zeros((b, self.draw_block, r, s_))
+        # rows drawn only when losses are drawn at all (one dummy row otherwise)
+        self._draws = np.zeros((b, self.draw_block if self.packet_loss > 0.0 else 1, r, s_))
         self._draw_pos = np.full(b, self.draw_block, dtype=np.int64)
-        self._rows = np.arange(b)
+        self.states = np.full((b, r, s_, f), np.nan)
+        self.age_s = np.full((b, r, s_), np.nan)
+        self._all_active = np.ones(b, dtype=bool)
+        self._kernel_args = (
+            self.links,
+            self.sample_period_s,
+            self.packet_loss,
+            self.delay_s,
+            self.held,
+            self.held_t,
+            self._t0,
+            self._next_k,
+            self._ring_t,
+            self._ring_payload,
+            self._ring_mask,
+            self._head,
+            self._count,
+            self._draws,
+            self._draw_pos,
+            self.states,
+            self.age_s,
+        )
 
     def reset_platoon(self, b: int, delay_s: float, seed: int | None) -> None:
         """Platoon ``b``'s channel starts afresh with ``delay_s`` and the loss stream of ``seed``."""
-        check_nonnegative(type(self).__name__, "delay_s", delay_s, "s")
+        o = type(self).__name__
+        check_range(o, "delay_s", delay_s, 0.0, self.max_delay_s, unit="s")
         self.delay_s[b] = delay_s
         self.held[b] = np.nan
         self.held_t[b] = -np.inf
@@ -320,65 +485,49 @@ class ChannelBatch:
         self._count[b] = 0
         self._rngs[b] = np.random.default_rng(seed)
         self._draw_pos[b] = self.draw_block
+        self._refill(b)
 
-    def _loss_draws(self, due: np.ndarray) -> np.ndarray:
-        """(B, R, S) uniform draws for the platoons broadcasting now (zeros elsewhere)."""
-        empty = due & (self._draw_pos >= self.draw_block)
-        for b in np.flatnonzero(empty):  # once every DRAW_BLOCK broadcasts of a platoon
+    def kernel_args(self) -> tuple:
+        """The parameters and state arrays :func:`channel_transmit` takes after its per-call
+        inputs ``(t_s, payload, active)``, in its argument order: ``(links, sample_period_s,
+        packet_loss, delay_s, held, held_t, t0, next_k, ring_t, ring_payload, ring_mask, head,
+        count, draws, draw_pos, states, age_s)``. The arrays are the batch's own (updated in
+        place; :meth:`reset_platoon` writes into them too), so the tuple stays valid for the
+        batch's life. After a call that returned True, call :meth:`refill_draws`."""
+        return self._kernel_args
+
+    def refill_draws(self) -> None:
+        """Draw the next block of loss draws for the platoons that used theirs up (a Generator
+        call per platoon, once every ``draw_block`` broadcasts): the stream is read in the same
+        order as one ``(R, S)`` draw per broadcast."""
+        if self.packet_loss > 0.0:
+            for b in np.flatnonzero(self._draw_pos >= self.draw_block):
+                self._refill(b)
+
+    def _refill(self, b: int) -> None:
+        if self.packet_loss > 0.0 and self._rngs[b] is not None:
             self._draws[b] = self._rngs[b].random(self._draws.shape[1:])
             self._draw_pos[b] = 0
-        out = self._draws[self._rows, np.minimum(self._draw_pos, self.draw_block - 1)]
-        self._draw_pos += due
-        return out
 
     def transmit(self, t_s: np.ndarray, payload: np.ndarray, active: np.ndarray | None = None):
         """Broadcast ``payload`` (B, S, F) at the platoons' times ``t_s`` (B,) and return what
         every receiver holds now: ``(states (B, R, S, F), age_s (B, R, S))``, NaN where there is
         no link. ``active`` (B,) bool: the platoons that call now (the others keep their state;
-        their outputs are meaningless)."""
+        their outputs are meaningless). The returned arrays are the batch's :attr:`states` and
+        :attr:`age_s`, overwritten by the next call (copy them to keep them)."""
+        o = type(self).__name__
+        b, r, s, f = self.shape
         t = np.asarray(t_s, dtype=float)
-        act = np.ones(t.shape, dtype=bool) if active is None else np.asarray(active, dtype=bool)
-        links = self.links
-        # priming of links that never delivered anything
-        fresh = links & ~np.isfinite(self.held_t) & act[:, None, None]
-        self._deliver(fresh, payload[:, None, :, :], t[:, None, None])
-        # broadcast instants
-        first = act & np.isnan(self._t0)
-        self._t0[first] = t[first]
-        if self.sample_period_s > 0.0:
-            due = act & (t >= self._t0 + self._next_k * self.sample_period_s - _T_EPS)
-            k = np.floor((t - self._t0) / self.sample_period_s + _T_EPS).astype(np.int64) + 1
-            self._next_k = np.where(due, k, self._next_k)
-        else:
-            due = act
-        if due.any():
-            draw = self._loss_draws(due) if self.packet_loss > 0.0 else None
-            delivered = links if draw is None else links & (draw >= self.packet_loss)
-            slot = (self._head + self._count) % self.capacity
-            b = np.flatnonzero(due)
-            self._ring_t[b, slot[b]] = t[b]
-            self._ring_payload[b, slot[b]] = payload[b]
-            self._ring_mask[b, slot[b]] = np.broadcast_to(delivered, (len(self.delay_s),) + links.shape)[b]
-            self._count += due
-        # arrivals, oldest first (constant delay: arrival order = sending order)
-        for _ in range(self.capacity):
-            head_t = self._ring_t[self._rows, self._head]
-            arrive = act & (self._count > 0) & (head_t + self.delay_s <= t + _T_EPS)
-            if not arrive.any():
-                break
-            mask = self._ring_mask[self._rows, self._head] & links & arrive[:, None, None]
-            self._deliver(mask, self._ring_payload[self._rows, self._head][:, None, :, :], head_t[:, None, None])
-            self._ring_t[self._rows[arrive], self._head[arrive]] = np.inf
-            self._head = np.where(arrive, (self._head + 1) % self.capacity, self._head)
-            self._count -= arrive
-        states = np.where(links[None, :, :, None], self.held, np.nan)
-        age = np.where(links[None], t[:, None, None] - self.held_t, np.nan)
-        return states, age
-
-    def _deliver(self, mask: np.ndarray, payload: np.ndarray, t_send: np.ndarray) -> None:
-        if mask.any():
-            self.held = np.where(mask[..., None], payload, self.held)
-            self.held_t = np.where(mask, t_send, self.held_t)
+        pay = np.asarray(payload, dtype=float)
+        act = self._all_active if active is None else np.asarray(active, dtype=bool)
+        if t.shape != (b,) or pay.shape != (b, s, f) or act.shape != (b,):
+            raise ParameterError(
+                f"{o}.transmit: t_s, payload and active must have shapes {(b,)}, {(b, s, f)} and {(b,)}, "
+                f"got {t.shape}, {pay.shape} and {act.shape}"
+            )
+        if channel_transmit(t, pay, act, *self._kernel_args):
+            self.refill_draws()
+        return self.states, self.age_s
 
 
 def platoon_links(topology: Topology) -> np.ndarray:
