@@ -253,7 +253,8 @@ def channel_transmit(
     t_s,
     payload,
     active,
-    links,
+    link_receiver,
+    link_sender,
     sample_period_s,
     packet_loss,
     delay_s,
@@ -263,7 +264,7 @@ def channel_transmit(
     next_k,
     ring_t,
     ring_payload,
-    ring_mask,
+    ring_delivered,
     head,
     count,
     draws,
@@ -274,8 +275,9 @@ def channel_transmit(
     """One call of B platoons' channels (the kernel of :meth:`ChannelBatch.transmit`).
 
     ``channel_transmit(t_s, payload, active, *batch.kernel_args())``; B platoons, R receivers,
-    S senders, F fields, H ring slots, D rows per block of loss draws. Platoon ``b`` with
-    ``active[b]`` False is skipped: none of its state or outputs is read or written.
+    S senders, F fields, L links, H ring slots, D rows per block of loss draws. Platoon ``b``
+    with ``active[b]`` False is skipped: none of its state or outputs is read or written. Only
+    the L links are visited: entries without a link keep the NaN they were created with.
 
     Per-call inputs:
         t_s: ``(B,)`` float, the platoons' times [s] (not decreasing between a platoon's calls).
@@ -283,7 +285,8 @@ def channel_transmit(
         active: ``(B,)`` bool, the platoons that call now.
 
     Parameters (read only):
-        links: ``(R, S)`` bool, receiver ``r`` receives from sender ``s``.
+        link_receiver, link_sender: ``(L,)`` int64, link ``l`` goes from sender
+            ``link_sender[l]`` to receiver ``link_receiver[l]`` (the True entries of ``links``).
         sample_period_s: broadcast period [s] (0: every call).
         packet_loss: loss probability per link and packet (0: no draw is read).
         delay_s: ``(B,)`` float, each platoon's transport delay [s].
@@ -293,13 +296,14 @@ def channel_transmit(
         held_t: ``(B, R, S)`` its sending time [s] (-inf before any: the link is primed).
         t0: ``(B,)`` time of the first call (NaN before it) [s].
         next_k: ``(B,)`` int64, index of the next broadcast instant ``t0 + k * period``.
-        ring_t, ring_payload, ring_mask: ``(B, H)``, ``(B, H, S, F)``, ``(B, H, R, S)`` bool,
+        ring_t, ring_payload, ring_delivered: ``(B, H)``, ``(B, H, S, F)``, ``(B, H, L)`` bool,
             the pending packets' sending times (inf when free), payloads and delivered links.
         head, count: ``(B,)`` int64, the oldest pending slot and the number of pending packets.
-        draws: ``(B, D, R, S)`` uniform loss draws, drawn ahead from each platoon's stream.
-        draw_pos: ``(B,)`` int64, the next unused row of ``draws`` (one row per broadcast).
+        draws: ``(B, D, R, S)`` uniform loss draws, drawn ahead from each platoon's stream (one
+            ``(R, S)`` row per broadcast, whatever the links).
+        draw_pos: ``(B,)`` int64, the next unused row of ``draws``.
 
-    Outputs (written for the active platoons):
+    Outputs (written for the active platoons, on the links):
         states_out: ``(B, R, S, F)`` what every receiver holds now (NaN where no link).
         age_out: ``(B, R, S)`` its age, now minus its sending time [s] (NaN where no link).
 
@@ -309,8 +313,8 @@ def channel_transmit(
     ``min_call_interval_s`` the batch was sized for).
     """
     n_b = t_s.shape[0]
-    n_r, n_s = links.shape
-    n_f = held.shape[3]
+    n_links = link_receiver.shape[0]
+    n_s, n_f = payload.shape[1], payload.shape[2]
     capacity = ring_t.shape[1]
     draw_block = draws.shape[1]
     refill = False
@@ -319,12 +323,12 @@ def channel_transmit(
             continue
         t = t_s[b]
         # priming of links that never delivered anything
-        for r in range(n_r):
-            for s in range(n_s):
-                if links[r, s] and not math.isfinite(held_t[b, r, s]):
-                    for f in range(n_f):
-                        held[b, r, s, f] = payload[b, s, f]
-                    held_t[b, r, s] = t
+        for k in range(n_links):
+            r, s = link_receiver[k], link_sender[k]
+            if not math.isfinite(held_t[b, r, s]):
+                for f in range(n_f):
+                    held[b, r, s, f] = payload[b, s, f]
+                held_t[b, r, s] = t
         # broadcast instant?
         if math.isnan(t0[b]):
             t0[b] = t
@@ -345,15 +349,13 @@ def channel_transmit(
                 row = draw_pos[b]
                 if row >= draw_block:
                     raise ValueError("ChannelBatch: no loss draws left (reset_platoon, then refill_draws)")
-                for r in range(n_r):
-                    for s in range(n_s):
-                        ring_mask[b, slot, r, s] = links[r, s] and draws[b, row, r, s] >= packet_loss
+                for k in range(n_links):
+                    ring_delivered[b, slot, k] = draws[b, row, link_receiver[k], link_sender[k]] >= packet_loss
                 draw_pos[b] = row + 1
                 refill = refill or row + 1 >= draw_block
             else:
-                for r in range(n_r):
-                    for s in range(n_s):
-                        ring_mask[b, slot, r, s] = links[r, s]
+                for k in range(n_links):
+                    ring_delivered[b, slot, k] = True
             count[b] += 1
         # arrivals, oldest first (constant delay: arrival order = sending order)
         while count[b] > 0:
@@ -361,26 +363,21 @@ def channel_transmit(
             t_send = ring_t[b, h]
             if not t_send + delay_s[b] <= t + _T_EPS:
                 break
-            for r in range(n_r):
-                for s in range(n_s):
-                    if ring_mask[b, h, r, s] and links[r, s]:
-                        for f in range(n_f):
-                            held[b, r, s, f] = ring_payload[b, h, s, f]
-                        held_t[b, r, s] = t_send
+            for k in range(n_links):
+                if ring_delivered[b, h, k]:
+                    r, s = link_receiver[k], link_sender[k]
+                    for f in range(n_f):
+                        held[b, r, s, f] = ring_payload[b, h, s, f]
+                    held_t[b, r, s] = t_send
             ring_t[b, h] = np.inf
             head[b] = (h + 1) % capacity
             count[b] -= 1
-        # what every receiver holds, NaN where there is no link
-        for r in range(n_r):
-            for s in range(n_s):
-                if links[r, s]:
-                    for f in range(n_f):
-                        states_out[b, r, s, f] = held[b, r, s, f]
-                    age_out[b, r, s] = t - held_t[b, r, s]
-                else:
-                    for f in range(n_f):
-                        states_out[b, r, s, f] = np.nan
-                    age_out[b, r, s] = np.nan
+        # what every receiver holds on its links
+        for k in range(n_links):
+            r, s = link_receiver[k], link_sender[k]
+            for f in range(n_f):
+                states_out[b, r, s, f] = held[b, r, s, f]
+            age_out[b, r, s] = t - held_t[b, r, s]
     return refill
 
 
@@ -441,7 +438,10 @@ class ChannelBatch:
         self._next_k = np.zeros(b, dtype=np.int64)
         self._ring_t = np.full((b, h), np.inf)
         self._ring_payload = np.zeros((b, h, s_, f))
-        self._ring_mask = np.zeros((b, h, r, s_), dtype=bool)
+        self._link_receiver, self._link_sender = (
+            np.ascontiguousarray(i, dtype=np.int64) for i in np.nonzero(self.links)
+        )
+        self._ring_delivered = np.zeros((b, h, len(self._link_receiver)), dtype=bool)
         self._head = np.zeros(b, dtype=np.int64)
         self._count = np.zeros(b, dtype=np.int64)
         self._rngs: list = [None] * b
@@ -452,7 +452,8 @@ class ChannelBatch:
         self.age_s = np.full((b, r, s_), np.nan)
         self._all_active = np.ones(b, dtype=bool)
         self._kernel_args = (
-            self.links,
+            self._link_receiver,
+            self._link_sender,
             self.sample_period_s,
             self.packet_loss,
             self.delay_s,
@@ -462,7 +463,7 @@ class ChannelBatch:
             self._next_k,
             self._ring_t,
             self._ring_payload,
-            self._ring_mask,
+            self._ring_delivered,
             self._head,
             self._count,
             self._draws,
@@ -489,9 +490,9 @@ class ChannelBatch:
 
     def kernel_args(self) -> tuple:
         """The parameters and state arrays :func:`channel_transmit` takes after its per-call
-        inputs ``(t_s, payload, active)``, in its argument order: ``(links, sample_period_s,
-        packet_loss, delay_s, held, held_t, t0, next_k, ring_t, ring_payload, ring_mask, head,
-        count, draws, draw_pos, states, age_s)``. The arrays are the batch's own (updated in
+        inputs ``(t_s, payload, active)``, in its argument order: ``(link_receiver, link_sender,
+        sample_period_s, packet_loss, delay_s, held, held_t, t0, next_k, ring_t, ring_payload,
+        ring_delivered, head, count, draws, draw_pos, states, age_s)``. The arrays are the batch's own (updated in
         place; :meth:`reset_platoon` writes into them too), so the tuple stays valid for the
         batch's life. After a call that returned True, call :meth:`refill_draws`."""
         return self._kernel_args

@@ -161,10 +161,12 @@ def test_skipped_platoons_are_untouched():
         new.reset_platoon(b, 0.2, b)
     for k in range(6):
         new.transmit(np.full(3, 0.1 * k), rng.normal(size=(3, 5, 3)))
-    before = [np.copy(a) for a in new.kernel_args() if isinstance(a, np.ndarray)]
+    # the per-platoon arrays (B first): everything after the links and the two scalar parameters
+    per_platoon = new.kernel_args()[4:]
+    before = [np.copy(a) for a in per_platoon]
     active = np.array([True, False, True])
     new.transmit(np.full(3, 0.6), rng.normal(size=(3, 5, 3)), active)
-    after = [a for a in new.kernel_args() if isinstance(a, np.ndarray)]
+    after = new.kernel_args()[4:]
     changed = 0
     for a, b in zip(before, after, strict=True):
         np.testing.assert_array_equal(a[1], b[1])  # platoon 1: state and outputs as they were
