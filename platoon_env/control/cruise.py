@@ -31,7 +31,8 @@ import numpy as np
 
 from .._validation import check_nonnegative, check_positive, check_range
 from ..route import Route
-from .supervision import grade_force_n, permitted_speed_mps, sustainable_accel_mps2
+from ..route.kernels import broadcast_flat, reference_speed_kernel, shaped
+from .supervision import grade_force_n, sustainable_accel_mps2
 
 
 @dataclass(frozen=True)
@@ -94,16 +95,14 @@ def reference_speed_mps(route: Route, mode, front_m, v_mps, rear_m, limit_scale=
     """Speed the leader may run at now [m/s] (vectorised over platoons): the lowest limit over
     ``[rear_m, front_m]`` minus the mode's margin, with the braking curves at its planning
     deceleration to the lower limits ahead, referred to the preview point ``v preview_s`` ahead
-    of the front. ``mode``: a :class:`DriveMode` or an object with the same fields as arrays."""
-    return permitted_speed_mps(
-        route,
-        rear_m,
-        front_m,
-        mode.planning_fraction * mode.max_decel_mps2,
-        limit_scale,
-        margin_mps=mode.margin_mps,
-        view_ahead_m=np.maximum(v_mps, 0.0) * mode.preview_s,
-    )
+    of the front. ``mode``: a :class:`DriveMode` or an object with the same fields as arrays.
+    Compiled: :func:`platoon_env.route.kernels.reference_speed_kernel` (the braking curves of
+    :func:`~platoon_env.control.supervision.permitted_speed_mps`)."""
+    values = [mode.planning_fraction, mode.max_decel_mps2, mode.margin_mps, mode.preview_s, limit_scale]
+    shape, columns = broadcast_flat(*values, front_m, v_mps, rear_m)
+    out = np.empty(columns[0].size)
+    reference_speed_kernel(*route.kernel_tables(), *columns, np.ones(out.size, dtype=np.bool_), out)
+    return shaped(out, shape)
 
 
 def cruise_law_step(state: dict, mode, v_ref, v_mps, dt_s: float, ceiling_mps2, active=None) -> np.ndarray:

@@ -26,10 +26,14 @@ import numpy as np
 
 from .._validation import check_nonnegative, check_positive, check_range
 from ..route import Route
-
-#: Limit changes ahead of a vehicle's front that the braking curves look at (the route
-#: segments are longer than a vehicle's braking distance, so a few suffice).
-BRAKING_CURVE_LOOKAHEAD = 6
+from ..route.kernels import (
+    BRAKING_CURVE_LOOKAHEAD,
+    accel_cap_kernel,
+    broadcast_flat,
+    overspeed_kernel,
+    permitted_speed_kernel,
+    shaped,
+)
 
 
 @dataclass(frozen=True)
@@ -76,9 +80,28 @@ class SpeedSupervision:
         return permitted_speed_mps(route, rear_m, front_m, self.decel_mps2, limit_scale)
 
     def accel_cap_mps2(self, route: Route, rear_m, front_m, v_mps, limit_scale=1.0):
-        """Largest acceleration demand [m/s^2] each vehicle may make now."""
-        permitted = self.permitted_speed_mps(route, rear_m, front_m, limit_scale)
-        return self.gain_per_s * (permitted + self.allowance_mps - np.asarray(v_mps, dtype=float))
+        """Largest acceleration demand [m/s^2] each vehicle may make now:
+        ``gain_per_s * (permitted + allowance_mps - v_mps)`` (arrays broadcast)."""
+        shape, (rear, front, v, scale) = broadcast_flat(rear_m, front_m, v_mps, limit_scale)
+        out = np.empty((rear.size, 1))
+        active = np.ones(rear.size, dtype=np.bool_)
+        accel_cap_kernel(
+            *route.kernel_tables(),
+            *self.kernel_args(),
+            scale,
+            rear.reshape(-1, 1),
+            front.reshape(-1, 1),
+            v.reshape(-1, 1),
+            active,
+            out,
+        )
+        return shaped(out, shape)
+
+    def kernel_args(self) -> tuple[float, float, float]:
+        """``(decel_mps2, gain_per_s, allowance_mps)``: the parameters of
+        :func:`~platoon_env.route.kernels.accel_cap_kernel`, in its argument order (after the
+        route's tables)."""
+        return float(self.decel_mps2), float(self.gain_per_s), float(self.allowance_mps)
 
 
 def permitted_speed_mps(
@@ -93,31 +116,27 @@ def permitted_speed_mps(
     its ``margin_mps`` below every limit (the result is then at least 0) and the curves'
     distances measured from a preview point ``view_ahead_m`` ahead of the front (broadcastable,
     like ``decel_mps2``)."""
-    front = np.asarray(front_m, dtype=float)
-    scale = np.asarray(limit_scale, dtype=float)
-    margin = np.asarray(margin_mps, dtype=float)
-    v = np.asarray(route.speed_limit_over(rear_m, front), dtype=float) * scale - margin
-    front = np.broadcast_to(front, v.shape)
-    view = front + view_ahead_m
-    starts, limits = route.speed_limit_start_m, route.speed_limit_mps
-    nxt = np.searchsorted(starts, front, side="right")
-    # the next limit changes ahead, (..., BRAKING_CURVE_LOOKAHEAD) at once; those past the last
-    # segment are at an infinite distance (no curve)
-    j = nxt[..., None] + np.arange(BRAKING_CURVE_LOOKAHEAD)
-    ahead = j < starts.size
-    jj = np.minimum(j, starts.size - 1)
-    dist = np.where(ahead, np.maximum(starts[jj] - view[..., None], 0.0), np.inf)
-    target = np.maximum(limits[jj] * scale[..., None] - margin[..., None], 0.0)
-    curve = np.sqrt(target * target + 2.0 * np.asarray(decel_mps2, dtype=float)[..., None] * dist)
-    v = np.maximum(np.minimum(v, curve.min(axis=-1)), 0.0)
-    return v if v.ndim else float(v)
+    shape, (rear, front, decel, scale, margin, view) = broadcast_flat(
+        rear_m, front_m, decel_mps2, limit_scale, margin_mps, view_ahead_m
+    )
+    out = np.empty((rear.size, 1))
+    active = np.ones(rear.size, dtype=np.bool_)
+    permitted_speed_kernel(
+        *route.kernel_tables(), decel, margin, view, scale, rear.reshape(-1, 1), front.reshape(-1, 1), active, out
+    )
+    return shaped(out, shape)
 
 
 def overspeed_mps(route: Route, rear_m, front_m, v_mps, limit_scale=1.0):
     """How far each vehicle is above the lowest limit over its extent [m/s] (negative below);
     ``limit_scale`` as in :func:`permitted_speed_mps`."""
-    limit = np.asarray(route.speed_limit_over(rear_m, front_m), dtype=float) * np.asarray(limit_scale, dtype=float)
-    return np.asarray(v_mps, dtype=float) - limit
+    shape, (rear, front, v, scale) = broadcast_flat(rear_m, front_m, v_mps, limit_scale)
+    out = np.empty((rear.size, 1))
+    active = np.ones(rear.size, dtype=np.bool_)
+    overspeed_kernel(
+        *route.kernel_tables(), scale, rear.reshape(-1, 1), front.reshape(-1, 1), v.reshape(-1, 1), active, out
+    )
+    return shaped(out, shape)
 
 
 def violation_stats(overspeed: np.ndarray, sample_period_s: float) -> dict:

@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from platoon_env._validation import ParameterError, check_choice, check_range
+from platoon_env.route import kernels
 from platoon_env.route.irregularity import (
     IrregularitySpec,
     IrregularityTable,
@@ -60,14 +62,36 @@ def _sparse_table(values: np.ndarray, op) -> np.ndarray:
     return table
 
 
-def _range_query(table: np.ndarray, lo, hi, op):
-    """``op`` over ``values[lo..hi]`` (inclusive, ``lo <= hi``) for arrays of index pairs."""
-    lo = np.asarray(lo)
-    hi = np.asarray(hi)
-    span = np.maximum(hi - lo + 1, 1)
-    # floor(log2(span)) exactly, for integers: the bit length minus one
-    j = np.minimum(np.frexp(span)[1] - 1, table.shape[0] - 1)
-    return op(table[j, lo], table[j, hi - (1 << j) + 1])
+class RouteTables(NamedTuple):
+    """A route's arrays as the compiled queries take them (:mod:`platoon_env.route.kernels`),
+    in the kernels' argument order; every array is read-only.
+
+    Attributes:
+        limit_start_m: (n,) start of each speed-limit segment [m] (``Route.speed_limit_start_m``).
+        limit_mps: (n,) limit of each segment [m/s] (``Route.speed_limit_mps``).
+        limit_min_table: (levels, n) sparse table of range minima of the limits:
+            ``limit_min_table[j, i] = min(limit_mps[i : i + 2**j])``.
+        station_m: (m,) elevation stations [m] (``Route.distance_m``).
+        station_grade: (m,) grade dz/dx at each station (``Route.station_grades()``).
+        grade_max_table: (levels, m) sparse table of range maxima of the station grades.
+    """
+
+    limit_start_m: np.ndarray
+    limit_mps: np.ndarray
+    limit_min_table: np.ndarray
+    station_m: np.ndarray
+    station_grade: np.ndarray
+    grade_max_table: np.ndarray
+
+
+# The one active row of the (1, n) layout the public lookups hand to the kernels.
+_ONE_ROW = np.ones(1, dtype=np.bool_)
+
+
+def _rows(*values) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    """``values`` broadcast and laid out as (1, n) rows for a kernel, with their shape."""
+    shape, flat = kernels.broadcast_flat(*values)
+    return shape, [a.reshape(1, -1) for a in flat]
 
 
 def _scalar_if_0d(value):
@@ -156,6 +180,7 @@ class Route:
     # that the limit or the worst grade over a stretch costs O(1) for arrays of stretches.
     _limit_table: np.ndarray = field(init=False, repr=False)
     _grade_table: np.ndarray = field(init=False, repr=False)
+    _tables: RouteTables = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         owner = "Route"
@@ -212,6 +237,11 @@ class Route:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "_limit_table", _sparse_table(limits, np.minimum))
         object.__setattr__(self, "_grade_table", _sparse_table(grade, np.maximum))
+        object.__setattr__(
+            self,
+            "_tables",
+            RouteTables(starts, limits, self._limit_table, distance, grade, self._grade_table),
+        )
 
     def _segments(self, owner: str, start_name: str, value_name: str, length: float):
         starts = _frozen_float_array(owner, start_name, getattr(self, start_name))
@@ -303,20 +333,26 @@ class Route:
         """Elevation (m) at ``x_m`` (m), linear between stations, clamped outside the route."""
         return _scalar_if_0d(np.interp(x_m, self.distance_m, self.elevation_m))
 
+    def kernel_tables(self) -> RouteTables:
+        """The route's arrays in the argument order of the compiled queries of
+        :mod:`platoon_env.route.kernels` (every kernel there takes them first:
+        ``kernel(*route.kernel_tables(), ...)``), read-only."""
+        return self._tables
+
     def grade_at(self, x_m):
         """Grade dz/dx (dimensionless) at ``x_m`` (m): station central differences, linearly
         interpolated (continuous), clamped outside the route."""
-        return _scalar_if_0d(np.interp(x_m, self.distance_m, self._station_grade))
-
-    @staticmethod
-    def _segment_index(starts: np.ndarray, x_m) -> np.ndarray:
-        # A segment applies from its start (inclusive); positions before 0 use the first one.
-        return np.maximum(np.searchsorted(starts, x_m, side="right") - 1, 0)
+        shape, (x,) = _rows(x_m)
+        out = np.empty_like(x)
+        kernels.grade_at_kernel(*self._tables, x, _ONE_ROW, out)
+        return kernels.shaped(out, shape)
 
     def speed_limit_at(self, x_m):
         """Speed limit (m/s) at ``x_m`` (m); a new limit applies from its segment start on."""
-        x = np.asarray(x_m, dtype=float)
-        return _scalar_if_0d(self.speed_limit_mps[self._segment_index(self.speed_limit_start_m, x)])
+        shape, (x,) = _rows(x_m)
+        out = np.empty_like(x)
+        kernels.speed_limit_at_kernel(*self._tables, x, _ONE_ROW, out)
+        return kernels.shaped(out, shape)
 
     def speed_limit_over(self, rear_m, front_m):
         """Most restrictive speed limit (m/s) over the stretch ``[rear_m, front_m]``.
@@ -326,27 +362,20 @@ class Route:
         broadcastable arrays of stretches (O(1) each); ``front_m < rear_m`` is read as the
         stretch between the two.
         """
-        rear = np.asarray(rear_m, dtype=float)
-        front = np.asarray(front_m, dtype=float)
-        lo = self._segment_index(self.speed_limit_start_m, np.minimum(rear, front))
-        hi = self._segment_index(self.speed_limit_start_m, np.maximum(rear, front))
-        return _scalar_if_0d(_range_query(self._limit_table, lo, hi, np.minimum))
+        shape, (rear, front) = _rows(rear_m, front_m)
+        out = np.empty_like(rear)
+        kernels.speed_limit_over_kernel(*self._tables, rear, front, _ONE_ROW, out)
+        return kernels.shaped(out, shape)
 
     def max_grade_over(self, rear_m, front_m):
         """Steepest uphill grade dz/dx over ``[rear_m, front_m]`` (the grade is linear between
         stations, so the maximum is at an end of the stretch or at a station inside it).
         Vectorised like :meth:`speed_limit_over`; a downhill stretch gives its least negative
         grade."""
-        a = np.asarray(rear_m, dtype=float)
-        b = np.asarray(front_m, dtype=float)
-        lo_x, hi_x = np.minimum(a, b), np.maximum(a, b)
-        ends = np.maximum(np.asarray(self.grade_at(lo_x)), np.asarray(self.grade_at(hi_x)))
-        d = self.distance_m
-        lo = np.searchsorted(d, lo_x, side="right")
-        hi = np.searchsorted(d, hi_x, side="left") - 1
-        inside = lo <= hi
-        top = _range_query(self._grade_table, np.where(inside, lo, 0), np.where(inside, hi, 0), np.maximum)
-        return _scalar_if_0d(np.where(inside, np.maximum(ends, top), ends))
+        shape, (rear, front) = _rows(rear_m, front_m)
+        out = np.empty_like(rear)
+        kernels.max_grade_over_kernel(*self._tables, rear, front, _ONE_ROW, out)
+        return kernels.shaped(out, shape)
 
     def station_grades(self) -> np.ndarray:
         """Grade dz/dx at each elevation station (read-only; ``grade_at`` interpolates it)."""
@@ -354,8 +383,10 @@ class Route:
 
     def curvature_at(self, x_m):
         """Curvature (1/m, signed) at ``x_m`` (m)."""
-        x = np.asarray(x_m, dtype=float)
-        return _scalar_if_0d(self.curvature_1pm[self._segment_index(self.curvature_start_m, x)])
+        shape, (x,) = _rows(x_m)
+        out = np.empty_like(x)
+        kernels.segment_value_kernel(self.curvature_start_m, self.curvature_1pm, x, _ONE_ROW, out)
+        return kernels.shaped(out, shape)
 
     def next_limit_change(self, x_m):
         """Next speed-limit change strictly after ``x_m``: ``(start_m, limit_mps)``.
@@ -363,17 +394,10 @@ class Route:
         Returns ``(inf, current limit)`` when no change lies ahead. Vectorised: for an array
         ``x_m`` both results are arrays of the same shape; for a scalar, two floats.
         """
-        x = np.asarray(x_m, dtype=float)
-        starts, limits = self.speed_limit_start_m, self.speed_limit_mps
-        nxt = np.searchsorted(starts, x, side="right")
-        ahead = nxt < starts.size
-        safe = np.minimum(nxt, starts.size - 1)
-        current = limits[np.maximum(nxt - 1, 0)]
-        start = np.where(ahead, starts[safe], np.inf)
-        limit = np.where(ahead, limits[safe], current)
-        if x.ndim == 0:
-            return float(start), float(limit)
-        return start, limit
+        shape, (x,) = _rows(x_m)
+        start, limit = np.empty_like(x), np.empty_like(x)
+        kernels.next_limit_change_kernel(*self._tables, x, _ONE_ROW, start, limit)
+        return kernels.shaped(start, shape), kernels.shaped(limit, shape)
 
     def sample(self, dx_m: float = 0.05, seed: int | None = None) -> RouteSamples:
         """Sample the route on the grid ``x_i = i dx_m`` covering ``[0, length_m]``.
