@@ -239,7 +239,8 @@ def test_kernels_are_callable_from_another_compiled_function():
     active = np.array([True, True, False, True, True])
     cap, over, ref = np.full(rear.shape, -7.0), np.full(rear.shape, -7.0), np.full(b, -7.0)
     mode_args = (mode.planning_fraction, mode.max_decel_mps2, mode.margin_mps, mode.preview_s)
-    _fused_step(tuple(route.kernel_tables()), sup.kernel_args(), scale, rear, front, v, mode_args, active, cap, over, ref)
+    tables = tuple(route.kernel_tables())
+    _fused_step(tables, sup.kernel_args(), scale, rear, front, v, mode_args, active, cap, over, ref)
     s = scale[:, None]
     np.testing.assert_array_equal(cap[active], numpy_accel_cap(sup, route, rear, front, v, s)[active])
     np.testing.assert_array_equal(over[active], numpy_overspeed(route, rear, front, v, s)[active])
