@@ -41,9 +41,15 @@ def broadcast_flat(*values) -> tuple[tuple[int, ...], list[np.ndarray]]:
     arrays = [np.asarray(v, dtype=np.float64) for v in values]
     shape = arrays[0].shape
     if any(a.shape != shape for a in arrays[1:]):
-        shape = np.broadcast_shapes(*(a.shape for a in arrays))
-        arrays = [np.broadcast_to(a, shape) for a in arrays]
-    return shape, [np.require(a, requirements=("C", "W")).reshape(-1) for a in arrays]
+        shape = np.broadcast(*arrays).shape
+    flat = []
+    for a in arrays:
+        if a.shape != shape or not (a.flags.c_contiguous and a.flags.writeable):
+            full = np.empty(shape)
+            full[...] = a
+            a = full
+        flat.append(a.reshape(-1))
+    return shape, flat
 
 
 def shaped(out: np.ndarray, shape: tuple[int, ...]):
