@@ -31,7 +31,7 @@ import numpy as np
 
 from .._validation import check_nonnegative, check_positive, check_range
 from ..route import Route
-from ..route.kernels import broadcast_flat, reference_speed_kernel, shaped
+from ..route.kernels import broadcast_flat, reference_speed, reference_speed_kernel, shaped
 from .supervision import grade_force_n, sustainable_accel_mps2
 
 
@@ -99,6 +99,9 @@ def reference_speed_mps(route: Route, mode, front_m, v_mps, rear_m, limit_scale=
     Compiled: :func:`platoon_env.route.kernels.reference_speed_kernel` (the braking curves of
     :func:`~platoon_env.control.supervision.permitted_speed_mps`)."""
     values = [mode.planning_fraction, mode.max_decel_mps2, mode.margin_mps, mode.preview_s, limit_scale]
+    if all(isinstance(x, float) for x in (*values, front_m, v_mps, rear_m)):  # one leader
+        t = route.kernel_tables()
+        return reference_speed(t.limit_start_m, t.limit_mps, t.limit_min_table, *values, front_m, v_mps, rear_m)
     shape, columns = broadcast_flat(*values, front_m, v_mps, rear_m)
     out = np.empty(columns[0].size)
     reference_speed_kernel(*route.kernel_tables(), *columns, np.ones(out.size, dtype=np.bool_), out)

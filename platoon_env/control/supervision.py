@@ -28,9 +28,12 @@ from .._validation import check_nonnegative, check_positive, check_range
 from ..route import Route
 from ..route.kernels import (
     BRAKING_CURVE_LOOKAHEAD,
+    accel_cap,
     accel_cap_kernel,
     broadcast_flat,
+    overspeed,
     overspeed_kernel,
+    permitted_speed,
     permitted_speed_kernel,
     shaped,
 )
@@ -82,6 +85,10 @@ class SpeedSupervision:
     def accel_cap_mps2(self, route: Route, rear_m, front_m, v_mps, limit_scale=1.0):
         """Largest acceleration demand [m/s^2] each vehicle may make now:
         ``gain_per_s * (permitted + allowance_mps - v_mps)`` (arrays broadcast)."""
+        if all(isinstance(x, float) for x in (rear_m, front_m, v_mps, limit_scale)):
+            t = route.kernel_tables()
+            args = (*self.kernel_args(), limit_scale, rear_m, front_m, v_mps)
+            return accel_cap(t.limit_start_m, t.limit_mps, t.limit_min_table, *args)
         shape, (rear, front, v, scale) = broadcast_flat(rear_m, front_m, v_mps, limit_scale)
         out = np.empty((rear.size, 1))
         active = np.ones(rear.size, dtype=np.bool_)
@@ -116,6 +123,10 @@ def permitted_speed_mps(
     its ``margin_mps`` below every limit (the result is then at least 0) and the curves'
     distances measured from a preview point ``view_ahead_m`` ahead of the front (broadcastable,
     like ``decel_mps2``)."""
+    if all(isinstance(x, float) for x in (rear_m, front_m, decel_mps2, limit_scale, margin_mps, view_ahead_m)):
+        t = route.kernel_tables()
+        args = (rear_m, front_m, decel_mps2, limit_scale, margin_mps, view_ahead_m)
+        return permitted_speed(t.limit_start_m, t.limit_mps, t.limit_min_table, *args)
     shape, (rear, front, decel, scale, margin, view) = broadcast_flat(
         rear_m, front_m, decel_mps2, limit_scale, margin_mps, view_ahead_m
     )
@@ -130,6 +141,9 @@ def permitted_speed_mps(
 def overspeed_mps(route: Route, rear_m, front_m, v_mps, limit_scale=1.0):
     """How far each vehicle is above the lowest limit over its extent [m/s] (negative below);
     ``limit_scale`` as in :func:`permitted_speed_mps`."""
+    if all(isinstance(x, float) for x in (rear_m, front_m, v_mps, limit_scale)):
+        t = route.kernel_tables()
+        return overspeed(t.limit_start_m, t.limit_min_table, limit_scale, rear_m, front_m, v_mps)
     shape, (rear, front, v, scale) = broadcast_flat(rear_m, front_m, v_mps, limit_scale)
     out = np.empty((rear.size, 1))
     active = np.ones(rear.size, dtype=np.bool_)

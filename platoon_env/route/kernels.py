@@ -17,7 +17,8 @@ Conventions, so that the kernels compose inside another ``@njit`` function:
 - inputs and outputs are (B, V) float arrays (B platoons, V vehicles) or (B,) per platoon;
   results are written in place into the preallocated outputs, rows where ``active`` is False
   are left untouched, and nothing is allocated;
-- the scalar functions (one position or stretch) are the formulas; the kernels loop over them.
+- the scalar functions (one position, stretch or vehicle) are the formulas; the kernels loop
+  over them, and the public lookups call them directly for a scalar query.
 
 The arithmetic is the one of the NumPy code these kernels replaced, operation for operation
 (no ``fastmath``), so results are equal to the last bit. NaN positions follow NumPy's rules: a
@@ -231,6 +232,65 @@ def permitted_speed(limit_start_m, limit_mps, limit_min_table, rear_m, front_m, 
     return maximum(minimum(v, lowest), 0.0)
 
 
+@njit(cache=True)
+def next_limit_change(limit_start_m, limit_mps, x_m):
+    """Next speed-limit change strictly after ``x_m``: ``(start [m], limit [m/s])``, or
+    ``(inf, current limit)`` when no change lies ahead."""
+    n = limit_start_m.size
+    nxt = count_at_or_below(limit_start_m, x_m)
+    if nxt < n:
+        return limit_start_m[nxt], limit_mps[nxt]
+    return np.inf, limit_mps[max(nxt - 1, 0)]
+
+
+@njit(cache=True)
+def accel_cap(
+    limit_start_m, limit_mps, limit_min_table, decel_mps2, gain_per_s, allowance_mps, scale, rear_m, front_m, v_mps
+):
+    """Speed supervision's acceleration cap [m/s^2] of one vehicle:
+    ``gain_per_s * (permitted + allowance_mps - v_mps)`` with the :func:`permitted_speed` over
+    ``[rear_m, front_m]`` (braking curves at ``decel_mps2``, limits times ``scale``)."""
+    permitted = permitted_speed(limit_start_m, limit_mps, limit_min_table, rear_m, front_m, decel_mps2, scale, 0.0, 0.0)
+    return gain_per_s * (permitted + allowance_mps - v_mps)
+
+
+@njit(cache=True)
+def overspeed(limit_start_m, limit_min_table, scale, rear_m, front_m, v_mps):
+    """How far a vehicle is above the lowest limit (times ``scale``) over its extent [m/s]."""
+    return v_mps - limit_over(limit_start_m, limit_min_table, rear_m, front_m) * scale
+
+
+@njit(cache=True)
+def reference_speed(
+    limit_start_m,
+    limit_mps,
+    limit_min_table,
+    planning_fraction,
+    max_decel_mps2,
+    margin_mps,
+    preview_s,
+    scale,
+    front_m,
+    v_mps,
+    rear_m,
+):
+    """A leader's reference speed [m/s]: :func:`permitted_speed` over ``[rear_m, front_m]`` with
+    its drive mode's margin below the (scaled) limits and braking curves at
+    ``planning_fraction * max_decel_mps2``, referred to the preview point
+    ``max(v_mps, 0) * preview_s`` ahead of the front."""
+    return permitted_speed(
+        limit_start_m,
+        limit_mps,
+        limit_min_table,
+        rear_m,
+        front_m,
+        planning_fraction * max_decel_mps2,
+        scale,
+        margin_mps,
+        maximum(v_mps, 0.0) * preview_s,
+    )
+
+
 # ------------------------------------------------------------------ batched route kernels
 @njit(cache=True)
 def speed_limit_at_kernel(
@@ -305,17 +365,10 @@ def next_limit_change_kernel(
 
     Signature: ``(*route.kernel_tables(), x_m (B, V), active (B,) bool, start_out (B, V),
     limit_out (B, V))``."""
-    n = limit_start_m.size
     for b in range(x_m.shape[0]):
         if active[b]:
             for i in range(x_m.shape[1]):
-                nxt = count_at_or_below(limit_start_m, x_m[b, i])
-                if nxt < n:
-                    start_out[b, i] = limit_start_m[nxt]
-                    limit_out[b, i] = limit_mps[nxt]
-                else:
-                    start_out[b, i] = np.inf
-                    limit_out[b, i] = limit_mps[max(nxt - 1, 0)]
+                start_out[b, i], limit_out[b, i] = next_limit_change(limit_start_m, limit_mps, x_m[b, i])
 
 
 # --------------------------------------------------------------------- supervision kernels
@@ -388,18 +441,18 @@ def accel_cap_kernel(
     for b in range(rear_m.shape[0]):
         if active[b]:
             for i in range(rear_m.shape[1]):
-                permitted = permitted_speed(
+                out[b, i] = accel_cap(
                     limit_start_m,
                     limit_mps,
                     limit_min_table,
+                    decel_mps2,
+                    gain_per_s,
+                    allowance_mps,
+                    limit_scale[b],
                     rear_m[b, i],
                     front_m[b, i],
-                    decel_mps2,
-                    limit_scale[b],
-                    0.0,
-                    0.0,
+                    v_mps[b, i],
                 )
-                out[b, i] = gain_per_s * (permitted + allowance_mps - v_mps[b, i])
 
 
 @njit(cache=True)
@@ -425,8 +478,9 @@ def overspeed_kernel(
     for b in range(rear_m.shape[0]):
         if active[b]:
             for i in range(rear_m.shape[1]):
-                limit = limit_over(limit_start_m, limit_min_table, rear_m[b, i], front_m[b, i])
-                out[b, i] = v_mps[b, i] - limit * limit_scale[b]
+                out[b, i] = overspeed(
+                    limit_start_m, limit_min_table, limit_scale[b], rear_m[b, i], front_m[b, i], v_mps[b, i]
+                )
 
 
 @njit(cache=True)
@@ -459,16 +513,18 @@ def reference_speed_kernel(
     names (``LeaderCruiseBatch.mode``)."""
     for b in range(front_m.shape[0]):
         if active[b]:
-            out[b] = permitted_speed(
+            out[b] = reference_speed(
                 limit_start_m,
                 limit_mps,
                 limit_min_table,
-                rear_m[b],
-                front_m[b],
-                planning_fraction[b] * max_decel_mps2[b],
-                limit_scale[b],
+                planning_fraction[b],
+                max_decel_mps2[b],
                 margin_mps[b],
-                maximum(v_mps[b], 0.0) * preview_s[b],
+                preview_s[b],
+                limit_scale[b],
+                front_m[b],
+                v_mps[b],
+                rear_m[b],
             )
 
 
@@ -486,6 +542,7 @@ def segment_value_kernel(starts, values, x_m, active, out):
 
 __all__ = [
     "BRAKING_CURVE_LOOKAHEAD",
+    "accel_cap",
     "accel_cap_kernel",
     "broadcast_flat",
     "count_at_or_below",
@@ -498,12 +555,15 @@ __all__ = [
     "max_grade_over_kernel",
     "maximum",
     "minimum",
+    "next_limit_change",
     "next_limit_change_kernel",
+    "overspeed",
     "overspeed_kernel",
     "permitted_speed",
     "permitted_speed_kernel",
     "range_max",
     "range_min",
+    "reference_speed",
     "reference_speed_kernel",
     "segment_index",
     "segment_value",

@@ -342,6 +342,8 @@ class Route:
     def grade_at(self, x_m):
         """Grade dz/dx (dimensionless) at ``x_m`` (m): station central differences, linearly
         interpolated (continuous), clamped outside the route."""
+        if isinstance(x_m, float):
+            return kernels.grade_at(self.distance_m, self._station_grade, x_m)
         shape, (x,) = _rows(x_m)
         out = np.empty_like(x)
         kernels.grade_at_kernel(*self._tables, x, _ONE_ROW, out)
@@ -349,6 +351,8 @@ class Route:
 
     def speed_limit_at(self, x_m):
         """Speed limit (m/s) at ``x_m`` (m); a new limit applies from its segment start on."""
+        if isinstance(x_m, float):
+            return kernels.segment_value(self.speed_limit_start_m, self.speed_limit_mps, x_m)
         shape, (x,) = _rows(x_m)
         out = np.empty_like(x)
         kernels.speed_limit_at_kernel(*self._tables, x, _ONE_ROW, out)
@@ -362,6 +366,8 @@ class Route:
         broadcastable arrays of stretches (O(1) each); ``front_m < rear_m`` is read as the
         stretch between the two.
         """
+        if isinstance(rear_m, float) and isinstance(front_m, float):
+            return kernels.limit_over(self.speed_limit_start_m, self._limit_table, rear_m, front_m)
         shape, (rear, front) = _rows(rear_m, front_m)
         out = np.empty_like(rear)
         kernels.speed_limit_over_kernel(*self._tables, rear, front, _ONE_ROW, out)
@@ -372,6 +378,8 @@ class Route:
         stations, so the maximum is at an end of the stretch or at a station inside it).
         Vectorised like :meth:`speed_limit_over`; a downhill stretch gives its least negative
         grade."""
+        if isinstance(rear_m, float) and isinstance(front_m, float):
+            return kernels.max_grade_over(self.distance_m, self._station_grade, self._grade_table, rear_m, front_m)
         shape, (rear, front) = _rows(rear_m, front_m)
         out = np.empty_like(rear)
         kernels.max_grade_over_kernel(*self._tables, rear, front, _ONE_ROW, out)
@@ -383,6 +391,8 @@ class Route:
 
     def curvature_at(self, x_m):
         """Curvature (1/m, signed) at ``x_m`` (m)."""
+        if isinstance(x_m, float):
+            return kernels.segment_value(self.curvature_start_m, self.curvature_1pm, x_m)
         shape, (x,) = _rows(x_m)
         out = np.empty_like(x)
         kernels.segment_value_kernel(self.curvature_start_m, self.curvature_1pm, x, _ONE_ROW, out)
@@ -394,6 +404,8 @@ class Route:
         Returns ``(inf, current limit)`` when no change lies ahead. Vectorised: for an array
         ``x_m`` both results are arrays of the same shape; for a scalar, two floats.
         """
+        if isinstance(x_m, float):
+            return kernels.next_limit_change(self.speed_limit_start_m, self.speed_limit_mps, x_m)
         shape, (x,) = _rows(x_m)
         start, limit = np.empty_like(x), np.empty_like(x)
         kernels.next_limit_change_kernel(*self._tables, x, _ONE_ROW, start, limit)

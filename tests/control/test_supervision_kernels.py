@@ -143,17 +143,30 @@ def test_reference_speed_equals_the_numpy_implementation(route):
     assert one == numpy_reference_speed(route, mode, front[0], v[0], rear[0])
 
 
-def test_scalar_calls_return_floats():
-    route = ROUTES[0]
-    sup = SpeedSupervision(decel_mps2=1.0)
-    for value in (
-        sup.accel_cap_mps2(route, 10.0, 15.0, 12.0),
-        sup.permitted_speed_mps(route, 10.0, 15.0),
-        overspeed_mps(route, 10.0, 15.0, 12.0),
-        permitted_speed_mps(route, 10.0, 15.0, 1.0, margin_mps=0.3),
+@pytest.mark.parametrize("route", ROUTES[:6])
+def test_scalar_calls_equal_the_numpy_implementation_and_return_floats(route):
+    # floats go straight to the scalar compiled functions, not through the (B, V) kernels
+    rng = np.random.default_rng(8)
+    rear, front, v, scale = platoons(rng, route, 40, 1)
+    sup = SpeedSupervision(decel_mps2=1.3, gain_per_s=1.2, allowance_mps=0.3)
+    mode = CAR_DRIVE_MODES["eco"]
+    for r, f, s, k in zip(
+        rear[:, 0].tolist(), front[:, 0].tolist(), v[:, 0].tolist(), scale[:, 0].tolist(), strict=True
     ):
-        assert isinstance(value, float)
+        for got, want in (
+            (sup.accel_cap_mps2(route, r, f, s, k), numpy_accel_cap(sup, route, r, f, s, k)),
+            (sup.permitted_speed_mps(route, r, f, k), numpy_permitted_speed(route, r, f, sup.decel_mps2, k)),
+            (overspeed_mps(route, r, f, s, k), numpy_overspeed(route, r, f, s, k)),
+            (
+                permitted_speed_mps(route, r, f, 0.8, k, margin_mps=0.4, view_ahead_m=30.0),
+                numpy_permitted_speed(route, r, f, 0.8, k, 0.4, 30.0),
+            ),
+            (reference_speed_mps(route, mode, f, s, r, k), numpy_reference_speed(route, mode, f, s, r, k)),
+        ):
+            assert isinstance(got, float)
+            assert got == want
     assert sup.accel_cap_mps2(route, [10.0], [15.0], [12.0]).shape == (1,)
+    assert isinstance(sup.accel_cap_mps2(route, np.float64(10.0), 15, 12.0), float)  # 0-d: the array path
 
 
 # ---------------------------------------------------------------------- the (B, V) kernels

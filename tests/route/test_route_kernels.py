@@ -122,6 +122,27 @@ def test_range_queries_equal_the_numpy_implementation(route):
     np.testing.assert_array_equal(route.max_grade_over(a, b), numpy_max_grade_over(route, a, b))
 
 
+@pytest.mark.parametrize("route", ROUTES[:6])
+def test_scalar_queries_equal_the_numpy_implementation(route):
+    # a float goes straight to the scalar compiled function, not through the (B, V) kernels
+    rng = np.random.default_rng(17)
+    xs = queries(rng, route, 60)
+    ys = xs + rng.uniform(-100.0, 400.0, 60)
+    for x, y in zip([*xs, np.nan, np.inf, -np.inf], [*ys, 1.0, 2.0, np.nan], strict=True):
+        x, y = float(x), float(y)
+        for got, want in (
+            (route.grade_at(x), numpy_grade_at(route, x)),
+            (route.speed_limit_at(x), numpy_speed_limit_at(route, x)),
+            (route.curvature_at(x), numpy_curvature_at(route, x)),
+            (route.speed_limit_over(x, y), numpy_speed_limit_over(route, x, y)),
+            (route.max_grade_over(x, y), numpy_max_grade_over(route, x, y)),
+            (route.next_limit_change(x)[0], numpy_next_limit_change(route, x)[0]),
+            (route.next_limit_change(x)[1], numpy_next_limit_change(route, x)[1]),
+        ):
+            assert isinstance(got, float)
+            np.testing.assert_array_equal(got, want)
+
+
 def test_broadcasting_scalars_and_types_are_kept():
     route = ROUTES[3]
     rear = np.linspace(0.0, route.length_m, 7)
