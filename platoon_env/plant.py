@@ -36,6 +36,7 @@ from ._validation import ParameterError
 from .control.actuators import car_actuation_arrays
 from .control.cruise import DEFAULT_TRACTION_RESERVE, LeaderCruiseBatch, LeaderCruiseControl
 from .control.supervision import grade_force_n, sustainable_accel_mps2
+from .dynamics.car_params import car_envelope_kernel
 
 
 def finite(a, nan: float = 0.0, posinf: float | None = None, neginf: float | None = None):
@@ -246,13 +247,22 @@ class CarPlant(_Plant):
         """(B, V) grade force [N] at each car's centre of mass (positive uphill)."""
         return grade_force_n(self.mass, self.g, np.asarray(self.route.grade_at(self.ref_positions())))
 
+    def envelopes_n(self, v) -> tuple[np.ndarray, np.ndarray]:
+        """(B, V) largest traction (within the driven axles' adhesion) and full brake [N] at the
+        speeds ``v`` (B, V), in one :func:`~platoon_env.dynamics.car_params.car_envelope_kernel` call."""
+        v = np.ascontiguousarray(v, dtype=float)
+        traction, brake = np.empty_like(v), np.empty_like(v)
+        every = np.ones(v.shape[0], dtype=np.bool_)
+        car_envelope_kernel(v, self.adhesion_n, every, *self.base.envelope_kernel_args(), traction, brake)
+        return traction, brake
+
     def traction_limit_n(self, v) -> np.ndarray:
         """(B, V) largest traction [N]: the powertrain envelope within the driven axles' adhesion."""
-        return np.minimum(self.base.traction_limit_n(v), self.adhesion_n)
+        return self.envelopes_n(v)[0]
 
     def max_brake_force_n(self, v) -> np.ndarray:
         """(B, V) full brake [N] (magnitude)."""
-        return np.broadcast_to(self.base.max_brake_force_n(v), np.shape(v))
+        return self.envelopes_n(v)[1]
 
     def leader_cruise(self, route, mode, b: int = 0) -> LeaderCruiseControl:
         """The cruise control of platoon ``b``'s leader alone (the simulation driver's)."""

@@ -1,6 +1,10 @@
 """Control layer: follower spacing control (topologies, spacing policies, V2V channel,
 the scalable adaptive law and baselines) and single-vehicle speed loops."""
 
+# the control kernels inline the dynamics' helpers: the dynamics package's cache guard must run
+# before any of them is loaded from numba's cache
+from .. import dynamics as _dynamics  # noqa: F401
+
 # --- follower spacing control (topology, policy, communication, adaptive law, baselines)
 from .adaptive_law import MULTIBODY_LAW_PARAMS, AdaptiveLawParams, AdaptiveSpacingLaw
 from .baselines import ACC, PathCACC, PathCACCParams, PloegCACC

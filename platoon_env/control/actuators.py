@@ -8,9 +8,15 @@ every part is limited by its envelope at the current speed and load. For trains 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from ..dynamics.car_params import CarParams
+import numpy as np
+from numba import njit
+
+from .._arrays import flat_floats
+from ..dynamics.car_params import CarParams, car_regen_brake_limit_at, car_traction_limit_at
+from ..dynamics.fastmath import propagating_max, propagating_min
 
 
 @dataclass(frozen=True)
@@ -36,16 +42,99 @@ def car_actuation(p: CarParams, force_n: float, speed_mps: float) -> CarActuatio
     max_regen_brake_power_w / v)`` (zero for a car without one), and the friction brake, within
     ``max_friction_brake_force_n``, for the rest.
     """
-    v = max(abs(speed_mps), 1e-3)
-    r = p.wheel_radius_m
+    drive, brake, traction, regen, friction = car_actuation_arrays(p, float(force_n), float(speed_mps))
+    return CarActuation(float(drive), float(brake), float(traction), float(regen), float(friction))
+
+
+@njit(cache=True, inline="always")
+def _car_blend(
+    force_n,
+    speed_mps,
+    wheel_radius_m,
+    max_drive_force_n,
+    max_drive_power_w,
+    max_friction_brake_force_n,
+    max_regen_brake_force_n,
+    max_regen_brake_power_w,
+):
+    """The blending of one car: ``(drive_torque, brake_torque, traction, regen, friction)``."""
     if force_n >= 0.0:
-        traction = min(force_n, p.max_drive_force_n, p.max_drive_power_w / v)
-        return CarActuation(traction * r, 0.0, traction, 0.0, 0.0)
+        traction = propagating_min(force_n, car_traction_limit_at(speed_mps, max_drive_force_n, max_drive_power_w))
+        return traction * wheel_radius_m, 0.0, traction, 0.0, 0.0
+    # NaN demands take this branch too and stay NaN (the plant zeroes them and the kernel flags the platoon)
     need = -force_n
-    regen_cap = min(p.max_regen_brake_force_n, p.max_regen_brake_power_w / v) if p.max_regen_brake_force_n > 0 else 0.0
-    regen = min(need, regen_cap)
-    friction = min(need - regen, p.max_friction_brake_force_n)
-    return CarActuation(-regen * r, friction * r, 0.0, regen, friction)
+    regen = propagating_min(need, car_regen_brake_limit_at(speed_mps, max_regen_brake_force_n, max_regen_brake_power_w))
+    friction = propagating_min(need - regen, max_friction_brake_force_n)
+    return -regen * wheel_radius_m, friction * wheel_radius_m, 0.0, regen, friction
+
+
+@njit(cache=True, error_model="numpy")
+def car_actuation_kernel(
+    force_n,
+    speed_mps,
+    active,
+    wheel_radius_m,
+    max_drive_force_n,
+    max_drive_power_w,
+    max_friction_brake_force_n,
+    max_regen_brake_force_n,
+    max_regen_brake_power_w,
+    drive_torque_out,
+    brake_torque_out,
+    traction_out,
+    regen_brake_out,
+    friction_brake_out,
+):
+    """The brake blending of :func:`car_actuation` for (B, V) cars of one type, in place.
+
+    Signature: ``force_n`` (B, V) T/B demands at the road [N], ``speed_mps`` (B, V), ``active``
+    (B,) bool (other platoons' outputs are left untouched), ``wheel_radius_m`` and the five
+    envelope scalars of :meth:`CarParams.envelope_kernel_args
+    <platoon_env.dynamics.CarParams.envelope_kernel_args>` (``actuation_kernel_args(p)`` gives
+    all six), then the (B, V) outputs: ``drive_torque_out`` (traction > 0 or regenerative brake
+    < 0) and ``brake_torque_out`` (friction, >= 0) [N m], ``traction_out``,
+    ``regen_brake_out``, ``friction_brake_out`` [N] (brakes as magnitudes).
+    """
+    n_platoons, n_cars = force_n.shape
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        for i in range(n_cars):
+            drive, brake, traction, regen, friction = _car_blend(
+                force_n[b, i],
+                speed_mps[b, i],
+                wheel_radius_m,
+                max_drive_force_n,
+                max_drive_power_w,
+                max_friction_brake_force_n,
+                max_regen_brake_force_n,
+                max_regen_brake_power_w,
+            )
+            drive_torque_out[b, i] = drive
+            brake_torque_out[b, i] = brake
+            traction_out[b, i] = traction
+            regen_brake_out[b, i] = regen
+            friction_brake_out[b, i] = friction
+
+
+@njit(cache=True, error_model="numpy")
+def _car_actuation_elementwise(force, speed, radius, drive_f, drive_p, friction_f, regen_f, regen_p, outs):
+    # every argument a flat array of one length (car_actuation_batch broadcasts them)
+    for k in range(force.size):
+        drive, brake, traction, regen, friction = _car_blend(
+            force[k], speed[k], radius[k], drive_f[k], drive_p[k], friction_f[k], regen_f[k], regen_p[k]
+        )
+        outs[0, k] = drive
+        outs[1, k] = brake
+        outs[2, k] = traction
+        outs[3, k] = regen
+        outs[4, k] = friction
+
+
+def actuation_kernel_args(p: CarParams) -> tuple[float, ...]:
+    """``(wheel_radius_m, *p.envelope_kernel_args())``: the parameters of
+    :func:`car_actuation_kernel` for cars of type ``p``, in its argument order."""
+    return (float(p.wheel_radius_m),) + p.envelope_kernel_args()
 
 
 def car_actuation_batch(
@@ -65,41 +154,30 @@ def car_actuation_batch(
     results equal the scalar function's bit for bit). Returns ``(drive_torque_nm,
     brake_torque_nm, traction_n, regen_brake_n, friction_brake_n)`` as float arrays.
     """
-    import numpy as np
-
-    f = np.asarray(force_n, dtype=float)
-    v = np.maximum(np.abs(np.asarray(speed_mps, dtype=float)), 1e-3)
-    r = np.asarray(wheel_radius_m, dtype=float)
-    shape = np.broadcast_shapes(f.shape, v.shape, r.shape, np.shape(max_drive_force_n))
-    f, v = np.broadcast_to(f, shape), np.broadcast_to(v, shape)
-    traction = np.minimum(np.minimum(f, max_drive_force_n), max_drive_power_w / v)
-    need = -f
-    regen_max = np.asarray(max_regen_brake_force_n, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        regen_cap = np.where(regen_max > 0, np.minimum(regen_max, max_regen_brake_power_w / v), 0.0)
-    regen = np.minimum(need, regen_cap)
-    friction = np.minimum(need - regen, max_friction_brake_force_n)
-    drive_pos = f >= 0.0
-    traction = np.where(drive_pos, traction, 0.0)
-    regen = np.where(drive_pos, 0.0, regen)
-    friction = np.where(drive_pos, 0.0, friction)
-    drive_torque = np.where(drive_pos, traction * r, -regen * r)
-    brake_torque = friction * r
-    return drive_torque, brake_torque + 0.0, traction, regen, friction
+    shape, flat = flat_floats(
+        force_n,
+        speed_mps,
+        wheel_radius_m,
+        max_drive_force_n,
+        max_drive_power_w,
+        max_friction_brake_force_n,
+        max_regen_brake_force_n,
+        max_regen_brake_power_w,
+    )
+    outs = np.empty((5, flat[0].size))
+    _car_actuation_elementwise(*flat, outs)
+    return tuple(out.reshape(shape) for out in outs)
 
 
 def car_actuation_arrays(p: CarParams, force_n, speed_mps):
-    """:func:`car_actuation_batch` with the envelope of ``p``, for arrays of cars of that type."""
-    return car_actuation_batch(
-        force_n,
-        speed_mps,
-        wheel_radius_m=p.wheel_radius_m,
-        max_drive_force_n=p.max_drive_force_n,
-        max_drive_power_w=p.max_drive_power_w,
-        max_friction_brake_force_n=p.max_friction_brake_force_n,
-        max_regen_brake_force_n=p.max_regen_brake_force_n,
-        max_regen_brake_power_w=p.max_regen_brake_power_w,
-    )
+    """:func:`car_actuation_batch` with the envelope of ``p``, for arrays of cars of that type
+    (any shape; one :func:`car_actuation_kernel` call)."""
+    shape, (f, v) = flat_floats(force_n, speed_mps)
+    rows = (-1, shape[-1]) if len(shape) > 1 else (1, f.size)
+    f2, v2 = f.reshape(rows), v.reshape(rows)
+    outs = np.empty((5,) + f2.shape)
+    car_actuation_kernel(f2, v2, np.ones(f2.shape[0], dtype=np.bool_), *actuation_kernel_args(p), *outs)
+    return tuple(out.reshape(shape) for out in outs)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -123,6 +201,59 @@ def check_actuator_lag(owner: str, lag_s: float) -> float:
     from .._validation import check_range
 
     return check_range(owner, "actuator_lag_s", lag_s, 0.0, 5.0, unit="s")
+
+
+@njit(cache=True, error_model="numpy")
+def actuate_acceleration_kernel(
+    demand_mps2,
+    prev_command_mps2,
+    lag_state_mps2,
+    max_accel_mps2,
+    max_decel_mps2,
+    max_jerk_mps3,
+    emergency,
+    active,
+    period_s,
+    lag_s,
+    command_out,
+    delivered_mean_out,
+    lag_state_out,
+):
+    """One control period of the followers' actuation (:func:`actuate_acceleration`), in place.
+
+    Signature: ``demand_mps2``, ``prev_command_mps2``, ``lag_state_mps2`` (B, N) [m/s^2];
+    per platoon (B,): ``max_accel_mps2``, ``max_decel_mps2`` (magnitude), ``max_jerk_mps3``
+    (``inf``: no jerk limit), ``emergency`` bool (an emergency brake: no deceleration limit
+    but the brakes', no jerk limit), ``active`` bool (other platoons' outputs are left
+    untouched); ``period_s`` [s], ``lag_s`` [s] (0: no lag); outputs (B, N): ``command_out``,
+    ``delivered_mean_out``, ``lag_state_out``. The outputs may be the input arrays themselves
+    (``command_out`` is ``prev_command_mps2``, ``lag_state_out`` is ``lag_state_mps2``: an
+    update in place), each element is read before it is written.
+    """
+    n_platoons, n_followers = demand_mps2.shape
+    lagged = lag_s > 0.0
+    decay = math.exp(-period_s / lag_s) if lagged else 0.0
+    lag_over_period = lag_s / period_s if lagged else 0.0
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        upper = max_accel_mps2[b]
+        lower = -math.inf if emergency[b] else -max_decel_mps2[b]
+        jerk_step = max_jerk_mps3[b] * period_s
+        jerk_limited = not emergency[b] and jerk_step < math.inf
+        for i in range(n_followers):
+            u = propagating_min(propagating_max(demand_mps2[b, i], lower), upper)
+            if jerk_limited:
+                prev = prev_command_mps2[b, i]
+                u = propagating_min(propagating_max(u, prev - jerk_step), prev + jerk_step)
+            if lagged:
+                y0 = lag_state_mps2[b, i]
+                delivered_mean_out[b, i] = u + (y0 - u) * lag_over_period * (1.0 - decay)
+                lag_state_out[b, i] = u + (y0 - u) * decay
+            else:
+                delivered_mean_out[b, i] = u
+                lag_state_out[b, i] = u
+            command_out[b, i] = u
 
 
 def actuate_acceleration(
@@ -150,19 +281,30 @@ def actuate_acceleration(
        the new state. ``lag_s = 0`` delivers the command itself, unchanged.
 
     Returns ``(command, delivered_mean, new_lag_state)`` [m/s^2]; the caller keeps ``command``
-    (for the next jerk limit) and ``new_lag_state``.
+    (for the next jerk limit) and ``new_lag_state``. The limits broadcast like the arrays;
+    the computation is :func:`actuate_acceleration_kernel` (one element per row here).
     """
-    import numpy as np
-
-    u = np.clip(np.asarray(demand_mps2, dtype=float), -max_decel_mps2, max_accel_mps2)
-    if max_jerk_mps3 is not None:
-        step = max_jerk_mps3 * period_s
-        prev = np.asarray(prev_command_mps2, dtype=float)
-        u = np.clip(u, prev - step, prev + step)
-    if lag_s <= 0.0:
-        return u, u, u.copy()
-    y0 = np.asarray(lag_state_mps2, dtype=float)
-    decay = np.exp(-period_s / lag_s)
-    mean = u + (y0 - u) * (lag_s / period_s) * (1.0 - decay)
-    end = u + (y0 - u) * decay
-    return u, mean, end
+    jerk = math.inf if max_jerk_mps3 is None else max_jerk_mps3
+    shape, (demand, prev, state, accel, decel, jerk) = flat_floats(
+        demand_mps2, prev_command_mps2, lag_state_mps2, max_accel_mps2, max_decel_mps2, jerk
+    )
+    n = demand.size
+    outs = np.empty((3, n, 1))
+    flags = np.zeros((2, n), dtype=np.bool_)  # (no emergency, every element active)
+    flags[1] = True
+    actuate_acceleration_kernel(
+        demand.reshape(n, 1),
+        prev.reshape(n, 1),
+        state.reshape(n, 1),
+        accel,
+        decel,
+        jerk,
+        flags[0],
+        flags[1],
+        float(period_s),
+        float(lag_s),
+        outs[0],
+        outs[1],
+        outs[2],
+    )
+    return tuple(out.reshape(shape) for out in outs)

@@ -28,8 +28,11 @@ from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
+from numba import njit
 
+from .._arrays import flat_float
 from .._validation import check_nonnegative, check_positive, check_range
+from ..dynamics.fastmath import propagating_max, propagating_min
 from ..route import Route
 from .supervision import grade_force_n, permitted_speed_mps, sustainable_accel_mps2
 
@@ -106,34 +109,169 @@ def reference_speed_mps(route: Route, mode, front_m, v_mps, rear_m, limit_scale=
     )
 
 
+#: DriveMode fields that the cruise law's kernel takes, in :func:`cruise_law_kernel`'s order.
+_LAW_MODE_FIELDS = (
+    "max_accel_mps2",
+    "max_decel_mps2",
+    "max_jerk_mps3",
+    "kp_per_s",
+    "ki_per_s2",
+    "kd",
+    "integral_term_limit_mps2",
+)
+#: the cruise law's state arrays, in :func:`cruise_law_kernel`'s order
+_STATE_KEYS = ("integral", "v_command", "accel", "previous_error")
+
+
+@njit(cache=True, error_model="numpy")
+def cruise_law_kernel(
+    integral,
+    v_command,
+    accel,
+    previous_error,
+    max_accel_mps2,
+    max_decel_mps2,
+    max_jerk_mps3,
+    kp_per_s,
+    ki_per_s2,
+    kd,
+    integral_term_limit_mps2,
+    v_ref_mps,
+    v_mps,
+    dt_s,
+    ceiling_mps2,
+    active,
+    accel_out,
+):
+    """One control period of the cruise law (:func:`cruise_law_step`) for B leaders, in place.
+
+    Signature, every array (B,): the state ``integral`` [m], ``v_command`` [m/s] (NaN before
+    the first period), ``accel`` [m/s^2] (the last demand), ``previous_error`` [m/s]; each
+    leader's drive mode (:class:`DriveMode` fields) ``max_accel_mps2``, ``max_decel_mps2``,
+    ``max_jerk_mps3``, ``kp_per_s``, ``ki_per_s2``, ``kd``, ``integral_term_limit_mps2``; the
+    inputs ``v_ref_mps`` (the reference speed, :func:`reference_speed_mps`), ``v_mps``, the
+    period ``dt_s`` [s] (a float), ``ceiling_mps2`` (the traction ceiling), ``active`` bool
+    (the state advances there only); output ``accel_out`` [m/s^2], the acceleration demand of
+    every leader (inactive ones too: the state they would have advanced from).
+    """
+    for b in range(v_mps.size):
+        v = v_mps[b]
+        previous = v if math.isnan(v_command[b]) else v_command[b]
+        # rise along an S-curve whose acceleration fades at the jerk limit as the reference
+        # nears, so the vehicle does not overshoot the limit while its acceleration winds down
+        rise = propagating_min(
+            0.8 * max_accel_mps2[b], math.sqrt(1.6 * max_jerk_mps3[b] * propagating_max(v_ref_mps[b] - previous, 0.0))
+        )
+        command = propagating_min(v_ref_mps[b], previous + rise * dt_s)
+        err = command - v
+        derivative = (err - previous_error[b]) / dt_s
+        accel_ff = (command - previous) / dt_s
+        wanted = accel_ff + kp_per_s[b] * err + ki_per_s2[b] * integral[b] + kd[b] * derivative
+        upper = propagating_min(max_accel_mps2[b], propagating_max(ceiling_mps2[b], -max_decel_mps2[b]))
+        limited = propagating_min(propagating_max(wanted, -max_decel_mps2[b]), upper)
+        step = max_jerk_mps3[b] * dt_s
+        a = propagating_min(propagating_max(limited, accel[b] - step), accel[b] + step)
+        accel_out[b] = a
+        if not active[b]:
+            continue
+        # conditional integration: no wind-up while a limit is active
+        if a == wanted:
+            bound = integral_term_limit_mps2[b] / propagating_max(ki_per_s2[b], 1e-9)
+            integral[b] = propagating_min(propagating_max(integral[b] + err * dt_s, -bound), bound)
+        v_command[b] = command
+        previous_error[b] = err
+        accel[b] = a
+
+
+@njit(cache=True, error_model="numpy")
+def leader_cruise_kernel(
+    integral,
+    v_command,
+    accel,
+    previous_error,
+    max_accel_mps2,
+    max_decel_mps2,
+    max_jerk_mps3,
+    kp_per_s,
+    ki_per_s2,
+    kd,
+    integral_term_limit_mps2,
+    equivalent_mass_kg,
+    mass_kg,
+    gravity_mps2,
+    v_ref_mps,
+    v_mps,
+    dt_s,
+    ceiling_mps2,
+    active,
+    grade,
+    resistance_n,
+    accel_out,
+    force_out,
+):
+    """The leaders' T/B force requests (:meth:`LeaderCruiseBatch.force_demand` after the
+    reference speed), in place: :func:`cruise_law_kernel` then the feed-forward
+    ``m_eq a + resistance + m g sin(grade)``.
+
+    Signature: the first eleven arguments and ``v_ref_mps`` ... ``active`` as
+    :func:`cruise_law_kernel`; ``equivalent_mass_kg``, ``mass_kg`` (B,) [kg] and
+    ``gravity_mps2`` (a float) between them (:meth:`LeaderCruiseBatch.kernel_args` gives the
+    fourteen leading arguments); then ``grade`` (B,) at each leader's centre [-] and its
+    running resistance ``resistance_n`` (B,) [N]; outputs ``accel_out`` (B,) [m/s^2] and
+    ``force_out`` (B,) [N] (every leader, inactive ones too; :meth:`LeaderCruiseBatch.kernel_outputs`).
+    """
+    cruise_law_kernel(
+        integral,
+        v_command,
+        accel,
+        previous_error,
+        max_accel_mps2,
+        max_decel_mps2,
+        max_jerk_mps3,
+        kp_per_s,
+        ki_per_s2,
+        kd,
+        integral_term_limit_mps2,
+        v_ref_mps,
+        v_mps,
+        dt_s,
+        ceiling_mps2,
+        active,
+        accel_out,
+    )
+    for b in range(v_mps.size):
+        force_out[b] = (
+            equivalent_mass_kg[b] * accel_out[b] + resistance_n[b] + grade_force_n(mass_kg[b], gravity_mps2, grade[b])
+        )
+
+
 def cruise_law_step(state: dict, mode, v_ref, v_mps, dt_s: float, ceiling_mps2, active=None) -> np.ndarray:
     """One control period of the cruise law for arrays of leaders: S-curve command, PID with
     conditional integration, value, traction-ceiling and jerk limits. ``state``: arrays
     ``integral``, ``v_command`` (NaN before the first period), ``accel``, ``previous_error``,
     updated in place where ``active`` (default: everywhere). Returns the acceleration demand
     [m/s^2]. The one implementation: :class:`LeaderCruiseControl` (one vehicle) and
-    :class:`LeaderCruiseBatch` (B platoons) both call it."""
-    m = mode
-    v = np.asarray(v_mps, dtype=float)
-    previous = np.where(np.isnan(state["v_command"]), v, state["v_command"])
-    # rise along an S-curve whose acceleration fades at the jerk limit as the reference
-    # nears, so the vehicle does not overshoot the limit while its acceleration winds down
-    rise = np.minimum(0.8 * m.max_accel_mps2, np.sqrt(1.6 * m.max_jerk_mps3 * np.maximum(v_ref - previous, 0.0)))
-    command = np.minimum(v_ref, previous + rise * dt_s)
-    err = command - v
-    derivative = (err - state["previous_error"]) / dt_s
-    accel_ff = (command - previous) / dt_s
-    wanted = accel_ff + m.kp_per_s * err + m.ki_per_s2 * state["integral"] + m.kd * derivative
-    upper = np.minimum(m.max_accel_mps2, np.maximum(ceiling_mps2, -m.max_decel_mps2))
-    limited = np.minimum(np.maximum(wanted, -m.max_decel_mps2), upper)
-    step = m.max_jerk_mps3 * dt_s
-    accel = np.minimum(np.maximum(limited, state["accel"] - step), state["accel"] + step)
-    # conditional integration: no wind-up while a limit is active
-    bound = m.integral_term_limit_mps2 / np.maximum(m.ki_per_s2, 1e-9)
-    integral = np.where(accel == wanted, np.clip(state["integral"] + err * dt_s, -bound, bound), state["integral"])
-    for key, value in (("v_command", command), ("previous_error", err), ("integral", integral), ("accel", accel)):
-        np.copyto(state[key], value, where=True if active is None else active)
-    return accel
+    :class:`LeaderCruiseBatch` (B platoons) both call it (it calls :func:`cruise_law_kernel`)."""
+    shape = np.shape(state["integral"])
+    flat_state = [flat_float(state[k], shape) for k in _STATE_KEYS]
+    params = [flat_float(getattr(mode, f), shape) for f in _LAW_MODE_FIELDS]
+    n = flat_state[0].size
+    every = np.ones(n, dtype=np.bool_) if active is None else np.array(np.broadcast_to(active, shape), dtype=np.bool_)
+    accel = np.empty(n)
+    cruise_law_kernel(
+        *flat_state,
+        *params,
+        flat_float(v_ref, shape),
+        flat_float(v_mps, shape),
+        float(dt_s),
+        flat_float(ceiling_mps2, shape),
+        every.reshape(-1),
+        accel,
+    )
+    for key, flat in zip(_STATE_KEYS, flat_state, strict=True):
+        if not np.shares_memory(flat, state[key]):  # a state array that is no float view: write back
+            state[key][...] = flat.reshape(shape)
+    return accel.reshape(shape)
 
 
 def _cruise_state(shape) -> dict:
@@ -301,6 +439,8 @@ class LeaderCruiseBatch:
         self.equivalent_mass_kg = np.ones(b)
         self.mass_kg = np.ones(b)
         self.state = _cruise_state(b)
+        self._accel_out = np.zeros(b)
+        self._force_out = np.zeros(b)
 
     def reset_platoon(
         self, b: int, mode: DriveMode, *, equivalent_mass_kg: float, mass_kg: float, limit_scale: float = 1.0
@@ -319,13 +459,45 @@ class LeaderCruiseBatch:
         """(B,) distance ahead of each leader that its braking curves are referred to [m]."""
         return np.maximum(v_mps, 0.0) * self.mode.preview_s
 
+    def kernel_args(self) -> tuple:
+        """The fourteen leading arguments of :func:`leader_cruise_kernel` (the first eleven are
+        those of :func:`cruise_law_kernel`): the state arrays ``integral``, ``v_command``,
+        ``accel``, ``previous_error``, the per-platoon drive-mode arrays ``max_accel_mps2``,
+        ``max_decel_mps2``, ``max_jerk_mps3``, ``kp_per_s``, ``ki_per_s2``, ``kd``,
+        ``integral_term_limit_mps2``, then ``equivalent_mass_kg``, ``mass_kg`` (B,) and
+        ``gravity_mps2``. The arrays are this batch's own (updated in place by the kernel and
+        by :meth:`reset_platoon`)."""
+        return (
+            *(self.state[k] for k in _STATE_KEYS),
+            *(getattr(self.mode, f) for f in _LAW_MODE_FIELDS),
+            self.equivalent_mass_kg,
+            self.mass_kg,
+            float(self.gravity_mps2),
+        )
+
+    def kernel_outputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The output arrays ``(accel_out, force_out)`` (B,) of :func:`leader_cruise_kernel`,
+        owned by this batch (overwritten by every :meth:`force_demand`)."""
+        return self._accel_out, self._force_out
+
     def force_demand(
         self, front_m, v_mps, dt_s: float, *, rear_m, accel_ceiling_mps2, resistance_n, active=None
     ) -> np.ndarray:
         """(B,) T/B force requests [N] of the leaders at ``front_m``, ``v_mps`` (B,), with the
         rears of the platoons ``rear_m``, their acceleration ceilings and the leaders' running
         resistances ``resistance_n`` (B,); the state advances where ``active`` (B,) bool."""
+        b = (self.n_platoons,)
         v_ref = reference_speed_mps(self.route, self.mode, front_m, v_mps, rear_m, self.limit_scale)
-        accel = cruise_law_step(self.state, self.mode, v_ref, v_mps, dt_s, accel_ceiling_mps2, active)
-        grade = np.asarray(self.route.grade_at(np.asarray(front_m) - 0.5 * self.length_m))
-        return self.equivalent_mass_kg * accel + resistance_n + grade_force_n(self.mass_kg, self.gravity_mps2, grade)
+        grade = self.route.grade_at(np.asarray(front_m) - 0.5 * self.length_m)
+        leader_cruise_kernel(
+            *self.kernel_args(),
+            flat_float(v_ref, b),
+            flat_float(v_mps, b),
+            float(dt_s),
+            flat_float(accel_ceiling_mps2, b),
+            np.ones(b, dtype=np.bool_) if active is None else np.ascontiguousarray(active, dtype=np.bool_),
+            flat_float(grade, b),
+            flat_float(resistance_n, b),
+            *self.kernel_outputs(),
+        )
+        return self._force_out.copy()

@@ -20,9 +20,11 @@ allows on the steepest part of the platoon's stretch.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import vectorize
 
 from .._validation import check_nonnegative, check_positive, check_range
 from ..route import Route
@@ -135,19 +137,20 @@ def violation_stats(overspeed: np.ndarray, sample_period_s: float) -> dict:
     }
 
 
-def sustainable_accel_mps2(traction_n, resistance_n, gravity_n, equivalent_mass_kg, reserve: float):
+@vectorize(["float64(float64, float64, float64, float64, float64)"], cache=True)
+def sustainable_accel_mps2(traction_n, resistance_n, gravity_n, equivalent_mass_kg, reserve):
     """Acceleration [m/s^2] a vehicle can hold with ``reserve`` of its traction ``traction_n``
     against ``resistance_n`` and the grade force ``gravity_n`` (negative where even the reserve
-    cannot hold the speed). Vectorised."""
-    return (reserve * np.asarray(traction_n) - np.asarray(resistance_n) - np.asarray(gravity_n)) / np.asarray(
-        equivalent_mass_kg
-    )
+    cannot hold the speed). A compiled NumPy ufunc: vectorised (arguments broadcast), and
+    callable on floats from the control kernels."""
+    return (reserve * traction_n - resistance_n - gravity_n) / equivalent_mass_kg
 
 
-def grade_force_n(mass_kg, gravity_mps2: float, grade):
-    """Gravity along the route [N] (positive uphill) of ``mass_kg`` on ``grade`` (dz/dx)."""
-    grade = np.asarray(grade, dtype=float)
-    return np.asarray(mass_kg) * gravity_mps2 * grade / np.sqrt(1.0 + grade * grade)
+@vectorize(["float64(float64, float64, float64)"], cache=True)
+def grade_force_n(mass_kg, gravity_mps2, grade):
+    """Gravity along the route [N] (positive uphill) of ``mass_kg`` on ``grade`` (dz/dx). A
+    compiled NumPy ufunc: vectorised, and callable on floats from the control kernels."""
+    return mass_kg * gravity_mps2 * grade / math.sqrt(1.0 + grade * grade)
 
 
 def platoon_accel_ceiling_mps2(

@@ -2,9 +2,11 @@
 
 numba invalidates a cached kernel only when the kernel's own source file changes, not when an
 inlined helper in another module does (``fastmath.py``, ``tyre.py``, ``polach.py``, ...). This
-guard stamps the cache folder with a hash of every source file of this package; when the hash
-changes (an edit, or a new version installed over an old one), the stale ``*.nbi``/``*.nbc``
-files are removed before any kernel is compiled or loaded.
+guard stamps each kernel folder's cache with a hash of every source file its kernels may inline
+(the control kernels inline the dynamics' envelopes and ``fastmath`` helpers, so their stamp
+covers both folders); when the hash changes (an edit, or a new version installed over an old
+one), that folder's stale ``*.nbi``/``*.nbc`` files are removed before any kernel is compiled
+or loaded.
 """
 
 from __future__ import annotations
@@ -14,14 +16,20 @@ from pathlib import Path
 
 _STAMP = "kernel-sources.sha256"
 
+#: folder of the package with compiled kernels -> the folders whose sources its kernels inline
+KERNEL_SOURCE_DIRS = {
+    "dynamics": ("dynamics",),
+    "control": ("dynamics", "control"),
+}
 
-def refresh_kernel_cache() -> None:
-    here = Path(__file__).resolve().parent
+
+def _refresh(package: Path, folder: str, sources: tuple[str, ...]) -> None:
     digest = hashlib.sha256()
-    for path in sorted(here.glob("*.py")):
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
-    cache = here / "__pycache__"
+    for source in sources:
+        for path in sorted((package / source).glob("*.py")):
+            digest.update(f"{source}/{path.name}".encode())
+            digest.update(path.read_bytes())
+    cache = package / folder / "__pycache__"
     stamp = cache / _STAMP
     try:
         if stamp.exists() and stamp.read_text() == digest.hexdigest():
@@ -33,3 +41,9 @@ def refresh_kernel_cache() -> None:
     except OSError:
         # a read-only install: numba then caches elsewhere (NUMBA_CACHE_DIR) or not at all
         pass
+
+
+def refresh_kernel_cache() -> None:
+    package = Path(__file__).resolve().parent.parent
+    for folder, sources in KERNEL_SOURCE_DIRS.items():
+        _refresh(package, folder, sources)

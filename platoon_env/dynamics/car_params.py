@@ -13,8 +13,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
+from .fastmath import propagating_max, propagating_min
 from .slip_control import SlipControlParams
 from .tyre import SIMPLE_SURFACE_BCDE, SURFACES, MagicFormulaParams, slip_stiffness_n
 
@@ -27,6 +29,81 @@ CAR_PAPER_STEP_S = 1e-4
 #: topologies the last cars' rear-tyre force RMS departs by more than 2 % (PLF already at 0.2 ms,
 #: the others measured at 1.25 ms; the README's figures). ``dt_s="training"`` in the env configs.
 CAR_TRAINING_STEP_S = 1.25e-3
+
+
+# ---------------------------------------------------------------------------------------------
+# Powertrain and brake envelopes versus speed: the one implementation, compiled so that the
+# control kernels (brake blending, the leader's acceleration ceiling) inline it; the methods
+# of CarParams call the array kernels below. The speed is floored at 1 mm/s for the power
+# limits (a car at rest has its force limit).
+# ---------------------------------------------------------------------------------------------
+
+#: speeds below this [m/s] take the force limits (the power limits P / v are unbounded at rest)
+POWER_LIMIT_SPEED_FLOOR_MPS = 1e-3
+
+
+@njit(cache=True, inline="always")
+def car_traction_limit_at(speed_mps, max_drive_force_n, max_drive_power_w):
+    """Largest traction at the wheels [N] at ``speed_mps``: ``min(F, P / max(|v|, 1 mm/s))``."""
+    v = propagating_max(abs(speed_mps), POWER_LIMIT_SPEED_FLOOR_MPS)
+    return propagating_min(max_drive_force_n, max_drive_power_w / v)
+
+
+@njit(cache=True, inline="always")
+def car_regen_brake_limit_at(speed_mps, max_regen_brake_force_n, max_regen_brake_power_w):
+    """Largest regenerative (dynamic) brake force [N] at ``speed_mps`` (0 without one)."""
+    if not max_regen_brake_force_n > 0.0:
+        return 0.0
+    v = propagating_max(abs(speed_mps), POWER_LIMIT_SPEED_FLOOR_MPS)
+    return propagating_min(max_regen_brake_force_n, max_regen_brake_power_w / v)
+
+
+@njit(cache=True, error_model="numpy")
+def car_envelope_kernel(
+    speed_mps,
+    adhesion_n,
+    active,
+    max_drive_force_n,
+    max_drive_power_w,
+    max_friction_brake_force_n,
+    max_regen_brake_force_n,
+    max_regen_brake_power_w,
+    traction_out,
+    brake_out,
+):
+    """Traction and full-brake envelopes of (B, V) cars of one type, in place.
+
+    Signature: ``speed_mps`` (B, V) [m/s], ``adhesion_n`` (B, V) [N] (the driven axles'
+    adhesion limit: the traction is capped by it; ``inf`` for the powertrain alone),
+    ``active`` (B,) bool (other platoons' outputs are left untouched), then the five envelope
+    scalars of :meth:`CarParams.envelope_kernel_args` (``max_drive_force_n``,
+    ``max_drive_power_w``, ``max_friction_brake_force_n``, ``max_regen_brake_force_n``,
+    ``max_regen_brake_power_w``), and the outputs ``traction_out`` (B, V): the largest traction
+    [N], ``brake_out`` (B, V): the full brake, friction plus regenerative [N] (magnitude).
+    """
+    n_platoons, n_cars = speed_mps.shape
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        for i in range(n_cars):
+            v = speed_mps[b, i]
+            traction_out[b, i] = propagating_min(
+                car_traction_limit_at(v, max_drive_force_n, max_drive_power_w), adhesion_n[b, i]
+            )
+            brake_out[b, i] = max_friction_brake_force_n + car_regen_brake_limit_at(
+                v, max_regen_brake_force_n, max_regen_brake_power_w
+            )
+
+
+def _envelope_of_speeds(p, speed_mps, traction: bool):
+    """Traction (``traction``) or full-brake envelope of car type ``p`` at speeds of any shape."""
+    v = np.asarray(speed_mps, dtype=float)
+    flat = np.ascontiguousarray(v).reshape(1, -1)
+    traction_out, brake_out = np.empty_like(flat), np.empty_like(flat)
+    every = np.ones(1, dtype=np.bool_)
+    car_envelope_kernel(flat, np.full_like(flat, np.inf), every, *p.envelope_kernel_args(), traction_out, brake_out)
+    out = (traction_out if traction else brake_out).reshape(v.shape)
+    return float(out) if out.ndim == 0 else out
 
 
 @dataclass(frozen=True)
@@ -209,20 +286,25 @@ class CarParams:
     def traction_limit_n(self, speed_mps):
         """Largest traction force at the wheels [N] at ``speed_mps``: the force limit, then the
         power limit ``P / v`` (vectorised)."""
-        f = np.minimum(self.max_drive_force_n, self.max_drive_power_w / np.maximum(np.abs(speed_mps), 1e-3))
-        return float(f) if np.ndim(f) == 0 else f
+        return _envelope_of_speeds(self, speed_mps, traction=True)
 
     def max_brake_force_n(self, speed_mps):
         """Largest brake force at the road [N] (magnitude): friction brake plus the regenerative
         brake within its force and power envelope at ``speed_mps`` (vectorised)."""
-        v = np.maximum(np.abs(np.asarray(speed_mps, dtype=float)), 1e-3)
-        regen = (
-            np.minimum(self.max_regen_brake_force_n, self.max_regen_brake_power_w / v)
-            if self.max_regen_brake_force_n > 0
-            else 0.0
+        return _envelope_of_speeds(self, speed_mps, traction=False)
+
+    def envelope_kernel_args(self) -> tuple[float, float, float, float, float]:
+        """The envelope scalars in the order :func:`car_envelope_kernel` and
+        :func:`~platoon_env.control.actuators.car_actuation_kernel` take them:
+        ``(max_drive_force_n, max_drive_power_w, max_friction_brake_force_n,
+        max_regen_brake_force_n, max_regen_brake_power_w)``."""
+        return (
+            float(self.max_drive_force_n),
+            float(self.max_drive_power_w),
+            float(self.max_friction_brake_force_n),
+            float(self.max_regen_brake_force_n),
+            float(self.max_regen_brake_power_w),
         )
-        total = self.max_friction_brake_force_n + regen
-        return float(total) if np.ndim(total) == 0 else total
 
     def on_surface(self, friction: str) -> CarParams:
         """This car with its tyres on ``friction`` ("dry", "wet", "snow", "ice"): Pacejka's

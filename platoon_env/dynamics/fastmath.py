@@ -26,7 +26,8 @@ reference implementation, so kernel and reference agree to rounding; the referen
 run with NumPy's exact functions, which changes a 1,000-substep trajectory by 3e-7 (tested).
 Polach's creep law keeps its own degree-7 ``atan`` (:data:`ATAN_REDUCED_COEFFS`, 3e-13).
 :func:`select_min` and :func:`select_max` are Python's ``min`` and ``max`` as plain selects,
-for the SIMD loops.
+for the SIMD loops; :func:`propagating_min` and :func:`propagating_max` are NumPy's
+``minimum`` and ``maximum`` (NaN in, NaN out) for the control kernels.
 
 Domains: the Magic Formula argument ``C atan(.)`` stays within ``3 pi/2`` for ``C <= 3``;
 ``exp`` is called with ``pKx3 * dfz`` and ``dfz`` is clamped (see :mod:`.tyre`); carbody and
@@ -59,6 +60,22 @@ def select_min(a: float, b: float) -> float:
 def select_max(a: float, b: float) -> float:
     """``max(a, b)`` exactly as Python's (``a`` unless ``b > a``); see :func:`select_min`."""
     return b if b > a else a
+
+
+@njit(cache=True, inline="always")
+def propagating_min(a: float, b: float) -> float:
+    """``np.minimum(a, b)`` on two floats: the smaller, or NaN when either is NaN.
+
+    The control kernels (actuation, cruise law, brake blending) replace NumPy array code and
+    must give its results, NaN included, so that a platoon whose state blew up is flagged as
+    before instead of being clipped back into range."""
+    return a if (a < b or a != a) else b
+
+
+@njit(cache=True, inline="always")
+def propagating_max(a: float, b: float) -> float:
+    """``np.maximum(a, b)`` on two floats: the larger, or NaN when either is NaN."""
+    return a if (a > b or a != a) else b
 
 
 #: atan(t) = t P(t^2) for |t| <= tan(pi/8): P of degree 7, lowest power first, fitted to

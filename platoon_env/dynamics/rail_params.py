@@ -14,9 +14,12 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
+from .._arrays import flat_float, flat_floats
 from .._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
 from .coupler import DraftGearParams, coupler_damping_bound, coupler_stiffness_bound
+from .fastmath import propagating_max, propagating_min
 from .polach import (
     POLACH_DRY,
     POLACH_WET,
@@ -174,17 +177,44 @@ class TractionEnvelope:
 
     def force_n(self, speed_mps):
         """Force [N] at ``speed_mps`` (a float, or an array of speeds: vectorised)."""
-        v = np.abs(np.asarray(speed_mps, dtype=float))
-        # constant power above the base speed (the max keeps the unused branch finite at v = 0)
-        f = np.where(
-            v <= self.base_speed_mps,
-            self.max_force_n,
-            self.max_force_n * self.base_speed_mps / np.maximum(v, self.base_speed_mps),
+        v = np.asarray(speed_mps, dtype=float)
+        flat = np.ascontiguousarray(v).reshape(-1)
+        out = np.empty_like(flat)
+        _envelope_force_elementwise(flat, *self.kernel_args(), out)
+        out = out.reshape(v.shape)
+        return float(out) if out.ndim == 0 else out
+
+    def kernel_args(self) -> tuple[float, float, float, float]:
+        """``(max_force_n, base_speed_mps, cutoff_speed_mps, fade_speed_mps)``: the envelope as
+        :func:`envelope_force_at` (and :func:`distribute_train_force_kernel`) take it."""
+        return (
+            float(self.max_force_n),
+            float(self.base_speed_mps),
+            float(self.cutoff_speed_mps),
+            float(self.fade_speed_mps),
         )
-        if self.fade_speed_mps > 0.0:
-            f = np.where(v < self.fade_speed_mps, f * v / self.fade_speed_mps, f)
-        f = np.where(v > self.cutoff_speed_mps, 0.0, f)
-        return float(f) if f.ndim == 0 else f
+
+
+@njit(cache=True, inline="always")
+def envelope_force_at(speed_mps, max_force_n, base_speed_mps, cutoff_speed_mps, fade_speed_mps):
+    """:meth:`TractionEnvelope.force_n` of one speed [N], compiled (the one implementation)."""
+    v = abs(speed_mps)
+    if v <= base_speed_mps:
+        f = max_force_n
+    else:
+        # constant power above the base speed
+        f = max_force_n * base_speed_mps / propagating_max(v, base_speed_mps)
+    if fade_speed_mps > 0.0 and v < fade_speed_mps:
+        f = f * v / fade_speed_mps
+    if v > cutoff_speed_mps:
+        f = 0.0
+    return f
+
+
+@njit(cache=True, error_model="numpy")
+def _envelope_force_elementwise(speed, max_force_n, base_speed_mps, cutoff_speed_mps, fade_speed_mps, out):
+    for k in range(speed.size):
+        out[k] = envelope_force_at(speed[k], max_force_n, base_speed_mps, cutoff_speed_mps, fade_speed_mps)
 
 
 #: Metro defaults (docs/models/rail.md#traction-and-brakes): 6 cars of 53.3 t, 4 motored, 1.0 m/s^2 at starting
@@ -251,6 +281,19 @@ class TrainParams:
     @property
     def n_motor(self) -> int:
         return self.layout.count("M")
+
+    def distribution_kernel_args(self) -> tuple:
+        """The parameters of :func:`distribute_train_force_kernel` after its inputs, in its
+        order: ``motor`` (n_carriages,) bool (True on a motor carriage), the traction
+        envelope's and the dynamic brake's :meth:`TractionEnvelope.kernel_args`, and
+        ``friction_brake_max_decel_mps2``."""
+        motor = np.array([c == "M" for c in self.layout], dtype=np.bool_)
+        return (
+            motor,
+            *self.traction.kernel_args(),
+            *self.dynamic_brake.kernel_args(),
+            float(self.friction_brake_max_decel_mps2),
+        )
 
     @property
     def mass_kg(self) -> float:
@@ -349,6 +392,78 @@ class ForceSplit:
     achieved_n: float
 
 
+@njit(cache=True, error_model="numpy")
+def distribute_train_force_kernel(
+    demand_n,
+    speed_mps,
+    carriage_mass_kg,
+    active,
+    motor,
+    traction_max_force_n,
+    traction_base_speed_mps,
+    traction_cutoff_speed_mps,
+    traction_fade_speed_mps,
+    brake_max_force_n,
+    brake_base_speed_mps,
+    brake_cutoff_speed_mps,
+    brake_fade_speed_mps,
+    friction_brake_max_decel_mps2,
+    traction_out,
+    dynamic_brake_out,
+    friction_brake_out,
+):
+    """The blending of :func:`distribute_train_force_arrays` for (B, T) trains of one layout, in place.
+
+    Signature: ``demand_n`` (B, T) whole-train demands [N] (traction > 0, brake < 0),
+    ``speed_mps`` (B, T), ``carriage_mass_kg`` (B, T) (the friction brake's load), ``active``
+    (B,) bool (other platoons' outputs are left untouched), then
+    :meth:`TrainParams.distribution_kernel_args`: ``motor`` (n_carriages,) bool, the traction
+    envelope's and the dynamic brake's four :meth:`TractionEnvelope.kernel_args` each, and
+    ``friction_brake_max_decel_mps2``; outputs (B, T, n_carriages) [N]: ``traction_out``,
+    ``dynamic_brake_out``, ``friction_brake_out`` (brakes as magnitudes >= 0).
+    """
+    n_platoons, n_trains = demand_n.shape
+    n = motor.size
+    n_motor = 0
+    for c in range(n):
+        if motor[c]:
+            n_motor += 1
+    per_motor_divisor = max(n_motor, 1)
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        for t in range(n_trains):
+            d = demand_n[b, t]
+            v = speed_mps[b, t]
+            traction_side = d >= 0.0
+            per_motor_t = propagating_min(
+                d / per_motor_divisor,
+                envelope_force_at(
+                    v, traction_max_force_n, traction_base_speed_mps, traction_cutoff_speed_mps, traction_fade_speed_mps
+                ),
+            )
+            need = -d
+            per_motor_b = propagating_min(
+                need / per_motor_divisor,
+                envelope_force_at(
+                    v, brake_max_force_n, brake_base_speed_mps, brake_cutoff_speed_mps, brake_fade_speed_mps
+                ),
+            )
+            dynamic_sum = 0.0
+            for c in range(n):
+                traction = per_motor_t if (traction_side and motor[c]) else 0.0
+                dynamic = per_motor_b if (not traction_side and motor[c]) else 0.0
+                traction_out[b, t, c] = traction
+                dynamic_brake_out[b, t, c] = dynamic
+                dynamic_sum += dynamic
+            rest = need - dynamic_sum
+            # identical carriages: share by mass = share equally, capped by the load-weighed limit
+            cap = friction_brake_max_decel_mps2 * carriage_mass_kg[b, t]
+            per_fb = propagating_min(rest / n, cap) if (not traction_side and rest > 0.0) else 0.0
+            for c in range(n):
+                friction_brake_out[b, t, c] = per_fb
+
+
 def distribute_train_force_arrays(train: TrainParams, demand_n, speed_mps, carriage_mass_kg=None):
     """Split whole-train traction (> 0) or brake (< 0) demands [N] over the carriages, for
     arrays of trains of one layout at once.
@@ -359,27 +474,15 @@ def distribute_train_force_arrays(train: TrainParams, demand_n, speed_mps, carri
     (``carriage_mass_kg``, broadcastable to the demands: default the carriage's mass).
     ``demand_n`` and ``speed_mps`` broadcast to (...); returns ``(traction, dynamic_brake,
     friction_brake)``, each (..., n_carriages) [N] (brakes as magnitudes >= 0). The one
-    implementation of the blending: :func:`distribute_train_force` is its scalar form.
+    implementation of the blending (:func:`distribute_train_force_kernel`):
+    :func:`distribute_train_force` is its scalar form.
     """
-    d = np.asarray(demand_n, dtype=float)
-    v = np.asarray(speed_mps, dtype=float)
-    d, v = np.broadcast_arrays(d, v)
-    motors = np.array([c == "M" for c in train.layout])
-    n, n_m = train.n_carriages, max(train.n_motor, 1)
-    traction_side = d >= 0.0
-    per_motor_t = np.minimum(d / n_m, train.traction.force_n(v))
-    need = -d
-    per_motor_b = np.minimum(need / n_m, train.dynamic_brake.force_n(v))
-    has_motor = train.n_motor > 0
-    traction = np.where((traction_side[..., None] & motors) & has_motor, per_motor_t[..., None], 0.0)
-    dynamic = np.where((~traction_side[..., None] & motors) & has_motor, per_motor_b[..., None], 0.0)
-    rest = need - dynamic.sum(axis=-1)
-    # identical carriages: share by mass = share equally, capped by the load-weighed limit
-    mass = train.carriage.mass_kg if carriage_mass_kg is None else np.asarray(carriage_mass_kg, dtype=float)
-    cap = train.friction_brake_max_decel_mps2 * mass
-    per_fb = np.where(~traction_side & (rest > 0.0), np.minimum(rest / n, cap), 0.0)
-    friction = np.broadcast_to(per_fb[..., None], traction.shape)
-    return traction, dynamic, friction
+    shape, (d, v) = flat_floats(demand_n, speed_mps)
+    mass = flat_float(train.carriage.mass_kg if carriage_mass_kg is None else carriage_mass_kg, shape)
+    flat = [a.reshape(1, -1) for a in (d, v, mass)]
+    outs = np.empty((3, 1, flat[0].shape[1], train.n_carriages))
+    distribute_train_force_kernel(*flat, np.ones(1, dtype=np.bool_), *train.distribution_kernel_args(), *outs)
+    return tuple(out.reshape(shape + (train.n_carriages,)) for out in outs)
 
 
 def distribute_train_force(train: TrainParams, demand_n: float, speed_mps: float) -> ForceSplit:
