@@ -14,12 +14,15 @@ def flat_float(x, shape: tuple[int, ...]) -> np.ndarray:
     """``x`` broadcast to ``shape`` as a contiguous float64 array, flattened (no copy where ``x``
     already is one of that shape)."""
     a = np.asarray(x, dtype=float)
-    if a.shape != shape:
-        return np.broadcast_to(a, shape).copy().reshape(-1)
-    return np.ascontiguousarray(a).reshape(-1)
+    if a.shape == shape:
+        return np.ascontiguousarray(a).reshape(-1)
+    out = np.empty(shape)
+    out[...] = a  # broadcasting assignment: a C loop, unlike np.broadcast_to
+    return out.reshape(-1)
 
 
 def flat_floats(*xs) -> tuple[tuple[int, ...], list[np.ndarray]]:
     """The broadcast shape of ``xs`` and each of them as :func:`flat_float` of it."""
-    shape = np.broadcast_shapes(*(np.shape(x) for x in xs))
-    return shape, [flat_float(x, shape) for x in xs]
+    arrays = [np.asarray(x, dtype=float) for x in xs]
+    shape = np.broadcast(*arrays).shape
+    return shape, [flat_float(a, shape) for a in arrays]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .._arrays import flat_floats
+from .._arrays import flat_float, flat_floats
 from ..dynamics.car_params import CarParams, car_regen_brake_limit_at, car_traction_limit_at
 from ..dynamics.fastmath import propagating_max, propagating_min
 
@@ -285,26 +285,21 @@ def actuate_acceleration(
     the computation is :func:`actuate_acceleration_kernel` (one element per row here).
     """
     jerk = math.inf if max_jerk_mps3 is None else max_jerk_mps3
-    shape, (demand, prev, state, accel, decel, jerk) = flat_floats(
-        demand_mps2, prev_command_mps2, lag_state_mps2, max_accel_mps2, max_decel_mps2, jerk
-    )
-    n = demand.size
-    outs = np.empty((3, n, 1))
-    flags = np.zeros((2, n), dtype=np.bool_)  # (no emergency, every element active)
+    states = [np.asarray(a, dtype=float) for a in (demand_mps2, prev_command_mps2, lag_state_mps2)]
+    limits = [np.asarray(a, dtype=float) for a in (max_accel_mps2, max_decel_mps2, jerk)]
+    shape = np.broadcast(*states, *limits).shape
+    # rows of the kernel: the last axis (e.g. (B, N): platoons and followers) when the limits are
+    # one per row (scalars or (B, 1), as the envs give them), else one element per row
+    rows = shape[:-1] + (1,) if shape else (1,)
+    if any(a.ndim and a.shape[-1] != 1 for a in limits) or np.broadcast(*limits, np.empty(rows)).shape != rows:
+        rows = shape
+    n_rows = math.prod(rows)
+    demand, prev, state = (flat_float(a, shape).reshape(n_rows, -1) for a in states)
+    accel, decel, jerk = (flat_float(a, rows) for a in limits)
+    outs = np.empty((3,) + demand.shape)
+    flags = np.zeros((2, n_rows), dtype=np.bool_)  # (no emergency, every row active)
     flags[1] = True
     actuate_acceleration_kernel(
-        demand.reshape(n, 1),
-        prev.reshape(n, 1),
-        state.reshape(n, 1),
-        accel,
-        decel,
-        jerk,
-        flags[0],
-        flags[1],
-        float(period_s),
-        float(lag_s),
-        outs[0],
-        outs[1],
-        outs[2],
+        demand, prev, state, accel, decel, jerk, flags[0], flags[1], float(period_s), float(lag_s), *outs
     )
     return tuple(out.reshape(shape) for out in outs)
