@@ -163,8 +163,8 @@ _GYM_DOC = """
     topology lets it receive. ``info`` carries the platoon's spacing errors and gaps (arrays, every
     variant) and, in the single-follower variants, the learner's physical quantities under
     ``"learner"``; the reset's ``info`` also has the episode's drawn conditions under
-    ``"episode_setup"`` (start, drive mode, limit scaling, masses, surface, delay). Arguments: ``render_mode`` plus the config fields as keyword arguments (or
-    ``config=``).
+    ``"episode_setup"`` (start, drive mode, limit scaling, masses, surface, delay). Arguments:
+    ``render_mode`` plus the config fields as keyword arguments (or ``config=``).
 """
 
 
