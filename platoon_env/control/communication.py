@@ -1,9 +1,12 @@
 """Vehicle-to-vehicle communication and what each follower receives.
 
-Two pieces:
+Three pieces:
 
 * :class:`CommunicationChannel`: a per-link sampled, delayed, lossy broadcast channel working
-  on all links at once. Every vehicle broadcasts ``(position, speed, acceleration)``
+  on all links at once.
+* :class:`ChannelBatch`: B such channels (one per platoon) stepped by one compiled call,
+  :func:`channel_transmit`, whose state arrays :meth:`ChannelBatch.kernel_args` hands to a
+  compiled caller (the env's control step). Every vehicle broadcasts ``(position, speed, acceleration)``
   (:data:`N_FIELDS` = 3, columns :data:`POS`, :data:`VEL`, :data:`ACC`); the leader may add
   one extra payload (e.g. its speed-limit preview) which travels in the leader's packets.
   Ideal by default: it then returns the current values.
