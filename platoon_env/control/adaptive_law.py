@@ -620,24 +620,28 @@ class AdaptiveSpacingLaw:
 # ---------------------------------------------------------------------- compiled kernels
 # Plain njit functions over B platoons (arrays in, results written in place, no allocation),
 # callable from Python and from other njit functions (a compiled control step). They follow the
-# NumPy expressions they replace operation for operation, so that results agree to rounding.
+# NumPy expressions they replace operation for operation, so that results agree to rounding
+# (no fastmath; error_model="numpy": a division by zero gives inf/NaN as in NumPy, never an
+# exception inside a compiled control step).
 
 
-@njit(cache=True)
-def _predicted(state, age_s, accel_is_state, predict):
-    """``(position, speed, acceleration)`` of one received ``state`` (3,) extrapolated over
-    its age ``age_s`` [s] at constant acceleration (the receiver's delay/hold compensation).
-    The acceleration is the received one where ``accel_is_state`` (the lag model's state);
-    otherwise the broadcast acceleration where it is finite, else 0 (constant speed)."""
-    pos, vel, acc = state[POS], state[VEL], state[ACC]
-    if predict and age_s != 0.0:
+@njit(cache=True, error_model="numpy")
+def _predicted(received, age_s, b, i, col, accel_is_state, predict):
+    """``(position, speed, acceleration)`` that follower ``i`` of platoon ``b`` holds from
+    column ``col`` (0: the leader), extrapolated over its age at constant acceleration (the
+    receiver's delay/hold compensation). The acceleration is the received one where
+    ``accel_is_state`` (the lag model's state); otherwise the broadcast acceleration where it
+    is finite, else 0 (constant speed)."""
+    pos, vel, acc = received[b, i, col, POS], received[b, i, col, VEL], received[b, i, col, ACC]
+    age = age_s[b, i, col]
+    if predict and age != 0.0:
         a = acc if (accel_is_state or math.isfinite(acc)) else 0.0
-        pos = pos + (vel * age_s + 0.5 * a * age_s * age_s)
-        vel = vel + a * age_s
+        pos = pos + (vel * age + 0.5 * a * age * age)
+        vel = vel + a * age
     return pos, vel, acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pair_offset_m(n_gaps, standstill_m, headway_s, rear_speed_mps):
     """The spacing policy's ``pair_offset(n_gaps, v_rear) = n_gaps (r + h v_rear)``
     (:class:`~platoon_env.control.spacing_policy.ConstantTimeHeadway`; constant spacing,
@@ -647,7 +651,7 @@ def _pair_offset_m(n_gaps, standstill_m, headway_s, rear_speed_mps):
     return n_gaps * (standstill_m + headway_s * rear_speed_mps)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def neighbourhood_error_kernel(
     own,
     received,
@@ -693,7 +697,7 @@ def neighbourhood_error_kernel(
         # sum over the links of (e_i - e_j): [p_i - p_j + (D_i - D_j), v_i - v_j(, a_i - a_j)]
         for k in range(link_follower.size):
             i, j = link_follower[k], link_sender[k]
-            pos, vel, acc = _predicted(received[b, i, j + 1], age_s[b, i, j + 1], n_states == 3, predict)
+            pos, vel, acc = _predicted(received, age_s, b, i, j + 1, n_states == 3, predict)
             n_gaps = float(i - j)  # rank difference, > 0: the sender is ahead
             ahead = n_gaps > 0.0
             v_rear = own[b, i, VEL] if ahead else vel  # the pair's rear vehicle
@@ -708,7 +712,7 @@ def neighbourhood_error_kernel(
         # + g_i e_i, e_i = [p_i + D_i - p_0, v_i - v_0(, a_i - a_0)] with D_i = k_i (r + h v_i)
         for k in range(pinned.size):
             i = pinned[k]
-            pos, vel, acc = _predicted(received[b, i, 0], age_s[b, i, 0], n_states == 3, predict)
+            pos, vel, acc = _predicted(received, age_s, b, i, 0, n_states == 3, predict)
             rank = float(i + 1)
             xi_out[b, i, POS] += own[b, i, POS] - pos + _pair_offset_m(rank, standstill_m, headway_s, own[b, i, VEL])
             d_vel = own[b, i, VEL] - vel
@@ -719,7 +723,7 @@ def neighbourhood_error_kernel(
                 xi_out[b, i, ACC] += own[b, i, ACC] - acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def adaptive_gain_kernel(
     xi,
     active,
@@ -794,7 +798,7 @@ def adaptive_gain_kernel(
             beta[b, i] = beta_new
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def adaptive_law_kernel(
     own,
     received,
