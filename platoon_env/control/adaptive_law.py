@@ -498,10 +498,13 @@ class AdaptiveSpacingLaw:
         if not self.batch_shape:
             raise ParameterError("AdaptiveSpacingLaw.step_arrays: only a batched law (n_platoons given)")
         n_platoons, n = self.batch_shape[0], self.n_followers
-        own = np.asarray(own, dtype=float)
-        received_states = np.asarray(received_states, dtype=float)
-        age_s = np.asarray(age_s, dtype=float)
-        act = self._all_active if active is None else np.asarray(active, dtype=bool)
+        # C-contiguous float64 (no copy when they are already): one compiled specialisation
+        own = np.ascontiguousarray(own, dtype=float)
+        received_states = np.ascontiguousarray(received_states, dtype=float)
+        if age_s is None and not self.params.predict_received:  # ages unused
+            age_s = np.zeros(received_states.shape[:3])
+        age_s = np.ascontiguousarray(age_s, dtype=float)
+        act = self._all_active if active is None else np.ascontiguousarray(active, dtype=bool)
         m = self.params.n_states
         if own.ndim != 3 or own.shape[:2] != (n_platoons, n) or own.shape[2] < m:
             raise ParameterError(

@@ -281,3 +281,23 @@ def test_bad_shapes_and_non_affine_policies_are_refused():
 
     with pytest.raises(ParameterError, match=r"QuadraticHeadway.pair_offset\(n, v\) must be"):
         AdaptiveSpacingLaw(Topology.named("PF", N), QuadraticHeadway())
+
+
+def test_strided_inputs_and_unused_ages():
+    """Views with strides (e.g. the own states cut from the platoon's states) and float32 data
+    give what contiguous float64 copies give; without the prediction the ages may be None."""
+    topo = Topology.named("TPF", N)
+    params = AdaptiveLawParams(predict_received=False)
+    own, rx, age = _random_inputs(np.random.default_rng(4), B, N, 0.5)
+    states = np.concatenate([np.zeros((B, 1, 3)), own], axis=1)  # leader first
+    active = np.array([True, True, False, True])
+    for data in (rx, rx.astype(np.float32)):
+        wide_rx = np.zeros(rx.shape[:3] + (5,), dtype=data.dtype)
+        wide_rx[..., 1:4] = data
+        strided = AdaptiveSpacingLaw(topo, params=params, n_platoons=B)
+        dense = AdaptiveSpacingLaw(topo, params=params, n_platoons=B)
+        got = strided.step_arrays(states[:, 1:], wide_rx[..., 1:4], None, DT, active)
+        want = dense.step_arrays(own.copy(), data.astype(float), age, DT, active)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(strided.c, dense.c)
+        assert (got[2] == 0.0).all() and (got[[0, 1, 3]] != 0.0).all()
