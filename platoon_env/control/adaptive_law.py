@@ -492,9 +492,9 @@ class AdaptiveSpacingLaw:
         of the values (the caller's data come from the simulation; the shapes are checked):
         non-finite inputs give non-finite demands in their platoon only.
 
-        One call of :func:`adaptive_law_kernel`.
-        The returned array is a copy of :attr:`last_u`: a platoon that is not active keeps its
-        previous demand there and its gains, errors and demands are not computed."""
+        One call of :func:`adaptive_law_kernel`. The returned array is a copy of
+        :attr:`last_u`: a platoon that is not active keeps its previous demand there, and its
+        errors, demands and gains are not computed."""
         if not self.batch_shape:
             raise ParameterError("AdaptiveSpacingLaw.step_arrays: only a batched law (n_platoons given)")
         n_platoons, n = self.batch_shape[0], self.n_followers
@@ -534,7 +534,8 @@ class AdaptiveSpacingLaw:
         ``adaptive_law_kernel(own, received, age_s, active, *law.kernel_args(dt))``. The tuple
         stays valid across :meth:`reset`; fetch it again after :meth:`insert_follower` or
         :meth:`remove_follower` (new topology, new arrays)."""
-        dt = check_positive("AdaptiveSpacingLaw.kernel_args", "dt", dt, "s")
+        if not (isinstance(dt, float) and 0.0 < dt < math.inf):
+            dt = check_positive("AdaptiveSpacingLaw.kernel_args", "dt", dt, "s")
         state = (self.c, self.beta, self.last_xi, self.last_rho, self.last_u)
         if not self.batch_shape:  # B = 1 views: the kernel writes through them
             state = tuple(a[None] for a in state)
