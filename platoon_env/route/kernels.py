@@ -65,7 +65,7 @@ BRAKING_CURVE_LOOKAHEAD = 6
 
 
 # ---------------------------------------------------------------------- scalar building blocks
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def minimum(a, b):
     """``np.minimum`` of two floats: NaN if either is NaN."""
     if a != a:
@@ -75,7 +75,7 @@ def minimum(a, b):
     return a if a <= b else b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def maximum(a, b):
     """``np.maximum`` of two floats: NaN if either is NaN."""
     if a != a:
@@ -85,7 +85,7 @@ def maximum(a, b):
     return a if a >= b else b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def count_at_or_below(sorted_values, x):
     """``np.searchsorted(sorted_values, x, side="right")``: how many values are <= ``x`` (all of
     them for a NaN ``x``, which NumPy sorts last)."""
@@ -102,7 +102,7 @@ def count_at_or_below(sorted_values, x):
     return lo
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def count_below(sorted_values, x):
     """``np.searchsorted(sorted_values, x, side="left")``: how many values are < ``x`` (all of
     them for a NaN ``x``)."""
@@ -119,14 +119,14 @@ def count_below(sorted_values, x):
     return lo
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def segment_index(starts, x):
     """Index of the piecewise-constant segment that applies at ``x``: a segment applies from its
     start (inclusive); positions before the first start use the first segment."""
     return max(count_at_or_below(starts, x) - 1, 0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _table_level(table, lo, hi):
     # floor(log2(span)) of the inclusive index range, capped at the table's last level
     span = max(hi - lo + 1, 1)
@@ -136,7 +136,7 @@ def _table_level(table, lo, hi):
     return min(level, table.shape[0] - 1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def range_min(table, lo, hi):
     """Minimum of ``values[lo..hi]`` (inclusive, ``lo <= hi``) from the sparse table of
     ``values`` (``table[j, i] = min(values[i : i + 2**j])``): two reads, O(1)."""
@@ -144,14 +144,14 @@ def range_min(table, lo, hi):
     return minimum(table[j, lo], table[j, hi - (1 << j) + 1])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def range_max(table, lo, hi):
     """Maximum of ``values[lo..hi]`` from a sparse table of maxima, as :func:`range_min`."""
     j = _table_level(table, lo, hi)
     return maximum(table[j, lo], table[j, hi - (1 << j) + 1])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def interp(xp, fp, x):
     """``np.interp(x, xp, fp)`` for one ``x`` (``xp`` strictly increasing, at least 2 points):
     linear between the points, the end values outside, NaN for NaN; NumPy's arithmetic."""
@@ -175,14 +175,14 @@ def interp(xp, fp, x):
 
 
 # ------------------------------------------------------------------- scalar route queries
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def segment_value(starts, values, x_m):
     """Value at ``x_m`` of a piecewise-constant profile (a route's speed limits or curvature):
     a new value applies from its segment start on."""
     return values[segment_index(starts, x_m)]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def limit_over(limit_start_m, limit_min_table, rear_m, front_m):
     """Most restrictive limit [m/s] over the stretch between ``rear_m`` and ``front_m`` (either
     order): the minimum over every segment the stretch touches."""
@@ -191,13 +191,13 @@ def limit_over(limit_start_m, limit_min_table, rear_m, front_m):
     return range_min(limit_min_table, segment_index(limit_start_m, lo_x), segment_index(limit_start_m, hi_x))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def grade_at(station_m, station_grade, x_m):
     """Grade dz/dx at ``x_m``: the station grades linearly interpolated, clamped outside."""
     return interp(station_m, station_grade, x_m)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def max_grade_over(station_m, station_grade, grade_max_table, rear_m, front_m):
     """Steepest grade over the stretch between ``rear_m`` and ``front_m``: the grade is linear
     between stations, so the maximum is at an end or at a station inside the stretch."""
@@ -211,7 +211,7 @@ def max_grade_over(station_m, station_grade, grade_max_table, rear_m, front_m):
     return ends
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def permitted_speed(limit_start_m, limit_mps, limit_min_table, rear_m, front_m, decel_mps2, scale, margin_mps, view_m):
     """Permitted speed [m/s] of one vehicle (or platoon) over ``[rear_m, front_m]``: the lowest
     limit over it, times ``scale``, minus ``margin_mps``, and the braking curves
@@ -232,7 +232,7 @@ def permitted_speed(limit_start_m, limit_mps, limit_min_table, rear_m, front_m, 
     return maximum(minimum(v, lowest), 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def next_limit_change(limit_start_m, limit_mps, x_m):
     """Next speed-limit change strictly after ``x_m``: ``(start [m], limit [m/s])``, or
     ``(inf, current limit)`` when no change lies ahead."""
@@ -243,7 +243,7 @@ def next_limit_change(limit_start_m, limit_mps, x_m):
     return np.inf, limit_mps[max(nxt - 1, 0)]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def accel_cap(
     limit_start_m, limit_mps, limit_min_table, decel_mps2, gain_per_s, allowance_mps, scale, rear_m, front_m, v_mps
 ):
@@ -254,13 +254,13 @@ def accel_cap(
     return gain_per_s * (permitted + allowance_mps - v_mps)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def overspeed(limit_start_m, limit_min_table, scale, rear_m, front_m, v_mps):
     """How far a vehicle is above the lowest limit (times ``scale``) over its extent [m/s]."""
     return v_mps - limit_over(limit_start_m, limit_min_table, rear_m, front_m) * scale
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def reference_speed(
     limit_start_m,
     limit_mps,
