@@ -18,11 +18,12 @@ from platoon_env.route.irregularity import (
     iso8608_profile,
     iso8608_psd,
 )
-from platoon_env.route.route import Route, RouteSamples
+from platoon_env.route.route import Route, RouteSamples, RouteTables
 
 __all__ = [
     "Route",
     "RouteSamples",
+    "RouteTables",
     "IrregularitySpec",
     "IrregularityTable",
     "iso8608_profile",
