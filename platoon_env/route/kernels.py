@@ -13,7 +13,9 @@ Conventions, so that the kernels compose inside another ``@njit`` function:
 
 - every batched kernel takes the route's arrays first, in the order of
   :meth:`Route.kernel_tables() <platoon_env.route.Route.kernel_tables>` (six arrays, read
-  only), then its parameters, then its inputs, then ``active`` (B,) bool, then its outputs;
+  only), then its parameters, then its inputs, then ``active`` (B,) bool, then its outputs
+  (:func:`segment_value_kernel`, for any piecewise-constant profile, takes that profile's two
+  arrays instead of the tables);
 - inputs and outputs are (B, V) float arrays (B platoons, V vehicles) or (B,) per platoon;
   results are written in place into the preallocated outputs, rows where ``active`` is False
   are left untouched, and nothing is allocated;
@@ -25,6 +27,9 @@ The arithmetic is the one of the NumPy code these kernels replaced, operation fo
 NaN sorts after every finite value in a search (``np.searchsorted``), ``np.interp`` of a NaN is
 NaN and a minimum or maximum with a NaN is NaN (``np.minimum``), so a blown-up platoon's NaNs
 stay in its own rows.
+
+numba re-compiles a cached kernel only when its own source file changes: a compiled caller in
+another module (a fused control step) must be re-compiled when this file changes.
 """
 
 from __future__ import annotations
