@@ -11,7 +11,7 @@ from numba import njit
 
 from platoon_env.control.cruise import CAR_DRIVE_MODES, TRAIN_DRIVE_MODES, LeaderCruiseBatch, reference_speed_mps
 from platoon_env.control.supervision import SpeedSupervision, overspeed_mps, permitted_speed_mps
-from platoon_env.route import Route
+from platoon_env.route import Route, default_metro_line, default_road
 from platoon_env.route import kernels as rk
 
 LOOKAHEAD = 6
@@ -84,7 +84,7 @@ def random_route(rng: np.random.Generator) -> Route:
     return Route("random", [0.0, 0.5 * length, length], [0.0, 10.0, 0.0], starts, limits)
 
 
-ROUTES = [random_route(np.random.default_rng(seed)) for seed in range(12)]
+ROUTES = [random_route(np.random.default_rng(seed)) for seed in range(12)] + [default_road(), default_metro_line()]
 
 
 def platoons(rng, route, b, v):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from platoon_env.route import Route
+from platoon_env.route import Route, default_metro_line, default_road
 from platoon_env.route import kernels as rk
 
 
@@ -98,7 +98,9 @@ def queries(rng: np.random.Generator, route: Route, shape) -> np.ndarray:
 ROUTES = [random_route(np.random.default_rng(seed)) for seed in range(25)]
 
 
-@pytest.mark.parametrize("route", ROUTES[:12] + [Route.uniform(500.0, 20.0, grade=0.02)])
+@pytest.mark.parametrize(
+    "route", ROUTES[:12] + [Route.uniform(500.0, 20.0, grade=0.02), default_road(), default_metro_line()]
+)
 def test_point_queries_equal_the_numpy_implementation(route):
     rng = np.random.default_rng(7)
     x = queries(rng, route, (9, 31))
@@ -111,7 +113,7 @@ def test_point_queries_equal_the_numpy_implementation(route):
     np.testing.assert_array_equal(limit, want_limit)
 
 
-@pytest.mark.parametrize("route", ROUTES)
+@pytest.mark.parametrize("route", ROUTES + [default_road(), default_metro_line()])
 def test_range_queries_equal_the_numpy_implementation(route):
     rng = np.random.default_rng(11)
     a = queries(rng, route, (6, 40))
