@@ -32,10 +32,11 @@ import dataclasses
 
 import numpy as np
 
+from ._arrays import flat_float
 from ._validation import ParameterError
 from .control.actuators import car_actuation_arrays
 from .control.cruise import DEFAULT_TRACTION_RESERVE, LeaderCruiseBatch, LeaderCruiseControl
-from .control.supervision import grade_force_n, sustainable_accel_mps2
+from .control.supervision import grade_force_n, platoon_accel_ceiling_kernel
 from .dynamics.car_params import car_envelope_kernel
 
 
@@ -96,17 +97,27 @@ class _Plant:
         traction on the steepest grade between ``rear_m`` and ``lookahead_m`` ahead of
         ``front_m`` (each (B,)): the platoon-aware leader's ceiling. ``vehicles`` (B, V) bool:
         the members (default: all)."""
-        grade = np.asarray(route.max_grade_over(rear_m, np.asarray(front_m) + lookahead_m))
-        each = sustainable_accel_mps2(
-            self.traction_limit_n(v_mps),
-            self.resistance_n(v_mps),
-            grade_force_n(self.mass, self.g, np.reshape(grade, (-1, 1))),
-            self.m_eq,
-            np.reshape(reserve, (-1, 1)),
+        grade = route.max_grade_over(rear_m, np.asarray(front_m) + lookahead_m)
+        shape = (self.B, self.n_veh)
+        members = (
+            np.ones(shape, dtype=np.bool_)
+            if vehicles is None
+            else np.array(np.broadcast_to(vehicles, shape), dtype=np.bool_)
         )
-        if vehicles is not None:
-            each = np.where(vehicles, each, np.inf)
-        return each.min(axis=1)
+        ceiling = np.empty(self.B)
+        platoon_accel_ceiling_kernel(
+            np.ascontiguousarray(self.traction_limit_n(v_mps), dtype=float),
+            np.ascontiguousarray(self.resistance_n(v_mps), dtype=float),
+            self.mass,
+            self.m_eq,
+            float(self.g),
+            flat_float(grade, (self.B,)),
+            flat_float(reserve, (self.B,)),
+            members,
+            np.ones(self.B, dtype=np.bool_),
+            ceiling,
+        )
+        return ceiling
 
     def leader_cruise_batch(self, route) -> LeaderCruiseBatch:
         """The cruise control of the B leaders (:meth:`reset_leader` sets each platoon's)."""

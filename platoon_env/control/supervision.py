@@ -24,9 +24,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import vectorize
+from numba import njit, vectorize
 
 from .._validation import check_nonnegative, check_positive, check_range
+from ..dynamics.fastmath import propagating_min
 from ..route import Route
 
 #: Limit changes ahead of a vehicle's front that the braking curves look at (the route
@@ -153,6 +154,37 @@ def grade_force_n(mass_kg, gravity_mps2, grade):
     return mass_kg * gravity_mps2 * grade / math.sqrt(1.0 + grade * grade)
 
 
+@njit(cache=True, error_model="numpy")
+def platoon_accel_ceiling_kernel(
+    traction_n, resistance_n, mass_kg, equivalent_mass_kg, gravity_mps2, grade, reserve, members, active, ceiling_out
+):
+    """The platoon-aware leaders' acceleration ceilings (:func:`platoon_accel_ceiling_mps2` for
+    B platoons at once), in place: the minimum over each platoon's members of
+    :func:`sustainable_accel_mps2` on the platoon's worst grade.
+
+    Signature: ``traction_n``, ``resistance_n``, ``mass_kg``, ``equivalent_mass_kg`` (B, V)
+    (each vehicle's traction envelope and running resistance at its speed [N], its masses
+    [kg]), ``gravity_mps2`` (a float), ``grade`` (B,) (the steepest grade along each platoon
+    and its look-ahead [-]), ``reserve`` (B,) (the fraction of traction the leader may plan
+    with), ``members`` (B, V) bool (vehicles that count), ``active`` (B,) bool (other
+    platoons' outputs are left untouched); output ``ceiling_out`` (B,) [m/s^2] (``inf`` for a
+    platoon without members, NaN when a member's inputs are NaN).
+    """
+    n_platoons, n_vehicles = traction_n.shape
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        ceiling = math.inf
+        for i in range(n_vehicles):
+            if members[b, i]:
+                gravity = grade_force_n(mass_kg[b, i], gravity_mps2, grade[b])
+                each = sustainable_accel_mps2(
+                    traction_n[b, i], resistance_n[b, i], gravity, equivalent_mass_kg[b, i], reserve[b]
+                )
+                ceiling = propagating_min(ceiling, each)
+        ceiling_out[b] = ceiling
+
+
 def platoon_accel_ceiling_mps2(
     route: Route,
     platoon_rear_m: float,
@@ -180,6 +212,7 @@ __all__ = [
     "grade_force_n",
     "overspeed_mps",
     "permitted_speed_mps",
+    "platoon_accel_ceiling_kernel",
     "platoon_accel_ceiling_mps2",
     "sustainable_accel_mps2",
     "violation_stats",
