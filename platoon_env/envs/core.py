@@ -50,11 +50,12 @@ import numpy as np
 from .._validation import ParameterError
 from ..control import MULTIBODY_LAW_PARAMS
 from ..control.actuators import actuate_acceleration
-from ..control.supervision import SpeedSupervision, overspeed_mps
+from ..control.communication import ChannelBatch
+from ..control.supervision import SpeedSupervision
 from ..plant import CarPlant, TrainPlant
 from ..plant import finite as _finite
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
-from .step_kernel import COLUMN_KEYS, REWARD_KEYS, SCALE_KEYS, TERM_KEYS, observe_reward
+from .step_kernel import COLUMN_KEYS, REWARD_KEYS, SCALE_KEYS, TERM_KEYS, receive_observe_reward
 
 OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank")
 LEADER_NAMES = ("leader_mask", "leader_position_error", "leader_relative_speed", "leader_accel", "leader_age")
@@ -253,6 +254,7 @@ class PlatoonCore:
         self._preview = np.zeros((self.B, self.N, 3))
         self._terms = np.zeros((len(TERM_KEYS), self.B, self.N))
         self.terms = {k: self._terms[n] for n, k in enumerate(TERM_KEYS)}
+        self._payload = np.zeros((self.B, self.V, 3))
         self._precompute_slots()
         self._kernel_constants()
 
@@ -325,6 +327,23 @@ class PlatoonCore:
         self._gap_policy = np.array([self.gap_policy.standstill_m, self.gap_policy.headway_s])
         self._policy = np.array([self.policy.standstill_m, self.policy.headway_s])
         self._vehicle_length_m = float(self.plant.L if self.train else cfg.vehicle_length_m)
+        self._route_tables = tuple(self.route.kernel_tables())
+        # without a channel, a stand-in's arrays fill the compiled call's channel arguments (never called)
+        stand_in = self.channel or ChannelBatch(self.B, self.links, min_call_interval_s=self.dt)
+        self._channel_args = stand_in.kernel_args()
+        self._outputs = (
+            self.obs,
+            self.spacing_error,
+            self.bumper_gap,
+            self.gap_rate,
+            self.jerk,
+            self.mean_accel,
+            self.rewards,
+            self._terms,
+            self.collided,
+            self.terminated,
+            self.truncated,
+        )
 
     @property
     def max_accel(self) -> float:
@@ -497,22 +516,23 @@ class PlatoonCore:
 
     # ------------------------------------------------------------------ observation
     def _observe(self, which: np.ndarray, score: bool = False) -> None:
-        """What the platoons ``which`` (indices) receive (the V2V channel of all B platoons in one
-        call), their overspeeds and limit previews, then their measurements, observations and
-        (``score``: after a step) jerks, rewards, collisions and episode ends in one compiled
-        call (:func:`~platoon_env.envs.step_kernel.observe_reward`)."""
-        plant = self.plant
+        """What the platoons ``which`` (indices) receive, their overspeeds and limit previews,
+        measurements, observations and (``score``: after a step) jerks, rewards, collisions and
+        episode ends: one compiled call for all platoons
+        (:func:`~platoon_env.envs.step_kernel.receive_observe_reward`)."""
         active = np.zeros(self.B, dtype=bool)
         active[which] = True
+        self._observe_active(active, score)
+
+    def _observe_active(self, active: np.ndarray, score: bool) -> None:
+        plant = self.plant
         x, v, a = plant.ref_positions(), plant.speeds(), plant.accel
         body, rear = plant.body_positions(), plant.rear_positions()
-        self._receive(active, np.stack([x, v, a], axis=2))
-        offset = plant.front_offset_m
-        self.overspeed[which] = overspeed_mps(
-            self.route, rear[which] - offset, body[which] + offset, v[which], self.limit_scale[which, None]
-        )
-        self._write_preview(which)
-        observe_reward(
+        payload = self._payload
+        payload[..., 0] = x
+        payload[..., 1] = v
+        payload[..., 2] = a
+        observe_args = (
             active,
             plant.status,
             x,
@@ -520,17 +540,13 @@ class PlatoonCore:
             a,
             body,
             rear,
-            self._rx,
-            self._age,
-            self._preview,
-            self.overspeed,
             self.prev_action,
             self.prev_cmd,
             self.lag_state,
             self.emergency,
             plant.traction_power[:, 1:],
             self.steps,
-            body[:, 0] + offset,
+            body[:, 0] + plant.front_offset_m,
             self._gap_policy,
             self._policy,
             self._vehicle_length_m,
@@ -546,44 +562,26 @@ class PlatoonCore:
             self._columns,
             self._scales,
             self._reward,
-            self.obs,
-            self.spacing_error,
-            self.bumper_gap,
-            self.gap_rate,
-            self.jerk,
-            self.mean_accel,
-            self.rewards,
-            self._terms,
-            self.collided,
-            self.terminated,
-            self.truncated,
+        )
+        refill = receive_observe_reward(
+            self.channel is not None,
+            self._channel_args,
+            self.links,
+            self._route_tables,
+            plant.front_offset_m,
+            self.limit_scale,
+            self.t,
+            payload,
+            self._rx,
+            self._age,
+            self._preview,
+            self.overspeed,
+            observe_args,
+            self._outputs,
             score,
         )
-
-    def _receive(self, active: np.ndarray, states: np.ndarray) -> None:
-        """What each follower of the ``active`` platoons holds from every vehicle ``(B, N, V, 3)``
-        and its age ``(B, N, V)`` (kept for the observation and the law, :meth:`law_accel`): the
-        channel's output on the topology's links, the true states elsewhere (own sensors)."""
-        if self.channel is None:
-            self._rx[active] = states[active][:, None, :, :]
-            self._age[active] = 0.0
-            return
-        held, held_age = self.channel.transmit(np.where(active, self.t, 0.0), states, active)
-        links = self.links[None]
-        self._rx[active] = np.where(links[..., None], held, states[:, None, :, :])[active]
-        self._age[active] = np.where(links, held_age, 0.0)[active]
-
-    def _write_preview(self, which: np.ndarray) -> None:
-        """The speed-limit preview (current limit, next limit, distance to it) at the leader's
-        front as each follower of the platoons ``which`` receives it (the episode's scaled limits)."""
-        if not self.pinned.any():
-            return
-        front = self._rx[which, :, 0, 0] + self.plant.front_offset_m
-        start, nxt = self.route.next_limit_change(front)
-        scale = self.limit_scale[which, None]
-        self._preview[which, :, 0] = np.asarray(self.route.speed_limit_at(front)) * scale
-        self._preview[which, :, 1] = np.asarray(nxt) * scale
-        self._preview[which, :, 2] = np.asarray(start) - front
+        if refill:
+            self.channel.refill_draws()
 
     # ------------------------------------------------------------------ law followers
     def law_accel(self, which=None) -> np.ndarray:

@@ -25,6 +25,9 @@ import math
 import numpy as np
 from numba import njit
 
+from ..control.communication import channel_transmit
+from ..route.kernels import next_limit_change, overspeed, segment_value
+
 #: the observation columns the kernel writes, in the order of its ``columns`` argument
 COLUMN_KEYS = (
     "speed",
@@ -279,4 +282,76 @@ def observe_reward(
         truncated[b] = (not any_collision) and (steps[b] >= max_steps or at_end or failed)
 
 
-__all__ = ["COLUMN_KEYS", "REWARD_KEYS", "SCALE_KEYS", "TERM_KEYS", "observe_reward"]
+@njit(cache=True)
+def receive_observe_reward(
+    has_channel: bool,
+    channel_args,
+    links,
+    route_tables,
+    front_offset_m: float,
+    limit_scale,
+    t_s,
+    payload,
+    received,
+    age_s,
+    preview,
+    overspeed_mps,
+    observe_args,
+    outputs,
+    score: bool,
+) -> bool:
+    """The whole observation side of a step in one call: the V2V channel
+    (:func:`~platoon_env.control.communication.channel_transmit` with ``channel_args`` of
+    :meth:`ChannelBatch.kernel_args <platoon_env.control.communication.ChannelBatch.kernel_args>`,
+    if ``has_channel``), what each follower holds (the channel's output on the ``links`` (N, V),
+    its own sensors' true states elsewhere), the speed-limit preview at the leader's received
+    front, every vehicle's overspeed over its extent (the route's compiled queries on
+    ``route_tables`` = :meth:`Route.kernel_tables <platoon_env.route.Route.kernel_tables>`, the
+    limits times ``limit_scale`` (B,)), then :func:`observe_reward` with ``observe_args`` (its
+    arguments from ``active`` to ``reward``, without the four computed here) and ``outputs``
+    (its outputs).
+
+    ``payload`` (B, V, 3) is every vehicle's (controller coordinate, speed, acceleration);
+    ``received`` (B, N, V, 3), ``age_s`` (B, N, V), ``preview`` (B, N, 3) and ``overspeed_mps``
+    (B, V) are written for the active platoons. Returns True when the channel needs its loss
+    draws refilled (:meth:`ChannelBatch.refill_draws`) before its next call.
+    """
+    active = observe_args[0]
+    body_m, rear_m, v_mps = observe_args[5], observe_args[6], observe_args[3]
+    pinned = observe_args[21]
+    limit_start_m, limit_mps, limit_min_table = route_tables[0], route_tables[1], route_tables[2]
+    refill = False
+    if has_channel:
+        refill = channel_transmit(t_s, payload, active, *channel_args)
+    held, held_age = channel_args[-2], channel_args[-1]  # (a stand-in channel's without one)
+    n_platoons, n_followers = received.shape[0], received.shape[1]
+    n_vehicles = payload.shape[1]
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        for i in range(n_followers):
+            for j in range(n_vehicles):
+                linked = has_channel and links[i, j]
+                for f in range(3):
+                    received[b, i, j, f] = held[b, i, j, f] if linked else payload[b, j, f]
+                age_s[b, i, j] = held_age[b, i, j] if linked else 0.0
+            if pinned[i]:
+                front = received[b, i, 0, 0] + front_offset_m
+                start, limit_next = next_limit_change(limit_start_m, limit_mps, front)
+                preview[b, i, 0] = segment_value(limit_start_m, limit_mps, front) * limit_scale[b]
+                preview[b, i, 1] = limit_next * limit_scale[b]
+                preview[b, i, 2] = start - front
+        for k in range(n_vehicles):
+            overspeed_mps[b, k] = overspeed(
+                limit_start_m,
+                limit_min_table,
+                limit_scale[b],
+                rear_m[b, k] - front_offset_m,
+                body_m[b, k] + front_offset_m,
+                v_mps[b, k],
+            )
+    observe_reward(*observe_args[:7], received, age_s, preview, overspeed_mps, *observe_args[7:], *outputs, score)
+    return refill
+
+
+__all__ = ["COLUMN_KEYS", "REWARD_KEYS", "SCALE_KEYS", "TERM_KEYS", "observe_reward", "receive_observe_reward"]
