@@ -123,7 +123,7 @@ _LAW_MODE_FIELDS = (
 _STATE_KEYS = ("integral", "v_command", "accel", "previous_error")
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def cruise_law_kernel(
     integral,
     v_command,

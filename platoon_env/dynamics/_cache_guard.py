@@ -2,11 +2,11 @@
 
 numba invalidates a cached kernel only when the kernel's own source file changes, not when an
 inlined helper in another module does (``fastmath.py``, ``tyre.py``, ``polach.py``, ...). This
-guard stamps each kernel folder's cache with a hash of every source file its kernels may inline
-(the control kernels inline the dynamics' envelopes and ``fastmath`` helpers, so their stamp
-covers both folders); when the hash changes (an edit, or a new version installed over an old
-one), that folder's stale ``*.nbi``/``*.nbc`` files are removed before any kernel is compiled
-or loaded.
+guard stamps each kernel folder's cache with a hash of every source file its kernels may
+inline (the control kernels inline the dynamics' envelopes and ``fastmath`` helpers and may
+inline the route's queries, so their stamp covers the three folders); when the hash changes
+(an edit, or a new version installed over an old one), that folder's stale ``*.nbi``/``*.nbc``
+files are removed before any kernel is compiled or loaded.
 """
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ _STAMP = "kernel-sources.sha256"
 #: folder of the package with compiled kernels -> the folders whose sources its kernels inline
 KERNEL_SOURCE_DIRS = {
     "dynamics": ("dynamics",),
-    "control": ("dynamics", "control"),
+    "route": ("dynamics", "route"),
+    "control": ("dynamics", "route", "control"),
 }
 
 
