@@ -44,7 +44,9 @@ def _refresh(package: Path, folder: str, sources: tuple[str, ...]) -> None:
         pass
 
 
-def refresh_kernel_cache() -> None:
-    package = Path(__file__).resolve().parent.parent
+def refresh_kernel_cache(package: Path | None = None) -> None:
+    """Clear each kernel folder's cache whose sources changed (``package``: the package root,
+    default this one's)."""
+    package = Path(__file__).resolve().parent.parent if package is None else Path(package)
     for folder, sources in KERNEL_SOURCE_DIRS.items():
         _refresh(package, folder, sources)
