@@ -4,6 +4,11 @@ The paper's Fig. 3: a traction/brake (T/B) force request is split into traction,
 (DB) and friction brake (FB); a brake request takes the DB first and the FB for the rest, and
 every part is limited by its envelope at the current speed and load. For trains the split is
 :func:`platoon_env.dynamics.rail_params.distribute_train_force`; for cars it is here.
+
+The computations are numba kernels over (B, V) arrays that write into preallocated outputs and
+honour an ``active`` (B,) mask (:func:`actuate_acceleration_kernel`, :func:`car_actuation_kernel`),
+so that the environments' compiled control step can call them; the public functions broadcast
+their arguments and call the same kernels.
 """
 
 from __future__ import annotations

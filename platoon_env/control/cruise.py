@@ -18,6 +18,10 @@ A drive mode sets the acceleration and jerk limits and the PID gains. Each contr
    (:func:`platoon_env.control.actuators.car_actuation` or
    :func:`platoon_env.dynamics.rail_params.distribute_train_force`) splits into traction,
    dynamic brake and friction brake within their envelopes.
+
+Steps 2-4 are the numba kernels :func:`cruise_law_kernel` and :func:`leader_cruise_kernel`
+over B leaders (state and drive modes as arrays: :meth:`LeaderCruiseBatch.kernel_args`), which
+:func:`cruise_law_step`, :class:`LeaderCruiseControl` and :class:`LeaderCruiseBatch` call.
 """
 
 from __future__ import annotations
