@@ -2,11 +2,12 @@
 
 numba invalidates a cached kernel only when the kernel's own source file changes, not when an
 inlined helper in another module does (``fastmath.py``, ``tyre.py``, ``polach.py``, ...). This
-guard stamps each kernel folder's cache with a hash of every source file its kernels may inline
-(the control kernels inline the dynamics' envelopes, the ``fastmath`` helpers and the route
-queries, the env step kernels all of them, so their stamps cover those folders); when the hash changes (an edit, or a new version installed over an old
-one), that folder's stale ``*.nbi``/``*.nbc`` files are removed before any kernel is compiled
-or loaded.
+guard stamps each kernel folder's cache with a hash of every source file its kernels may
+inline (the control kernels inline the dynamics' envelopes and ``fastmath`` helpers and may
+inline the route's queries, so their stamp covers the three folders; the env step kernels call
+all of them); when the hash changes
+(an edit, or a new version installed over an old one), that folder's stale ``*.nbi``/``*.nbc``
+files are removed before any kernel is compiled or loaded.
 """
 
 from __future__ import annotations
@@ -19,9 +20,9 @@ _STAMP = "kernel-sources.sha256"
 #: folder of the package with compiled kernels -> the folders whose sources its kernels inline
 KERNEL_SOURCE_DIRS = {
     "dynamics": ("dynamics",),
-    "route": ("route",),
-    "control": ("dynamics", "control", "route"),
-    "envs": ("dynamics", "control", "route", "envs"),
+    "route": ("dynamics", "route"),
+    "control": ("dynamics", "route", "control"),
+    "envs": ("dynamics", "route", "control", "envs"),
 }
 
 
@@ -45,7 +46,9 @@ def _refresh(package: Path, folder: str, sources: tuple[str, ...]) -> None:
         pass
 
 
-def refresh_kernel_cache() -> None:
-    package = Path(__file__).resolve().parent.parent
+def refresh_kernel_cache(package: Path | None = None) -> None:
+    """Clear each kernel folder's cache whose sources changed (``package``: the package root,
+    default this one's)."""
+    package = Path(__file__).resolve().parent.parent if package is None else Path(package)
     for folder, sources in KERNEL_SOURCE_DIRS.items():
         _refresh(package, folder, sources)
