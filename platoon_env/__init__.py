@@ -10,7 +10,12 @@ PettingZoo environments are ``platoon_env.car_platoon_v0`` and ``platoon_env.tra
 
 __version__ = "0.1.0"
 
-from ._validation import ParameterError  # noqa: E402  (the error every bad input raises)
+from ._kernel_cache import refresh_kernel_cache
+from ._validation import ParameterError  # the error every bad input raises
+
+# numba's on-disk cache misses edits of inlined helpers in other files: clear what is stale
+# before any subpackage loads a kernel
+refresh_kernel_cache()
 
 #: registered Gymnasium ids -> (entry point class, vector entry point class in platoon_env.envs,
 #: keyword arguments): the single-follower variants are the same classes with one argument set

@@ -36,7 +36,7 @@ from ._arrays import flat_float
 from ._validation import ParameterError
 from .control.actuators import car_actuation_arrays
 from .control.cruise import DEFAULT_TRACTION_RESERVE, LeaderCruiseBatch, LeaderCruiseControl
-from .control.supervision import grade_force_n, platoon_accel_ceiling_kernel
+from .control.supervision import feedforward_force_n, grade_force_n, platoon_accel_ceiling_kernel
 from .dynamics.car_params import car_envelope_kernel
 
 
@@ -132,7 +132,9 @@ class _Plant:
         """T/B force [N] that gives the vehicles ``vehicles`` (a column selection of (B, V)) the
         acceleration ``accel_mps2``: ``m_eq a + resistance(v) + m g sin(grade)``."""
         v = self.speeds() if v_mps is None else v_mps
-        return self.m_eq[:, vehicles] * accel_mps2 + self.resistance_n(v)[:, vehicles] + self.gravity_n()[:, vehicles]
+        return feedforward_force_n(
+            self.m_eq[:, vehicles], accel_mps2, self.resistance_n(v)[:, vehicles], self.gravity_n()[:, vehicles]
+        )
 
     def accel_ceiling_mps2(
         self, route, rear_m, front_m, lookahead_m, v_mps, reserve=DEFAULT_TRACTION_RESERVE, vehicles=None
@@ -191,10 +193,22 @@ class _Plant:
         forces[:, 0] = leader_force_n
         forces[:, 1:] = self.feedforward_force_n(follower_accel_mps2, v, slice(1, None))
         # a platoon whose state blew up gets zero forces (it is frozen and flagged by the kernel)
-        forces = finite(forces, nan=0.0, posinf=0.0, neginf=0.0)
-        self._actuate(forces, v, active)
+        self.advance_forces(finite(forces, nan=0.0, posinf=0.0, neginf=0.0), active)
+
+    def advance_forces(self, forces_n, active=None) -> None:
+        """One control period from every vehicle's T/B force (B, V) [N] (finite): actuation,
+        one kernel call (``active`` (B,) bool: the platoons that advance; None: all), the
+        period-mean accelerations."""
+        v = self.speeds()
+        self._actuate(forces_n, v, active)
         self.state_changed()
         self._finish_advance(v, self.last_records, active)
+
+    def loads_n(self, v_mps) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(traction limit, running resistance, grade force at the centre of mass, full brake),
+        each (B, V) [N], at the speeds ``v_mps`` (B, V) and the current positions: what the
+        control step's compiled call needs of the vehicles."""
+        return self.traction_limit_n(v_mps), self.resistance_n(v_mps), self.gravity_n(), self.max_brake_force_n(v_mps)
 
 
 class CarPlant(_Plant):
@@ -318,6 +332,10 @@ class CarPlant(_Plant):
     def traction_limit_n(self, v) -> np.ndarray:
         """(B, V) largest traction [N]: the powertrain envelope within the driven axles' adhesion."""
         return self.envelopes_n(v)[0]
+
+    def loads_n(self, v_mps) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        traction, brake = self.envelopes_n(v_mps)  # both envelopes in one kernel call
+        return traction, self.resistance_n(v_mps), self.gravity_n(), brake
 
     def max_brake_force_n(self, v) -> np.ndarray:
         """(B, V) full brake [N] (magnitude)."""

@@ -39,7 +39,7 @@ from .._validation import check_nonnegative, check_positive, check_range
 from ..dynamics.fastmath import propagating_max, propagating_min
 from ..route import Route
 from ..route.kernels import broadcast_flat, reference_speed, reference_speed_kernel, shaped
-from .supervision import grade_force_n, sustainable_accel_mps2
+from .supervision import feedforward_force_n, grade_force_n, sustainable_accel_mps2
 
 
 @dataclass(frozen=True)
@@ -246,8 +246,8 @@ def leader_cruise_kernel(
         accel_out,
     )
     for b in range(v_mps.size):
-        force_out[b] = (
-            equivalent_mass_kg[b] * accel_out[b] + resistance_n[b] + grade_force_n(mass_kg[b], gravity_mps2, grade[b])
+        force_out[b] = feedforward_force_n(
+            equivalent_mass_kg[b], accel_out[b], resistance_n[b], grade_force_n(mass_kg[b], gravity_mps2, grade[b])
         )
 
 

@@ -187,6 +187,14 @@ def grade_force_n(mass_kg, gravity_mps2, grade):
     return mass_kg * gravity_mps2 * grade / math.sqrt(1.0 + grade * grade)
 
 
+@vectorize(["float64(float64, float64, float64, float64)"], cache=True)
+def feedforward_force_n(equivalent_mass_kg, accel_mps2, resistance_n, gravity_n):
+    """T/B force [N] that gives a vehicle the acceleration ``accel_mps2`` against its running
+    resistance and the grade force: ``m_eq a + resistance + gravity``. A compiled NumPy ufunc
+    (the plant's feed-forward, the leader's cruise control and the envs' compiled step)."""
+    return equivalent_mass_kg * accel_mps2 + resistance_n + gravity_n
+
+
 @njit(cache=True, error_model="numpy")
 def platoon_accel_ceiling_kernel(
     traction_n, resistance_n, mass_kg, equivalent_mass_kg, gravity_mps2, grade, reserve, members, active, ceiling_out

@@ -49,13 +49,12 @@ import numpy as np
 
 from .._validation import ParameterError
 from ..control import MULTIBODY_LAW_PARAMS
-from ..control.actuators import actuate_acceleration
 from ..control.communication import ChannelBatch
 from ..control.supervision import SpeedSupervision
 from ..plant import CarPlant, TrainPlant
 from ..plant import finite as _finite
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
-from .step_kernel import COLUMN_KEYS, REWARD_KEYS, SCALE_KEYS, TERM_KEYS, receive_observe_reward
+from .step_kernel import COLUMN_KEYS, REWARD_KEYS, SCALE_KEYS, TERM_KEYS, demand_step, receive_observe_reward
 
 OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank")
 LEADER_NAMES = ("leader_mask", "leader_position_error", "leader_relative_speed", "leader_accel", "leader_age")
@@ -255,6 +254,7 @@ class PlatoonCore:
         self._terms = np.zeros((len(TERM_KEYS), self.B, self.N))
         self.terms = {k: self._terms[n] for n, k in enumerate(TERM_KEYS)}
         self._payload = np.zeros((self.B, self.V, 3))
+        self._forces = np.zeros((self.B, self.V))
         self._precompute_slots()
         self._kernel_constants()
 
@@ -328,6 +328,9 @@ class PlatoonCore:
         self._policy = np.array([self.policy.standstill_m, self.policy.headway_s])
         self._vehicle_length_m = float(self.plant.L if self.train else cfg.vehicle_length_m)
         self._route_tables = tuple(self.route.kernel_tables())
+        mode = self.cruise.mode  # the leaders' drive-mode arrays, set per platoon at each reset
+        self._cruise_mode = (mode.planning_fraction, mode.max_decel_mps2, mode.margin_mps, mode.preview_s)
+        self._actuation_limits = (float(self.max_accel), float(self.max_decel), float(self.mode.max_jerk_mps3))
         # without a channel, a stand-in's arrays fill the compiled call's channel arguments (never called)
         stand_in = self.channel or ChannelBatch(self.B, self.links, min_call_interval_s=self.dt)
         self._channel_args = stand_in.kernel_args()
@@ -610,38 +613,52 @@ class PlatoonCore:
         """
         cfg = self.cfg
         dt = self.dt
-        demand = np.asarray(accel_demand, dtype=float).reshape(self.B, self.N)
+        # a copy: the supervision caps it in place
+        demand = np.array(accel_demand, dtype=float).reshape(self.B, self.N)
         active = np.ones(self.B, dtype=bool) if skip is None else ~np.asarray(skip, dtype=bool)
-        emergency = self.emergency[:, None]
         plant = self.plant
         rear_m, front_m = plant.extent_m()
         v = plant.speeds()
-        leader_force = self._leader_forces(rear_m, front_m, v, active)
-        if self.supervision is not None:
-            cap = self.supervision.accel_cap_mps2(self.route, rear_m, front_m, v, self.limit_scale[:, None])
-            demand = np.minimum(demand, cap[:, 1:])
-            lead_cap = plant.feedforward_force_n(cap[:, :1], v, slice(0, 1))[:, 0]
-            leader_force = np.where(self.emergency, leader_force, np.minimum(leader_force, lead_cap))
-        # in an emergency brake the followers may brake as hard as their brakes allow, with no jerk limit
-        jerk = np.where(emergency, np.inf, self.mode.max_jerk_mps3) if cfg.jerk_limit else None
-        cmd, delivered, lag_state = actuate_acceleration(
+        traction, resistance, gravity, brake = plant.loads_n(v)
+        cruise = self.cruise
+        supervision = self.supervision
+        demand_step(
+            active,
+            self.emergency,
             demand,
+            rear_m,
+            front_m,
+            v,
+            traction,
+            resistance,
+            gravity,
+            brake,
+            plant.mass,
+            plant.m_eq,
+            float(plant.g),
+            self._route_tables,
+            cruise.kernel_args(),
+            cruise.kernel_outputs(),
+            self._cruise_mode,
+            self.limit_scale,
+            float(plant.length_m),
+            float(cruise.traction_reserve),
+            supervision is not None,
+            supervision.kernel_args() if supervision is not None else (0.0, 0.0, 0.0),
+            self._actuation_limits,
+            bool(cfg.jerk_limit),
+            float(cfg.actuator_lag_s),
+            dt,
             self.prev_cmd,
             self.lag_state,
-            max_accel_mps2=self.max_accel,
-            max_decel_mps2=np.where(emergency, np.inf, self.max_decel),
-            period_s=dt,
-            max_jerk_mps3=jerk,
-            lag_s=cfg.actuator_lag_s,
+            self.delivered,
+            self._forces,
         )
-        plant.advance(leader_force, delivered, active=None if skip is None else active)
+        plant.advance_forces(self._forces, active=None if skip is None else active)
         which = np.flatnonzero(active)
         if which.size == 0:
             return
-        self.cmd[which] = cmd[which]
-        self.prev_cmd[which] = cmd[which]
-        self.delivered[which] = delivered[which]
-        self.lag_state[which] = lag_state[which]
+        self.cmd[which] = self.prev_cmd[which]
         act = (
             self.accel_to_action(demand)
             if actions is None
@@ -665,25 +682,6 @@ class PlatoonCore:
         observation of that time, so that the step starting then brakes (as the driver does)."""
         if self.cfg.leader_emergency_brake_s is not None:
             self.emergency[which] |= self.t[which] >= self.cfg.leader_emergency_brake_s - 1e-9
-
-    def _leader_forces(self, rear_m, front_m, v, active) -> np.ndarray:
-        """(B,) leader T/B forces [N]: the full brake in an emergency brake, else the platoon-aware
-        cruise control (the limits back to the last vehicle's rear; the acceleration every vehicle
-        can follow with the reserve of its traction on the worst grade along the platoon)."""
-        plant, cruise = self.plant, self.cruise
-        ceiling = plant.accel_ceiling_mps2(
-            self.route, rear_m[:, -1], front_m[:, 0], cruise.preview_m(v[:, 0]), v, cruise.traction_reserve
-        )
-        forces = cruise.force_demand(
-            front_m[:, 0],
-            v[:, 0],
-            self.dt,
-            rear_m=rear_m[:, -1],
-            accel_ceiling_mps2=ceiling,
-            resistance_n=plant.resistance_n(v)[:, 0],
-            active=active & ~self.emergency,
-        )
-        return np.where(self.emergency, -plant.max_brake_force_n(v)[:, 0], forces)
 
     # ------------------------------------------------------------------ evaluation signals
     def vertical_accel_last_step(self, b: int) -> tuple[float, np.ndarray]:

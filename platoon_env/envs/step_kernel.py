@@ -25,8 +25,20 @@ import math
 import numpy as np
 from numba import njit
 
+from ..control.actuators import actuate_acceleration_kernel
 from ..control.communication import channel_transmit
-from ..route.kernels import next_limit_change, overspeed, segment_value
+from ..control.cruise import leader_cruise_kernel
+from ..control.supervision import feedforward_force_n, platoon_accel_ceiling_kernel
+from ..route.kernels import (
+    accel_cap,
+    grade_at,
+    max_grade_over,
+    minimum,
+    next_limit_change,
+    overspeed,
+    reference_speed,
+    segment_value,
+)
 
 #: the observation columns the kernel writes, in the order of its ``columns`` argument
 COLUMN_KEYS = (
@@ -354,4 +366,185 @@ def receive_observe_reward(
     return refill
 
 
-__all__ = ["COLUMN_KEYS", "REWARD_KEYS", "SCALE_KEYS", "TERM_KEYS", "observe_reward", "receive_observe_reward"]
+@njit(cache=True)
+def demand_step(
+    active,
+    emergency,
+    demand_mps2,
+    rear_m,
+    front_m,
+    v_mps,
+    traction_n,
+    resistance_n,
+    gravity_n,
+    brake_n,
+    mass_kg,
+    equivalent_mass_kg,
+    gravity_mps2: float,
+    route_tables,
+    cruise_args,
+    cruise_outputs,
+    cruise_mode,
+    limit_scale,
+    leader_length_m: float,
+    traction_reserve: float,
+    has_supervision: bool,
+    supervision_args,
+    actuation_limits,
+    jerk_limit: bool,
+    lag_s: float,
+    dt_s: float,
+    command_mps2,
+    lag_state_mps2,
+    delivered_mps2,
+    forces_n,
+) -> None:
+    """The whole control side of a step before the dynamics, in one call, for B platoons of V
+    vehicles (leader first, N = V - 1 followers); the simulation driver's pipeline
+    (:mod:`platoon_env.simulate`):
+
+    1. each leader's T/B force: its full brake (``brake_n``) during an emergency brake, else the
+       platoon-aware cruise control (:func:`~platoon_env.control.cruise.leader_cruise_kernel`):
+       the reference speed from the limits between the platoon's rear and the leader's front
+       (:func:`~platoon_env.route.kernels.reference_speed`, the drive mode's ``cruise_mode``
+       arrays ``(planning_fraction, max_decel_mps2, margin_mps, preview_s)``), the acceleration
+       every vehicle can follow with ``traction_reserve`` of its traction on the steepest grade
+       along the platoon and the preview ahead, the feed-forward on the grade at the leader's
+       centre (``leader_length_m`` behind its front);
+    2. with ``has_supervision``, the speed supervision caps every vehicle's acceleration below
+       its permitted speed (:func:`~platoon_env.route.kernels.accel_cap`, ``supervision_args``
+       = :meth:`SpeedSupervision.kernel_args <platoon_env.control.supervision.SpeedSupervision.kernel_args>`):
+       the followers' demands (``demand_mps2`` (B, N), capped in place) and the leader's force;
+    3. the followers' actuation (:func:`~platoon_env.control.actuators.actuate_acceleration_kernel`:
+       ``actuation_limits`` = (max accel, max decel, max jerk) of the drive mode, the jerk limit
+       if ``jerk_limit``, the first-order lag ``lag_s``; none in an emergency brake), the command
+       and lag state updated in place, the period-mean delivered acceleration in ``delivered_mps2``;
+    4. the T/B forces ``forces_n`` (B, V): the leader's, and each follower's feed-forward
+       ``m_eq a + resistance + gravity`` of its delivered acceleration (non-finite: 0, the
+       kernel then flags the platoon).
+
+    Inputs (B, V) at the step's start: ``rear_m``, ``front_m`` (each vehicle's extent),
+    ``v_mps``, the loads ``traction_n``, ``resistance_n``, ``gravity_n`` (at the centre of mass),
+    ``brake_n`` (full brake, magnitude), the masses; ``cruise_args``, ``cruise_outputs`` of
+    :meth:`LeaderCruiseBatch.kernel_args <platoon_env.control.cruise.LeaderCruiseBatch.kernel_args>`
+    and ``kernel_outputs``. Platoons with ``active`` False are left untouched.
+    """
+    n_platoons, n_vehicles = v_mps.shape
+    limit_start_m, limit_mps, limit_min_table = route_tables[0], route_tables[1], route_tables[2]
+    station_m, station_grade, grade_max_table = route_tables[3], route_tables[4], route_tables[5]
+    planning_fraction, max_decel_mps2, margin_mps, preview_s = cruise_mode
+    v_ref = np.empty(n_platoons)
+    v_lead = np.empty(n_platoons)
+    ceiling = np.full(n_platoons, np.inf)
+    worst_grade = np.zeros(n_platoons)
+    grade_lead = np.empty(n_platoons)
+    resistance_lead = np.empty(n_platoons)
+    cruising = np.zeros(n_platoons, dtype=np.bool_)
+    for b in range(n_platoons):
+        front, rear = front_m[b, 0], rear_m[b, n_vehicles - 1]
+        v0 = v_mps[b, 0]
+        v_lead[b] = v0
+        resistance_lead[b] = resistance_n[b, 0]
+        cruising[b] = active[b] and not emergency[b]
+        v_ref[b] = reference_speed(
+            limit_start_m,
+            limit_mps,
+            limit_min_table,
+            planning_fraction[b],
+            max_decel_mps2[b],
+            margin_mps[b],
+            preview_s[b],
+            limit_scale[b],
+            front,
+            v0,
+            rear,
+        )
+        grade_lead[b] = grade_at(station_m, station_grade, front - 0.5 * leader_length_m)
+        # the acceleration every vehicle can follow on the steepest grade along the platoon and its preview
+        lookahead = max(v0, 0.0) * preview_s[b]
+        worst_grade[b] = max_grade_over(station_m, station_grade, grade_max_table, rear, front + lookahead)
+    platoon_accel_ceiling_kernel(
+        traction_n,
+        resistance_n,
+        mass_kg,
+        equivalent_mass_kg,
+        gravity_mps2,
+        worst_grade,
+        np.full(n_platoons, traction_reserve),
+        np.ones((n_platoons, n_vehicles), dtype=np.bool_),
+        active,
+        ceiling,
+    )
+    leader_cruise_kernel(
+        *cruise_args, v_ref, v_lead, dt_s, ceiling, cruising, grade_lead, resistance_lead, *cruise_outputs
+    )
+    force_request = cruise_outputs[1]
+    max_accel = np.empty(n_platoons)
+    max_decel = np.empty(n_platoons)
+    max_jerk = np.empty(n_platoons)
+    for b in range(n_platoons):
+        max_accel[b] = actuation_limits[0]
+        max_decel[b] = actuation_limits[1]
+        max_jerk[b] = actuation_limits[2] if jerk_limit else np.inf
+        if not active[b]:
+            continue
+        leader = -brake_n[b, 0] if emergency[b] else force_request[b]
+        if has_supervision:
+            for k in range(n_vehicles):
+                cap = accel_cap(
+                    limit_start_m,
+                    limit_mps,
+                    limit_min_table,
+                    supervision_args[0],
+                    supervision_args[1],
+                    supervision_args[2],
+                    limit_scale[b],
+                    rear_m[b, k],
+                    front_m[b, k],
+                    v_mps[b, k],
+                )
+                if k == 0:
+                    if not emergency[b]:
+                        lead_cap = feedforward_force_n(
+                            equivalent_mass_kg[b, 0], cap, resistance_n[b, 0], gravity_n[b, 0]
+                        )
+                        leader = minimum(leader, lead_cap)
+                else:
+                    demand_mps2[b, k - 1] = minimum(demand_mps2[b, k - 1], cap)
+        forces_n[b, 0] = leader
+    actuate_acceleration_kernel(
+        demand_mps2,
+        command_mps2,
+        lag_state_mps2,
+        max_accel,
+        max_decel,
+        max_jerk,
+        emergency,
+        active,
+        dt_s,
+        lag_s,
+        command_mps2,
+        delivered_mps2,
+        lag_state_mps2,
+    )
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        for k in range(n_vehicles):
+            if k > 0:
+                forces_n[b, k] = feedforward_force_n(
+                    equivalent_mass_kg[b, k], delivered_mps2[b, k - 1], resistance_n[b, k], gravity_n[b, k]
+                )
+            if not math.isfinite(forces_n[b, k]):  # a blown-up platoon: frozen and flagged by the kernel
+                forces_n[b, k] = 0.0
+
+
+__all__ = [
+    "COLUMN_KEYS",
+    "REWARD_KEYS",
+    "SCALE_KEYS",
+    "TERM_KEYS",
+    "demand_step",
+    "observe_reward",
+    "receive_observe_reward",
+]

@@ -7,7 +7,8 @@ inline (the control kernels inline the dynamics' envelopes and ``fastmath`` help
 inline the route's queries, so their stamp covers the three folders; the env step kernels call
 all of them); when the hash changes
 (an edit, or a new version installed over an old one), that folder's stale ``*.nbi``/``*.nbc``
-files are removed before any kernel is compiled or loaded.
+files are removed before any kernel is compiled or loaded. The package's ``__init__`` runs it
+at import, before any module with kernels is loaded, whichever subpackage is imported first.
 """
 
 from __future__ import annotations
@@ -49,6 +50,6 @@ def _refresh(package: Path, folder: str, sources: tuple[str, ...]) -> None:
 def refresh_kernel_cache(package: Path | None = None) -> None:
     """Clear each kernel folder's cache whose sources changed (``package``: the package root,
     default this one's)."""
-    package = Path(__file__).resolve().parent.parent if package is None else Path(package)
+    package = Path(__file__).resolve().parent if package is None else Path(package)
     for folder, sources in KERNEL_SOURCE_DIRS.items():
         _refresh(package, folder, sources)

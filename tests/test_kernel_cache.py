@@ -1,6 +1,6 @@
 """The kernel cache guard clears a folder's cached kernels when a source they may inline changes."""
 
-from platoon_env.dynamics._cache_guard import KERNEL_SOURCE_DIRS, refresh_kernel_cache
+from platoon_env._kernel_cache import KERNEL_SOURCE_DIRS, refresh_kernel_cache
 
 
 def _cached(package, folder, name="k.nbi"):
