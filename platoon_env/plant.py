@@ -29,15 +29,17 @@ centres) stay inside; the documentation of the models is in ``docs/models/``.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from ._arrays import flat_float
 from ._validation import ParameterError
-from .control.actuators import car_actuation_arrays
+from .control.actuators import actuation_kernel_args, car_actuation_kernel
 from .control.cruise import DEFAULT_TRACTION_RESERVE, LeaderCruiseBatch, LeaderCruiseControl
 from .control.supervision import feedforward_force_n, grade_force_n, platoon_accel_ceiling_kernel
 from .dynamics.car_params import car_envelope_kernel
+from .route.kernels import grade_at_kernel
 
 
 def finite(a, nan: float = 0.0, posinf: float | None = None, neginf: float | None = None):
@@ -68,6 +70,7 @@ class _Plant:
 
     def _init_outputs(self) -> None:
         self._coords = None  # the cached (ref, speed, body, rear) of the current state
+        self._every = np.ones(self.B, dtype=np.bool_)
         shape = (self.B, self.n_veh)
         self.accel = np.zeros(shape)  #: period-mean acceleration of each centre of mass [m/s^2]
         self.traction_power = np.zeros(shape)  #: traction power of the last period [W]
@@ -123,6 +126,12 @@ class _Plant:
 
     def failure_message(self, b: int) -> str:
         return self.sim.failure_message(b)
+
+    def _grades_at(self, x_m: np.ndarray) -> np.ndarray:
+        """(B, V) route grade at the positions ``x_m`` (B, V): one compiled route query."""
+        out = np.empty(x_m.shape)
+        grade_at_kernel(*self.route.kernel_tables(), np.ascontiguousarray(x_m, dtype=float), self._every, out)
+        return out
 
     def extent_m(self) -> tuple[np.ndarray, np.ndarray]:
         """(rear, front) positions [m] of every vehicle, each (B, V): what a speed limit binds."""
@@ -244,6 +253,7 @@ class CarPlant(_Plant):
         self.aero = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2
         self.g = p.gravity_mps2
         self.adhesion_n = np.full(shape, p.adhesion_force_limit_n())
+        self._actuation_args = actuation_kernel_args(p)
         self.route = sim.routes[0]
         self.pool_seeds: list = [None]
         self._filled = [True]
@@ -318,7 +328,7 @@ class CarPlant(_Plant):
 
     def gravity_n(self) -> np.ndarray:
         """(B, V) grade force [N] at each car's centre of mass (positive uphill)."""
-        return grade_force_n(self.mass, self.g, np.asarray(self.route.grade_at(self.ref_positions())))
+        return grade_force_n(self.mass, self.g, self._grades_at(self.ref_positions()))
 
     def envelopes_n(self, v) -> tuple[np.ndarray, np.ndarray]:
         """(B, V) largest traction (within the driven axles' adhesion) and full brake [N] at the
@@ -357,12 +367,16 @@ class CarPlant(_Plant):
 
     # ------------------------------------------------------------------ actuation
     def _actuate(self, forces: np.ndarray, v: np.ndarray, active) -> None:
-        drive, brake, traction, _, _ = car_actuation_arrays(self.base, forces, v)
+        forces = np.ascontiguousarray(forces, dtype=float)
+        drive, brake, traction, regen, friction = np.empty((5,) + forces.shape)
+        car_actuation_kernel(forces, v, self._every, *self._actuation_args, drive, brake, traction, regen, friction)
         self.force = forces
         self.traction_power = traction * np.abs(v)
         kw = {} if active is None else {"active": active}
         # a platoon whose state blew up (NaN speeds) gets zero torques: frozen and flagged by the kernel
-        self.last_records = self.sim.advance(_zero_nonfinite(drive), _zero_nonfinite(brake), self.dt, **kw)
+        if not math.isfinite(float(drive.sum()) + float(brake.sum())):
+            drive, brake = _zero_nonfinite(drive), _zero_nonfinite(brake)
+        self.last_records = self.sim.advance(drive, brake, self.dt, **kw)
 
 
 class TrainPlant(_Plant):
@@ -477,7 +491,7 @@ class TrainPlant(_Plant):
 
     def gravity_n(self) -> np.ndarray:
         """(B, V) grade force [N] at each train's centre of mass (positive uphill)."""
-        grade = np.asarray(self.route.grade_at(self.ref_positions() - 0.5 * (self.n_per - 1) * self.L))
+        grade = self._grades_at(self.ref_positions() - 0.5 * (self.n_per - 1) * self.L)
         return grade_force_n(self.mass, self.g, grade)
 
     def traction_limit_n(self, v) -> np.ndarray:
