@@ -328,7 +328,10 @@ class PlatoonCore:
         self._policy = np.array([self.policy.standstill_m, self.policy.headway_s])
         self._vehicle_length_m = float(self.plant.L if self.train else cfg.vehicle_length_m)
         self._route_tables = tuple(self.route.kernel_tables())
-        mode = self.cruise.mode  # the leaders' drive-mode arrays, set per platoon at each reset
+        # the leaders' cruise state and drive-mode arrays (updated in place, per platoon at each reset)
+        self._cruise_args, self._cruise_outputs = self.cruise.kernel_args(), self.cruise.kernel_outputs()
+        self._supervision_args = self.supervision.kernel_args() if self.supervision is not None else (0.0, 0.0, 0.0)
+        mode = self.cruise.mode
         self._cruise_mode = (mode.planning_fraction, mode.max_decel_mps2, mode.margin_mps, mode.preview_s)
         self._actuation_limits = (float(self.max_accel), float(self.max_decel), float(self.mode.max_jerk_mps3))
         # without a channel, a stand-in's arrays fill the compiled call's channel arguments (never called)
@@ -620,8 +623,6 @@ class PlatoonCore:
         rear_m, front_m = plant.extent_m()
         v = plant.speeds()
         traction, resistance, gravity, brake = plant.loads_n(v)
-        cruise = self.cruise
-        supervision = self.supervision
         demand_step(
             active,
             self.emergency,
@@ -637,14 +638,14 @@ class PlatoonCore:
             plant.m_eq,
             float(plant.g),
             self._route_tables,
-            cruise.kernel_args(),
-            cruise.kernel_outputs(),
+            self._cruise_args,
+            self._cruise_outputs,
             self._cruise_mode,
             self.limit_scale,
             float(plant.length_m),
-            float(cruise.traction_reserve),
-            supervision is not None,
-            supervision.kernel_args() if supervision is not None else (0.0, 0.0, 0.0),
+            float(self.cruise.traction_reserve),
+            self.supervision is not None,
+            self._supervision_args,
             self._actuation_limits,
             bool(cfg.jerk_limit),
             float(cfg.actuator_lag_s),
