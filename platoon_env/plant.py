@@ -57,6 +57,9 @@ def _zero_nonfinite(a):
 class _Plant:
     """What the car and train plants share."""
 
+    #: the rear reference body is the front one (a car: one carbody, a symmetric extent)
+    rear_is_body = False
+
     road: bool
     sim: object
     B: int
@@ -87,11 +90,12 @@ class _Plant:
         current state: computed once after each change of the state (a step, a reset) and shared,
         read-only, by every caller until the next one."""
         if self._coords is None:
+            body = self._compute_body_positions()
             coords = (
                 self._compute_ref_positions(),
                 self._compute_speeds(),
-                self._compute_body_positions(),
-                self._compute_rear_positions(),
+                body,
+                body if self.rear_is_body else self._compute_rear_positions(),
             )
             for a in coords:
                 a.flags.writeable = False
@@ -187,7 +191,9 @@ class _Plant:
     def _finish_advance(self, v_before: np.ndarray, records, active) -> None:
         self.last_records = records
         # acceleration (observed, broadcast): the centre of mass's mean over the period
-        accel = finite((self.speeds() - v_before) / self.dt)
+        accel = (self.speeds() - v_before) / self.dt
+        if not math.isfinite(float(accel.sum())):
+            accel = finite(accel)
         if active is None:
             self.accel = accel
         else:
@@ -233,6 +239,7 @@ class CarPlant(_Plant):
     """
 
     road = True
+    rear_is_body = True
 
     def __init__(self, sim, base, control_period_s: float, vehicle_length_m: float) -> None:
         from .dynamics import CarParams
@@ -314,10 +321,6 @@ class CarPlant(_Plant):
 
     def _compute_body_positions(self) -> np.ndarray:
         """(B, V) carbody CG positions (the records' x; the front bumper is ``front_offset_m`` ahead)."""
-        return self.sim.positions_m
-
-    def _compute_rear_positions(self) -> np.ndarray:
-        """(B, V) a car's rear reference is its carbody CG too (its extent is symmetric)."""
         return self.sim.positions_m
 
     def resistance_n(self, v) -> np.ndarray:

@@ -656,23 +656,24 @@ class PlatoonCore:
             self._forces,
         )
         plant.advance_forces(self._forces, active=None if skip is None else active)
-        which = np.flatnonzero(active)
-        if which.size == 0:
+        if skip is not None and not active.any():
             return
-        self.cmd[which] = self.prev_cmd[which]
         act = (
             self.accel_to_action(demand)
             if actions is None
             else np.asarray(actions, dtype=float).reshape(self.B, self.N)
         )
-        self.prev_action[which] = np.clip(act[which], -1.0, 1.0)
-        self.t[which] = self.steps[which] * dt + dt
-        self.steps[which] += 1
-        self._update_emergency(which)
+        # the active platoons' bookkeeping (boolean masks: no index arrays)
+        rows = active[:, None]
+        np.copyto(self.cmd, self.prev_cmd, where=rows)
+        np.copyto(self.prev_action, np.clip(act, -1.0, 1.0), where=rows)
+        np.copyto(self.t, self.steps * dt + dt, where=active)
+        self.steps += active
+        self._update_emergency(active)
         # observations, then the jerk of the period-mean acceleration of the centre of mass (the
         # longitudinal motion the controller makes, without the suspension vibration that an
         # instantaneous sample aliases), rewards and episode ends
-        self._observe(which, score=True)
+        self._observe_active(active, score=True)
 
     def _healthy(self, which) -> bool:
         """Do the platoons ``which`` all pass the kernel's health check (finite, plausible state)?"""
@@ -680,7 +681,8 @@ class PlatoonCore:
 
     def _update_emergency(self, which: np.ndarray) -> None:
         """The leader's emergency brake is on from ``leader_emergency_brake_s`` on: set before the
-        observation of that time, so that the step starting then brakes (as the driver does)."""
+        observation of that time, so that the step starting then brakes (as the driver does).
+        ``which``: the platoons (indices or a (B,) bool mask)."""
         if self.cfg.leader_emergency_brake_s is not None:
             self.emergency[which] |= self.t[which] >= self.cfg.leader_emergency_brake_s - 1e-9
 
