@@ -58,10 +58,20 @@ def checked_inputs(
     shape: tuple[int, int], signed, signed_name: str, nonnegative, nonnegative_name: str, unit: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """Broadcast two per-vehicle inputs to ``shape``; a named error for non-finite or negative entries."""
-    a = np.empty(shape)
-    b = np.empty(shape)
-    a[...] = signed
-    b[...] = nonnegative
+    if (
+        type(signed) is np.ndarray
+        and type(nonnegative) is np.ndarray
+        and signed.shape == shape
+        and nonnegative.shape == shape
+        and signed.dtype == np.float64
+        and nonnegative.dtype == np.float64
+    ):
+        a, b = signed, nonnegative  # already what the kernel reads (it only reads them)
+    else:
+        a = np.empty(shape)
+        b = np.empty(shape)
+        a[...] = signed
+        b[...] = nonnegative
     # the usual all-valid case in three reductions: a finite sum has no NaN or inf in it (a sum
     # that overflows from finite entries falls through to the exact checks below, which pass)
     if math.isfinite(float(a.sum()) + float(b.sum())) and float(b.min()) >= 0.0:
