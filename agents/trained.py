@@ -12,7 +12,9 @@ evaluation suites) the policy runs the adaptive law itself from the observations
 (:class:`~agents.policies.AdaptiveLawPolicy`) and returns the absolute action of
 ``law + residual_scale_mps2 * action``, which drives the env exactly as the residual env would
 (the law in the env and from the observations agree to 3e-8 m). A policy trained in absolute
-mode needs an absolute env. A policy trained with ``observe_law_action`` gets the law's demand
+mode needs an absolute env. A policy trained with an opt-in observation entry
+(``observe_actuator``, ``observe_emergency``) lists it in ``env_overrides``, and refuses to act on
+an env without it (``platoon evaluate`` rebuilds the scenario's env with it). A policy trained with ``observe_law_action`` gets the law's demand
 (run here from the observations) as its last observation entry, as in training.
 """
 
@@ -59,8 +61,24 @@ class TrainedPolicy(Policy):
         family: str | None = None,
         deterministic: bool = True,
         observe_law_action: bool = False,
+        env_overrides: dict | None = None,
     ) -> None:
         super().__init__(env)
+        #: env settings the policy's observation layout needs (e.g. ``observe_actuator``);
+        #: ``platoon evaluate`` rebuilds a scenario's env with them
+        self.env_overrides = dict(env_overrides or {})
+        wrong = {k: v for k, v in self.env_overrides.items() if getattr(self.cfg, k, None) != v}
+        #: why this policy cannot drive ``env`` (None: it can); :meth:`act` raises it
+        self.unusable = (
+            None
+            if not wrong
+            else "load_trained_policy: the policy was trained with "
+            + ", ".join(f"{k} = {v!r}" for k, v in wrong.items())
+            + "; build the env with these settings"
+        )
+        self.law = None
+        if self.unusable:
+            return
         shape = tuple(model.observation_space.shape)
         want = (len(self.names) + (1 if observe_law_action else 0),)
         if shape != want:
@@ -107,6 +125,8 @@ class TrainedPolicy(Policy):
         return np.clip(np.asarray(a, dtype=float).reshape(len(o)), -1.0, 1.0)
 
     def act(self, observations: dict) -> dict:
+        if self.unusable:
+            raise ParameterError(self.unusable)
         live = [i for i, a in enumerate(self.agents) if a in observations]
         m = self._matrix(observations)
         law = self.law.accel(observations) if self.law is not None else None
@@ -118,6 +138,10 @@ class TrainedPolicy(Policy):
         if not self.compose:
             return {a: np.array([raw[i]], dtype=np.float32) for i, a in enumerate(self.agents) if a in observations}
         return self._actions(law + self.scale * raw, observations)
+
+
+#: env config switches that append observation entries: a policy trained with one needs it on
+OBSERVATION_LAYOUT_FIELDS = ("observe_emergency", "observe_actuator")
 
 
 def _read_run_config(directory: Path) -> dict:
@@ -167,6 +191,7 @@ def load_trained_policy(path, env, deterministic: bool = True) -> TrainedPolicy:
         family=cfg.get("family"),
         deterministic=deterministic,
         observe_law_action=bool(cfg.get("observe_law_action", False)),
+        env_overrides={k: True for k in OBSERVATION_LAYOUT_FIELDS if env_cfg.get(k, False)},
     )
 
 

@@ -217,3 +217,39 @@ def test_train_family_smoke_run(tmp_path):
     assert log["family"] == "train" and log["slots"] == 2 and log["agent_steps"] == 120
     ev = log["final_evaluation"]["envs"]["default"]
     assert ev["policy"]["collisions"] == 0 and np.isfinite(ev["policy"]["spacing_rms_m"])
+
+
+def test_policy_trained_with_the_actuator_observed_asks_for_it_and_evaluates_as_a_direct_rollout(tmp_path):
+    """A model trained with ``observe_actuator`` refuses an env without it (naming the field), lists
+    it in ``env_overrides``, and ``platoon evaluate`` runs it on a rebuilt scenario env exactly as
+    a rollout on an env with the field on."""
+    from agents import load_trained_policy
+    from platoon_env.scenarios import get_suite
+    from platoon_env.scenarios.evaluate import COMFORT_RECORD_INTERVAL_S, evaluate, parse_policy_args, rollout
+
+    cfg_path = _write(tmp_path, "PPO", steps=300)
+    text = cfg_path.read_text().replace('action_mode = "residual"', 'action_mode = "residual"\nobserve_actuator = true')
+    cfg_path.write_text("observe_law_action = true\n" + text)
+    assert cli_main(["train", str(cfg_path), "--quiet"]) == 0
+    sc = get_suite("car-actuator").scenarios("held-out")[2]  # lag with the jerk limit
+    plain = sc.make_env(episode_length_s=1.0)
+    p = load_trained_policy(tmp_path / "PPO", plain)
+    assert p.env_overrides == {"observe_actuator": True}
+    obs, _ = plain.reset(seed=1)
+    with pytest.raises(ParameterError, match="observe_actuator = True"):
+        p.act(obs)
+    rows, skipped = evaluate([sc], parse_policy_args([f"m={tmp_path / 'PPO'}"]), 1, episode_length_s=1.0)
+    assert not skipped and len(rows) == 1
+    env = sc.make_env(episode_length_s=1.0, record_interval_s=COMFORT_RECORD_INTERVAL_S, observe_actuator=True)
+    direct = rollout(env, load_trained_policy(tmp_path / "PPO", env), sc.seeds[0])
+    assert rows[0]["spacing_rms_m"] == pytest.approx(direct["spacing_rms_m"], rel=1e-12)
+    assert rows[0]["jerk_rms_mps3"] == pytest.approx(direct["jerk_rms_mps3"], rel=1e-12)
+    # the network sees the actuator entries: shifting them changes its actions
+    o, _ = env.reset(seed=1)
+    pol = load_trained_policy(tmp_path / "PPO", env)
+    m = np.array([o[a] for a in env.possible_agents])
+    cols = [env.observation_names.index(n) for n in ("accel_command", "accel_delivered")]
+    m2 = m.copy()
+    m2[:, cols] += 1.0
+    law = np.zeros((len(m), 1))
+    assert not np.allclose(pol.raw_actions(np.hstack([m, law])), pol.raw_actions(np.hstack([m2, law])))
