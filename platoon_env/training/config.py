@@ -281,7 +281,8 @@ def _suite_eval_envs(cfg: dict, owner: str = "training config") -> list[dict]:
 
 
 def train_conditions(cfg: dict, owner: str = "training config") -> list[dict]:
-    """The training conditions of ``train_suites`` (empty: none, every platoon runs ``[env]``):
+    """The training conditions of ``train_suites`` (entries ``"env"``, a suite name for all of its
+    conditions or ``"<suite>/<condition>"`` for one; empty: none, every platoon runs ``[env]``):
     ``{"name", "overrides", "n_platoons"}`` each, the platoons split as evenly as possible, in order."""
     from ..scenarios.suites import get_suite
 
@@ -296,12 +297,22 @@ def train_conditions(cfg: dict, owner: str = "training config") -> list[dict]:
         if name == "env":
             conds.append({"name": "env", "overrides": {}})
             continue
-        suite = get_suite(name)
+        # "<suite>" takes every condition of the suite, "<suite>/<condition>" one of them
+        suite_name, _, only = name.partition("/")
+        suite = get_suite(suite_name)
         if suite.family != cfg["family"]:
             raise ParameterError(
                 f"{owner}.train_suites: {name!r} is a {suite.family} suite, the run trains family = {cfg['family']!r}"
             )
-        for sc in suite.scenarios("train"):
+        scenarios = suite.scenarios("train")
+        if only:
+            allowed = tuple(sc.condition for sc in scenarios)
+            if only not in allowed:
+                raise ParameterError(
+                    f"{owner}.train_suites: condition {only!r} of {suite_name!r} is not one of the allowed values {allowed}"
+                )
+            scenarios = tuple(sc for sc in scenarios if sc.condition == only)
+        for sc in scenarios:
             missing = sc.missing_fields()
             if missing:
                 raise ParameterError(
@@ -313,6 +324,9 @@ def train_conditions(cfg: dict, owner: str = "training config") -> list[dict]:
             except ParameterError as e:
                 raise ParameterError(f"{owner}.train_suites: {sc.name} with the training [env]: {e}") from None
             conds.append({"name": f"{sc.suite}/{sc.condition}", "overrides": over})
+    seen = [c["name"] for c in conds]
+    if len(set(seen)) != len(seen):
+        raise ParameterError(f"{owner}.train_suites = {names!r} names a condition twice")
     if conds and cfg["n_platoons"] < len(conds):
         raise ParameterError(
             f"{owner}.n_platoons = {cfg['n_platoons']} must be >= the {len(conds)} conditions of "

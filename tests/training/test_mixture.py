@@ -82,3 +82,19 @@ def test_train_suites_spread_the_platoons_over_the_train_split_conditions():
         tc.resolve({"family": "car", "train_suites": ["car-v2v", "car-v2v"]})
     with pytest.raises(ParameterError, match="train_suites needs n_processes = 1"):
         tc.resolve({"family": "car", "n_processes": 2, "train_suites": ["car-v2v"]})
+
+
+def test_train_suites_take_single_conditions():
+    cfg = tc.resolve(
+        {"family": "car", "n_platoons": 5, "train_suites": ["env", "car-actuator/lag0.1", "car-v2v"], "env": BASE}
+    )
+    conds = tc.train_conditions(cfg)
+    assert [c["name"] for c in conds] == ["env", "car-actuator/lag0.1"] + [
+        f"car-v2v/{c}" for c, _ in get_suite("car-v2v").conditions
+    ]
+    ec = tc.env_config(cfg, conds[1]["overrides"])
+    assert (ec.actuator_lag_s, ec.jerk_limit) == (0.1, False)
+    with pytest.raises(ParameterError, match=r"condition 'lag9' of 'car-actuator' is not one of the allowed values \('lag0.1'"):
+        tc.resolve({"family": "car", "train_suites": ["car-actuator/lag9"]})
+    with pytest.raises(ParameterError, match="names a condition twice"):
+        tc.resolve({"family": "car", "train_suites": ["car-actuator", "car-actuator/lag0.1"]})
