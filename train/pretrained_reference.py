@@ -29,6 +29,9 @@ def rollout(name: str) -> dict:
     make = car_platoon_v0 if family == "car" else train_platoon_v0
     env = make.parallel_env(episode_length_s=SCENARIO["episode_length_s"])
     pol = load_trained_policy(run, env)
+    if pol.env_overrides:  # observation entries the policy was trained with (observe_actuator, ..)
+        env = make.parallel_env(episode_length_s=SCENARIO["episode_length_s"], **pol.env_overrides)
+        pol = load_trained_policy(run, env)
     obs, _ = env.reset(seed=SCENARIO["seed"])
     pol.reset(SCENARIO["seed"])
     errors, actions = [], []
