@@ -14,8 +14,9 @@ evaluation suites) the policy runs the adaptive law itself from the observations
 (the law in the env and from the observations agree to 3e-8 m). A policy trained in absolute
 mode needs an absolute env. A policy trained with an opt-in observation entry
 (``observe_actuator``, ``observe_emergency``) lists it in ``env_overrides``, and refuses to act on
-an env without it (``platoon evaluate`` rebuilds the scenario's env with it). A policy trained with ``observe_law_action`` gets the law's demand
-(run here from the observations) as its last observation entry, as in training.
+an env without it (``platoon evaluate`` rebuilds the scenario's env with it). A policy trained
+with ``observe_law_action`` gets the law's demand (run here from the observations) as its last
+observation entry, as in training.
 """
 
 from __future__ import annotations

@@ -309,7 +309,8 @@ def train_conditions(cfg: dict, owner: str = "training config") -> list[dict]:
             allowed = tuple(sc.condition for sc in scenarios)
             if only not in allowed:
                 raise ParameterError(
-                    f"{owner}.train_suites: condition {only!r} of {suite_name!r} is not one of the allowed values {allowed}"
+                    f"{owner}.train_suites: condition {only!r} of {suite_name!r} is not one of the "
+                    f"allowed values {allowed}"
                 )
             scenarios = tuple(sc for sc in scenarios if sc.condition == only)
         for sc in scenarios:

@@ -94,7 +94,8 @@ def test_train_suites_take_single_conditions():
     ]
     ec = tc.env_config(cfg, conds[1]["overrides"])
     assert (ec.actuator_lag_s, ec.jerk_limit) == (0.1, False)
-    with pytest.raises(ParameterError, match=r"condition 'lag9' of 'car-actuator' is not one of the allowed values \('lag0.1'"):
+    allowed = r"condition 'lag9' of 'car-actuator' is not one of the allowed values \('lag0.1'"
+    with pytest.raises(ParameterError, match=allowed):
         tc.resolve({"family": "car", "train_suites": ["car-actuator/lag9"]})
     with pytest.raises(ParameterError, match="names a condition twice"):
         tc.resolve({"family": "car", "train_suites": ["car-actuator", "car-actuator/lag0.1"]})
