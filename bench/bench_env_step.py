@@ -13,6 +13,8 @@ Rows (medians of ``--repeats`` timed runs of ``--steps`` steps after a warm-up):
   paper's step and at the validated training step;
 * ``gymnasium.make_vec("platoon_env/CarPlatoon-v0", num_envs=2)`` with ``"async"`` (two worker
   processes) against ``"sync"``;
+* the car kernel alone in two processes at the same time against one (the machine's own scaling
+  over its two cores for a kernel-bound step, the ceiling of the async row);
 * ``Ant-v5`` (random actions) when MuJoCo is installed (``pip install "gymnasium[mujoco]"``).
 
 Ratios are printed from this one run: the machine is shared, so absolute rates vary between
@@ -88,6 +90,34 @@ def vector_env_rate(
     return rate, bound
 
 
+def _kernel_rate_in_process(steps: int, repeats: int, start, out) -> None:
+    from platoon_env import car_platoon_v0
+
+    env = car_platoon_v0.parallel_env()
+    env.reset(seed=0)
+    start.wait()  # both processes time the kernel at the same time
+    out.put(kernel_rate(env.unwrapped.core, steps, repeats))
+
+
+def two_process_kernel_scaling(steps: int, repeats: int) -> float:
+    """Summed kernel-only rate of two processes running the car kernel at the same time, over
+    one process alone: what the machine's two cores give a compiled, kernel-bound step (the
+    ceiling of any two-process vector env on it)."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    rates = []
+    for n in (1, 2):
+        start, out = ctx.Barrier(n), ctx.Queue()
+        procs = [ctx.Process(target=_kernel_rate_in_process, args=(steps, repeats, start, out)) for _ in range(n)]
+        for p in procs:
+            p.start()
+        rates.append(sum(out.get() for _ in procs))
+        for p in procs:
+            p.join()
+    return rates[1] / rates[0]
+
+
 def ant_rate(steps: int, repeats: int) -> float | None:
     try:
         import gymnasium as gym
@@ -141,10 +171,16 @@ def main(argv=None) -> None:
     rows.append(("train parallel env B=1, training step", train_t, train_t_kernel))
     sync, _ = vector_env_rate("platoon_env/CarPlatoon-v0", 2, steps, repeats, "sync", with_kernel=False)
     asyn, _ = vector_env_rate("platoon_env/CarPlatoon-v0", 2, steps, repeats, "async", with_kernel=False)
+    scaling = two_process_kernel_scaling(steps, repeats)
     rows.append(("CarPlatoon-v0 make_vec sync, 2 envs", sync, None))
     rows.append(("CarPlatoon-v0 make_vec async, 2 processes", asyn, None))
     if ant is not None:
-        rows.append(("Gymnasium MuJoCo Ant-v5", ant, None))
+        # Ant again at the end: the machine's speed drifts over a run; the ratios use the faster
+        # of the two (the conservative one for the platoon envs)
+        ant_first, ant_last = ant, ant_rate(steps * 5, repeats)
+        ant = max(ant_first, ant_last)
+        rows.append(("Gymnasium MuJoCo Ant-v5, first", ant_first, None))
+        rows.append(("Gymnasium MuJoCo Ant-v5, last", ant_last, None))
 
     width = max(len(r[0]) for r in rows)
     print(f"\n{'':<{width}}  {'steps/s':>9}  {'kernel-only':>11}  {'env / kernel':>12}")
@@ -159,7 +195,10 @@ def main(argv=None) -> None:
             + (f", {car_t / ant:.2f} at the training step (target >= 3)" if car_t else "")
         )
     print(f"  car vector env B=64 / its kernel-only bound: {vec / vec_kernel:.2f} (target >= 0.85)")
-    print(f"  async / sync make_vec on 2 processes: {asyn / sync:.2f} (target >= 1.7)")
+    print(
+        f"  async / sync make_vec on 2 processes: {asyn / sync:.2f} (target >= 1.7); the car kernel alone in two "
+        f"processes at once: {scaling:.2f}x one process (this machine's ceiling for a kernel-bound step)"
+    )
     print(
         f"  train parallel env B=1: {train:.0f} env steps/s at 0.1 ms (its kernel alone: {train_kernel:.0f}), "
         f"{train_t:.0f} at the training step (issue 11 measured 462 before the rework; target >= 2x that)"
