@@ -1,24 +1,29 @@
 """Batched platoon core shared by the PettingZoo, Gymnasium and vector environments.
 
 :class:`PlatoonCore` holds ``B`` independent platoons (one leader under the cruise control plus
-``N`` followers) of one vehicle family and advances all of them with ONE compiled dynamics call
-per control period. The physics pipeline per period is the one of
-:func:`platoon_env.simulate.simulate_car_platoon` / :func:`~platoon_env.simulate.simulate_train_platoon`:
+``N`` followers) of one vehicle family and advances all of them with three compiled calls per
+control period and no Python loop over platoons or followers. The pipeline is the one of
+:func:`platoon_env.simulate.simulate_car_platoon` / :func:`~platoon_env.simulate.simulate_train_platoon`
+(the env-equals-driver test holds them together):
 
-1. the leader's cruise control gives its T/B force from the route limits, platoon-aware (the
-   limits from its front back to the last vehicle's rear, the traction reserve of every vehicle
-   on the worst grade along the platoon), or its full brake during an emergency brake;
-2. each follower's acceleration demand (from its action, or from the adaptive law for the
-   non-learning followers) is clipped to the drive mode's limits (in an emergency: down to the
-   full brake; the speed supervision caps it below the vehicle's permitted speed first) and, if
-   ``jerk_limit``, rate limited at the mode's jerk, then delayed by the first-order
-   ``actuator_lag_s`` (:func:`~platoon_env.control.actuators.actuate_acceleration`, as the
-   simulation driver); the delivered acceleration becomes a force
-   ``m_eq a + resistance(v) + m g sin(grade)``;
-3. forces become wheel torques (cars: :func:`~platoon_env.control.actuators.car_actuation_arrays`,
-   regenerative first, friction rest) or per-carriage traction and brake forces (trains:
-   :func:`~platoon_env.dynamics.rail_params.distribute_train_force`);
-4. the multibody dynamics of all ``B`` platoons advance by one control period in one call.
+1. :func:`~platoon_env.envs.step_kernel.demand_step`: the leader's cruise control gives its T/B
+   force from the route limits, platoon-aware (the limits from its front back to the last
+   vehicle's rear, the traction reserve of every vehicle on the worst grade along the platoon),
+   or its full brake during an emergency brake; each follower's acceleration demand (from its
+   action, or from the adaptive law for the non-learning followers) is capped by the speed
+   supervision below the vehicle's permitted speed, clipped to the drive mode's limits (in an
+   emergency: down to the full brake) and, if ``jerk_limit``, rate limited at the mode's jerk,
+   then delayed by the first-order ``actuator_lag_s`` (the kernel of
+   :func:`~platoon_env.control.actuators.actuate_acceleration`, as the simulation driver); the
+   delivered acceleration becomes a force ``m_eq a + resistance(v) + m g sin(grade)``;
+2. the plant turns forces into wheel torques (cars: the brake blending of
+   :func:`~platoon_env.control.actuators.car_actuation`, regenerative first, friction rest) or
+   per-carriage traction and brake forces (trains:
+   :func:`~platoon_env.dynamics.rail_params.distribute_train_force`), and the multibody dynamics
+   of all ``B`` platoons advance by one control period in one kernel call;
+3. :func:`~platoon_env.envs.step_kernel.receive_observe_reward`: the V2V channel, what each
+   follower holds, the limit preview, the overspeeds, the measurements, observations, rewards
+   and episode ends.
 
 Observation layout of one follower (all entries are physical value / documented scale,
 clipped to ``[-obs_clip, obs_clip]``); see :meth:`PlatoonCore.observation_names`:
