@@ -176,7 +176,6 @@ class PlatoonCore:
 
     def __init__(self, config: PlatoonEnvConfig, n_platoons: int = 1) -> None:
         from ..control import AdaptiveSpacingLaw, ConstantSpacing, ConstantTimeHeadway, Topology, platoon_links
-        from ..control.communication import ChannelBatch
         from ..control.cruise import CAR_DRIVE_MODES, TRAIN_DRIVE_MODES
 
         if isinstance(n_platoons, bool) or not isinstance(n_platoons, (int, np.integer)) or n_platoons < 1:
@@ -679,10 +678,6 @@ class PlatoonCore:
         # longitudinal motion the controller makes, without the suspension vibration that an
         # instantaneous sample aliases), rewards and episode ends
         self._observe_active(active, score=True)
-
-    def _healthy(self, which) -> bool:
-        """Do the platoons ``which`` all pass the kernel's health check (finite, plausible state)?"""
-        return bool((self.plant.status[which] == 0).all())
 
     def _update_emergency(self, which: np.ndarray) -> None:
         """The leader's emergency brake is on from ``leader_emergency_brake_s`` on: set before the
