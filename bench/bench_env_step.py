@@ -15,7 +15,9 @@ Rows (medians of ``--repeats`` timed runs of ``--steps`` steps after a warm-up):
   processes) against ``"sync"``;
 * the car kernel alone in two processes at the same time against one (the machine's own scaling
   over its two cores for a kernel-bound step, the ceiling of the async row);
-* ``Ant-v5`` (random actions) when MuJoCo is installed (``pip install "gymnasium[mujoco]"``).
+* ``Ant-v5`` (random actions) when MuJoCo is installed (``pip install "gymnasium[mujoco]"``),
+  timed in turn with the two car B = 1 rows, round by round: each ratio to Ant-v5 is the median
+  of the per-round ratios, printed with their range.
 
 Ratios are printed from this one run: the machine is shared, so absolute rates vary between
 runs, their ratios much less.
@@ -26,6 +28,8 @@ runs, their ratios much less.
 from __future__ import annotations
 
 import argparse
+import statistics
+import time
 
 import numpy as np
 
@@ -34,8 +38,9 @@ import numpy as np
 from bench_envs import _median_rate
 
 
-def parallel_env_rate(module, steps: int, repeats: int, **kwargs) -> tuple[float, float]:
-    """(env steps/s, kernel-only steps/s) of a PettingZoo parallel env at B = 1."""
+def parallel_env_runner(module, steps: int, **kwargs):
+    """(run, env): ``run()`` steps a PettingZoo parallel env at B = 1 ``steps`` times with random
+    actions (resetting at episode ends) and returns ``steps``; warmed up."""
     env = module.parallel_env(**kwargs)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -49,8 +54,27 @@ def parallel_env_rate(module, steps: int, repeats: int, **kwargs) -> tuple[float
         return steps
 
     run()
+    return run, env
+
+
+def parallel_env_rate(module, steps: int, repeats: int, **kwargs) -> tuple[float, float]:
+    """(env steps/s, kernel-only steps/s) of a PettingZoo parallel env at B = 1."""
+    run, env = parallel_env_runner(module, steps, **kwargs)
     rate = _median_rate(run, repeats)
     return rate, kernel_rate(env.unwrapped.core, steps, repeats)
+
+
+def interleaved_rates(runs: dict, repeats: int) -> dict:
+    """Rates of several ``run()`` closures timed in turn, round after round: ``{name: [rate per
+    round]}``. A ratio of two of them taken round by round compares them at the same moment of
+    a shared machine whose speed drifts over a run."""
+    rates = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, run in runs.items():
+            t = time.perf_counter()
+            n = run()
+            rates[name].append(n / (time.perf_counter() - t))
+    return rates
 
 
 def kernel_rate(core, steps: int, repeats: int) -> float:
@@ -118,7 +142,9 @@ def two_process_kernel_scaling(steps: int, repeats: int) -> float:
     return rates[1] / rates[0]
 
 
-def ant_rate(steps: int, repeats: int) -> float | None:
+def ant_runner(steps: int):
+    """``run()`` stepping ``Ant-v5`` ``steps`` times with random actions (warmed up), or None
+    when MuJoCo is unavailable."""
     try:
         import gymnasium as gym
         import mujoco  # noqa: F401
@@ -138,7 +164,7 @@ def ant_rate(steps: int, repeats: int) -> float | None:
         return steps
 
     run()
-    return _median_rate(run, repeats)
+    return run
 
 
 def main(argv=None) -> None:
@@ -154,15 +180,26 @@ def main(argv=None) -> None:
     from platoon_env._validation import ParameterError
 
     rows = []
-    ant = ant_rate(steps * 5, repeats)
-    car, car_kernel = parallel_env_rate(car_platoon_v0, steps, repeats)
-    rows.append(("car parallel env B=1, 0.1 ms", car, car_kernel))
+    # the car env at both steps and Ant-v5 timed in turn, round by round: their ratios are
+    # the medians of the per-round ratios (the machine's speed drifts within a run)
+    run_car, env_car = parallel_env_runner(car_platoon_v0, steps)
+    runs = {"car": run_car}
     try:
-        car_t, car_t_kernel = parallel_env_rate(car_platoon_v0, steps, repeats, dt_s="training")
-        rows.append(("car parallel env B=1, training step", car_t, car_t_kernel))
+        run_car_t, env_car_t = parallel_env_runner(car_platoon_v0, steps, dt_s="training")
+        runs["car_t"] = run_car_t
     except (ParameterError, TypeError, ValueError) as e:
         print(f"no training step row: {e}")
-        car_t = None
+    run_ant = ant_runner(steps * 5)
+    if run_ant is not None:
+        runs["ant"] = run_ant
+    rates = interleaved_rates(runs, repeats)
+    car = statistics.median(rates["car"])
+    rows.append(("car parallel env B=1, 0.1 ms", car, kernel_rate(env_car.unwrapped.core, steps, repeats)))
+    car_t = statistics.median(rates["car_t"]) if "car_t" in rates else None
+    if car_t is not None:
+        bound_t = kernel_rate(env_car_t.unwrapped.core, steps, repeats)
+        rows.append(("car parallel env B=1, training step", car_t, bound_t))
+    ant = statistics.median(rates["ant"]) if "ant" in rates else None
     vec, vec_kernel = vector_env_rate("platoon_env/CarPlatoon-v0", 64, max(2, steps // 8), repeats)
     rows.append(("car vector env B=64 (platoon steps/s)", vec, vec_kernel))
     train, train_kernel = parallel_env_rate(train_platoon_v0, max(2, steps // 4), repeats)
@@ -175,12 +212,7 @@ def main(argv=None) -> None:
     rows.append(("CarPlatoon-v0 make_vec sync, 2 envs", sync, None))
     rows.append(("CarPlatoon-v0 make_vec async, 2 processes", asyn, None))
     if ant is not None:
-        # Ant again at the end: the machine's speed drifts over a run; the ratios use the faster
-        # of the two (the conservative one for the platoon envs)
-        ant_first, ant_last = ant, ant_rate(steps * 5, repeats)
-        ant = max(ant_first, ant_last)
-        rows.append(("Gymnasium MuJoCo Ant-v5, first", ant_first, None))
-        rows.append(("Gymnasium MuJoCo Ant-v5, last", ant_last, None))
+        rows.append(("Gymnasium MuJoCo Ant-v5 (timed in turn with the car rows)", ant, None))
 
     width = max(len(r[0]) for r in rows)
     print(f"\n{'':<{width}}  {'steps/s':>9}  {'kernel-only':>11}  {'env / kernel':>12}")
@@ -190,9 +222,14 @@ def main(argv=None) -> None:
         print(f"{label:<{width}}  {rate:9.0f}  {b}  {r}")
     print("\nratios from this run:")
     if ant is not None:
+
+        def ratio(name):  # median over rounds of the ratio within each round, and its range
+            r = [c / a for c, a in zip(rates[name], rates["ant"], strict=True)]
+            return f"{statistics.median(r):.2f} (rounds {min(r):.2f}-{max(r):.2f})"
+
         print(
-            f"  car parallel env B=1 / Ant-v5: {car / ant:.2f} at 0.1 ms (target >= 1)"
-            + (f", {car_t / ant:.2f} at the training step (target >= 3)" if car_t else "")
+            f"  car parallel env B=1 / Ant-v5: {ratio('car')} at 0.1 ms (target >= 1)"
+            + (f", {ratio('car_t')} at the training step (target >= 3)" if car_t else "")
         )
     print(f"  car vector env B=64 / its kernel-only bound: {vec / vec_kernel:.2f} (target >= 0.85)")
     print(

@@ -20,6 +20,8 @@ _STAMP = "kernel-sources.sha256"
 
 #: folder of the package with compiled kernels -> the folders whose sources its kernels inline
 KERNEL_SOURCE_DIRS = {
+    # the package root: the plant's period kernel composes the dynamics, route and control ones
+    ".": (".", "dynamics", "route", "control"),
     "dynamics": ("dynamics",),
     "route": ("dynamics", "route"),
     "control": ("dynamics", "route", "control"),

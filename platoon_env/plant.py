@@ -18,7 +18,10 @@ acceleration demand and the kernel's inputs exists once:
 * the actuation (cars: wheel torques through the brake blending; trains: per-carriage traction,
   dynamic and friction brake), one kernel call for all platoons, skipped platoons masked inside
   it, and the period-mean acceleration of each centre of mass (what a vehicle broadcasts: the
-  carbody's instantaneous one carries the suspension vibrations);
+  carbody's instantaneous one carries the suspension vibrations); for cars on the in-process
+  kernel the whole period is one compiled call (:func:`car_period_kernel`: blending, multibody
+  kernel, centres of mass, accelerations and the next period's loads), so that Python runs once
+  per control period;
 * per-platoon episode setup for the environments (:meth:`~CarPlant.reset_platoon`: masses,
   surface, irregularity realisation from a pool, positions at static equilibrium).
 
@@ -32,12 +35,14 @@ import dataclasses
 import math
 
 import numpy as np
+from numba import njit
 
 from ._arrays import flat_float
 from ._validation import ParameterError
 from .control.actuators import actuation_kernel_args, car_actuation_kernel
 from .control.cruise import DEFAULT_TRACTION_RESERVE, LeaderCruiseBatch, LeaderCruiseControl
 from .control.supervision import feedforward_force_n, grade_force_n, platoon_accel_ceiling_kernel
+from .dynamics.car_kernel import advance_car_platoons, centre_of_mass_kernel
 from .dynamics.car_params import car_envelope_kernel
 from .route.kernels import grade_at_kernel
 
@@ -52,6 +57,106 @@ def finite(a, nan: float = 0.0, posinf: float | None = None, neginf: float | Non
 
 def _zero_nonfinite(a):
     return finite(a, nan=0.0, posinf=0.0, neginf=0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def car_resistance_kernel(roll_n, aero_n_per_mps2, speed_mps, out):
+    """Running resistance [N] of (B, V) cars, in place: rolling ``roll_n`` (B, V) plus
+    aerodynamic ``aero_n_per_mps2 v |v|`` (:meth:`CarPlant.resistance_n`)."""
+    for b in range(speed_mps.shape[0]):
+        for i in range(speed_mps.shape[1]):
+            v = speed_mps[b, i]
+            out[b, i] = roll_n[b, i] + aero_n_per_mps2 * v * abs(v)
+
+
+@njit(cache=True, error_model="numpy")
+def car_period_kernel(
+    force_n,
+    speed_before_mps,
+    every,
+    actuation_args,
+    dynamics_args,
+    n_substeps,
+    dt_s,
+    record_every,
+    phase,
+    records,
+    status,
+    mass_fraction,
+    period_s,
+    accel_rows,
+    work,
+    traction_power_out,
+    ref_out,
+    speed_out,
+    accel_out,
+    adhesion_n,
+    envelope_args,
+    roll_n,
+    aero_n_per_mps2,
+    mass_kg,
+    gravity_mps2,
+    route_tables,
+    grade_work,
+    traction_limit_out,
+    resistance_out,
+    gravity_out,
+    brake_out,
+):
+    """One control period of B car platoons in one compiled call: the brake blending of the
+    T/B forces ``force_n`` (B, V) at ``speed_before_mps`` (B, V), the multibody kernel
+    (``dynamics_args`` = ``CarPlatoonDynamics.kernel_args()``, then its stepping arguments), the
+    centre of mass and its speed (``ref_out``, ``speed_out``), the period-mean acceleration of
+    the platoons ``accel_rows`` (``accel_out``: NaN read as 0, infinities as the largest
+    floats, as :func:`finite`), the traction power, and the loads at the new state for the next
+    period: traction and full-brake envelopes, running resistance, grade force at the centre of
+    mass. The same component kernels as :meth:`CarPlant` calls one by one (each formula once).
+    Returns the number of records written."""
+    state, params, road, road_dx, road_index = dynamics_args
+    drive, brake, traction, regen, friction = work[0], work[1], work[2], work[3], work[4]
+    car_actuation_kernel(force_n, speed_before_mps, every, *actuation_args, drive, brake, traction, regen, friction)
+    n_platoons, n_cars = force_n.shape
+    for b in range(n_platoons):
+        for i in range(n_cars):
+            traction_power_out[b, i] = traction[b, i] * abs(speed_before_mps[b, i])
+            # a platoon whose state blew up (NaN speeds) gets zero torques: frozen and flagged by the kernel
+            if not math.isfinite(drive[b, i]):
+                drive[b, i] = 0.0
+            if not math.isfinite(brake[b, i]):
+                brake[b, i] = 0.0
+    written = advance_car_platoons(
+        state,
+        params,
+        road,
+        road_dx,
+        road_index,
+        drive,
+        brake,
+        n_substeps,
+        dt_s,
+        record_every,
+        phase,
+        records,
+        status,
+    )
+    centre_of_mass_kernel(state, mass_fraction, ref_out, speed_out)
+    big = 1.7976931348623157e308
+    for b in range(n_platoons):
+        if accel_rows[b]:
+            for i in range(n_cars):
+                a = (speed_out[b, i] - speed_before_mps[b, i]) / period_s
+                if math.isnan(a):
+                    a = 0.0
+                elif math.isinf(a):
+                    a = big if a > 0.0 else -big
+                accel_out[b, i] = a
+    car_envelope_kernel(speed_out, adhesion_n, every, *envelope_args, traction_limit_out, brake_out)
+    car_resistance_kernel(roll_n, aero_n_per_mps2, speed_out, resistance_out)
+    grade_at_kernel(*route_tables, ref_out, every, grade_work)
+    for b in range(n_platoons):
+        for i in range(n_cars):
+            gravity_out[b, i] = grade_force_n(mass_kg[b, i], gravity_mps2, grade_work[b, i])
+    return written
 
 
 class _Plant:
@@ -73,6 +178,7 @@ class _Plant:
 
     def _init_outputs(self) -> None:
         self._coords = None  # the cached (ref, speed, body, rear) of the current state
+        self._loads = None  # cars: (speeds, traction, resistance, gravity, brake) at the current state
         self._every = np.ones(self.B, dtype=np.bool_)
         shape = (self.B, self.n_veh)
         self.accel = np.zeros(shape)  #: period-mean acceleration of each centre of mass [m/s^2]
@@ -105,6 +211,7 @@ class _Plant:
     def state_changed(self) -> None:
         """The dynamics' state changed outside this plant (a driver reset the front itself)."""
         self._coords = None
+        self._loads = None
 
     def reset(self, **kwargs) -> None:
         """Reset every platoon of the dynamics front (``sim.reset(**kwargs)``)."""
@@ -242,7 +349,7 @@ class CarPlant(_Plant):
     rear_is_body = True
 
     def __init__(self, sim, base, control_period_s: float, vehicle_length_m: float) -> None:
-        from .dynamics import CarParams
+        from .dynamics import CarParams, CarPlatoonDynamics
 
         if not isinstance(base, CarParams):
             raise ParameterError(f"CarPlant.base must be a CarParams, got {type(base).__name__}")
@@ -261,10 +368,19 @@ class CarPlant(_Plant):
         self.g = p.gravity_mps2
         self.adhesion_n = np.full(shape, p.adhesion_force_limit_n())
         self._actuation_args = actuation_kernel_args(p)
+        self._envelope_args = p.envelope_kernel_args()
         self.route = sim.routes[0]
         self.pool_seeds: list = [None]
         self._filled = [True]
         self._init_outputs()
+        # the whole control period in one compiled call (car_period_kernel) where the front is
+        # the in-process kernel; a proxy (MPI) goes through its advance()
+        self._one_call = isinstance(sim, CarPlatoonDynamics)
+        if self._one_call:
+            self._mass_fraction = sim.mass_fraction
+            self._work = np.empty((5, self.B, self.n_veh))
+            self._grade_work = np.empty((self.B, self.n_veh))
+            self._route_tables = tuple(self.route.kernel_tables())  # a plain tuple: numba unpacks it
 
     # ------------------------------------------------------------------ episodes (environments)
     def use_irregularity_pool(self, seeds) -> None:
@@ -327,10 +443,15 @@ class CarPlant(_Plant):
         """(B, V) running resistance [N] at the speeds ``v`` (B, V): rolling plus aerodynamic
         (:meth:`CarParams.running_resistance_n <platoon_env.dynamics.CarParams.running_resistance_n>`
         with each car's mass)."""
-        return self.roll + self.aero * v * np.abs(v)
+        v = np.ascontiguousarray(np.broadcast_to(v, self.roll.shape), dtype=float)
+        out = np.empty_like(v)
+        car_resistance_kernel(self.roll, self.aero, v, out)
+        return out
 
     def gravity_n(self) -> np.ndarray:
         """(B, V) grade force [N] at each car's centre of mass (positive uphill)."""
+        if self._loads is not None:
+            return self._loads[3]
         return grade_force_n(self.mass, self.g, self._grades_at(self.ref_positions()))
 
     def envelopes_n(self, v) -> tuple[np.ndarray, np.ndarray]:
@@ -347,6 +468,9 @@ class CarPlant(_Plant):
         return self.envelopes_n(v)[0]
 
     def loads_n(self, v_mps) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if self._loads is not None and v_mps is self._loads[0]:
+            # at the current speeds: computed by the period's compiled call (shared: do not write)
+            return self._loads[1:]
         traction, brake = self.envelopes_n(v_mps)  # both envelopes in one kernel call
         return traction, self.resistance_n(v_mps), self.gravity_n(), brake
 
@@ -369,6 +493,61 @@ class CarPlant(_Plant):
         )
 
     # ------------------------------------------------------------------ actuation
+    def advance_forces(self, forces_n, active=None) -> None:
+        if not self._one_call:
+            return super().advance_forces(forces_n, active)
+        v = self.speeds()
+        forces = np.ascontiguousarray(forces_n, dtype=float)
+        shape = forces.shape
+        ref, speed, power = np.empty((3,) + shape)
+        loads = np.empty((4,) + shape)  # traction, resistance, gravity, brake at the new state
+        accel = np.empty(shape) if active is None else self.accel
+        rows = self._every if active is None else np.asarray(active, dtype=np.bool_)
+        dynamics_args = self.sim.kernel_args()
+
+        def call(n, dt, record_every, phase, records, status):
+            return car_period_kernel(
+                forces,
+                v,
+                self._every,
+                self._actuation_args,
+                dynamics_args,
+                n,
+                dt,
+                record_every,
+                phase,
+                records,
+                status,
+                self._mass_fraction,
+                self.dt,
+                rows,
+                self._work,
+                power,
+                ref,
+                speed,
+                accel,
+                self.adhesion_n,
+                self._envelope_args,
+                self.roll,
+                self.aero,
+                self.mass,
+                float(self.g),
+                self._route_tables,
+                self._grade_work,
+                loads[0],
+                loads[1],
+                loads[2],
+                loads[3],
+            )
+
+        self.last_records = self.sim.run_kernel(call, self.dt, active)
+        self.force, self.traction_power, self.accel = forces, power, accel
+        body = self.sim.positions_m
+        for a in (ref, speed, body):
+            a.flags.writeable = False
+        self._coords = (ref, speed, body, body)
+        self._loads = (speed, loads[0], loads[1], loads[2], loads[3])
+
     def _actuate(self, forces: np.ndarray, v: np.ndarray, active) -> None:
         forces = np.ascontiguousarray(forces, dtype=float)
         drive, brake, traction, regen, friction = np.empty((5,) + forces.shape)

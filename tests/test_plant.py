@@ -93,3 +93,45 @@ def test_train_plant_blends_as_the_scalar_function():
     full = plant.max_brake_force_n(v)
     _, dyn_fric = sim.carriage_forces(-full * 3.0, v, plant.carriage_mass)
     assert dyn_fric.sum() > 0
+
+
+def test_car_period_in_one_compiled_call_equals_its_parts_bit_for_bit():
+    """CarPlant.advance_forces (blending, kernel, centres of mass, accelerations, next loads in
+    one call) against the same steps through the public pieces, one by one."""
+    from platoon_env.control.actuators import car_actuation_batch
+    from platoon_env.dynamics.car_params import car_envelope_kernel
+
+    plant, car = _car_plant()
+    sim_ref = CarPlatoonDynamics(car, n_cars=3, n_platoons=2, routes=_ramp(), dt_s=1e-4, record_interval_s=0.1)
+    sim_ref.reset(x_m=np.array([[290.0, 278.0, 266.0]] * 2), v_mps=10.0)
+    forces = np.array([[2500.0, -4000.0, 900.0], [-12000.0, 300.0, 1500.0]])
+    for _ in range(3):
+        v = sim_ref.centre_of_mass_speed_mps()
+        drive, brake, traction, _, _ = car_actuation_batch(
+            forces,
+            v,
+            wheel_radius_m=car.wheel_radius_m,
+            max_drive_force_n=car.max_drive_force_n,
+            max_drive_power_w=car.max_drive_power_w,
+            max_friction_brake_force_n=car.max_friction_brake_force_n,
+            max_regen_brake_force_n=car.max_regen_brake_force_n,
+            max_regen_brake_power_w=car.max_regen_brake_power_w,
+        )
+        records = sim_ref.advance(drive, brake, 0.1)
+        plant.advance_forces(forces)
+        speed = sim_ref.centre_of_mass_speed_mps()
+        np.testing.assert_array_equal(plant.sim.state, sim_ref.state)
+        np.testing.assert_array_equal(plant.last_records.data, records.data)
+        np.testing.assert_array_equal(plant.ref_positions(), sim_ref.centre_of_mass_m())
+        np.testing.assert_array_equal(plant.speeds(), speed)
+        np.testing.assert_array_equal(plant.accel, (speed - v) / 0.1)
+        np.testing.assert_array_equal(plant.traction_power, traction * np.abs(v))
+        got = plant.loads_n(plant.speeds())
+        trac, full = np.empty((2,) + v.shape)
+        adhesion = np.full(v.shape, car.adhesion_force_limit_n())
+        car_envelope_kernel(speed, adhesion, np.ones(2, dtype=bool), *car.envelope_kernel_args(), trac, full)
+        grade = np.asarray(plant.route.grade_at(sim_ref.centre_of_mass_m()))
+        want = (trac, car.running_resistance_n(speed), grade_force_n(car.mass_kg, car.gravity_mps2, grade), full)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_allclose(g, w, rtol=1e-13, atol=1e-9)
+        forces = -forces * 0.8  # drive, then brake

@@ -537,6 +537,21 @@ def _lane(c):
     return (c // LANES) * BLOCK + c % LANES
 
 
+@njit(cache=True)
+def centre_of_mass_kernel(state, mass_fraction, position_out, speed_out):
+    """Each car's centre of mass (carbody and axles) and its speed, in place: ``state``
+    (N_STATE, B, N), ``mass_fraction`` (3, B, N) (carbody, front axle, rear axle), outputs
+    (B, N) [m], [m/s]. The controllers' coordinate of a car
+    (:meth:`CarPlatoonDynamics.centre_of_mass_m
+    <platoon_env.dynamics.CarPlatoonDynamics.centre_of_mass_m>`); not fast-math, so that it
+    equals the NumPy expression ``w0 x + w1 x_front + w2 x_rear`` bit for bit."""
+    for b in range(state.shape[1]):
+        for i in range(state.shape[2]):
+            w0, w1, w2 = mass_fraction[0, b, i], mass_fraction[1, b, i], mass_fraction[2, b, i]
+            position_out[b, i] = w0 * state[S_X, b, i] + w1 * state[S_XWF, b, i] + w2 * state[S_XWR, b, i]
+            speed_out[b, i] = w0 * state[S_VX, b, i] + w1 * state[S_VXWF, b, i] + w2 * state[S_VXWR, b, i]
+
+
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FASTMATH)
 def advance_car_platoons(
     state,

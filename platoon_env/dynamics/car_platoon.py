@@ -224,13 +224,30 @@ class CarPlatoonDynamics(TablePoolMixin):
 
         The rigid-body coordinate a controller should feed back: the carbody alone carries the
         fore-aft suspension mode (about 20 Hz), which speed feedback at a 10 ms period excites."""
-        w = self._mass_fraction
-        return w[0] * self.state[ck.S_X] + w[1] * self.state[ck.S_XWF] + w[2] * self.state[ck.S_XWR]
+        position, speed = np.empty((2, self.n_platoons, self.n_cars))
+        ck.centre_of_mass_kernel(self.state, self._mass_fraction, position, speed)
+        return position
 
     def centre_of_mass_speed_mps(self) -> np.ndarray:
         """(B, N) speed of each car's centre of mass [m/s] (see :meth:`centre_of_mass_m`)."""
-        w = self._mass_fraction
-        return w[0] * self.state[ck.S_VX] + w[1] * self.state[ck.S_VXWF] + w[2] * self.state[ck.S_VXWR]
+        position, speed = np.empty((2, self.n_platoons, self.n_cars))
+        ck.centre_of_mass_kernel(self.state, self._mass_fraction, position, speed)
+        return speed
+
+    @property
+    def mass_fraction(self) -> np.ndarray:
+        """(3, B, N) mass fractions (carbody, front axle, rear axle) of each car, read-only: the
+        weights of :func:`~platoon_env.dynamics.car_kernel.centre_of_mass_kernel`."""
+        view = self._mass_fraction.view()
+        view.flags.writeable = False
+        return view
+
+    def kernel_args(self) -> tuple:
+        """``(state, params, road, road_dx, road_index)``: the live arrays that
+        :func:`~platoon_env.dynamics.car_kernel.advance_car_platoons` takes first, for a compiled
+        caller that runs the kernel itself through :meth:`run_kernel` (it may write ``state``
+        only through the kernel)."""
+        return self.state, self.params, self.road, self.road_dx, self.road_index
 
     def failure_message(self, b: int) -> str:
         return ck.STATUS_MESSAGES.get(int(self.status[b]), "unknown status")
@@ -254,26 +271,28 @@ class CarPlatoonDynamics(TablePoolMixin):
             "brake_torque_nm",
             "N m",
         )
+        state, params, road, road_dx, road_index = self.kernel_args()
+
+        def call(n, dt, record_every, phase, records, status):
+            return ck.advance_car_platoons(
+                state, params, road, road_dx, road_index, drive, brake, n, dt, record_every, phase, records, status
+            )
+
+        return self.run_kernel(call, duration_s, active)
+
+    def run_kernel(self, call, duration_s: float, active=None) -> StepRecords:
+        """Advance by ``duration_s`` (a whole number of steps) through ``call(n_substeps, dt,
+        record_every, phase, records, status) -> records written``, a caller of
+        :func:`~platoon_env.dynamics.car_kernel.advance_car_platoons` on :meth:`kernel_args` with
+        these arguments (:meth:`advance` calls it with checked torques; the plant computes the
+        torques and runs the kernel in one compiled call). The clock, the records and the
+        skipped platoons (``active``) as :meth:`advance`."""
         n = whole_multiple("CarPlatoonDynamics.advance", "duration_s", duration_s, self.dt_s)
         phase = self._substeps % self.record_every
         n_rec = (phase + n) // self.record_every
         records = np.zeros((self.n_platoons, self.n_cars, n_rec, ck.N_REC))
         status, restore = masked_status(self.status, active)
-        written = ck.advance_car_platoons(
-            self.state,
-            self.params,
-            self.road,
-            self.road_dx,
-            self.road_index,
-            drive,
-            brake,
-            n,
-            self.dt_s,
-            self.record_every,
-            phase,
-            records,
-            status,
-        )
+        written = call(n, self.dt_s, self.record_every, phase, records, status)
         restore(status)
         first = self._substeps // self.record_every + 1
         time_s = (first + np.arange(n_rec)) * self.record_every * self.dt_s
