@@ -46,7 +46,8 @@ _COMMON_DOC = """
     ``g`` the bumper gap (terms capped at 100 each after their scales). A bumper gap below ``min_gap_m``
     is a collision: that agent loses ``collision_penalty`` plus every remaining step at the largest
     per-step cost (``config.max_step_cost``), so that crashing never pays, and the episode terminates
-    for all agents.
+    for all agents. ``collision_cost="penalty"`` charges ``collision_penalty`` alone (a bounded
+    value target for learners; the penalty must then exceed the cost of driving the episode out).
     ``infos[agent]["reward_terms"]`` has the terms.
 
     ## Episode end

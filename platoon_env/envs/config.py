@@ -18,6 +18,7 @@ Range = tuple[float, float]
 TOPOLOGIES = ("PF", "PLF", "BD", "BDL", "TPF", "TPLF")
 SPACING_POLICIES = ("constant", "cth")
 ACTION_MODES = ("absolute", "residual")
+COLLISION_COSTS = ("remaining", "penalty")
 ROAD_IRREGULARITY = ("A", "B", "C", "D", "E", None)
 TRACK_IRREGULARITY = ("low", "high", None)
 
@@ -140,6 +141,11 @@ class PlatoonEnvConfig:
     #: penalty of a follower whose gap fell below ``min_gap_m``; on top of it the collision costs
     #: every remaining step of the episode at :attr:`max_step_cost`, so crashing never pays
     collision_penalty: float = 100.0
+    #: what a collision costs the colliding follower besides its step's terms: "remaining"
+    #: (``collision_penalty`` plus every remaining step at :attr:`max_step_cost`, up to ~1e6 per
+    #: episode) or "penalty" (``collision_penalty`` alone: a bounded value target for a learner;
+    #: choose a penalty above the cost of driving the episode out, else crashing can pay)
+    collision_cost: str = "remaining"
     #: observation scales (an observation entry is the physical value divided by its scale)
     position_scale_m: float = 10.0
     speed_scale_mps: float = 30.0
@@ -237,6 +243,7 @@ class PlatoonEnvConfig:
             )
         check_range(o, "episode_length_s", self.episode_length_s, self.control_period_s, 3600.0, unit="s")
         check_choice(o, "action_mode", self.action_mode, ACTION_MODES)
+        check_choice(o, "collision_cost", self.collision_cost, COLLISION_COSTS)
         check_range(o, "residual_scale_mps2", self.residual_scale_mps2, 0.0, 10.0, lo_open=True, unit="m/s^2")
         from ..control.cruise import CAR_DRIVE_MODES, TRAIN_DRIVE_MODES
 
@@ -350,6 +357,12 @@ class PlatoonEnvConfig:
             + self.w_safety
         )
 
+    @property
+    def collision_step_cost(self) -> float:
+        """What a collision costs per remaining step of the episode: :attr:`max_step_cost` with
+        ``collision_cost = "remaining"``, 0 with ``"penalty"``."""
+        return self.max_step_cost if self.collision_cost == "remaining" else 0.0
+
     def rand(self, name: str) -> bool:
         """Is the randomisation ``randomize_<name>`` on (and the master switch too)?"""
         return self.randomize and getattr(self, f"randomize_{name}")
@@ -413,6 +426,7 @@ class TrainPlatoonConfig(PlatoonEnvConfig):
 
 __all__ = [
     "ACTION_MODES",
+    "COLLISION_COSTS",
     "SPACING_POLICIES",
     "TOPOLOGIES",
     "CarPlatoonConfig",

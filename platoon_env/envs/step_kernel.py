@@ -85,7 +85,7 @@ REWARD_KEYS = (
     "safety_gap_m",
     "min_gap_m",
     "collision_penalty",
-    "max_step_cost",
+    "collision_step_cost",
 )
 #: the reward terms, in the order of the kernel's ``terms`` output's first axis
 TERM_KEYS = ("spacing", "relative_speed", "jerk", "energy", "safety", "overspeed")
@@ -283,6 +283,7 @@ def observe_reward(
             elif hit:
                 # a collision costs its penalty plus every remaining step at the largest per-step
                 # cost, so that ending an episode by crashing never pays more than driving it out
+                # (collision_cost "penalty": a per-step cost of 0, the penalty alone)
                 remaining = max(max_steps - steps[b], 0)
                 rewards[b, i] = -cost - (reward[R_PENALTY] + remaining * reward[R_MAX_COST])
             else:

@@ -81,3 +81,30 @@ def test_failed_platoon_reads_zero_and_truncates_without_collision():
     assert np.all(core.rewards[1] == 0.0) and not core.collided[1].any()
     assert np.isfinite(core.obs[1]).all() and np.abs(core.obs[1]).max() <= core.cfg.obs_clip
     assert np.isfinite(core.rewards[0]).all() and core.plant.status[0] == 0
+
+
+def test_collision_cost_penalty_charges_the_penalty_alone():
+    """``collision_cost="penalty"``: the colliding follower gets its step's terms plus
+    ``collision_penalty`` and nothing for the remaining steps; the episode still terminates."""
+    core = _core(1, randomize=False, collision_cost="penalty", collision_penalty=250.0)
+    cfg = core.cfg
+    assert cfg.collision_step_cost == 0.0 and CarPlatoonConfig().collision_step_cost == cfg.max_step_cost
+    for _ in range(3):
+        core.step(np.zeros((1, 3)))
+    state = core.plant.sim.state
+    shift = float(core.bumper_gap[0, 1]) - 0.5 * cfg.min_gap_m
+    for s in (ck.S_X, ck.S_XWF, ck.S_XWR):
+        state[s, 0, 2] += shift
+    core.step(np.zeros((1, 3)))
+    assert core.collided[0, 1] and core.terminated[0] and not core.truncated[0]
+    assert core.max_steps - core.steps[0] > 0  # steps were left, and none of them is charged
+    cost = sum(core.terms[k][0, 1] for k in core.terms)
+    assert core.rewards[0, 1] == pytest.approx(-cost - 250.0, rel=1e-12)
+    assert core.rewards[0, 0] == pytest.approx(-sum(core.terms[k][0, 0] for k in core.terms), rel=1e-12)
+
+
+def test_collision_cost_is_validated():
+    from platoon_env._validation import ParameterError
+
+    with pytest.raises(ParameterError, match=r"collision_cost = 'bounded'.*\('remaining', 'penalty'\)"):
+        CarPlatoonConfig(collision_cost="bounded")
