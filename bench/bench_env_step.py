@@ -14,7 +14,9 @@ Rows (medians of ``--repeats`` timed runs of ``--steps`` steps after a warm-up):
 * ``gymnasium.make_vec("platoon_env/CarPlatoon-v0", num_envs=2)`` with ``"async"`` (two worker
   processes) against ``"sync"``;
 * the car kernel alone in two processes at the same time against one (the machine's own scaling
-  over its two cores for a kernel-bound step, the ceiling of the async row);
+  over its two cores for a kernel-bound step, the ceiling of the async row), and the async /
+  sync ratio of a pure-CPU env whose step is as long as the car env's (:class:`BusyEnv`): what
+  Gymnasium's two vector envs give any env of that step length here at that moment;
 * ``Ant-v5`` (random actions) when MuJoCo is installed (``pip install "gymnasium[mujoco]"``),
   timed in turn with the two car B = 1 rows, round by round: each ratio to Ant-v5 is the median
   of the per-round ratios, printed with their range.
@@ -142,6 +144,54 @@ def two_process_kernel_scaling(steps: int, repeats: int) -> float:
     return rates[1] / rates[0]
 
 
+class BusyEnv:
+    """A Gymnasium env whose step spins the CPU for ``step_s`` seconds and returns an
+    observation and info of the car env's sizes: what Gymnasium's async vector env gives a
+    pure-CPU step of that length on this machine, at this moment (the async row's ceiling)."""
+
+    def __new__(cls, step_s: float):
+        import gymnasium as gym
+        from gymnasium import spaces
+
+        class _Busy(gym.Env):
+            observation_space = spaces.Box(-1.0, 1.0, (35,), np.float32)
+            action_space = spaces.Box(-1.0, 1.0, (5,), np.float32)
+
+            def reset(self, seed=None, options=None):
+                super().reset(seed=seed)
+                return np.zeros(35, np.float32), {}
+
+            def step(self, action):
+                end = time.perf_counter() + step_s
+                while time.perf_counter() < end:
+                    pass
+                info = {"time_s": 0.0, "spacing_error_m": np.zeros(5), "gap_m": np.zeros(5)}
+                return np.zeros(35, np.float32), 0.0, False, False, info
+
+        return _Busy()
+
+
+def busy_async_over_sync(step_s: float, steps: int, repeats: int) -> float:
+    """async / sync vector steps/s of two :class:`BusyEnv` (``step_s`` each) on two processes."""
+    import gymnasium as gym
+
+    rates = []
+    for cls in (gym.vector.SyncVectorEnv, gym.vector.AsyncVectorEnv):
+        env = cls([lambda: BusyEnv(step_s)] * 2)
+        env.reset(seed=0)
+        act = env.action_space.sample()
+
+        def run(env=env, act=act):
+            for _ in range(steps):
+                env.step(act)
+            return steps
+
+        run()
+        rates.append(_median_rate(run, repeats))
+        env.close()
+    return rates[1] / rates[0]
+
+
 def ant_runner(steps: int):
     """``run()`` stepping ``Ant-v5`` ``steps`` times with random actions (warmed up), or None
     when MuJoCo is unavailable."""
@@ -209,6 +259,8 @@ def main(argv=None) -> None:
     sync, _ = vector_env_rate("platoon_env/CarPlatoon-v0", 2, steps, repeats, "sync", with_kernel=False)
     asyn, _ = vector_env_rate("platoon_env/CarPlatoon-v0", 2, steps, repeats, "async", with_kernel=False)
     scaling = two_process_kernel_scaling(steps, repeats)
+    # a pure-CPU env as long as one car env step (in the sync row), through the same two paths
+    busy = busy_async_over_sync(1.0 / sync, steps, repeats)
     rows.append(("CarPlatoon-v0 make_vec sync, 2 envs", sync, None))
     rows.append(("CarPlatoon-v0 make_vec async, 2 processes", asyn, None))
     if ant is not None:
@@ -234,7 +286,8 @@ def main(argv=None) -> None:
     print(f"  car vector env B=64 / its kernel-only bound: {vec / vec_kernel:.2f} (target >= 0.85)")
     print(
         f"  async / sync make_vec on 2 processes: {asyn / sync:.2f} (target >= 1.7); the car kernel alone in two "
-        f"processes at once: {scaling:.2f}x one process (this machine's ceiling for a kernel-bound step)"
+        f"processes at once: {scaling:.2f}x one process; a pure-CPU env of the same step length: async / sync "
+        f"{busy:.2f} (this machine's ceilings, from this run)"
     )
     print(
         f"  train parallel env B=1: {train:.0f} env steps/s at 0.1 ms (its kernel alone: {train_kernel:.0f}), "
