@@ -40,16 +40,16 @@ def check_range(
         v = float(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{owner}.{field} must be a number, got {value!r}") from None
-    lo_s = "-inf" if lo is None else _fmt(float(lo))
-    hi_s = "inf" if hi is None else _fmt(float(hi))
-    rng = f"{'(' if (lo_open or lo is None) else '['}{lo_s}, {hi_s}{')' if (hi_open or hi is None) else ']'}"
-    u = f" {unit}" if unit else ""
     bad = not math.isfinite(v)
     if lo is not None and (v < lo or (lo_open and v == lo)):
         bad = True
     if hi is not None and (v > hi or (hi_open and v == hi)):
         bad = True
-    if bad:
+    if bad:  # the message is built only here: the check runs in hot paths too
+        lo_s = "-inf" if lo is None else _fmt(float(lo))
+        hi_s = "inf" if hi is None else _fmt(float(hi))
+        rng = f"{'(' if (lo_open or lo is None) else '['}{lo_s}, {hi_s}{')' if (hi_open or hi is None) else ']'}"
+        u = f" {unit}" if unit else ""
         raise ParameterError(f"{owner}.{field} = {_fmt(v)}{u} is outside the allowed range {rng}{u}")
     return v
 
