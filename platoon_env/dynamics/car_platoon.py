@@ -106,6 +106,7 @@ class CarPlatoonDynamics(TablePoolMixin):
         self.status = np.zeros(self.n_platoons, dtype=np.int64)
         self.time_s = 0.0
         self._substeps = 0
+        self._substeps_of: dict = {}  # (duration, step) [s] -> its whole number of steps
         self.reset()
 
     def set_car(self, b: int, i: int, p: CarParams) -> None:
@@ -287,7 +288,12 @@ class CarPlatoonDynamics(TablePoolMixin):
         these arguments (:meth:`advance` calls it with checked torques; the plant computes the
         torques and runs the kernel in one compiled call). The clock, the records and the
         skipped platoons (``active``) as :meth:`advance`."""
-        n = whole_multiple("CarPlatoonDynamics.advance", "duration_s", duration_s, self.dt_s)
+        key = (duration_s, self.dt_s)
+        n = self._substeps_of.get(key)
+        if n is None:  # checked once per duration (an env advances by one control period)
+            n = self._substeps_of[key] = whole_multiple(
+                "CarPlatoonDynamics.advance", "duration_s", duration_s, self.dt_s
+            )
         phase = self._substeps % self.record_every
         n_rec = (phase + n) // self.record_every
         records = np.zeros((self.n_platoons, self.n_cars, n_rec, ck.N_REC))
