@@ -18,10 +18,11 @@ acceleration demand and the kernel's inputs exists once:
 * the actuation (cars: wheel torques through the brake blending; trains: per-carriage traction,
   dynamic and friction brake), one kernel call for all platoons, skipped platoons masked inside
   it, and the period-mean acceleration of each centre of mass (what a vehicle broadcasts: the
-  carbody's instantaneous one carries the suspension vibrations); for cars on the in-process
-  kernel the whole period is one compiled call (:func:`car_period_kernel`: blending, multibody
-  kernel, centres of mass, accelerations and the next period's loads), so that Python runs once
-  per control period;
+  carbody's instantaneous one carries the suspension vibrations); on the in-process kernel the
+  whole period is one compiled call (:func:`car_period_kernel`: blending, multibody kernel,
+  centres of mass, accelerations and the next period's loads; :func:`train_period_kernel`:
+  distribution over the carriages, multibody kernel, centres of mass, accelerations), so that
+  Python runs once per control period;
 * per-platoon episode setup for the environments (:meth:`~CarPlant.reset_platoon`: masses,
   surface, irregularity realisation from a pool, positions at static equilibrium).
 
@@ -44,6 +45,9 @@ from .control.cruise import DEFAULT_TRACTION_RESERVE, LeaderCruiseBatch, LeaderC
 from .control.supervision import feedforward_force_n, grade_force_n, platoon_accel_ceiling_kernel
 from .dynamics.car_kernel import advance_car_platoons, centre_of_mass_kernel
 from .dynamics.car_params import car_envelope_kernel
+from .dynamics.rail_kernel import advance_train_platoons
+from .dynamics.rail_params import distribute_train_force_kernel
+from .dynamics.train_platoon import train_centre_of_mass_kernel
 from .route.kernels import grade_at_kernel
 
 
@@ -57,6 +61,97 @@ def finite(a, nan: float = 0.0, posinf: float | None = None, neginf: float | Non
 
 def _zero_nonfinite(a):
     return finite(a, nan=0.0, posinf=0.0, neginf=0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def period_mean_accel_kernel(speed_mps, speed_before_mps, period_s, rows, accel_out):
+    """Period-mean acceleration ``(v - v_before) / period`` of the vehicles of the platoons
+    ``rows`` (B,) bool, in place (what a vehicle broadcasts); NaN read as 0 and infinities as
+    the largest floats, as :func:`finite`."""
+    big = 1.7976931348623157e308
+    for b in range(speed_mps.shape[0]):
+        if rows[b]:
+            for i in range(speed_mps.shape[1]):
+                a = (speed_mps[b, i] - speed_before_mps[b, i]) / period_s
+                if math.isnan(a):
+                    a = 0.0
+                elif math.isinf(a):
+                    a = big if a > 0.0 else -big
+                accel_out[b, i] = a
+
+
+@njit(cache=True, error_model="numpy")
+def train_period_kernel(
+    force_n,
+    speed_before_mps,
+    every,
+    carriage_mass_kg,
+    distribution_args,
+    dynamics_args,
+    n_substeps,
+    dt_s,
+    record_every,
+    phase,
+    implicit,
+    records,
+    status,
+    body_mass,
+    n_per,
+    ref_offset_m,
+    period_s,
+    accel_rows,
+    work,
+    carriage_work,
+    ref_out,
+    speed_out,
+    accel_out,
+):
+    """One control period of B train platoons in one compiled call: the trains' T/B forces
+    ``force_n`` (B, T) (already within the full brake) distributed over the carriages at
+    ``speed_before_mps`` (:func:`~platoon_env.dynamics.rail_params.distribute_train_force_kernel`
+    with ``distribution_args`` = ``TrainParams.distribution_kernel_args()``), the multibody kernel
+    (``dynamics_args`` = ``TrainPlatoonDynamics.kernel_args()``, then its stepping arguments),
+    each train's centre of mass plus ``ref_offset_m`` and its speed, and the period-mean
+    accelerations of the platoons ``accel_rows``. Returns the number of records written."""
+    state, params, track, track_dx, track_index, coupled = dynamics_args
+    traction, dynamic, friction = work[0], work[1], work[2]
+    distribute_train_force_kernel(
+        force_n, speed_before_mps, carriage_mass_kg, every, *distribution_args, traction, dynamic, friction
+    )
+    trac, fric = carriage_work[0], carriage_work[1]
+    n_trains = force_n.shape[1]
+    for b in range(force_n.shape[0]):
+        for t in range(n_trains):
+            for q in range(n_per):
+                c = t * n_per + q
+                f = traction[b, t, q] - dynamic[b, t, q]
+                # a platoon whose state blew up (NaN speeds) gets zero forces: frozen and flagged by the kernel
+                trac[b, c] = f if math.isfinite(f) else 0.0
+                g = friction[b, t, q]
+                fric[b, c] = g if math.isfinite(g) else 0.0
+    written = advance_train_platoons(
+        state,
+        params,
+        track,
+        track_dx,
+        track_index,
+        coupled,
+        trac,
+        fric,
+        n_substeps,
+        dt_s,
+        record_every,
+        phase,
+        implicit,
+        records,
+        status,
+    )
+    train_centre_of_mass_kernel(state, body_mass, n_per, ref_out, speed_out)
+    for b in range(ref_out.shape[0]):
+        for t in range(n_trains):
+            ref_out[b, t] = ref_out[b, t] + ref_offset_m
+    period_mean_accel_kernel(speed_out, speed_before_mps, period_s, accel_rows, accel_out)
+    return written
 
 
 @njit(cache=True, error_model="numpy")
@@ -140,16 +235,7 @@ def car_period_kernel(
         status,
     )
     centre_of_mass_kernel(state, mass_fraction, ref_out, speed_out)
-    big = 1.7976931348623157e308
-    for b in range(n_platoons):
-        if accel_rows[b]:
-            for i in range(n_cars):
-                a = (speed_out[b, i] - speed_before_mps[b, i]) / period_s
-                if math.isnan(a):
-                    a = 0.0
-                elif math.isinf(a):
-                    a = big if a > 0.0 else -big
-                accel_out[b, i] = a
+    period_mean_accel_kernel(speed_out, speed_before_mps, period_s, accel_rows, accel_out)
     car_envelope_kernel(speed_out, adhesion_n, every, *envelope_args, traction_limit_out, brake_out)
     car_resistance_kernel(roll_n, aero_n_per_mps2, speed_out, resistance_out)
     grade_at_kernel(*route_tables, ref_out, every, grade_work)
@@ -603,6 +689,17 @@ class TrainPlant(_Plant):
         self.pool_seeds: list = [None]
         self._filled = [True]
         self._init_outputs()
+        # the distribution, the kernel and the centres of mass in one compiled call
+        # (train_period_kernel) where the front is the in-process kernel; a proxy goes through advance()
+        from .dynamics.train_platoon import TrainPlatoonDynamics
+
+        self._one_call = isinstance(sim, TrainPlatoonDynamics)
+        if self._one_call:
+            self._body_mass = sim.body_mass
+            self._distribution_args = self.base.distribution_kernel_args()
+            self._work = np.empty((3, self.B, self.n_veh, self.n_per))
+            self._carriage_work = np.empty((2, self.B, self.n_veh * self.n_per))
+            self._ref_offset_m = 0.5 * (self.n_per - 1) * self.L
 
     # ------------------------------------------------------------------ episodes (environments)
     def use_irregularity_pool(self, seeds) -> None:
@@ -654,6 +751,54 @@ class TrainPlant(_Plant):
         """(B, V) controller coordinate: each train's centre of mass (all bodies) plus 2.5 carriage
         lengths, i.e. its front carriage's nominal centre."""
         return self.sim.train_centre_of_mass_m() + 0.5 * (self.n_per - 1) * self.L
+
+    def advance_forces(self, forces_n, active=None) -> None:
+        if not self._one_call:
+            return super().advance_forces(forces_n, active)
+        v = self.speeds()
+        # the blending caps a demand beyond the brakes at their maximum
+        forces = np.maximum(forces_n, -self.max_brake_force_n(v))
+        motor_traction = np.maximum(forces, 0.0)  # within the envelope: what distribute gives the motors
+        power = np.minimum(motor_traction, self.base.traction_limit_n(v)) * np.abs(v)
+        shape = forces.shape
+        ref, speed = np.empty((2,) + shape)
+        accel = np.empty(shape) if active is None else self.accel
+        rows = self._every if active is None else np.asarray(active, dtype=np.bool_)
+        dynamics_args = self.sim.kernel_args()
+
+        def call(n, dt, record_every, phase, implicit, records, status):
+            return train_period_kernel(
+                forces,
+                v,
+                self._every,
+                self.carriage_mass,
+                self._distribution_args,
+                dynamics_args,
+                n,
+                dt,
+                record_every,
+                phase,
+                implicit,
+                records,
+                status,
+                self._body_mass,
+                self.n_per,
+                self._ref_offset_m,
+                self.dt,
+                rows,
+                self._work,
+                self._carriage_work,
+                ref,
+                speed,
+                accel,
+            )
+
+        self.last_records = self.sim.run_kernel(call, self.dt, active)
+        self.force, self.traction_power, self.accel = forces, power, accel
+        body, rear = self._compute_body_positions(), self._compute_rear_positions()
+        for a in (ref, speed, body, rear):
+            a.flags.writeable = False
+        self._coords = (ref, speed, body, rear)
 
     def _compute_speeds(self) -> np.ndarray:
         """(B, V) speed of each train's centre of mass."""

@@ -135,3 +135,51 @@ def test_car_period_in_one_compiled_call_equals_its_parts_bit_for_bit():
         for g, w in zip(got, want, strict=True):
             np.testing.assert_allclose(g, w, rtol=1e-13, atol=1e-9)
         forces = -forces * 0.8  # drive, then brake
+
+
+def test_train_period_in_one_compiled_call_equals_its_parts_bit_for_bit():
+    """TrainPlant.advance_forces (distribution, kernel, centres of mass, accelerations in one
+    call) against the same steps through the public pieces, one by one."""
+    train = TrainParams()
+
+    def front():
+        sim = TrainPlatoonDynamics(train, n_trains=2, n_platoons=2, dt_s=5e-4, record_interval_s=0.1)
+        sim.reset(v_mps=8.0)
+        return sim
+
+    plant, sim_ref = TrainPlant(front(), 0.1), front()
+    mass = sim_ref.carriage_masses_kg()
+    forces = np.array([[150e3, -90e3], [-1.5e6, 40e3]])  # the third beyond the full brake
+    for _ in range(3):
+        v = sim_ref.train_centre_of_mass_speed_mps()
+        capped = np.maximum(forces, -train.max_brake_force_n(v, mass))
+        trac, fric = sim_ref.carriage_forces(capped, v, mass)
+        records = sim_ref.advance(trac, fric, 0.1)
+        plant.advance_forces(forces)
+        speed = sim_ref.train_centre_of_mass_speed_mps()
+        np.testing.assert_array_equal(plant.sim.state, sim_ref.state)
+        np.testing.assert_array_equal(plant.last_records.data, records.data)
+        np.testing.assert_array_equal(plant.ref_positions(), sim_ref.train_centre_of_mass_m() + 2.5 * plant.L)
+        np.testing.assert_array_equal(plant.speeds(), speed)
+        np.testing.assert_array_equal(plant.accel, (speed - v) / 0.1)
+        np.testing.assert_array_equal(plant.force, capped)
+        np.testing.assert_array_equal(plant.body_positions(), sim_ref.state[0][:, plant.fronts])
+        np.testing.assert_array_equal(plant.rear_positions(), sim_ref.state[0][:, plant.rears])
+        forces = -forces * 0.8
+
+
+def test_train_centre_of_mass_is_the_mass_weighted_mean_of_the_bodies():
+    from platoon_env.dynamics import rail_kernel as rk
+
+    train = TrainParams()
+    sim = TrainPlatoonDynamics(train, n_trains=2, n_platoons=1, dt_s=5e-4, record_interval_s=0.1)
+    rng = np.random.default_rng(3)
+    sim.state[:] += rng.normal(0.0, 0.01, sim.state.shape)  # bodies displaced from each other
+    c = train.carriage
+    st = sim.state[:, 0]
+    x = (
+        c.carbody_mass_kg * st[rk.S_XC]
+        + c.bogie_mass_kg * (st[rk.S_BOGIE] + st[rk.S_BOGIE + 6])
+        + c.wheelset_mass_kg * sum(st[rk.S_WHEELSET + 5 * j] for j in range(4))
+    ) / c.mass_kg
+    np.testing.assert_allclose(sim.train_centre_of_mass_m()[0], x.reshape(2, -1).mean(axis=1), rtol=1e-14)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 
 from .._validation import ParameterError, check_positive, check_range
 from ..route import Route, RouteSamples, default_metro_line
@@ -30,6 +31,33 @@ def track_table(samples: RouteSamples) -> np.ndarray:
     table[:, rk.T_COS] = samples.cos_grade
     table[:, rk.T_CURV] = samples.curvature_1pm
     return table
+
+
+@njit(cache=True)
+def train_centre_of_mass_kernel(state, body_mass, n_per, position_out, speed_out):
+    """Each train's centre of mass (all bodies of its ``n_per`` carriages) and its speed, in
+    place: ``state`` (N_STATE, B, n_carriages), ``body_mass`` (4, B, n_carriages) (carbody, one
+    bogie, one wheelset, carriage) [kg], outputs (B, n_trains) [m], [m/s]: the mean over the
+    train's carriages of each carriage's centre of mass (identical carriages)."""
+    for b in range(position_out.shape[0]):
+        for t in range(position_out.shape[1]):
+            sum_x = 0.0
+            sum_v = 0.0
+            for q in range(n_per):
+                c = t * n_per + q
+                mc, mb, mw, m = body_mass[0, b, c], body_mass[1, b, c], body_mass[2, b, c], body_mass[3, b, c]
+                x = mc * state[rk.S_XC, b, c]
+                v = mc * state[rk.S_VXC, b, c]
+                for k in range(2):
+                    x = x + mb * state[rk.S_BOGIE + 6 * k, b, c]
+                    v = v + mb * state[rk.S_BOGIE + 6 * k + 3, b, c]
+                for j in range(4):
+                    x = x + mw * state[rk.S_WHEELSET + 5 * j, b, c]
+                    v = v + mw * state[rk.S_WHEELSET + 5 * j + 2, b, c]
+                sum_x += x / m
+                sum_v += v / m
+            position_out[b, t] = sum_x / n_per
+            speed_out[b, t] = sum_v / n_per
 
 
 class TrainPlatoonDynamics(TablePoolMixin):
@@ -110,6 +138,7 @@ class TrainPlatoonDynamics(TablePoolMixin):
             self.coupled[b] = np.arange(self.n_carriages) % n_per < n_per - 1
         self.set_irregularity_seeds(irregularity_seeds)
         self.state = np.zeros((rk.N_STATE, self.n_platoons, self.n_carriages))
+        self._substeps_of: dict = {}  # (duration, step) [s] -> its whole number of steps
         self.status = np.zeros(self.n_platoons, dtype=np.int64)
         self.time_s = 0.0
         self._substeps = 0
@@ -232,15 +261,10 @@ class TrainPlatoonDynamics(TablePoolMixin):
         """(B, n_trains) mean carbody speed of each train."""
         return self.state[rk.S_VXC].reshape(self.n_platoons, self.n_trains, -1).mean(axis=2)
 
-    def _train_mean(self, carbody: int, bogie: int, wheelset: int) -> np.ndarray:
-        mc, mb, mw, m = self._body_mass
-        st = self.state
-        total = mc * st[carbody]
-        for k in range(2):
-            total = total + mb * st[rk.S_BOGIE + 6 * k + bogie]
-        for j in range(4):
-            total = total + mw * st[rk.S_WHEELSET + 5 * j + wheelset]
-        return (total / m).reshape(self.n_platoons, self.n_trains, -1).mean(axis=2)
+    def _train_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        position, speed = np.empty((2, self.n_platoons, self.n_trains))
+        train_centre_of_mass_kernel(self.state, self._body_mass, self.train.n_carriages, position, speed)
+        return position, speed
 
     def train_centre_of_mass_m(self) -> np.ndarray:
         """(B, n_trains) position of each train's centre of mass (all bodies) [m].
@@ -248,11 +272,25 @@ class TrainPlatoonDynamics(TablePoolMixin):
         The rigid-body coordinate a spacing controller should feed back: a single carriage's
         position carries the coupler and suspension modes of the train, and feeding it back
         to traction applied on other carriages (non-collocated) drives those modes."""
-        return self._train_mean(rk.S_XC, 0, 0)
+        return self._train_centres()[0]
 
     def train_centre_of_mass_speed_mps(self) -> np.ndarray:
         """(B, n_trains) speed of each train's centre of mass [m/s]."""
-        return self._train_mean(rk.S_VXC, 3, 2)
+        return self._train_centres()[1]
+
+    @property
+    def body_mass(self) -> np.ndarray:
+        """(4, B, n_carriages) masses (carbody, one bogie, one wheelset, carriage) [kg], read-only:
+        the weights of :func:`train_centre_of_mass_kernel`."""
+        view = self._body_mass.view()
+        view.flags.writeable = False
+        return view
+
+    def kernel_args(self) -> tuple:
+        """``(state, params, track, track_dx, track_index, coupled)``: the live arrays that
+        :func:`~platoon_env.dynamics.rail_kernel.advance_train_platoons` takes first, for a
+        compiled caller that runs the kernel itself through :meth:`run_kernel`."""
+        return self.state, self.params, self.track, self.track_dx, self.track_index, self.coupled
 
     def failure_message(self, b: int) -> str:
         return rk.STATUS_MESSAGES.get(int(self.status[b]), "unknown status")
@@ -316,28 +354,50 @@ class TrainPlatoonDynamics(TablePoolMixin):
         leaves them). For callers that advance checked inputs in many short calls (a train
         split across MPI ranks, :mod:`platoon_env.parallel.split`), where the checks would cost
         more than the integration."""
-        trac, fric, n = traction_force_n, brake_force_n, int(n_substeps)
+        trac, fric = traction_force_n, brake_force_n
+        state, params, track, track_dx, track_index, coupled = self.kernel_args()
+
+        def call(n, dt, record_every, phase, implicit, records, status):
+            return rk.advance_train_platoons(
+                state,
+                params,
+                track,
+                track_dx,
+                track_index,
+                coupled,
+                trac,
+                fric,
+                n,
+                dt,
+                record_every,
+                phase,
+                implicit,
+                records,
+                status,
+            )
+
+        return self._run(call, int(n_substeps), active)
+
+    def run_kernel(self, call, duration_s: float, active=None) -> StepRecords:
+        """Advance by ``duration_s`` (a whole number of steps) through ``call(n_substeps, dt,
+        record_every, phase, implicit, records, status) -> records written``, a caller of
+        :func:`~platoon_env.dynamics.rail_kernel.advance_train_platoons` on :meth:`kernel_args`
+        with these arguments (the plant distributes the forces and runs the kernel in one
+        compiled call). The clock, the records and the skipped platoons as :meth:`advance`."""
+        key = (duration_s, self.dt_s)
+        n = self._substeps_of.get(key)
+        if n is None:  # checked once per duration (an env advances by one control period)
+            n = self._substeps_of[key] = whole_multiple(
+                "TrainPlatoonDynamics.advance", "duration_s", duration_s, self.dt_s
+            )
+        return self._run(call, n, active)
+
+    def _run(self, call, n: int, active) -> StepRecords:
         phase = self._substeps % self.record_every
         n_rec = (phase + n) // self.record_every
         records = np.zeros((self.n_platoons, self.n_carriages, n_rec, rk.N_REC))
         status, restore = masked_status(self.status, active)
-        written = rk.advance_train_platoons(
-            self.state,
-            self.params,
-            self.track,
-            self.track_dx,
-            self.track_index,
-            self.coupled,
-            trac,
-            fric,
-            n,
-            self.dt_s,
-            self.record_every,
-            phase,
-            1 if self.implicit_creep else 0,
-            records,
-            status,
-        )
+        written = call(n, self.dt_s, self.record_every, phase, 1 if self.implicit_creep else 0, records, status)
         restore(status)
         first = self._substeps // self.record_every + 1
         time_s = (first + np.arange(n_rec)) * self.record_interval_s
