@@ -18,10 +18,10 @@ acceleration demand and the kernel's inputs exists once:
 * the actuation (cars: wheel torques through the brake blending; trains: per-carriage traction,
   dynamic and friction brake), one kernel call for all platoons, skipped platoons masked inside
   it, and the period-mean acceleration of each centre of mass (what a vehicle broadcasts: the
-  carbody's instantaneous one carries the suspension vibrations); on the in-process kernel the
-  whole period is one compiled call (:func:`car_period_kernel`: blending, multibody kernel,
-  centres of mass, accelerations and the next period's loads; :func:`train_period_kernel`:
-  distribution over the carriages, multibody kernel, centres of mass, accelerations), so that
+  carbody's instantaneous one carries the suspension vibrations); on the in-process kernel a
+  period is three compiled calls (cars: :func:`car_wheel_torques_kernel`, the multibody kernel
+  on its own, :func:`car_coordinates_kernel` with the next period's loads; trains:
+  :func:`train_carriage_forces_kernel`, the kernel, :func:`train_coordinates_kernel`), so that
   Python runs once per control period;
 * per-platoon episode setup for the environments (:meth:`~CarPlant.reset_platoon`: masses,
   surface, irregularity realisation from a pool, positions at static equilibrium).
@@ -81,77 +81,41 @@ def period_mean_accel_kernel(speed_mps, speed_before_mps, period_s, rows, accel_
 
 
 @njit(cache=True, error_model="numpy")
-def train_period_kernel(
-    force_n,
-    speed_before_mps,
-    every,
-    carriage_mass_kg,
-    distribution_args,
-    dynamics_args,
-    n_substeps,
-    dt_s,
-    record_every,
-    phase,
-    implicit,
-    records,
-    status,
-    body_mass,
-    n_per,
-    ref_offset_m,
-    period_s,
-    accel_rows,
-    work,
-    carriage_work,
-    ref_out,
-    speed_out,
-    accel_out,
+def train_carriage_forces_kernel(
+    force_n, speed_mps, every, carriage_mass_kg, distribution_args, n_per, work, traction_out, friction_out
 ):
-    """One control period of B train platoons in one compiled call: the trains' T/B forces
-    ``force_n`` (B, T) (already within the full brake) distributed over the carriages at
-    ``speed_before_mps`` (:func:`~platoon_env.dynamics.rail_params.distribute_train_force_kernel`
-    with ``distribution_args`` = ``TrainParams.distribution_kernel_args()``), the multibody kernel
-    (``dynamics_args`` = ``TrainPlatoonDynamics.kernel_args()``, then its stepping arguments),
-    each train's centre of mass plus ``ref_offset_m`` and its speed, and the period-mean
-    accelerations of the platoons ``accel_rows``. Returns the number of records written."""
-    state, params, track, track_dx, track_index, coupled = dynamics_args
+    """The trains' T/B forces ``force_n`` (B, T) (already within the full brake) distributed over
+    their carriages at ``speed_mps`` (:func:`~platoon_env.dynamics.rail_params.distribute_train_force_kernel`
+    with ``distribution_args`` = ``TrainParams.distribution_kernel_args()``), in place: the
+    kernel's inputs (B, T n_per) ``traction_out`` (traction - dynamic brake) and
+    ``friction_out``; a non-finite force (a platoon whose state blew up) is read as 0, so that
+    the kernel freezes and flags it."""
     traction, dynamic, friction = work[0], work[1], work[2]
     distribute_train_force_kernel(
-        force_n, speed_before_mps, carriage_mass_kg, every, *distribution_args, traction, dynamic, friction
+        force_n, speed_mps, carriage_mass_kg, every, *distribution_args, traction, dynamic, friction
     )
-    trac, fric = carriage_work[0], carriage_work[1]
-    n_trains = force_n.shape[1]
     for b in range(force_n.shape[0]):
-        for t in range(n_trains):
+        for t in range(force_n.shape[1]):
             for q in range(n_per):
                 c = t * n_per + q
                 f = traction[b, t, q] - dynamic[b, t, q]
-                # a platoon whose state blew up (NaN speeds) gets zero forces: frozen and flagged by the kernel
-                trac[b, c] = f if math.isfinite(f) else 0.0
+                traction_out[b, c] = f if math.isfinite(f) else 0.0
                 g = friction[b, t, q]
-                fric[b, c] = g if math.isfinite(g) else 0.0
-    written = advance_train_platoons(
-        state,
-        params,
-        track,
-        track_dx,
-        track_index,
-        coupled,
-        trac,
-        fric,
-        n_substeps,
-        dt_s,
-        record_every,
-        phase,
-        implicit,
-        records,
-        status,
-    )
+                friction_out[b, c] = g if math.isfinite(g) else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def train_coordinates_kernel(
+    state, body_mass, n_per, ref_offset_m, speed_before_mps, period_s, accel_rows, ref_out, speed_out, accel_out
+):
+    """After a period: each train's centre of mass plus ``ref_offset_m`` (the controller
+    coordinate) and its speed, and the period-mean accelerations of the platoons ``accel_rows``,
+    in place."""
     train_centre_of_mass_kernel(state, body_mass, n_per, ref_out, speed_out)
     for b in range(ref_out.shape[0]):
-        for t in range(n_trains):
+        for t in range(ref_out.shape[1]):
             ref_out[b, t] = ref_out[b, t] + ref_offset_m
     period_mean_accel_kernel(speed_out, speed_before_mps, period_s, accel_rows, accel_out)
-    return written
 
 
 @njit(cache=True, error_model="numpy")
@@ -165,26 +129,32 @@ def car_resistance_kernel(roll_n, aero_n_per_mps2, speed_mps, out):
 
 
 @njit(cache=True, error_model="numpy")
-def car_period_kernel(
-    force_n,
-    speed_before_mps,
-    every,
-    actuation_args,
-    dynamics_args,
-    n_substeps,
-    dt_s,
-    record_every,
-    phase,
-    records,
-    status,
+def car_wheel_torques_kernel(force_n, speed_mps, every, actuation_args, work, traction_power_out):
+    """The brake blending of the T/B forces ``force_n`` (B, V) at ``speed_mps`` (B, V)
+    (:func:`~platoon_env.control.actuators.car_actuation_kernel` with ``actuation_args`` =
+    ``actuation_kernel_args(car)``) into ``work`` (5, B, V): drive and brake torques (the
+    kernel's inputs), traction, regenerative and friction brake forces; the traction power. A
+    non-finite torque (a platoon whose state blew up) is read as 0, so that the kernel freezes and
+    flags it."""
+    drive, brake, traction, regen, friction = work[0], work[1], work[2], work[3], work[4]
+    car_actuation_kernel(force_n, speed_mps, every, *actuation_args, drive, brake, traction, regen, friction)
+    for b in range(force_n.shape[0]):
+        for i in range(force_n.shape[1]):
+            traction_power_out[b, i] = traction[b, i] * abs(speed_mps[b, i])
+            if not math.isfinite(drive[b, i]):
+                drive[b, i] = 0.0
+            if not math.isfinite(brake[b, i]):
+                brake[b, i] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def car_coordinates_kernel(
+    state,
     mass_fraction,
+    speed_before_mps,
     period_s,
     accel_rows,
-    work,
-    traction_power_out,
-    ref_out,
-    speed_out,
-    accel_out,
+    every,
     adhesion_n,
     envelope_args,
     roll_n,
@@ -193,56 +163,27 @@ def car_period_kernel(
     gravity_mps2,
     route_tables,
     grade_work,
+    ref_out,
+    speed_out,
+    accel_out,
     traction_limit_out,
     resistance_out,
     gravity_out,
     brake_out,
 ):
-    """One control period of B car platoons in one compiled call: the brake blending of the
-    T/B forces ``force_n`` (B, V) at ``speed_before_mps`` (B, V), the multibody kernel
-    (``dynamics_args`` = ``CarPlatoonDynamics.kernel_args()``, then its stepping arguments), the
-    centre of mass and its speed (``ref_out``, ``speed_out``), the period-mean acceleration of
-    the platoons ``accel_rows`` (``accel_out``: NaN read as 0, infinities as the largest
-    floats, as :func:`finite`), the traction power, and the loads at the new state for the next
-    period: traction and full-brake envelopes, running resistance, grade force at the centre of
-    mass. The same component kernels as :meth:`CarPlant` calls one by one (each formula once).
-    Returns the number of records written."""
-    state, params, road, road_dx, road_index = dynamics_args
-    drive, brake, traction, regen, friction = work[0], work[1], work[2], work[3], work[4]
-    car_actuation_kernel(force_n, speed_before_mps, every, *actuation_args, drive, brake, traction, regen, friction)
-    n_platoons, n_cars = force_n.shape
-    for b in range(n_platoons):
-        for i in range(n_cars):
-            traction_power_out[b, i] = traction[b, i] * abs(speed_before_mps[b, i])
-            # a platoon whose state blew up (NaN speeds) gets zero torques: frozen and flagged by the kernel
-            if not math.isfinite(drive[b, i]):
-                drive[b, i] = 0.0
-            if not math.isfinite(brake[b, i]):
-                brake[b, i] = 0.0
-    written = advance_car_platoons(
-        state,
-        params,
-        road,
-        road_dx,
-        road_index,
-        drive,
-        brake,
-        n_substeps,
-        dt_s,
-        record_every,
-        phase,
-        records,
-        status,
-    )
+    """After a period: each car's centre of mass and its speed (``ref_out``, ``speed_out``), the
+    period-mean accelerations of the platoons ``accel_rows``, and the loads at the new state for
+    the next period: traction and full-brake envelopes, running resistance, grade force at the
+    centre of mass. The component kernels that :class:`CarPlant` calls one by one (each formula
+    once)."""
     centre_of_mass_kernel(state, mass_fraction, ref_out, speed_out)
     period_mean_accel_kernel(speed_out, speed_before_mps, period_s, accel_rows, accel_out)
     car_envelope_kernel(speed_out, adhesion_n, every, *envelope_args, traction_limit_out, brake_out)
     car_resistance_kernel(roll_n, aero_n_per_mps2, speed_out, resistance_out)
     grade_at_kernel(*route_tables, ref_out, every, grade_work)
-    for b in range(n_platoons):
-        for i in range(n_cars):
+    for b in range(ref_out.shape[0]):
+        for i in range(ref_out.shape[1]):
             gravity_out[b, i] = grade_force_n(mass_kg[b, i], gravity_mps2, grade_work[b, i])
-    return written
 
 
 class _Plant:
@@ -459,10 +400,10 @@ class CarPlant(_Plant):
         self.pool_seeds: list = [None]
         self._filled = [True]
         self._init_outputs()
-        # the whole control period in one compiled call (car_period_kernel) where the front is
+        # the blending and the coordinates compiled around the kernel's call where the front is
         # the in-process kernel; a proxy (MPI) goes through its advance()
-        self._one_call = isinstance(sim, CarPlatoonDynamics)
-        if self._one_call:
+        self._compiled_period = isinstance(sim, CarPlatoonDynamics)
+        if self._compiled_period:
             self._mass_fraction = sim.mass_fraction
             self._work = np.empty((5, self.B, self.n_veh))
             self._grade_work = np.empty((self.B, self.n_veh))
@@ -580,7 +521,7 @@ class CarPlant(_Plant):
 
     # ------------------------------------------------------------------ actuation
     def advance_forces(self, forces_n, active=None) -> None:
-        if not self._one_call:
+        if not self._compiled_period:
             return super().advance_forces(forces_n, active)
         v = self.speeds()
         forces = np.ascontiguousarray(forces_n, dtype=float)
@@ -589,44 +530,42 @@ class CarPlant(_Plant):
         loads = np.empty((4,) + shape)  # traction, resistance, gravity, brake at the new state
         accel = np.empty(shape) if active is None else self.accel
         rows = self._every if active is None else np.asarray(active, dtype=np.bool_)
-        dynamics_args = self.sim.kernel_args()
+        state, params, road, road_dx, road_index = self.sim.kernel_args()
+        car_wheel_torques_kernel(forces, v, self._every, self._actuation_args, self._work, power)
+        drive, brake = self._work[0], self._work[1]
 
+        # the multibody kernel is called on its own, not from inside another compiled function:
+        # there its fast-math code could be optimised differently, and the in-process run must
+        # equal the MPI ranks' bit for bit (tests/parallel)
         def call(n, dt, record_every, phase, records, status):
-            return car_period_kernel(
-                forces,
-                v,
-                self._every,
-                self._actuation_args,
-                dynamics_args,
-                n,
-                dt,
-                record_every,
-                phase,
-                records,
-                status,
-                self._mass_fraction,
-                self.dt,
-                rows,
-                self._work,
-                power,
-                ref,
-                speed,
-                accel,
-                self.adhesion_n,
-                self._envelope_args,
-                self.roll,
-                self.aero,
-                self.mass,
-                float(self.g),
-                self._route_tables,
-                self._grade_work,
-                loads[0],
-                loads[1],
-                loads[2],
-                loads[3],
+            return advance_car_platoons(
+                state, params, road, road_dx, road_index, drive, brake, n, dt, record_every, phase, records, status
             )
 
         self.last_records = self.sim.run_kernel(call, self.dt, active)
+        car_coordinates_kernel(
+            state,
+            self._mass_fraction,
+            v,
+            self.dt,
+            rows,
+            self._every,
+            self.adhesion_n,
+            self._envelope_args,
+            self.roll,
+            self.aero,
+            self.mass,
+            float(self.g),
+            self._route_tables,
+            self._grade_work,
+            ref,
+            speed,
+            accel,
+            loads[0],
+            loads[1],
+            loads[2],
+            loads[3],
+        )
         self.force, self.traction_power, self.accel = forces, power, accel
         body = self.sim.positions_m
         for a in (ref, speed, body):
@@ -689,12 +628,12 @@ class TrainPlant(_Plant):
         self.pool_seeds: list = [None]
         self._filled = [True]
         self._init_outputs()
-        # the distribution, the kernel and the centres of mass in one compiled call
-        # (train_period_kernel) where the front is the in-process kernel; a proxy goes through advance()
+        # the distribution and the centres of mass compiled around the kernel's call where the
+        # front is the in-process kernel; a proxy goes through advance()
         from .dynamics.train_platoon import TrainPlatoonDynamics
 
-        self._one_call = isinstance(sim, TrainPlatoonDynamics)
-        if self._one_call:
+        self._compiled_period = isinstance(sim, TrainPlatoonDynamics)
+        if self._compiled_period:
             self._body_mass = sim.body_mass
             self._distribution_args = self.base.distribution_kernel_args()
             self._work = np.empty((3, self.B, self.n_veh, self.n_per))
@@ -753,7 +692,7 @@ class TrainPlant(_Plant):
         return self.sim.train_centre_of_mass_m() + 0.5 * (self.n_per - 1) * self.L
 
     def advance_forces(self, forces_n, active=None) -> None:
-        if not self._one_call:
+        if not self._compiled_period:
             return super().advance_forces(forces_n, active)
         v = self.speeds()
         # the blending caps a demand beyond the brakes at their maximum
@@ -764,16 +703,25 @@ class TrainPlant(_Plant):
         ref, speed = np.empty((2,) + shape)
         accel = np.empty(shape) if active is None else self.accel
         rows = self._every if active is None else np.asarray(active, dtype=np.bool_)
-        dynamics_args = self.sim.kernel_args()
+        state, params, track, track_dx, track_index, coupled = self.sim.kernel_args()
+        trac, fric = self._carriage_work[0], self._carriage_work[1]
+        train_carriage_forces_kernel(
+            forces, v, self._every, self.carriage_mass, self._distribution_args, self.n_per, self._work, trac, fric
+        )
 
+        # the multibody kernel is called on its own, not from inside another compiled function:
+        # there its fast-math code could be optimised differently, and the in-process run must
+        # equal the MPI ranks' bit for bit (tests/parallel)
         def call(n, dt, record_every, phase, implicit, records, status):
-            return train_period_kernel(
-                forces,
-                v,
-                self._every,
-                self.carriage_mass,
-                self._distribution_args,
-                dynamics_args,
+            return advance_train_platoons(
+                state,
+                params,
+                track,
+                track_dx,
+                track_index,
+                coupled,
+                trac,
+                fric,
                 n,
                 dt,
                 record_every,
@@ -781,19 +729,12 @@ class TrainPlant(_Plant):
                 implicit,
                 records,
                 status,
-                self._body_mass,
-                self.n_per,
-                self._ref_offset_m,
-                self.dt,
-                rows,
-                self._work,
-                self._carriage_work,
-                ref,
-                speed,
-                accel,
             )
 
         self.last_records = self.sim.run_kernel(call, self.dt, active)
+        train_coordinates_kernel(
+            state, self._body_mass, self.n_per, self._ref_offset_m, v, self.dt, rows, ref, speed, accel
+        )
         self.force, self.traction_power, self.accel = forces, power, accel
         body, rear = self._compute_body_positions(), self._compute_rear_positions()
         for a in (ref, speed, body, rear):

@@ -8,7 +8,7 @@ from platoon_env.dynamics import CarParams, CarPlatoonDynamics
 from platoon_env.dynamics.rail_params import TrainParams, distribute_train_force
 from platoon_env.dynamics.train_platoon import TrainPlatoonDynamics
 from platoon_env.plant import CarPlant, TrainPlant
-from platoon_env.route import Route
+from platoon_env.route import Route, default_metro_line
 
 
 def _ramp():
@@ -95,9 +95,9 @@ def test_train_plant_blends_as_the_scalar_function():
     assert dyn_fric.sum() > 0
 
 
-def test_car_period_in_one_compiled_call_equals_its_parts_bit_for_bit():
-    """CarPlant.advance_forces (blending, kernel, centres of mass, accelerations, next loads in
-    one call) against the same steps through the public pieces, one by one."""
+def test_compiled_car_period_equals_its_parts_bit_for_bit():
+    """CarPlant.advance_forces (blending, kernel, centres of mass, accelerations and the next
+    loads in three compiled calls) against the same steps through the public pieces, one by one."""
     from platoon_env.control.actuators import car_actuation_batch
     from platoon_env.dynamics.car_params import car_envelope_kernel
 
@@ -137,31 +137,35 @@ def test_car_period_in_one_compiled_call_equals_its_parts_bit_for_bit():
         forces = -forces * 0.8  # drive, then brake
 
 
-def test_train_period_in_one_compiled_call_equals_its_parts_bit_for_bit():
-    """TrainPlant.advance_forces (distribution, kernel, centres of mass, accelerations in one
-    call) against the same steps through the public pieces, one by one."""
+def test_compiled_train_period_equals_its_parts_bit_for_bit():
+    """TrainPlant.advance_forces (distribution, kernel, centres of mass and accelerations in three
+    compiled calls) against the same steps through the public pieces, one by one, on the paper's
+    step and irregular metro line (where the kernel called from inside another compiled function
+    differed from it in the 14th digit)."""
     train = TrainParams()
 
     def front():
-        sim = TrainPlatoonDynamics(train, n_trains=2, n_platoons=2, dt_s=5e-4, record_interval_s=0.1)
-        sim.reset(v_mps=8.0)
+        sim = TrainPlatoonDynamics(
+            train, n_trains=3, routes=default_metro_line(), dt_s=1e-4, record_interval_s=0.01, irregularity_seeds=0
+        )
+        sim.reset(gap_m=30.0 - train.carriage.length_m)  # at rest, as the simulation driver starts
         return sim
 
-    plant, sim_ref = TrainPlant(front(), 0.1), front()
+    plant, sim_ref = TrainPlant(front(), 0.01), front()
     mass = sim_ref.carriage_masses_kg()
-    forces = np.array([[150e3, -90e3], [-1.5e6, 40e3]])  # the third beyond the full brake
+    forces = np.array([[150e3, -1.5e6, 40e3]])  # the second beyond the full brake
     for _ in range(3):
         v = sim_ref.train_centre_of_mass_speed_mps()
         capped = np.maximum(forces, -train.max_brake_force_n(v, mass))
         trac, fric = sim_ref.carriage_forces(capped, v, mass)
-        records = sim_ref.advance(trac, fric, 0.1)
+        records = sim_ref.advance(trac, fric, 0.01)
         plant.advance_forces(forces)
         speed = sim_ref.train_centre_of_mass_speed_mps()
         np.testing.assert_array_equal(plant.sim.state, sim_ref.state)
         np.testing.assert_array_equal(plant.last_records.data, records.data)
         np.testing.assert_array_equal(plant.ref_positions(), sim_ref.train_centre_of_mass_m() + 2.5 * plant.L)
         np.testing.assert_array_equal(plant.speeds(), speed)
-        np.testing.assert_array_equal(plant.accel, (speed - v) / 0.1)
+        np.testing.assert_array_equal(plant.accel, (speed - v) / 0.01)
         np.testing.assert_array_equal(plant.force, capped)
         np.testing.assert_array_equal(plant.body_positions(), sim_ref.state[0][:, plant.fronts])
         np.testing.assert_array_equal(plant.rear_positions(), sim_ref.state[0][:, plant.rears])
