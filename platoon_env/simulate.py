@@ -17,6 +17,15 @@ import numpy as np
 from ._validation import ParameterError, check_choice, check_nonnegative
 from .control.actuators import actuate_acceleration, car_actuation, check_actuator_lag
 from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
+from .control.membership import (  # noqa: F401 (JOIN_OFFSET_M: the driver's public name)
+    JOIN_OFFSET_M,
+    Membership,
+    MembershipEvent,
+    check_events,
+    joiners_of,
+    lane_demand_kernel,
+    start_positions,
+)
 from .control.supervision import SpeedSupervision, overspeed_mps, violation_stats
 from .dynamics.car_params import CarParams
 from .dynamics.car_platoon import CarPlatoonDynamics
@@ -151,54 +160,8 @@ def _car_run_setup(
     return route, car, plant, plant.leader_cruise(route, CAR_DRIVE_MODES[drive_mode])
 
 
-#: A car that will join starts this far behind its slot [m], so that the join is a transient.
-JOIN_OFFSET_M = 2.0
-
-
-@dataclasses.dataclass(frozen=True)
-class MembershipEvent:
-    """Car ``vehicle`` (1 .. n_cars - 1) joins or leaves the platoon at ``time_s`` [s]."""
-
-    time_s: float
-    kind: str  #: "join" or "leave"
-    vehicle: int
-    speed_drop_mps: float = 3.0  #: a car that leaves slows down by this much in the adjacent lane [m/s]
-
-
 def _check_events(events, n_cars: int) -> tuple[MembershipEvent, ...]:
-    events = tuple(sorted(events, key=lambda e: e.time_s))
-    seen_join, seen_leave = set(), set()
-    for k, e in enumerate(events):
-        where = f"simulate_car_platoon.events[{k}]"
-        if not isinstance(e, MembershipEvent):
-            raise ParameterError(f"{where} must be a MembershipEvent, got {type(e).__name__}")
-        check_choice(where, "kind", e.kind, ("join", "leave"))
-        if not (isinstance(e.vehicle, (int, np.integer)) and 1 <= e.vehicle <= n_cars - 1):
-            raise ParameterError(f"{where}.vehicle = {e.vehicle!r} is outside the followers [1, {n_cars - 1}]")
-        check_nonnegative(where, "time_s", e.time_s, "s")
-        check_nonnegative(where, "speed_drop_mps", e.speed_drop_mps, "m/s")
-        if e.kind == "join":
-            if e.vehicle in seen_join or e.vehicle in seen_leave:
-                raise ParameterError(f"{where}: car {e.vehicle} may join once, before it leaves")
-            seen_join.add(e.vehicle)
-        else:
-            if e.vehicle in seen_leave:
-                raise ParameterError(f"{where}: car {e.vehicle} leaves twice")
-            seen_leave.add(e.vehicle)
-    return events
-
-
-def _event_start_positions(n_cars: int, spacing_m: float, joiners) -> np.ndarray:
-    """Members spaced ``spacing_m`` apart; a joiner JOIN_OFFSET_M behind the slot behind the member ahead."""
-    x = np.empty(n_cars)
-    pos = 0.0
-    for i in range(n_cars):
-        if i in joiners:
-            x[i] = pos - JOIN_OFFSET_M
-        else:
-            x[i] = pos
-            pos -= spacing_m
-    return x - x.min() + 10.0  # the last car clear of the route start
+    return check_events(events, n_cars, "simulate_car_platoon.events")
 
 
 LEADER_EVENTS = ("emergency-brake",)
@@ -354,40 +317,26 @@ def make_spacing_controller(name: str, topology, policy):
     return PloegCACC(topology, policy)
 
 
-def _apply_membership_events(pending: list, t: float, x, v, members: list, law, free_speed: dict) -> None:
-    """Apply the joins and leaves due at ``t`` (car driver): the platoon order ``members``, the
-    followers' law and the cars outside the platoon change in place."""
-    while pending and pending[0].time_s <= t + 1e-9:
-        ev = pending.pop(0)
-        if ev.kind == "join":
-            # its rank is where it is: behind the members that are ahead of it
-            rank = sum(1 for m in members if x[m] > x[ev.vehicle])
-            members.insert(rank, ev.vehicle)
-            law.insert_follower(rank - 1)
-            free_speed.pop(ev.vehicle)
-        else:
-            law.remove_follower(members.index(ev.vehicle) - 1)
-            members.remove(ev.vehicle)
-            free_speed[ev.vehicle] = max(v[ev.vehicle] - ev.speed_drop_mps, 0.0)
-
-
 def _follower_demands(
-    law, channel, x, v, accel, m, members: list, free_speed: dict, spacing_m: float, t: float, control_period_s: float
+    law, channel, x, v, accel, membership: Membership, spacing_m: float, t: float, control_period_s: float
 ) -> np.ndarray:
     """Acceleration demands (V - 1,) of the car driver's followers: the spacing law for the
-    members (what they receive through the channel), a speed loop for the cars outside."""
+    members (what they receive through the channel), the adjacent lane's speed loop
+    (:func:`~platoon_env.control.membership.lane_demand_kernel`) for the cars outside."""
     from .control import Received
 
+    m = np.asarray(membership.members(0))
     states = np.stack([x[m], v[m], accel[m]], axis=1)
     received = Received.from_platoon(states[0], states[1:], law.topology, channel=channel, t_s=t)
-    a_demand = np.empty(len(x))
-    a_demand[m[1:]] = law.step(received, control_period_s)
-    for i, target in free_speed.items():  # cars in the adjacent lane: a speed loop, 0.5 1/s
-        if target is None:  # a joiner approaches its slot: the leader's speed + 0.2 1/s x slot error
-            ahead = min((mm for mm in members if x[mm] > x[i]), key=lambda mm: x[mm], default=0)
-            target = v[0] + float(np.clip(0.2 * (x[ahead] - spacing_m - x[i]), -2.0, 2.0))
-        a_demand[i] = 0.5 * (target - v[i])
-    return a_demand[1:]
+    a_demand = np.empty((1, len(x) - 1))
+    a_demand[0, m[1:] - 1] = law.step(received, control_period_s)
+    lane_demand_kernel(
+        x[None, :], v[None, :], membership.member, membership.lane_target_mps, spacing_m, 0.0, _ONE, a_demand
+    )
+    return a_demand[0]
+
+
+_ONE = np.ones(1, dtype=bool)
 
 
 def _leader_force(
@@ -498,12 +447,13 @@ def simulate_car_platoon(
     cars' multibody dynamics in one compiled call. Returns the summary (and writes
     ``records.h5`` and ``summary.json`` into ``out_dir`` unless it is None).
 
-    ``events`` let cars join and leave mid-run (:class:`MembershipEvent`). A car that joins
-    later starts in the adjacent lane ``JOIN_OFFSET_M`` behind the slot ``spacing_m`` behind the
-    member ahead of it and, until it joins, tracks the leader's speed plus 0.2 1/s times its
-    distance to that slot (within +-2 m/s); it joins at the rank its position gives; a car that
-    leaves moves to the adjacent lane and slows down by the event's ``speed_drop_mps``, and the
-    car behind it closes up. (A car joining mid-platoon needs a gap:
+    ``events`` let cars join and leave mid-run (:class:`MembershipEvent`), with the semantics
+    of :mod:`platoon_env.control.membership` (the environments' ``membership_events`` share
+    them): a car that joins later starts in the adjacent lane ``JOIN_OFFSET_M`` behind the slot
+    ``spacing_m`` behind the member ahead of it (the rearmost car's rear axle 5 m into the
+    route, as without events) and approaches that slot; it joins at the rank its position gives;
+    a car that leaves moves to the adjacent lane and slows down by the event's
+    ``speed_drop_mps``, and the car behind it closes up. (A car joining mid-platoon needs a gap:
     join where a car has left, or at the tail; nothing here opens one.) The
     followers' laws do not change: the law adds or drops one follower
     (:meth:`AdaptiveSpacingLaw.insert_follower <platoon_env.control.AdaptiveSpacingLaw.insert_follower>`).
@@ -534,9 +484,14 @@ def simulate_car_platoon(
     emergency = EmergencyBrake.checked(leader_event, leader_event_time_s, route, cruise.mode.margin_mps)
     supervision = _supervision(supervision, cruise.mode)
     check_actuator_lag("simulate_car_platoon", actuator_lag_s)
-    joiners = {e.vehicle for e in events if e.kind == "join"}
-    members = [i for i in range(n_cars) if i not in joiners]  # platoon order, leader first
-    plant.reset(x_m=_event_start_positions(n_cars, spacing_m, joiners) if joiners else None, spacing_m=spacing_m)
+    joiners = joiners_of(events)
+    membership = Membership(1, n_cars)
+    membership.reset_platoon(0, events)
+    members = membership.members(0)  # platoon order, leader first
+    x_start = None
+    if joiners:  # the rearmost car's rear axle 5 m into the route, as without events
+        x_start = start_positions(np.full(n_cars - 1, spacing_m), joiners, 5.0 + car.cg_to_rear_axle_m)
+    plant.reset(x_m=x_start, spacing_m=spacing_m)
     mode = cruise.mode
     topo = Topology.named(topology, len(members) - 1)
     headway_s, law, channel = _follower_control(controller, topo, spacing_m, headway_s, delay_s, packet_loss, seed)
@@ -544,10 +499,6 @@ def simulate_car_platoon(
     n_steps = _n_control_steps(duration_s, control_period_s)
     chunks, predecessors = [], []
     actuator = [np.zeros(n_cars - 1), np.zeros(n_cars - 1)]  # the followers' command and lag state
-    free_speed = {}  # cars outside the platoon (adjacent lane): target speed [m/s], None = the leader's
-    for i in joiners:
-        free_speed[i] = None
-    pending = list(events)
     t_wall = time.perf_counter()
     bar = _progress(n_steps, progress)
     t = 0.0
@@ -562,15 +513,18 @@ def simulate_car_platoon(
         accel = plant.accel[0]  # what each car broadcasts: its centre of mass's mean over the last period
         if duration_s is None and (body[-1] >= route.length_m or emergency.all_stopped(v)):
             break
-        _apply_membership_events(pending, t, x, v, members, law, free_speed)
-        m = np.asarray(members)
+        for ev, index in membership.apply_due(0, t, x, v):
+            if ev.kind == "join":
+                law.insert_follower(index)
+            else:
+                law.remove_follower(index)
+        m = np.asarray(membership.members(0))
         emergency.update(t, v[0])
-        is_member = np.zeros(n_cars, dtype=bool)
-        is_member[m] = True
+        is_member = membership.member[0]
         leader_force = _leader_force(
             plant, cruise, route, emergency, body[m[-1]] - front, body[0] + front, v_all, control_period_s, is_member
         )
-        a_demand = _follower_demands(law, channel, x, v, accel, m, members, free_speed, spacing_m, t, control_period_s)
+        a_demand = _follower_demands(law, channel, x, v, accel, membership, spacing_m, t, control_period_s)
         leader_force, a_demand = _supervised_actuation(
             plant,
             supervision,

@@ -362,22 +362,34 @@ class AdaptiveSpacingLaw:
         self._rows = np.ascontiguousarray(rows, dtype=np.int64)
         self._cols = np.ascontiguousarray(cols, dtype=np.int64)
         self._lead = np.ascontiguousarray(np.flatnonzero(topology.pinning), dtype=np.int64)
-        rank = np.arange(1, n + 1, dtype=float)
-        n_gaps = rank[self._rows] - rank[self._cols]  # > 0: the sender is ahead
-        ahead = n_gaps > 0
         self._deg = adj.sum(axis=1) + topology.pinning.astype(float)
+        self._own_gain = self._own_feedback_gain(adj, topology.pinning.astype(bool))
+        # the same for the first m followers alone (a platoon of m members in rank space: the
+        # top-left m x m block of the topology, see :mod:`platoon_env.control.membership`)
+        self._own_gain_by_members = [self._own_feedback_gain(adj[:m, :m], topology.pinning[:m] > 0) for m in range(n)]
+        self._limit_cache: dict[float, np.ndarray] = {}
+        self._gain_params_cache: dict[float, tuple] = {}
+        self.n_members = np.full(self.batch_shape[0] if self.batch_shape else 1, n, dtype=np.int64)
+
+    def _own_feedback_gain(self, adj: np.ndarray, pinned: np.ndarray) -> np.ndarray:
+        """The weight of a follower's own acceleration (lag model) or speed in ``K xi`` for the
+        link matrix ``adj`` and pinning ``pinned`` (see :meth:`gain_limit`)."""
+        n = adj.shape[0]
+        rows, cols = np.nonzero(adj)
+        lead = np.flatnonzero(pinned)
+        rank = np.arange(1, n + 1, dtype=float)
+        n_gaps = rank[rows] - rank[cols]  # > 0: the sender is ahead
+        ahead = n_gaps > 0
+        deg = adj.sum(axis=1) + pinned.astype(float)
         # gaps behind a vehicle ahead (neighbour or leader) whose CTH offset uses the own speed
         n_rear = np.zeros(n)
-        np.add.at(n_rear, self._rows[ahead], n_gaps[ahead])
-        n_rear[self._lead] += rank[self._lead]
+        np.add.at(n_rear, rows[ahead], n_gaps[ahead])
+        n_rear[lead] += rank[lead]
         h = self._headway_s
         k = self._k
         if self.params.n_states == 3:  # own-acceleration feedback weight of K xi
-            self._own_gain = k[2] * self._deg + (k[1] * h * n_rear if self._cth else 0.0)
-        else:  # own-speed feedback weight of K xi
-            self._own_gain = k[1] * self._deg + k[0] * h * n_rear
-        self._limit_cache: dict[float, np.ndarray] = {}
-        self._gain_params_cache: dict[float, tuple] = {}
+            return k[2] * deg + (k[1] * h * n_rear if self._cth else 0.0)
+        return k[1] * deg + k[0] * h * n_rear  # own-speed feedback weight of K xi
 
     @property
     def gain(self) -> np.ndarray:
@@ -433,7 +445,16 @@ class AdaptiveSpacingLaw:
     def _observer_args(self, predict: bool) -> tuple:
         """The topology and policy arguments of :func:`neighbourhood_error_kernel`."""
         offset_rate = self.params.n_states == 3 and self._cth
-        return (self._rows, self._cols, self._lead, self._standstill_m, self._headway_s, offset_rate, bool(predict))
+        return (
+            self._rows,
+            self._cols,
+            self._lead,
+            self.n_members,
+            self._standstill_m,
+            self._headway_s,
+            offset_rate,
+            bool(predict),
+        )
 
     def gain_limit(self, dt: float) -> np.ndarray:
         """Per-follower cap (N,) of the gain multiplier at control period ``dt`` (inf when
@@ -443,19 +464,26 @@ class AdaptiveSpacingLaw:
         acceleration in ``K xi`` (``deg = sum_j a_ij + g_i``; ``h n``: the CTH offset rate, ``n`` the
         gaps to the vehicles ahead the follower receives from); without the lag the own-speed
         loop ``v+ = v + dt u``, ``u = -m G v``, ``G = K2 deg + K1 h n``, for ``m G < 2 / dt``."""
+        return self._gain_cap_table(dt)[self.n_followers]
+
+    def _gain_cap_table(self, dt: float) -> np.ndarray:
+        """(N + 1, N): row ``m`` the caps of :meth:`gain_limit` for the first ``m`` followers alone
+        (a platoon of ``m`` members; inf beyond), row N those of the whole topology."""
         cached = self._limit_cache.get(dt)
         if cached is not None:
             return cached
         pr = self.params
-        if pr.sampled_gain_limit is None:
-            out = np.full(self.n_followers, np.inf)
-        else:
+        n = self.n_followers
+        out = np.full((n + 1, n), np.inf)
+        if pr.sampled_gain_limit is not None:
             if pr.actuator_lag_s is None:
                 bound = 2.0 / dt
             else:
                 e = math.exp(-dt / pr.actuator_lag_s)
                 bound = (1.0 + e) / (1.0 - e)
-            out = pr.sampled_gain_limit * bound / self._own_gain
+            out[n] = pr.sampled_gain_limit * bound / self._own_gain
+            for m in range(1, n):
+                out[m, :m] = pr.sampled_gain_limit * bound / self._own_gain_by_members[m]
         self._limit_cache[dt] = out
         return out
 
@@ -473,6 +501,7 @@ class AdaptiveSpacingLaw:
         adaptive_gain_kernel(
             self.last_xi[None],
             self._all_active,
+            self.n_members,
             dt,
             *self._gain_params(dt),
             self.c[None],
@@ -523,7 +552,7 @@ class AdaptiveSpacingLaw:
     def kernel_args(self, dt: float) -> tuple:
         """Everything :func:`adaptive_law_kernel` takes after ``(own, received, age_s, active)``,
         in its argument order, for control period ``dt`` [s]: ``(dt, link_follower,
-        link_sender, pinned, standstill_m, headway_s, offset_rate_in_speed, predict, gain_k,
+        link_sender, pinned, n_members, standstill_m, headway_s, offset_rate_in_speed, predict, gain_k,
         scale, x_unit, gain_cap, c_initial, gamma_c, sigma_c_per_s, c_max, beta_initial_mps2,
         gamma_beta, sigma_beta_per_s, beta_max_mps2, saturation_eps_mps2, bandwidth_rad_s,
         error_scale_m, c, beta, xi_out, rho_out, u_out)``.
@@ -551,7 +580,7 @@ class AdaptiveSpacingLaw:
             self._k,
             self._s,
             self._x_unit,
-            self.gain_limit(dt),
+            self._gain_cap_table(dt),
             float(pr.c_initial),
             float(pr.gamma_c),
             float(pr.sigma_c_per_s),
@@ -610,6 +639,30 @@ class AdaptiveSpacingLaw:
         self.last_rho = np.delete(self.last_rho, i)
         self.last_u = np.delete(self.last_u, i)
 
+    def insert_member(self, platoon: int, index: int) -> None:
+        """A batched law's platoon ``platoon`` gets a member follower at rank index ``index``
+        (``0 .. n_members``) with fresh gains ``c_0, beta_0``; the followers behind move back one
+        rank and keep theirs (the topology among the members is the top-left block of this
+        law's topology: :mod:`platoon_env.control.membership`)."""
+        b, m = int(platoon), int(self.n_members[platoon])
+        i = Topology.check_index("index", index, m)
+        if m >= self.n_followers:
+            raise ParameterError(f"AdaptiveSpacingLaw.insert_member: platoon {b} already has all {m} followers")
+        for arr, fresh in ((self.c, self.params.c_initial), (self.beta, self.params.beta_initial_mps2)):
+            arr[b, i + 1 : m + 1] = arr[b, i:m].copy()
+            arr[b, i] = fresh
+        self.n_members[b] = m + 1
+
+    def remove_member(self, platoon: int, index: int) -> None:
+        """The member follower at rank index ``index`` of platoon ``platoon`` leaves (batched
+        law); the followers behind move up one rank with their gains."""
+        b, m = int(platoon), int(self.n_members[platoon])
+        i = Topology.check_index("index", index, m - 1)
+        for arr, fresh in ((self.c, self.params.c_initial), (self.beta, self.params.beta_initial_mps2)):
+            arr[b, i : m - 1] = arr[b, i + 1 : m].copy()
+            arr[b, m - 1] = fresh
+        self.n_members[b] = m - 1
+
     def reset(self, platoon: int | None = None) -> None:
         """Gains back to their initial values (of one platoon of a batched law, or all), in
         place (a :meth:`kernel_args` tuple stays valid)."""
@@ -664,6 +717,7 @@ def neighbourhood_error_kernel(
     link_follower,
     link_sender,
     pinned,
+    n_members,
     standstill_m,
     headway_s,
     offset_rate_in_speed,
@@ -684,6 +738,9 @@ def neighbourhood_error_kernel(
       read follower ``link_sender[k]`` (0-based follower indices, ``a_ij = 1``), in the order
       of ``np.nonzero(adjacency)``;
     - ``pinned`` (P,) int64: the followers that read the leader (``g_i = 1``);
+    - ``n_members`` (B,) int64: the member followers of each platoon (rank space,
+      :mod:`platoon_env.control.membership`; N: all): links from or to a follower at index
+      ``>= n_members[b]`` are left out and its row is 0;
     - ``standstill_m``, ``headway_s``: the spacing policy's gap ``r + h v_rear`` [m, s];
     - ``offset_rate_in_speed`` bool: add the CTH offset rate ``n h a_rear`` to the speed error
       (lag model with a time headway);
@@ -698,9 +755,12 @@ def neighbourhood_error_kernel(
         for i in range(n_followers):
             for q in range(n_states):
                 xi_out[b, i, q] = 0.0
+        n_in = n_members[b]
         # sum over the links of (e_i - e_j): [p_i - p_j + (D_i - D_j), v_i - v_j(, a_i - a_j)]
         for k in range(link_follower.size):
             i, j = link_follower[k], link_sender[k]
+            if i >= n_in or j >= n_in:
+                continue
             pos, vel, acc = _predicted(received, age_s, b, i, j + 1, n_states == 3, predict)
             n_gaps = float(i - j)  # rank difference, > 0: the sender is ahead
             ahead = n_gaps > 0.0
@@ -716,6 +776,8 @@ def neighbourhood_error_kernel(
         # + g_i e_i, e_i = [p_i + D_i - p_0, v_i - v_0(, a_i - a_0)] with D_i = k_i (r + h v_i)
         for k in range(pinned.size):
             i = pinned[k]
+            if i >= n_in:
+                continue
             pos, vel, acc = _predicted(received, age_s, b, i, 0, n_states == 3, predict)
             rank = float(i + 1)
             xi_out[b, i, POS] += own[b, i, POS] - pos + _pair_offset_m(rank, standstill_m, headway_s, own[b, i, VEL])
@@ -731,6 +793,7 @@ def neighbourhood_error_kernel(
 def adaptive_gain_kernel(
     xi,
     active,
+    n_members,
     dt,
     gain_k,
     scale,
@@ -756,10 +819,12 @@ def adaptive_gain_kernel(
     (explicit drive, implicit leakage, projection) of every follower of the active platoons.
 
     Signature (float64 unless said; B platoons, N followers, n states): ``xi`` (B, N, n) the
-    neighbourhood errors; ``active`` (B,) bool (the others are untouched); ``dt`` the control
-    period [s]; ``gain_k`` (n,) ``K_w``; ``scale`` (n,) the diagonal of ``S``; ``x_unit`` (n, n)
-    ``P~^-1``; ``gain_cap`` (N,) the multiplier cap (:meth:`AdaptiveSpacingLaw.gain_limit`, inf:
-    none); the :class:`AdaptiveLawParams` scalars ``c_initial, gamma_c, sigma_c_per_s, c_max,
+    neighbourhood errors; ``active`` (B,) bool (the others are untouched); ``n_members`` (B,)
+    int64 the member followers (rows ``>= n_members[b]``: demand and rho 0, gains untouched);
+    ``dt`` the control period [s]; ``gain_k`` (n,) ``K_w``; ``scale`` (n,) the diagonal of
+    ``S``; ``x_unit`` (n, n) ``P~^-1``; ``gain_cap`` (N + 1, N) the multiplier cap of follower
+    ``i`` in a platoon of ``m`` members at ``[m, i]`` (:meth:`AdaptiveSpacingLaw.gain_limit`,
+    inf: none); the :class:`AdaptiveLawParams` scalars ``c_initial, gamma_c, sigma_c_per_s, c_max,
     beta_initial_mps2, gamma_beta, sigma_beta_per_s, beta_max_mps2, saturation_eps_mps2,
     bandwidth_rad_s, error_scale_m`` (an absent bound as inf); ``c``, ``beta`` (B, N) the
     adaptive gains, updated in place; outputs ``rho_out`` and ``u_out`` (B, N) [-, m/s^2]."""
@@ -770,7 +835,12 @@ def adaptive_gain_kernel(
     for b in range(n_platoons):
         if not active[b]:
             continue
+        n_in = n_members[b]
         for i in range(n_followers):
+            if i >= n_in:
+                rho_out[b, i] = 0.0
+                u_out[b, i] = 0.0
+                continue
             z = 0.0  # K xi [m/s^2]
             for q in range(n_states):
                 z += xi[b, i, q] * gain_k[q]
@@ -780,8 +850,8 @@ def adaptive_gain_kernel(
                 for r in range(n_states):
                     rho += xs_q * x_unit[q, r] * (xi[b, i, r] * scale[r])
             mult = c[b, i] + rho + beta[b, i] / (abs(z) + saturation_eps_mps2)
-            if mult > gain_cap[i]:  # (a NaN multiplier stays NaN, as with np.minimum)
-                mult = gain_cap[i]
+            if mult > gain_cap[n_in, i]:  # (a NaN multiplier stays NaN, as with np.minimum)
+                mult = gain_cap[n_in, i]
             rho_out[b, i] = rho
             u_out[b, i] = -mult * z  # = -(c + rho) K xi - beta sat_eps(K xi) below the cap
             zs = z / z_scale
@@ -812,6 +882,7 @@ def adaptive_law_kernel(
     link_follower,
     link_sender,
     pinned,
+    n_members,
     standstill_m,
     headway_s,
     offset_rate_in_speed,
@@ -852,6 +923,7 @@ def adaptive_law_kernel(
         link_follower,
         link_sender,
         pinned,
+        n_members,
         standstill_m,
         headway_s,
         offset_rate_in_speed,
@@ -861,6 +933,7 @@ def adaptive_law_kernel(
     adaptive_gain_kernel(
         xi_out,
         active,
+        n_members,
         dt,
         gain_k,
         scale,
