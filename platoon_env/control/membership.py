@@ -193,8 +193,8 @@ class Membership:
         self.next_event_s[b] = self._pending[b][0].time_s if self._pending[b] else np.inf
 
     def kernel_args(self) -> tuple:
-        """``(order, rank, n_members)``: what the compiled observation and control steps read."""
-        return (self.order, self.rank, self.n_members)
+        """``(order, rank, n_members, member)``: what the compiled observation and control steps read."""
+        return (self.order, self.rank, self.n_members, self.member)
 
 
 @njit(cache=True)

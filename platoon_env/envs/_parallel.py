@@ -80,14 +80,22 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
         self.core.reset_platoon(0, self.np_random)
-        self.agents = list(self.possible_agents)
+        self.agents = self._members()
         obs = self._obs()
-        infos = dict(zip(self.agents, self.core.agent_infos(0), strict=True))
+        all_infos = self.core.agent_infos(0)
+        infos = {a: all_infos[self._index[a]] for a in self.agents}
         self._render_reset()
         return obs, infos
 
-    def _obs(self) -> dict:
-        return {a: self.core.obs[0, self._index[a]].copy() for a in self.agents}
+    def _members(self) -> list[str]:
+        """The followers in the platoon now (all without ``membership_events``), in name order."""
+        if not self.core.events:
+            return list(self.possible_agents)
+        member = self.core.membership.member[0]
+        return [a for a in self.possible_agents if member[self._index[a] + 1]]
+
+    def _obs(self, agents=None) -> dict:
+        return {a: self.core.obs[0, self._index[a]].copy() for a in (self.agents if agents is None else agents)}
 
     def step(self, actions: dict):
         if not self.agents:
@@ -138,17 +146,27 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
 
     def _finish_step(self):
         core = self.core
-        obs = self._obs()
-        reward_list = core.rewards[0].tolist()
-        rewards = {a: reward_list[self._index[a]] for a in self.agents}
         term, trunc = bool(core.terminated[0]), bool(core.truncated[0])
-        terminations = {a: term for a in self.agents}
-        truncations = {a: trunc for a in self.agents}
+        # joins and leaves: a leaver's last step terminates it (info "left_platoon"), a joiner
+        # appears with its first observation (info "joined_platoon")
+        agents = self.agents
+        left = ()
+        if core.events:
+            members = self._members()
+            left = {a for a in agents if a not in members}
+            agents = agents + [a for a in members if a not in agents]
+        obs = self._obs(agents)
+        reward_list = core.rewards[0].tolist()
+        rewards = {a: reward_list[self._index[a]] for a in agents}
+        terminations = {a: term or a in left for a in agents}
+        truncations = {a: trunc for a in agents}
         all_infos = core.agent_infos(0)
-        infos = {a: all_infos[self._index[a]] for a in self.agents}
+        infos = {a: all_infos[self._index[a]] for a in agents}
         self._render_step()
         if term or trunc:
             self.agents = []
+        else:
+            self.agents = [a for a in agents if a not in left]
         return obs, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:

@@ -105,6 +105,13 @@ class PlatoonEnvConfig:
     #: ``emergency`` True, the observation ``emergency`` 1 with ``observe_emergency``; the
     #: emergency message is taken to get through at once)
     leader_emergency_brake_s: float | None = None
+    #: followers joining and leaving mid-episode, the same in every episode: ``(time_s, kind,
+    #: follower)`` tuples (or :class:`~platoon_env.control.membership.MembershipEvent`), kind
+    #: "join" or "leave", follower 1 .. n_followers (``follower_<k>``), the semantics of
+    #: :mod:`platoon_env.control.membership` (a leaver moves to the adjacent lane and slows down, a
+    #: joiner starts there behind its slot and joins at the rank its position gives). A named
+    #: topology only. Empty (default): a fixed platoon
+    membership_events: tuple = ()
     #: append the observation entry ``emergency`` (1 while the leader's emergency brake is on);
     #: off by default so that the observation layout of policies trained without it is kept
     observe_emergency: bool = False
@@ -267,6 +274,21 @@ class PlatoonEnvConfig:
             check_range(
                 o, "leader_emergency_brake_s", self.leader_emergency_brake_s, 0.0, self.episode_length_s, unit="s"
             )
+        if self.membership_events:
+            from ..control import Topology
+            from ..control.membership import check_events
+
+            if isinstance(self.topology, Topology) and not self.topology.is_named:
+                raise ParameterError(
+                    f"{o}.membership_events need a named topology ({', '.join(TOPOLOGIES)}): a custom "
+                    "topology has no rule for the links of a joining follower"
+                )
+            events = check_events(
+                tuple(self.membership_events), self.n_followers + 1, f"{o}.membership_events", self.episode_length_s
+            )
+            object.__setattr__(self, "membership_events", events)
+        else:
+            object.__setattr__(self, "membership_events", ())
         for name in (
             "w_spacing",
             "w_relative_speed",

@@ -55,6 +55,14 @@ import numpy as np
 from .._validation import ParameterError
 from ..control import MULTIBODY_LAW_PARAMS
 from ..control.communication import ChannelBatch
+from ..control.membership import (
+    Membership,
+    from_rank_space,
+    joiners_of,
+    lane_demand_kernel,
+    start_positions,
+    to_rank_space,
+)
 from ..control.supervision import SpeedSupervision
 from ..plant import CarPlant, TrainPlant
 from ..plant import finite as _finite
@@ -186,7 +194,15 @@ class PlatoonCore:
         self.N = cfg.n_followers
         self.V = self.N + 1
         self.topology = cfg.topology if isinstance(cfg.topology, Topology) else Topology.named(cfg.topology, self.N)
+        # who is in which platoon (joins and leaves: ``membership_events``; else all, always)
+        self.events = cfg.membership_events
+        self.membership = Membership(self.B, self.V)
         self.links = platoon_links(self.topology)  # (N, N + 1) [leader | followers]
+        if self.events:
+            # members change: every follower receives every other vehicle's broadcasts, and its
+            # rank's topology says which ones it uses
+            self.links = np.ones((self.N, self.V), dtype=bool)
+            self.links[np.arange(self.N), np.arange(1, self.V)] = False
         self.modes = TRAIN_DRIVE_MODES if self.train else CAR_DRIVE_MODES
         self.mode = self.modes[cfg.drive_mode]
         self.dt = cfg.control_period_s
@@ -259,6 +275,14 @@ class PlatoonCore:
         self.terms = {k: self._terms[n] for n, k in enumerate(TERM_KEYS)}
         self._payload = np.zeros((self.B, self.V, 3))
         self._forces = np.zeros((self.B, self.V))
+        # per step: which followers left / joined the platoon at the step's end (events only)
+        self.left = np.zeros((self.B, self.N), dtype=bool)
+        self.joined = np.zeros((self.B, self.N), dtype=bool)
+        if self.events:  # the law's inputs in rank space
+            self._own_r = np.zeros((self.B, self.N, 3))
+            self._rx_r = np.zeros((self.B, self.N, self.V, 3))
+            self._age_r = np.zeros((self.B, self.N, self.V))
+            self._law_out = np.zeros((self.B, self.N))
         self._precompute_slots()
         self._kernel_constants()
 
@@ -341,6 +365,7 @@ class PlatoonCore:
         # without a channel, a stand-in's arrays fill the compiled call's channel arguments (never called)
         stand_in = self.channel or ChannelBatch(self.B, self.links, min_call_interval_s=self.dt)
         self._channel_args = stand_in.kernel_args()
+        self._membership_args = self.membership.kernel_args()
         self._outputs = (
             self.obs,
             self.spacing_error,
@@ -485,6 +510,10 @@ class PlatoonCore:
         x[-1] = ep["start_m"]
         for i in range(N - 1, -1, -1):  # follower index i has the vehicle ahead at reference index i
             x[i] = x[i + 1] + float(self.policy.desired_gap(v0)) + float(err0[i])
+        joiners = joiners_of(self.events)
+        if joiners:  # joiners in the adjacent lane behind their slots, the rearmost vehicle at the start
+            gaps = [float(self.policy.desired_gap(v0)) + float(err0[i]) for i in range(N)]
+            x = start_positions(gaps, joiners, ep["start_m"])
         self.limit_scale[b] = ep["speed_limit_scale"]
         self.plant.reset_platoon(b, x, v0, ep["mass_factor"], ep["friction"] == "wet", ep["irregularity_index"])
         self.plant.reset_leader(
@@ -493,6 +522,10 @@ class PlatoonCore:
         if self.channel is not None:
             self.channel.reset_platoon(b, ep["delay_s"], ep["channel_seed"])
         self.law.reset(b)
+        if self.events:
+            self.membership.reset_platoon(b, self.events)
+            self.law.n_members[b] = self.membership.n_members[b]
+            self._apply_events(b, 0.0)  # those at t = 0
         self.episode[b] = {
             "start_m": ep["start_m"],
             "leader_drive_mode": ep["leader_drive_mode"],
@@ -519,6 +552,8 @@ class PlatoonCore:
         self.terminated[b] = False
         self.truncated[b] = False
         self.collided[b] = False
+        self.left[b] = False
+        self.joined[b] = False
         self.emergency[b] = False
         self._update_emergency(np.array([b]))
         for v in self.terms.values():
@@ -588,6 +623,7 @@ class PlatoonCore:
             self.overspeed,
             observe_args,
             self._outputs,
+            self._membership_args,
             score,
         )
         if refill:
@@ -603,11 +639,37 @@ class PlatoonCore:
         plant = self.plant
         own = np.stack([plant.ref_positions()[:, 1:], plant.speeds()[:, 1:], plant.accel[:, 1:]], axis=2)
         if which is None:
+            if self.events:
+                return self._member_law(own, np.ones(self.B, dtype=bool))
             return self.law.step_arrays(own, self._rx, self._age, self.dt)
         active = np.zeros(self.B, dtype=bool)
         active[np.asarray(which, dtype=np.int64)] = True
-        out = self.law.step_arrays(own, self._rx, self._age, self.dt, active)
+        if self.events:
+            out = self._member_law(own, active)
+        else:
+            out = self.law.step_arrays(own, self._rx, self._age, self.dt, active)
         return np.where(active[:, None], out, 0.0)
+
+    def _member_law(self, own: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """The law of the members only, in rank space (:mod:`platoon_env.control.membership`):
+        followers outside the platoon get 0 (their lane's speed loop drives them)."""
+        order, _, n_members, _ = self._membership_args
+        to_rank_space(order, n_members, active, own, self._rx, self._age, self._own_r, self._rx_r, self._age_r)
+        u = self.law.step_arrays(self._own_r, self._rx_r, self._age_r, self.dt, active)
+        from_rank_space(order, n_members, active, u, self._law_out)
+        return self._law_out.copy()
+
+    def _apply_events(self, b: int, t_s: float) -> None:
+        """Platoon ``b``'s membership events due now: the membership, the law's members, and
+        the ``left`` / ``joined`` flags of this step."""
+        x, v = self.plant.ref_positions()[b], self.plant.speeds()[b]
+        for ev, index in self.membership.apply_due(b, t_s, x, v):
+            if ev.kind == "join":
+                self.law.insert_member(b, index)
+                self.joined[b, ev.vehicle - 1] = True
+            else:
+                self.law.remove_member(b, index)
+                self.left[b, ev.vehicle - 1] = True
 
     # ------------------------------------------------------------------ step
     def step(self, accel_demand, actions=None, skip=None) -> None:
@@ -626,6 +688,12 @@ class PlatoonCore:
         plant = self.plant
         rear_m, front_m = plant.extent_m()
         v = plant.speeds()
+        if self.events:  # the followers outside the platoon drive in the adjacent lane
+            member, target = self.membership.member, self.membership.lane_target_mps
+            policy = self.policy
+            lane_demand_kernel(
+                plant.ref_positions(), v, member, target, policy.standstill_m, policy.headway_s, active, demand
+            )
         traction, resistance, gravity, brake = plant.loads_n(v)
         demand_step(
             active,
@@ -658,6 +726,7 @@ class PlatoonCore:
             self.lag_state,
             self.delivered,
             self._forces,
+            self._membership_args,
         )
         plant.advance_forces(self._forces, active=None if skip is None else active)
         if skip is not None and not active.any():
@@ -674,6 +743,11 @@ class PlatoonCore:
         np.copyto(self.t, self.steps * dt + dt, where=active)
         self.steps += active
         self._update_emergency(active)
+        if self.events:  # joins and leaves due now, before the observation of this time
+            np.copyto(self.left, False, where=rows)
+            np.copyto(self.joined, False, where=rows)
+            for b in np.flatnonzero(active & (self.t >= self.membership.next_event_s - 1e-9)):
+                self._apply_events(int(b), float(self.t[b]))
         # observations, then the jerk of the period-mean acceleration of the centre of mass (the
         # longitudinal motion the controller makes, without the suspension vibration that an
         # instantaneous sample aliases), rewards and episode ends
@@ -805,6 +879,10 @@ class PlatoonCore:
             info["time_s"] = t
             if failed:
                 info["failure_message"] = message
+            if self.events:
+                info["member"] = bool(self.membership.member[b, i + 1])
+                info["left_platoon"] = bool(self.left[b, i])
+                info["joined_platoon"] = bool(self.joined[b, i])
             out.append(info)
         return out
 

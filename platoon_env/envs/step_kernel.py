@@ -164,6 +164,9 @@ def observe_reward(
     collided,
     terminated,
     truncated,
+    order,
+    member_rank,
+    n_members,
     score: bool,
 ) -> None:
     """Measure, observe and (``score``) reward the active platoons (B platoons, V = N + 1 vehicles, leader first).
@@ -187,6 +190,13 @@ def observe_reward(
     the previous period's, then this one's); ``terms`` (6, B, N) the weighted costs
     (:data:`TERM_KEYS`); ``collided`` (B, N) bool; ``terminated, truncated`` (B,) bool.
     Without ``score`` (at a reset) only the measurements and the observation are written.
+
+    Membership (:class:`~platoon_env.control.membership.Membership`): ``order`` (B, V) the
+    members in platoon order, ``member_rank`` (B, V) each vehicle's rank (-1 outside),
+    ``n_members`` (B,). A member's vehicle ahead is the member of the rank before it, its rank,
+    pinning and neighbour slots are those of its rank (slots to ranks beyond the members are
+    empty). A follower outside the platoon is no collision partner and gets spacing error, gap
+    and gap rate NaN, an observation row of zeros, reward and terms 0 (its jerk is measured).
     """
     n_platoons, n_followers = spacing_error_m.shape
     clip = scales[S_CLIP]
@@ -199,31 +209,46 @@ def observe_reward(
         failed = status[b] != 0
         any_collision = False
         for i in range(n_followers):
-            k = i + 1  # the follower's vehicle index; the vehicle ahead is i
+            k = i + 1  # the follower's vehicle index
             own_x, own_v, own_a = x_m[b, k], v_mps[b, k], accel_mps2[b, k]
-            err = rear_m[b, i] - body_m[b, k] - (gap_policy[0] + gap_policy[1] * own_v)
-            gap = rear_m[b, i] - body_m[b, k] - vehicle_length_m
-            rate = v_mps[b, i] - own_v
+            row = obs[b, i]
+            for c in range(row.shape[0]):
+                row[c] = 0.0
+            r_k = member_rank[b, k]
+            if r_k < 0:  # outside the platoon (adjacent lane): not measured, not scored
+                spacing_error_m[b, i] = np.nan
+                bumper_gap_m[b, i] = np.nan
+                gap_rate_mps[b, i] = np.nan
+                if score:
+                    jerk_mps3[b, i] = (own_a - mean_accel_mps2[b, i]) / dt_s
+                    mean_accel_mps2[b, i] = own_a
+                    for q in range(terms.shape[0]):
+                        terms[q, b, i] = 0.0
+                    collided[b, i] = False
+                    rewards[b, i] = 0.0
+                continue
+            fi = r_k - 1  # the follower's index in rank space
+            ahead = order[b, fi]  # the member ahead of it
+            err = rear_m[b, ahead] - body_m[b, k] - (gap_policy[0] + gap_policy[1] * own_v)
+            gap = rear_m[b, ahead] - body_m[b, k] - vehicle_length_m
+            rate = v_mps[b, ahead] - own_v
             spacing_error_m[b, i] = err
             bumper_gap_m[b, i] = gap
             gap_rate_mps[b, i] = rate
             # ---- observation row
-            row = obs[b, i]
-            for c in range(row.shape[0]):
-                row[c] = 0.0
             _put(row, columns[C_SPEED], own_v / vs, clip)
             _put(row, columns[C_ACCEL], own_a / acs, clip)
             _put(row, columns[C_ERR], err / ps, clip)
             _put(row, columns[C_GAP_RATE], rate / rvs, clip)
             _put(row, columns[C_PREV], prev_action[b, i], clip)
-            _put(row, columns[C_RANK], rank[i] / n_followers, clip)
+            _put(row, columns[C_RANK], rank[fi] / n_followers, clip)
             if columns[C_EMERGENCY] >= 0:
                 _put(row, columns[C_EMERGENCY], 1.0 if emergency[b] else 0.0, clip)
             _put(row, columns[C_CMD], prev_cmd[b, i] / acs, clip)
             _put(row, columns[C_DELIVERED], lag_state[b, i] / acs, clip)
-            if pinned[i]:
+            if pinned[fi]:
                 lead_x, lead_v, lead_a = received[b, i, 0, 0], received[b, i, 0, 1], received[b, i, 0, 2]
-                offset = rank[i] * (policy[0] + policy[1] * own_v)
+                offset = rank[fi] * (policy[0] + policy[1] * own_v)
                 _put(row, columns[C_LMASK], 1.0, clip)
                 _put(row, columns[C_LPOS], (lead_x - own_x - offset) / ps, clip)
                 _put(row, columns[C_LVEL], (lead_v - own_v) / rvs, clip)
@@ -235,9 +260,9 @@ def observe_reward(
                     _put(row, columns[C_LIM_NEXT], preview[b, i, 1] / vs, clip)
                     _put(row, columns[C_DIST], min(preview[b, i, 2], clip * ds) / ds, clip)
             for s in range(slot_offsets.shape[0]):
-                if not slot_valid[s, i]:
+                if not slot_valid[s, fi] or slot_sender[s, fi] >= n_members[b]:
                     continue
-                j = slot_sender[s, i] + 1
+                j = order[b, slot_sender[s, fi] + 1]
                 n_gaps = -float(slot_offsets[s])
                 snd_x, snd_v, snd_a = received[b, i, j, 0], received[b, i, j, 1], received[b, i, j, 2]
                 v_rear = own_v if slot_offsets[s] < 0 else snd_v
@@ -310,6 +335,7 @@ def receive_observe_reward(
     overspeed_mps,
     observe_args,
     outputs,
+    membership,
     score: bool,
 ) -> bool:
     """The whole observation side of a step in one call: the V2V channel
@@ -320,8 +346,9 @@ def receive_observe_reward(
     front, every vehicle's overspeed over its extent (the route's compiled queries on
     ``route_tables`` = :meth:`Route.kernel_tables <platoon_env.route.Route.kernel_tables>`, the
     limits times ``limit_scale`` (B,)), then :func:`observe_reward` with ``observe_args`` (its
-    arguments from ``active`` to ``reward``, without the four computed here) and ``outputs``
-    (its outputs).
+    arguments from ``active`` to ``reward``, without the four computed here), ``outputs``
+    (its outputs) and ``membership`` ``(order, member_rank, n_members, member)``
+    (:meth:`Membership.kernel_args <platoon_env.control.membership.Membership.kernel_args>`).
 
     ``payload`` (B, V, 3) is every vehicle's (controller coordinate, speed, acceleration);
     ``received`` (B, N, V, 3), ``age_s`` (B, N, V), ``preview`` (B, N, 3) and ``overspeed_mps``
@@ -347,7 +374,8 @@ def receive_observe_reward(
                 for f in range(3):
                     received[b, i, j, f] = held[b, i, j, f] if linked else payload[b, j, f]
                 age_s[b, i, j] = held_age[b, i, j] if linked else 0.0
-            if pinned[i]:
+            r_k = membership[1][b, i + 1]
+            if r_k > 0 and pinned[r_k - 1]:
                 front = received[b, i, 0, 0] + front_offset_m
                 start, limit_next = next_limit_change(limit_start_m, limit_mps, front)
                 preview[b, i, 0] = segment_value(limit_start_m, limit_mps, front) * limit_scale[b]
@@ -362,7 +390,9 @@ def receive_observe_reward(
                 body_m[b, k] + front_offset_m,
                 v_mps[b, k],
             )
-    observe_reward(*observe_args[:7], received, age_s, preview, overspeed_mps, *observe_args[7:], *outputs, score)
+    observe_reward(
+        *observe_args[:7], received, age_s, preview, overspeed_mps, *observe_args[7:], *outputs, *membership[:3], score
+    )
     return refill
 
 
@@ -398,6 +428,7 @@ def demand_step(
     lag_state_mps2,
     delivered_mps2,
     forces_n,
+    membership,
 ) -> None:
     """The whole control side of a step before the dynamics, in one call, for B platoons of V
     vehicles (leader first, N = V - 1 followers); the simulation driver's pipeline
@@ -427,7 +458,11 @@ def demand_step(
     ``v_mps``, the loads ``traction_n``, ``resistance_n``, ``gravity_n`` (at the centre of mass),
     ``brake_n`` (full brake, magnitude), the masses; ``cruise_args``, ``cruise_outputs`` of
     :meth:`LeaderCruiseBatch.kernel_args <platoon_env.control.cruise.LeaderCruiseBatch.kernel_args>`
-    and ``kernel_outputs``. Platoons with ``active`` False are left untouched.
+    and ``kernel_outputs``. Platoons with ``active`` False are left untouched. ``membership``
+    ``(order, member_rank, n_members, member)`` (:meth:`Membership.kernel_args
+    <platoon_env.control.membership.Membership.kernel_args>`): the platoon's rear is its last
+    member's, and the acceleration ceiling holds for the members (a vehicle outside the
+    platoon drives on its own demand, capped by the supervision like every vehicle).
     """
     n_platoons, n_vehicles = v_mps.shape
     limit_start_m, limit_mps, limit_min_table = route_tables[0], route_tables[1], route_tables[2]
@@ -440,8 +475,9 @@ def demand_step(
     grade_lead = np.empty(n_platoons)
     resistance_lead = np.empty(n_platoons)
     cruising = np.zeros(n_platoons, dtype=np.bool_)
+    order, n_members, member = membership[0], membership[2], membership[3]
     for b in range(n_platoons):
-        front, rear = front_m[b, 0], rear_m[b, n_vehicles - 1]
+        front, rear = front_m[b, 0], rear_m[b, order[b, n_members[b]]]
         v0 = v_mps[b, 0]
         v_lead[b] = v0
         resistance_lead[b] = resistance_n[b, 0]
@@ -471,7 +507,7 @@ def demand_step(
         gravity_mps2,
         worst_grade,
         np.full(n_platoons, traction_reserve),
-        np.ones((n_platoons, n_vehicles), dtype=np.bool_),
+        member,
         active,
         ceiling,
     )

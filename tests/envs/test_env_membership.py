@@ -1,0 +1,110 @@
+"""Followers joining and leaving mid-episode in the parallel env (config ``membership_events``):
+the env equals the simulation driver with the same events step for step, PettingZoo's API holds
+while ``agents`` changes, a leaver is no collision partner and is not scored."""
+
+import h5py
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+from platoon_env import car_platoon_v0
+from platoon_env._validation import ParameterError
+from platoon_env.control import Topology
+from platoon_env.simulate import MembershipEvent, simulate_car_platoon
+
+EVENTS = ((3.0, "leave", 2), (6.0, "join", 5))  # follower_2 leaves mid-platoon, follower_5 joins at the tail
+
+
+def _env(**kw):
+    base = dict(n_followers=5, topology="PF", randomize=False, episode_length_s=10.0, control_period_s=0.1)
+    return car_platoon_v0.parallel_env(**{**base, **kw})
+
+
+def test_env_with_a_leave_and_a_join_equals_the_driver(tmp_path):
+    simulate_car_platoon(
+        tmp_path,
+        n_cars=6,
+        topology="PF",
+        duration_s=10.0,
+        control_period_s=0.1,
+        progress=False,
+        events=[MembershipEvent(*e) for e in EVENTS],
+    )
+    with h5py.File(tmp_path / "records.h5") as f:
+        want = np.array([f[f"platoon/spacing_error_{i + 1}_m"][()] for i in range(5)])[:, 9::10]
+    # residual mode with action 0: the core's own adaptive law (float64 inputs, no observation round-off)
+    env = _env(action_mode="residual", membership_events=EVENTS)
+    env.reset(seed=0)
+    got = []
+    while env.agents:
+        env.step({a: np.zeros(1, np.float32) for a in env.agents})
+        got.append(env.core.spacing_error[0].copy())
+    got = np.array(got).T
+    assert got.shape == want.shape == (5, 100)
+    # the env reports time t with the membership after t's events, the driver's record of t
+    # belongs to the period before them: the two event instants differ, nothing else
+    event_steps = [29, 59]
+    keep = np.ones(100, dtype=bool)
+    keep[event_steps] = False
+    np.testing.assert_array_equal(np.isnan(got[:, keep]), np.isnan(want[:, keep]))
+    np.testing.assert_allclose(got[:, keep], want[:, keep], rtol=0, atol=1e-9, equal_nan=True)
+    # a non-trivial run: follower_3 closes the 12 m gap follower_2 left, follower_5 is out, then in
+    assert got[2, 30] == pytest.approx(12.0, abs=0.5)
+    assert np.isnan(got[1, 30:]).all() and np.isnan(got[4, :59]).all() and np.isfinite(got[4, 59:]).all()
+
+
+def test_agents_change_and_the_parallel_api_holds():
+    env = _env(membership_events=((1.0, "leave", 3), (2.0, "join", 5)), episode_length_s=4.0)
+    obs, infos = env.reset(seed=1)
+    assert env.agents == ["follower_1", "follower_2", "follower_3", "follower_4"]
+    assert set(obs) == set(infos) == set(env.agents)
+    seen_leave = seen_join = False
+    while env.agents:
+        before = list(env.agents)
+        obs, rew, term, trunc, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+        t = infos[before[0]]["time_s"]
+        if abs(t - 1.0) < 1e-9:  # follower_3's last step: terminated, flagged, then removed
+            seen_leave = True
+            assert term["follower_3"] and infos["follower_3"]["left_platoon"] and not infos["follower_3"]["member"]
+            assert rew["follower_3"] == 0.0 and not obs["follower_3"].any()
+            assert not any(term[a] for a in before if a != "follower_3")
+            assert "follower_3" not in env.agents
+        if abs(t - 2.0) < 1e-9:  # follower_5 appears with its first observation
+            seen_join = True
+            assert set(obs) == set(before) | {"follower_5"} and not term["follower_5"]
+            assert infos["follower_5"]["joined_platoon"] and infos["follower_5"]["member"]
+            assert obs["follower_5"].any() and env.agents == ["follower_1", "follower_2", "follower_4", "follower_5"]
+    assert seen_leave and seen_join
+    parallel_api_test(_env(membership_events=((0.5, "leave", 2), (1.0, "join", 5)), episode_length_s=2.0), 40)
+
+
+def test_a_leaver_is_no_collision_partner():
+    # follower_2 leaves and slows down by 3 m/s; follower_3 closes the gap and passes it in the
+    # adjacent lane: no collision, no end of the episode, and follower_2's rows are not scored
+    env = _env(membership_events=((1.0, "leave", 2),), episode_length_s=25.0, action_mode="residual")
+    env.reset(seed=0)
+    while env.agents:
+        _, rew, term, _, infos = env.step({a: np.zeros(1, np.float32) for a in env.agents})
+        assert not any(term[a] for a in env.agents)
+    core = env.core
+    x = core.plant.ref_positions()[0]
+    assert x[2] < x[3]  # the leaver is behind the follower that was behind it
+    assert not core.collided[0].any() and core.truncated[0] and not core.terminated[0]
+    assert np.isnan(core.spacing_error[0, 1]) and core.rewards[0, 1] == 0.0
+    assert abs(core.spacing_error[0, 2]) < 1.0  # follower_3 follows follower_1 now
+
+
+def test_membership_events_are_validated_naming_the_field():
+    with pytest.raises(ParameterError, match=r"membership_events\[0\]\.vehicle = 6 is outside the followers \[1, 5\]"):
+        _env(membership_events=((1.0, "leave", 6),))
+    with pytest.raises(ParameterError, match=r"membership_events\[0\]\.time_s = 12.0 s is outside the episode"):
+        _env(membership_events=((12.0, "leave", 1),))
+    custom = Topology.custom(np.eye(5, k=-1), np.eye(5)[0])
+    with pytest.raises(ParameterError, match="membership_events need a named topology"):
+        _env(topology=custom, membership_events=((1.0, "leave", 1),))
+
+
+def test_without_events_the_infos_and_agents_are_unchanged():
+    env = _env()
+    obs, infos = env.reset(seed=0)
+    assert env.agents == env.possible_agents and "left_platoon" not in infos["follower_1"]
