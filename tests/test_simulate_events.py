@@ -66,7 +66,7 @@ def test_membership_events_are_validated():
         simulate_car_platoon(None, duration_s=1.0, events=[MembershipEvent(1.0, "leave", 0)], progress=False)
     with pytest.raises(ParameterError, match="kind"):
         simulate_car_platoon(None, duration_s=1.0, events=[MembershipEvent(1.0, "merge", 2)], progress=False)
-    with pytest.raises(ParameterError, match="car 2 leaves twice"):
+    with pytest.raises(ParameterError, match="follower 2 leaves twice"):
         simulate_car_platoon(
             None,
             duration_s=1.0,

@@ -85,11 +85,11 @@ def check_events(events, n_vehicles: int, owner: str, horizon_s: float | None = 
         check_nonnegative(where, "speed_drop_mps", e.speed_drop_mps, "m/s")
         if e.kind == "join":
             if e.vehicle in seen_join or e.vehicle in seen_leave:
-                raise ParameterError(f"{where}: car {e.vehicle} may join once, before it leaves")
+                raise ParameterError(f"{where}: follower {e.vehicle} may join once, before it leaves")
             seen_join.add(e.vehicle)
         else:
             if e.vehicle in seen_leave:
-                raise ParameterError(f"{where}: car {e.vehicle} leaves twice")
+                raise ParameterError(f"{where}: follower {e.vehicle} leaves twice")
             seen_leave.add(e.vehicle)
     events = tuple(e for e, _ in out)
     n_members = n_vehicles - 1 - len(seen_join)

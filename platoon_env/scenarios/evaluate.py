@@ -14,6 +14,11 @@ per-step infos with :mod:`platoon_env.metrics`:
 * ``collision``: a gap fell below the env's ``min_gap_m`` (the episode ended there);
 * ``max_overspeed_mps``: largest excess of a follower's speed over the legal limit (0 if never).
 
+With joins and leaves (suites ``*-join-leave``), a follower is scored only while it is a member
+of the platoon: its samples outside (before it joins, after it leaves: it drives in the adjacent
+lane) enter no metric; jerk, ride comfort and energy are computed over each follower's member
+interval (one per follower: it joins at most once, before it leaves, and leaves at most once).
+
 Aggregates per suite and policy (and per scenario and policy): interquartile mean (IQM) with
 95 % stratified-bootstrap intervals over the episodes (and training seeds: policies given the
 same label) and scenarios, from ``rliable`` (Agarwal et al., NeurIPS 2021); the collision rate
@@ -97,6 +102,10 @@ def _episode_metrics(
     def col(key):  # (N, T)
         return np.array([s[key] for s in steps]).T
 
+    if "member" in steps[0]:
+        member = col("member").astype(bool)
+        if not member.all():
+            return _member_metrics(col, member, az, fs_az, limits, dt)
     err, gap, rel, speed = col("spacing_error_m"), col("gap_m"), col("relative_speed_mps"), col("speed_mps")
     accel, power = col("accel_mps2"), col("traction_power_w")
     jerk = np.atleast_1d(jerk_stats(accel, 1.0 / dt)["rms_mps3"]) if err.shape[1] >= 2 else np.zeros(1)
@@ -123,6 +132,42 @@ def _episode_metrics(
     }
 
 
+def _member_metrics(col, member: np.ndarray, az: list[np.ndarray], fs_az: float, limits, dt: float) -> dict:
+    """:func:`_episode_metrics` over the member samples only (``member`` (N, T) bool)."""
+    from ..metrics import iso2631_weighted_rms, jerk_stats, time_to_collision_s, traction_and_regenerated_energy
+
+    err, gap, rel, speed = col("spacing_error_m"), col("gap_m"), col("relative_speed_mps"), col("speed_mps")
+    accel, power = col("accel_mps2"), col("traction_power_w")
+    az_all = np.concatenate(az, axis=1)  # (N, T k)
+    per_step = az_all.shape[1] // member.shape[1]
+    jerk, wk, energy, ttc = [], [], [], [np.inf]
+    for i in range(member.shape[0]):
+        k = np.flatnonzero(member[i])
+        if k.size == 0:
+            continue
+        sl = slice(k[0], k[-1] + 1)  # one member interval per follower
+        if k.size >= 2:
+            jerk.append(float(jerk_stats(accel[i, sl], 1.0 / dt)["rms_mps3"]))
+            energy.append(float(traction_and_regenerated_energy(power[i, sl], np.ones(k.size), 1.0 / dt)["traction_j"]))
+        else:
+            energy.append(float(power[i, sl].sum() * dt))
+        wk.append(float(iso2631_weighted_rms(az_all[i, k[0] * per_step : (k[-1] + 1) * per_step], fs_az, "Wk")))
+        ttc.append(float(time_to_collision_s(gap[i, sl], -rel[i, sl])[1]))
+    over = float(np.max(np.where(member, speed - np.array(limits).T, -np.inf)))
+    ttc_min = min(ttc)
+    return {
+        "spacing_rms_m": float(np.sqrt(np.mean(err[member] ** 2))),
+        "spacing_max_m": float(np.max(np.abs(err[member]))),
+        "jerk_rms_mps3": float(np.sqrt(np.mean(np.square(jerk)))) if jerk else 0.0,
+        "iso2631_wk_rms_mps2": float(np.mean(wk)),
+        "energy_j": float(np.sum(energy)),
+        "min_gap_m": float(np.min(gap[member])),
+        "min_ttc_s": ttc_min if math.isfinite(ttc_min) else None,
+        "collision": bool(np.any(col("collision").astype(bool) & member)),
+        "max_overspeed_mps": max(over, 0.0),
+    }
+
+
 def rollout(env, policy, seed: int) -> dict:
     """One episode of ``policy`` on the parallel env ``env`` from ``env.reset(seed=seed)``: the
     metrics of :data:`ROW_METRICS` plus ``steps``, ``sim_time_s`` and ``numerical_failure``."""
@@ -132,26 +177,28 @@ def rollout(env, policy, seed: int) -> dict:
     agents = list(env.possible_agents)
     steps, az, limits = [], [], []
     fs_az, failed = 0.0, False
+    keys = (
+        "spacing_error_m",
+        "gap_m",
+        "relative_speed_mps",
+        "speed_mps",
+        "accel_mps2",
+        "traction_power_w",
+        "collision",
+    )
     while env.agents:
         obs, _, _, _, infos = env.step(policy.act(obs))
-        steps.append(
-            {
-                k: [infos[a][k] for a in agents]
-                for k in (
-                    "spacing_error_m",
-                    "gap_m",
-                    "relative_speed_mps",
-                    "speed_mps",
-                    "accel_mps2",
-                    "traction_power_w",
-                    "collision",
-                )
-            }
-        )
+        if core.events:  # joins and leaves: every follower's values from the core, with the member mask
+            rows = core.agent_infos(0)
+            step = {k: [r[k] for r in rows] for k in keys}
+            step["member"] = [r["member"] for r in rows]
+            steps.append(step)
+        else:
+            steps.append({k: [infos[a][k] for a in agents] for k in keys})
         fs_az, chunk = core.vertical_accel_last_step(0)
         az.append(chunk)
         limits.append(core.follower_speed_limits(0))
-        failed = failed or bool(infos[agents[0]]["numerical_failure"])
+        failed = failed or bool(core.plant.status[0] != 0)
     row = _episode_metrics(steps, az, fs_az, limits, env.config.control_period_s)
     row.update(steps=len(steps), sim_time_s=len(steps) * env.config.control_period_s, numerical_failure=failed)
     return row

@@ -23,8 +23,12 @@ otherwise (``car-mismatch`` draws masses).
 Suite names are stable (users cite them); a change of a suite's content bumps its ``version``,
 which every result row records.
 
-Joins and leaves mid-episode are not in the suites: the parallel envs keep a fixed set of agents
-(the simulation driver's ``MembershipEvent`` does it for cars, outside the envs).
+Joins and leaves (``car-join-leave``, ``train-join-leave``) use the env config field
+``membership_events`` (:mod:`platoon_env.control.membership`; the parallel env's ``agents`` list
+changes: a leaver's last step terminates it, a joiner appears with its first observation). The
+conditions are a mid-platoon leave, a tail join, and a leave followed by a tail join; a follower
+joining mid-platoon would need a gap opened for it, which nothing models, so none does. The
+evaluation scores a follower only while it is a member (:mod:`platoon_env.scenarios.evaluate`).
 """
 
 from __future__ import annotations
@@ -51,6 +55,9 @@ HELD_OUT_ROUTES = {
 #: the env config field of the leader's emergency braking (episode time [s] at which the leader
 #: brakes at its maximum to standstill); the ``*-emergency`` suites need it
 EMERGENCY_FIELD = "leader_emergency_brake_s"
+
+#: the env config field of joins and leaves; the ``*-join-leave`` suites need it
+MEMBERSHIP_FIELD = "membership_events"
 
 #: every scenario fixes these (masses, surface and delay come from the condition)
 _BASE = {"randomize_mass": False, "randomize_friction": False, "randomize_delay": False}
@@ -103,7 +110,7 @@ class Scenario:
     @property
     def requires(self) -> tuple[str, ...]:
         """Env config fields this scenario needs that this version of the package may lack."""
-        return (EMERGENCY_FIELD,) if EMERGENCY_FIELD in self.config else ()
+        return tuple(f for f in (EMERGENCY_FIELD, MEMBERSHIP_FIELD) if f in self.config)
 
     def missing_fields(self) -> tuple[str, ...]:
         """The fields of :attr:`requires` that the env config does not have (empty: runnable)."""
@@ -153,12 +160,17 @@ class Suite:
 
 def _family_suites(family: str) -> list[Suite]:
     from ..control.actuators import CAR_ACTUATOR_LAG_S, TRAIN_ACTUATOR_LAG_S
+    from ..control.membership import MembershipEvent as Ev
 
     car = family == "car"
     lag = CAR_ACTUATOR_LAG_S if car else TRAIN_ACTUATOR_LAG_S
     p = f"{family}-"
     vehicle = "car" if car else "train"
     lag_name = "CAR_ACTUATOR_LAG_S" if car else "TRAIN_ACTUATOR_LAG_S"
+    # joins and leaves: cars on the default 5 followers, trains on 3 (of 2 by default: a leave
+    # and a join need a third)
+    mid, tail = (2, 5) if car else (2, 3)
+    members = {} if car else {"n_followers": 3}
     return [
         Suite(
             p + "nominal",
@@ -217,6 +229,19 @@ def _family_suites(family: str) -> list[Suite]:
             "leader emergency braking to standstill at its maximum deceleration, 20 s or 40 s into the episode; PF",
             (("brake20", {EMERGENCY_FIELD: 20.0}), ("brake40", {EMERGENCY_FIELD: 40.0})),
         ),
+        Suite(
+            p + "join-leave",
+            1,
+            family,
+            f"joins and leaves: follower_{mid} leaves mid-platoon at 20 s; follower_{tail} joins at the tail at "
+            f"20 s; follower_{mid} leaves at 15 s and follower_{tail} joins at the tail at 35 s ({tail} "
+            "followers); PF",
+            (
+                ("leave-mid", {**members, MEMBERSHIP_FIELD: (Ev(20.0, "leave", mid),)}),
+                ("join-tail", {**members, MEMBERSHIP_FIELD: (Ev(20.0, "join", tail),)}),
+                ("leave-then-join", {**members, MEMBERSHIP_FIELD: (Ev(15.0, "leave", mid), Ev(35.0, "join", tail))}),
+            ),
+        ),
     ]
 
 
@@ -237,6 +262,7 @@ def list_suites() -> list[Suite]:
 
 __all__ = [
     "EMERGENCY_FIELD",
+    "MEMBERSHIP_FIELD",
     "HELD_OUT_ROUTES",
     "HELD_OUT_SEEDS",
     "SPLITS",

@@ -13,7 +13,7 @@ from platoon_env.route import default_metro_line, default_road, load_route
 from platoon_env.scenarios import EMERGENCY_FIELD, HELD_OUT_ROUTES, SPLITS, SUITES, get_suite, route_path
 
 REPO = Path(__file__).resolve().parents[2]
-KINDS = ("nominal", "actuator", "v2v", "errors", "mismatch", "emergency")
+KINDS = ("nominal", "actuator", "v2v", "errors", "mismatch", "emergency", "join-leave")
 
 
 def test_the_cited_names_exist():
