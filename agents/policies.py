@@ -136,8 +136,18 @@ def received_from_observations(p: Policy, obs: np.ndarray) -> Received:
 class _ControllerPolicy(Policy):
     """A :mod:`platoon_env.control` follower controller driven from the observations."""
 
+    #: does the controller follow joins and leaves (env ``membership_events``)?
+    supports_membership = False
+
     def __init__(self, env) -> None:
         super().__init__(env)
+        if self.cfg.membership_events and not self.supports_membership:
+            from platoon_env._validation import ParameterError
+
+            raise ParameterError(
+                f"{type(self).__name__} does not follow joins and leaves (the env's membership_events); "
+                "AdaptiveLawPolicy and the trained policies do"
+            )
         if self.cfg.action_mode != "absolute":
             from platoon_env._validation import ParameterError
 
@@ -154,10 +164,38 @@ class _ControllerPolicy(Policy):
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
         self.controller = self._make()
+        self._by_rank = None
 
     def accel(self, observations: dict) -> np.ndarray:
         """Acceleration demands (N,) [m/s^2] (before the action scaling)."""
+        if self.cfg.membership_events:
+            return self._member_accel(observations)
         return self.controller.step(self.received(observations), self.dt)
+
+    def _member_accel(self, observations: dict) -> np.ndarray:
+        """With joins and leaves: the members' rows in rank order (each agent's ``rank``
+        observation), the law on the first ``m`` ranks (rank space, as the env's core:
+        :mod:`platoon_env.control.membership`), its gains moved with the followers (a joiner's
+        fresh), the demands back to the agents; followers outside get 0."""
+        full = self._matrix(observations)
+        rank = np.rint(full[:, self._col["rank"]] * self.n).astype(int)  # 0: outside (a zero row)
+        by_rank = sorted((i for i in range(self.n) if rank[i] > 0), key=lambda i: rank[i])
+        law = self.controller
+        prev = getattr(self, "_by_rank", None)
+        if prev is not None and prev != by_rank:
+            c, beta = np.full(self.n, law.params.c_initial), np.full(self.n, law.params.beta_initial_mps2)
+            for r, i in enumerate(by_rank):
+                if i in prev:
+                    c[r], beta[r] = law.c[prev.index(i)], law.beta[prev.index(i)]
+            law.c[:], law.beta[:] = c, beta
+        self._by_rank = by_rank
+        mat = np.zeros_like(full)
+        mat[: len(by_rank)] = full[by_rank]
+        law.n_members[0] = len(by_rank)
+        u_rank = law.step(received_from_observations(self, mat), self.dt)
+        u = np.zeros(self.n)
+        u[by_rank] = u_rank[: len(by_rank)]
+        return u
 
     def act(self, observations: dict) -> dict:
         return self._actions(self.accel(observations), observations)
@@ -174,6 +212,7 @@ class AdaptiveLawPolicy(_ControllerPolicy):
     :func:`platoon_env.simulate.simulate_car_platoon` (tests/envs)."""
 
     name = "adaptive"
+    supports_membership = True
 
     def __init__(self, env, params: AdaptiveLawParams | None = None) -> None:
         if params is None:

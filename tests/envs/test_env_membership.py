@@ -108,3 +108,29 @@ def test_without_events_the_infos_and_agents_are_unchanged():
     env = _env()
     obs, infos = env.reset(seed=0)
     assert env.agents == env.possible_agents and "left_platoon" not in infos["follower_1"]
+
+
+def test_adaptive_policy_follows_joins_and_leaves_as_the_core_law():
+    """The baseline rebuilds the members' ranks from the observations: it drives as the core's
+    own law (residual mode, action 0) up to the observations' float32 round-off."""
+    from agents import ACCPolicy, AdaptiveLawPolicy
+
+    def run(residual):
+        env = _env(membership_events=EVENTS, action_mode="residual" if residual else "absolute")
+        obs, _ = env.reset(seed=0)
+        policy = None if residual else AdaptiveLawPolicy(env)
+        if policy is not None:
+            policy.reset(0)
+        errs = []
+        while env.agents:
+            act = {a: np.zeros(1, np.float32) for a in env.agents} if residual else policy.act(obs)
+            obs, *_ = env.step(act)
+            errs.append(env.core.spacing_error[0].copy())
+        return np.array(errs)
+
+    law, policy = run(True), run(False)
+    np.testing.assert_array_equal(np.isnan(law), np.isnan(policy))
+    np.testing.assert_allclose(policy, law, rtol=0, atol=1e-5, equal_nan=True)
+    assert np.nanmax(np.abs(law)) > 10.0  # the 12 m gap the leaver leaves
+    with pytest.raises(ParameterError, match="ACCPolicy does not follow joins and leaves"):
+        ACCPolicy(_env(membership_events=EVENTS))
