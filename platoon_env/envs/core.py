@@ -736,6 +736,10 @@ class PlatoonCore:
             if actions is None
             else np.asarray(actions, dtype=float).reshape(self.B, self.N)
         )
+        if self.events:  # a follower outside the platoon drove its lane's demand, whatever its action
+            outside = ~self.membership.member[:, 1:]
+            if outside.any():
+                act = np.where(outside, self.accel_to_action(demand), act)
         # the active platoons' bookkeeping (boolean masks: no index arrays)
         rows = active[:, None]
         np.copyto(self.cmd, self.prev_cmd, where=rows)

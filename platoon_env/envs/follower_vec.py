@@ -23,6 +23,12 @@ follower every step, on the state the policy observes), so that a residual polic
 corrects. :func:`agents.trained.load_trained_policy` rebuilds it from the parallel env's
 observations.
 
+Joins and leaves (config ``membership_events``): every slot stays, since an SB3 slot cannot leave.
+A follower outside its platoon (before it joins, after it leaves) is masked: its observation is
+zeros, its reward 0, its action ignored (the adjacent lane's speed loop drives it), its info has
+``member`` False (``left_platoon`` / ``joined_platoon`` at its events), and its slot is done only
+when the platoon's episode ends; filter on ``info["member"]`` where those samples matter.
+
 Seeding: platoon ``b`` is seeded ``seed + b`` and then runs exactly as the parallel env
 ``car_platoon_v0.parallel_env(...)`` reset with that seed (and reset without a seed after each
 episode, continuing its random stream): the same observations, rewards and ends (tested).

@@ -201,3 +201,36 @@ def test_observed_law_action_is_the_law_of_the_observations_and_changes_nothing_
             assert i_seen[0]["terminal_observation"].shape == seen.observation_space.shape
             o_par, _ = par.reset()
             law.reset()
+
+
+def test_follower_slots_outside_the_platoon_are_masked():
+    """With joins and leaves every slot stays (an SB3 slot cannot leave): a follower outside
+    the platoon gets a zero observation and reward 0, its action is ignored (its lane's speed
+    loop drives it) and ``info["member"]`` is False; the members' slots equal the parallel env
+    step for step."""
+    n_platoons, seed, n = 2, 7, 3
+    kw = dict(KW, membership_events=((0.3, "leave", 2), (0.6, "join", 3)))
+    vec = CarFollowerVecEnv(n_platoons, seed=seed, **kw)
+    actions = np.random.default_rng(2).uniform(-1, 1, (15, n_platoons * n, 1)).astype(np.float32)
+    vec.reset()
+    steps = [vec.step(a) for a in actions]
+    for b in range(n_platoons):
+        sl = slice(b * n, (b + 1) * n)
+        env = car_platoon_v0.parallel_env(**kw)
+        env.reset(seed=seed + b)
+        for act, (obs, rew, dones, infos) in zip(actions, steps, strict=True):
+            _, r, te, tr, _ = env.step({a: act[sl][env._index[a]] for a in env.agents})
+            member = env.core.membership.member[0, 1:].copy()
+            ref_obs, ref_rew = env.core.obs[0].copy(), env.core.rewards[0].copy()
+            done = te.get("follower_1", False) or any(tr.values())
+            if done:  # the slot's observation is the restarted platoon's
+                env.reset()
+            else:
+                np.testing.assert_array_equal(obs[sl], ref_obs)
+                assert not obs[sl][~member].any()
+            assert [info["member"] for info in infos[sl]] == member.tolist()
+            np.testing.assert_allclose(rew[sl], ref_rew.astype(np.float32), rtol=1e-6)
+            assert (rew[sl][~member] == 0.0).all()
+            assert (dones[sl] == done).all()
+    assert not steps[2][0][1].any() and steps[2][3][1]["left_platoon"]  # follower_2 at 0.3 s
+    assert steps[5][3][2]["joined_platoon"] and steps[5][0][2].any()  # follower_3 at 0.6 s
