@@ -134,3 +134,30 @@ def test_adaptive_policy_follows_joins_and_leaves_as_the_core_law():
     assert np.nanmax(np.abs(law)) > 10.0  # the 12 m gap the leaver leaves
     with pytest.raises(ParameterError, match="ACCPolicy does not follow joins and leaves"):
         ACCPolicy(_env(membership_events=EVENTS))
+
+
+def test_trains_join_and_leave_too():
+    """Trains: the leaver continues on a parallel track (no member, no collision partner) and
+    the train behind it closes up; the joiner approaches from behind the tail and joins; the
+    PettingZoo API holds."""
+    from platoon_env import train_platoon_v0
+
+    kw = dict(n_followers=3, randomize=False, episode_length_s=12.0, action_mode="residual")
+    env = train_platoon_v0.parallel_env(membership_events=((4.0, "leave", 2), (8.0, "join", 3)), **kw)
+    env.reset(seed=0)
+    assert env.agents == ["follower_1", "follower_2"]
+    seen = []
+    while env.agents:
+        _, _, term, trunc, infos = env.step({a: np.zeros(1, np.float32) for a in env.agents})
+        seen.append(list(infos))
+        assert not any(term[a] and not infos[a]["left_platoon"] for a in term)
+    assert "follower_3" in seen[-1] and "follower_2" not in seen[-1]
+    core = env.core
+    assert core.truncated[0] and not core.collided[0].any()
+    assert np.isnan(core.spacing_error[0, 1]) and np.isfinite(core.spacing_error[0, [0, 2]]).all()
+    parallel_api_test(
+        train_platoon_v0.parallel_env(
+            n_followers=3, episode_length_s=2.0, membership_events=((0.5, "leave", 2), (1.0, "join", 3))
+        ),
+        30,
+    )
