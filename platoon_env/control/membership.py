@@ -55,6 +55,11 @@ class MembershipEvent:
     vehicle: int
     speed_drop_mps: float = 3.0  #: a vehicle that leaves slows down by this much in the adjacent lane [m/s]
 
+    def as_tuple(self) -> tuple:
+        """``(time_s, kind, vehicle)``, with ``speed_drop_mps`` last if it is not the default."""
+        out = (float(self.time_s), self.kind, int(self.vehicle))
+        return out if self.speed_drop_mps == 3.0 else out + (float(self.speed_drop_mps),)
+
 
 def check_events(events, n_vehicles: int, owner: str, horizon_s: float | None = None) -> tuple[MembershipEvent, ...]:
     """The events sorted by time, each a :class:`MembershipEvent` (or a ``(time_s, kind,

@@ -286,7 +286,8 @@ class PlatoonEnvConfig:
             events = check_events(
                 tuple(self.membership_events), self.n_followers + 1, f"{o}.membership_events", self.episode_length_s
             )
-            object.__setattr__(self, "membership_events", events)
+            # kept as plain tuples, sorted by time (TOML-writable, comparable with what was given)
+            object.__setattr__(self, "membership_events", tuple(e.as_tuple() for e in events))
         else:
             object.__setattr__(self, "membership_events", ())
         for name in (

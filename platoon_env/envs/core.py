@@ -57,6 +57,7 @@ from ..control import MULTIBODY_LAW_PARAMS
 from ..control.communication import ChannelBatch
 from ..control.membership import (
     Membership,
+    check_events,
     from_rank_space,
     joiners_of,
     lane_demand_kernel,
@@ -195,7 +196,7 @@ class PlatoonCore:
         self.V = self.N + 1
         self.topology = cfg.topology if isinstance(cfg.topology, Topology) else Topology.named(cfg.topology, self.N)
         # who is in which platoon (joins and leaves: ``membership_events``; else all, always)
-        self.events = cfg.membership_events
+        self.events = check_events(cfg.membership_events, self.V, "membership_events", cfg.episode_length_s)
         self.membership = Membership(self.B, self.V)
         self.links = platoon_links(self.topology)  # (N, N + 1) [leader | followers]
         if self.events:

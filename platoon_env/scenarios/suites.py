@@ -160,7 +160,6 @@ class Suite:
 
 def _family_suites(family: str) -> list[Suite]:
     from ..control.actuators import CAR_ACTUATOR_LAG_S, TRAIN_ACTUATOR_LAG_S
-    from ..control.membership import MembershipEvent as Ev
 
     car = family == "car"
     lag = CAR_ACTUATOR_LAG_S if car else TRAIN_ACTUATOR_LAG_S
@@ -237,9 +236,9 @@ def _family_suites(family: str) -> list[Suite]:
             f"20 s; follower_{mid} leaves at 15 s and follower_{tail} joins at the tail at 35 s ({tail} "
             "followers); PF",
             (
-                ("leave-mid", {**members, MEMBERSHIP_FIELD: (Ev(20.0, "leave", mid),)}),
-                ("join-tail", {**members, MEMBERSHIP_FIELD: (Ev(20.0, "join", tail),)}),
-                ("leave-then-join", {**members, MEMBERSHIP_FIELD: (Ev(15.0, "leave", mid), Ev(35.0, "join", tail))}),
+                ("leave-mid", {**members, MEMBERSHIP_FIELD: ((20.0, "leave", mid),)}),
+                ("join-tail", {**members, MEMBERSHIP_FIELD: ((20.0, "join", tail),)}),
+                ("leave-then-join", {**members, MEMBERSHIP_FIELD: ((15.0, "leave", mid), (35.0, "join", tail))}),
             ),
         ),
     ]

@@ -161,3 +161,14 @@ def test_trains_join_and_leave_too():
         ),
         30,
     )
+
+
+def test_membership_events_are_kept_as_plain_sorted_tuples():
+    from platoon_env.envs.config import CarPlatoonConfig
+    from platoon_env.training.config import dumps
+
+    cfg = CarPlatoonConfig(membership_events=[MembershipEvent(6, "join", 5), [3, "leave", 2, 1.5]])
+    assert cfg.membership_events == ((3.0, "leave", 2, 1.5), (6.0, "join", 5))
+    assert 'membership_events = [[3.0, "leave", 2, 1.5], [6.0, "join", 5]]' in dumps(
+        {"env": {"membership_events": cfg.membership_events}}
+    )
