@@ -102,7 +102,7 @@ def received_from_observations(p: Policy, obs: np.ndarray) -> Received:
         cfg.accel_scale_mps2,
         cfg.age_scale_s,
     )
-    n = p.n
+    n = obs.shape[0]  # p.n, or the members (rank order) under joins and leaves
     v = obs[:, c["speed"]] * vs
     a = obs[:, c["accel"]] * acs
     own = np.stack([np.zeros(n), v, a], axis=1)
@@ -136,18 +136,8 @@ def received_from_observations(p: Policy, obs: np.ndarray) -> Received:
 class _ControllerPolicy(Policy):
     """A :mod:`platoon_env.control` follower controller driven from the observations."""
 
-    #: does the controller follow joins and leaves (env ``membership_events``)?
-    supports_membership = False
-
     def __init__(self, env) -> None:
         super().__init__(env)
-        if self.cfg.membership_events and not self.supports_membership:
-            from platoon_env._validation import ParameterError
-
-            raise ParameterError(
-                f"{type(self).__name__} does not follow joins and leaves (the env's membership_events); "
-                "AdaptiveLawPolicy and the trained policies do"
-            )
         if self.cfg.action_mode != "absolute":
             from platoon_env._validation import ParameterError
 
@@ -174,27 +164,32 @@ class _ControllerPolicy(Policy):
 
     def _member_accel(self, observations: dict) -> np.ndarray:
         """With joins and leaves: the members' rows in rank order (each agent's ``rank``
-        observation), the law on the first ``m`` ranks (rank space, as the env's core:
-        :mod:`platoon_env.control.membership`), its gains moved with the followers (a joiner's
-        fresh), the demands back to the agents; followers outside get 0."""
+        observation; a follower outside has a zero row), the controller of the members (its
+        ``remove_follower`` / ``insert_follower`` at each change, as the simulation driver's:
+        a joiner gets fresh state, every other follower keeps its own), the demands back to the
+        agents; followers outside get 0."""
         full = self._matrix(observations)
         rank = np.rint(full[:, self._col["rank"]] * self.n).astype(int)  # 0: outside (a zero row)
         by_rank = sorted((i for i in range(self.n) if rank[i] > 0), key=lambda i: rank[i])
-        law = self.controller
-        prev = getattr(self, "_by_rank", None)
-        if prev is not None and prev != by_rank:
-            c, beta = np.full(self.n, law.params.c_initial), np.full(self.n, law.params.beta_initial_mps2)
-            for r, i in enumerate(by_rank):
-                if i in prev:
-                    c[r], beta[r] = law.c[prev.index(i)], law.beta[prev.index(i)]
-            law.c[:], law.beta[:] = c, beta
-        self._by_rank = by_rank
-        mat = np.zeros_like(full)
-        mat[: len(by_rank)] = full[by_rank]
-        law.n_members[0] = len(by_rank)
-        u_rank = law.step(received_from_observations(self, mat), self.dt)
+        ctl = self.controller
+        cur = getattr(self, "_by_rank", None)
+        if cur is None:  # the first step: the controller of the members at the start
+            cur = list(range(self.n))
+            for i in range(self.n - 1, -1, -1):
+                if i not in by_rank:
+                    ctl.remove_follower(i)
+                    cur.remove(i)
+        for i in [i for i in cur if i not in by_rank]:  # leavers
+            ctl.remove_follower(cur.index(i))
+            cur.remove(i)
+        for r, i in enumerate(by_rank):  # joiners, at their rank
+            if i not in cur:
+                ctl.insert_follower(r)
+                cur.insert(r, i)
+        self._by_rank = cur
+        u_rank = ctl.step(received_from_observations(self, full[by_rank]), self.dt)
         u = np.zeros(self.n)
-        u[by_rank] = u_rank[: len(by_rank)]
+        u[by_rank] = u_rank
         return u
 
     def act(self, observations: dict) -> dict:
@@ -212,7 +207,6 @@ class AdaptiveLawPolicy(_ControllerPolicy):
     :func:`platoon_env.simulate.simulate_car_platoon` (tests/envs)."""
 
     name = "adaptive"
-    supports_membership = True
 
     def __init__(self, env, params: AdaptiveLawParams | None = None) -> None:
         if params is None:

@@ -113,7 +113,7 @@ def test_without_events_the_infos_and_agents_are_unchanged():
 def test_adaptive_policy_follows_joins_and_leaves_as_the_core_law():
     """The baseline rebuilds the members' ranks from the observations: it drives as the core's
     own law (residual mode, action 0) up to the observations' float32 round-off."""
-    from agents import ACCPolicy, AdaptiveLawPolicy
+    from agents import AdaptiveLawPolicy
 
     def run(residual):
         env = _env(membership_events=EVENTS, action_mode="residual" if residual else "absolute")
@@ -132,8 +132,29 @@ def test_adaptive_policy_follows_joins_and_leaves_as_the_core_law():
     np.testing.assert_array_equal(np.isnan(law), np.isnan(policy))
     np.testing.assert_allclose(policy, law, rtol=0, atol=1e-5, equal_nan=True)
     assert np.nanmax(np.abs(law)) > 10.0  # the 12 m gap the leaver leaves
-    with pytest.raises(ParameterError, match="ACCPolicy does not follow joins and leaves"):
-        ACCPolicy(_env(membership_events=EVENTS))
+
+
+@pytest.mark.parametrize("name", ["acc", "ploeg", "path"])
+def test_baselines_follow_joins_and_leaves(name):
+    """ACC, Ploeg and PATH drive the members with their controllers resized at each event, as
+    the driver's (``remove_follower`` / ``insert_follower``): the controller holds the members in
+    rank order, the leaver and the pending joiner get no demand of theirs, nobody collides."""
+    from agents.resolve import make_policy
+
+    env = _env(membership_events=((1.0, "leave", 2), (2.0, "join", 5)), topology="PLF" if name == "path" else "PF")
+    policy = make_policy(name, env)
+    obs, _ = env.reset(seed=0)
+    policy.reset(0)
+    sizes = []
+    while env.agents:
+        obs, _, term, _, _ = env.step(policy.act(obs))
+        sizes.append((policy.controller.n_followers, list(policy._by_rank)))
+        assert not any(term[a] for a in term if a != "follower_2")
+    assert sizes[0] == (4, [0, 1, 2, 3])  # follower_5 joins later
+    assert sizes[10] == (3, [0, 2, 3])  # after follower_2 left at 1.0 s
+    assert sizes[20] == (4, [0, 2, 3, 4]) and sizes[-1] == sizes[20]  # follower_5 joined at the tail at 2.0 s
+    assert policy.controller.topology == Topology.named(env.config.topology, 4)
+    assert not env.core.collided[0].any() and np.isfinite(env.core.spacing_error[0, [0, 2, 3, 4]]).all()
 
 
 def test_trains_join_and_leave_too():

@@ -1,5 +1,5 @@
 """``platoon evaluate`` on the join-leave suites: a follower is scored only while it is a member,
-and the rows equal a direct rollout; baselines that do not follow joins and leaves are skipped."""
+and the rows equal a direct rollout."""
 
 import numpy as np
 import pytest
@@ -15,8 +15,8 @@ def test_join_leave_rows_score_members_only_and_equal_a_direct_rollout():
     rows, skipped = evaluate(
         [sc], [PolicyEntry("adaptive", "adaptive"), PolicyEntry("acc", "acc")], 1, episode_length_s=21.0, dt_s=1.25e-3
     )
-    assert [r["policy"] for r in rows] == ["adaptive"]
-    assert skipped and skipped[0]["policy"] == "acc" and "joins and leaves" in skipped[0]["reason"]
+    assert [r["policy"] for r in rows] == ["adaptive", "acc"] and not skipped
+    assert rows[1]["spacing_max_m"] > 10.0 and np.isfinite(rows[1]["jerk_rms_mps3"])
     row = rows[0]
     # the direct rollout: spacing errors of the members only (follower_2 leaves at 20 s)
     env = sc.make_env(**kw, record_interval_s=0.01)
