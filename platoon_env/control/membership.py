@@ -7,8 +7,10 @@ member of the platoon (no rank, no link, no collision partner), and it slows dow
 ``speed_drop_mps`` under a speed loop of gain :data:`LANE_SPEED_GAIN_PER_S`; the follower behind
 it now follows the member ahead of it. A follower that *joins* later starts in the adjacent lane
 :data:`JOIN_OFFSET_M` behind its slot (the desired gap behind the member ahead of it) and, until
-it joins, tracks the leader's speed plus :data:`SLOT_GAIN_PER_S` times its distance to that slot
-(within +-:data:`SLOT_APPROACH_MAX_MPS`); at its event it joins at the rank its position gives
+it joins, tracks the lower of the leader's speed and that member's plus :data:`SLOT_GAIN_PER_S`
+times its distance to that slot (within +-:data:`SLOT_APPROACH_MAX_MPS`; not above the member's,
+so that it does not pass a member that lags behind the leader; not above the leader's, so that
+it does not rush into a member that is closing a gap ahead); at its event it joins at the rank its position gives
 (behind every member ahead of it). The spacing law adds the joiner with fresh gains and drops
 the leaver; every other follower keeps its gains
 (:meth:`AdaptiveSpacingLaw.insert_follower <platoon_env.control.AdaptiveSpacingLaw.insert_follower>`,
@@ -207,8 +209,9 @@ def lane_demand_kernel(x_m, v_mps, member, lane_target_mps, slot_standstill_m, s
     """Acceleration demands of the followers outside the platoon (adjacent lane), written into
     ``demand_out`` (B, N) at their rows (members' rows untouched), for the ``active`` (B,)
     platoons: ``LANE_SPEED_GAIN_PER_S (target - v)`` with a leaver's fixed target speed, or for
-    a joiner (target NaN) the leader's speed plus ``SLOT_GAIN_PER_S`` times its distance to the
-    slot ``standstill + headway v`` behind the nearest member ahead of it (the leader if none),
+    a joiner (target NaN) the lower of the leader's and the member ahead's speed plus
+    ``SLOT_GAIN_PER_S`` times its distance to the slot ``standstill + headway v`` behind the
+    nearest member ahead of it (the leader if none),
     within +-``SLOT_APPROACH_MAX_MPS``. ``x_m``, ``v_mps``, ``member``, ``lane_target_mps``
     (B, V), leader first."""
     n_platoons, n_vehicles = x_m.shape
@@ -228,7 +231,7 @@ def lane_demand_kernel(x_m, v_mps, member, lane_target_mps, slot_standstill_m, s
                         ahead = m
                 slot_error = x_m[b, ahead] - (slot_standstill_m + slot_headway_s * v_mps[b, k]) - x_m[b, k]
                 approach = min(max(SLOT_GAIN_PER_S * slot_error, -SLOT_APPROACH_MAX_MPS), SLOT_APPROACH_MAX_MPS)
-                target = v_mps[b, 0] + approach
+                target = min(v_mps[b, 0], v_mps[b, ahead]) + approach
             demand_out[b, k - 1] = LANE_SPEED_GAIN_PER_S * (target - v_mps[b, k])
 
 

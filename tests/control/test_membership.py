@@ -149,12 +149,13 @@ def test_start_positions_put_a_joiner_behind_its_slot():
 
 def test_lane_speed_loop_of_a_leaver_and_a_joiner():
     x = np.array([[100.0, 88.0, 70.0, 60.0]])
-    v = np.array([[20.0, 20.0, 18.0, 21.0]])
+    v = np.array([[20.0, 19.5, 18.0, 21.0]])
     member = np.array([[True, True, False, False]])
     target = np.array([[np.nan, np.nan, 17.0, np.nan]])  # vehicle 2 left (target 17), vehicle 3 joins
     demand = np.full((1, 3), 5.0)
     lane_demand_kernel(x, v, member, target, 12.0, 0.0, np.ones(1, dtype=bool), demand)
     assert demand[0, 0] == 5.0  # a member's row is untouched
     assert demand[0, 1] == pytest.approx(0.5 * (17.0 - 18.0))
-    # the joiner's slot is 12 m behind vehicle 1: 16 m away, approach capped at +2 m/s over the leader
-    assert demand[0, 2] == pytest.approx(0.5 * (20.0 + 2.0 - 21.0))
+    # the joiner's slot is 12 m behind vehicle 1: 16 m away, approach capped at +2 m/s over the
+    # slower of the leader and vehicle 1
+    assert demand[0, 2] == pytest.approx(0.5 * (19.5 + 2.0 - 21.0))
