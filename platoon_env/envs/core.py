@@ -25,6 +25,14 @@ control period and no Python loop over platoons or followers. The pipeline is th
    follower holds, the limit preview, the overspeeds, the measurements, observations, rewards
    and episode ends.
 
+Joins and leaves (``membership_events``): :class:`~platoon_env.control.membership.Membership`
+holds each platoon's order, ranks and member count as arrays that both compiled calls and the
+law read (the law in rank space, :func:`~platoon_env.control.membership.to_rank_space`); the
+followers outside the platoon drive the adjacent lane's speed loop
+(:func:`~platoon_env.control.membership.lane_demand_kernel`); Python runs only at an event step
+(:meth:`PlatoonCore._apply_events`, after the dynamics and before the observation of that time).
+Without events the membership is the identity and every result is as before.
+
 Observation layout of one follower (all entries are physical value / documented scale,
 clipped to ``[-obs_clip, obs_clip]``); see :meth:`PlatoonCore.observation_names`:
 
