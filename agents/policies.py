@@ -102,7 +102,7 @@ def received_from_observations(p: Policy, obs: np.ndarray) -> Received:
         cfg.accel_scale_mps2,
         cfg.age_scale_s,
     )
-    n = p.n
+    n = obs.shape[0]  # p.n, or the members (rank order) under joins and leaves
     v = obs[:, c["speed"]] * vs
     a = obs[:, c["accel"]] * acs
     own = np.stack([np.zeros(n), v, a], axis=1)
@@ -154,10 +154,43 @@ class _ControllerPolicy(Policy):
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
         self.controller = self._make()
+        self._by_rank = None
 
     def accel(self, observations: dict) -> np.ndarray:
         """Acceleration demands (N,) [m/s^2] (before the action scaling)."""
+        if self.cfg.membership_events:
+            return self._member_accel(observations)
         return self.controller.step(self.received(observations), self.dt)
+
+    def _member_accel(self, observations: dict) -> np.ndarray:
+        """With joins and leaves: the members' rows in rank order (each agent's ``rank``
+        observation; a follower outside has a zero row), the controller of the members (its
+        ``remove_follower`` / ``insert_follower`` at each change, as the simulation driver's:
+        a joiner gets fresh state, every other follower keeps its own), the demands back to the
+        agents; followers outside get 0."""
+        full = self._matrix(observations)
+        rank = np.rint(full[:, self._col["rank"]] * self.n).astype(int)  # 0: outside (a zero row)
+        by_rank = sorted((i for i in range(self.n) if rank[i] > 0), key=lambda i: rank[i])
+        ctl = self.controller
+        cur = getattr(self, "_by_rank", None)
+        if cur is None:  # the first step: the controller of the members at the start
+            cur = list(range(self.n))
+            for i in range(self.n - 1, -1, -1):
+                if i not in by_rank:
+                    ctl.remove_follower(i)
+                    cur.remove(i)
+        for i in [i for i in cur if i not in by_rank]:  # leavers
+            ctl.remove_follower(cur.index(i))
+            cur.remove(i)
+        for r, i in enumerate(by_rank):  # joiners, at their rank
+            if i not in cur:
+                ctl.insert_follower(r)
+                cur.insert(r, i)
+        self._by_rank = cur
+        u_rank = ctl.step(received_from_observations(self, full[by_rank]), self.dt)
+        u = np.zeros(self.n)
+        u[by_rank] = u_rank
+        return u
 
     def act(self, observations: dict) -> dict:
         return self._actions(self.accel(observations), observations)
