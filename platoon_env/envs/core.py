@@ -1,8 +1,8 @@
 """Batched platoon core shared by the PettingZoo, Gymnasium and vector environments.
 
 :class:`PlatoonCore` holds ``B`` independent platoons (one leader under the cruise control plus
-``N`` followers) of one vehicle family and advances all of them with three compiled calls per
-control period and no Python loop over platoons or followers. The pipeline is the one of
+``N`` followers) of one vehicle family and advances all of them with five compiled calls in three
+stages per control period and no Python loop over platoons or followers. The pipeline is the one of
 :func:`platoon_env.simulate.simulate_car_platoon` / :func:`~platoon_env.simulate.simulate_train_platoon`
 (the env-equals-driver test holds them together):
 
@@ -19,8 +19,11 @@ control period and no Python loop over platoons or followers. The pipeline is th
 2. the plant turns forces into wheel torques (cars: the brake blending of
    :func:`~platoon_env.control.actuators.car_actuation`, regenerative first, friction rest) or
    per-carriage traction and brake forces (trains:
-   :func:`~platoon_env.dynamics.rail_params.distribute_train_force`), and the multibody dynamics
-   of all ``B`` platoons advance by one control period in one kernel call;
+   :func:`~platoon_env.dynamics.rail_params.distribute_train_force`), the multibody dynamics
+   of all ``B`` platoons advance by one control period in one kernel call, and the plant
+   computes the centres of mass, the period-mean accelerations and (cars) the next period's
+   loads (three compiled calls, :meth:`CarPlant.advance_forces
+   <platoon_env.plant.CarPlant.advance_forces>`);
 3. :func:`~platoon_env.envs.step_kernel.receive_observe_reward`: the V2V channel, what each
    follower holds, the limit preview, the overspeeds, the measurements, observations, rewards
    and episode ends.
