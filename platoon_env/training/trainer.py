@@ -257,6 +257,34 @@ def checkpoint_files(path) -> dict:
     return {"model": p, "vecnormalize": vn if vn.is_file() else None, "replay_buffer": rb if rb.is_file() else None}
 
 
+def new_model(cfg: dict, venv, tensorboard_log: str | None = None):
+    """A fresh SB3 model of a resolved config on ``venv`` (:func:`make_train_env`), wrapped in
+    ``VecNormalize`` as the config's ``[normalize]`` says."""
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    nz = cfg["normalize"]
+    if nz["obs"] or nz["reward"]:
+        venv = VecNormalize(
+            venv,
+            norm_obs=nz["obs"],
+            norm_reward=nz["reward"],
+            clip_obs=nz["clip_obs"],
+            clip_reward=nz["clip_reward"],
+            gamma=cfg["algo"].get("gamma", 0.99),
+        )
+    algo_cls = {"PPO": PPO, "SAC": SAC}[cfg["algorithm"]]
+    return algo_cls(
+        "MlpPolicy",
+        venv,
+        seed=cfg["seed"],
+        device=cfg["device"],
+        verbose=0,
+        tensorboard_log=tensorboard_log,
+        **cfg["algo"],
+    )
+
+
 def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
     """Train on a resolved config (:func:`platoon_env.training.config.resolve`); returns the
     train log (also written to ``OUT/train_log.json``)."""
@@ -271,7 +299,6 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
     tc.write(cfg, out / "config.toml")
     venv = make_train_env(cfg, cfg["seed"])
     nz = cfg["normalize"]
-    gamma = cfg["algo"].get("gamma", 0.99)
     if resume is not None:
         files = checkpoint_files(resume)
         if files["vecnormalize"] is not None:
@@ -287,24 +314,8 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
             model.load_replay_buffer(str(files["replay_buffer"]))
         reset = False
     else:
-        if nz["obs"] or nz["reward"]:
-            venv = VecNormalize(
-                venv,
-                norm_obs=nz["obs"],
-                norm_reward=nz["reward"],
-                clip_obs=nz["clip_obs"],
-                clip_reward=nz["clip_reward"],
-                gamma=gamma,
-            )
-        model = algo_cls(
-            "MlpPolicy",
-            venv,
-            seed=cfg["seed"],
-            device=cfg["device"],
-            verbose=0,
-            tensorboard_log=str(out / "tb"),
-            **cfg["algo"],
-        )
+        model = new_model(cfg, venv, tensorboard_log=str(out / "tb"))
+        venv = model.get_env()
         reset = True
     remaining = cfg["total_timesteps"] - (0 if reset else model.num_timesteps)
     t_start = time.perf_counter()
@@ -348,4 +359,12 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
     return log
 
 
-__all__ = ["adaptive_law_metrics", "checkpoint_files", "make_train_env", "rollout_metrics", "summarize", "train"]
+__all__ = [
+    "adaptive_law_metrics",
+    "checkpoint_files",
+    "make_train_env",
+    "new_model",
+    "rollout_metrics",
+    "summarize",
+    "train",
+]

@@ -1,0 +1,37 @@
+"""Start a PPO run from a behaviour-cloned PD law with the predecessor's acceleration fed forward.
+
+    .venv/bin/python train/behaviour_clone.py CONFIG.toml --out DIR [--steps N] [--epochs E]
+                                              [--kp KP] [--kv KV]
+    platoon train CONFIG.toml --resume DIR --out RUN
+
+The first command rolls the teacher ``a = a_pred + kp e + kv de/dt`` out for N agent steps in the
+config's training env (absolute action mode), fits a new policy's mean action to it and its value
+function to the rollouts' returns (``platoon_env.training.imitation``), and saves the model with
+its VecNormalize statistics in DIR; the second fine-tunes it with PPO.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def main(argv: list[str] | None = None) -> int:
+    from platoon_env.training import config as tc
+    from platoon_env.training.imitation import clone_pd_feedforward
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("config")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--steps", type=int, default=200_000, help="agent steps of teacher rollouts")
+    ap.add_argument("--epochs", type=int, default=10)
+    ap.add_argument("--kp", type=float, default=0.2, help="spacing-error gain [1/s^2]")
+    ap.add_argument("--kv", type=float, default=0.7, help="gap-rate gain [1/s]")
+    a = ap.parse_args(argv)
+    log = clone_pd_feedforward(tc.load(a.config), a.out, a.steps, a.epochs, a.kp, a.kv)
+    print(json.dumps(log))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
