@@ -1,7 +1,7 @@
 """Start a PPO run from a behaviour-cloned PD law with the predecessor's acceleration fed forward.
 
     .venv/bin/python train/behaviour_clone.py CONFIG.toml --out DIR [--steps N] [--epochs E]
-                                              [--kp KP] [--kv KV]
+                                              [--kp KP] [--kv KV] [--seed S]
     platoon train CONFIG.toml --resume DIR --out RUN
 
 The first command rolls the teacher ``a = a_pred + kp e + kv de/dt`` out for N agent steps in the
@@ -27,8 +27,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--epochs", type=int, default=10)
     ap.add_argument("--kp", type=float, default=0.2, help="spacing-error gain [1/s^2]")
     ap.add_argument("--kv", type=float, default=0.7, help="gap-rate gain [1/s]")
+    ap.add_argument("--seed", type=int, default=None, help="seed (overrides the config's)")
     a = ap.parse_args(argv)
-    log = clone_pd_feedforward(tc.load(a.config), a.out, a.steps, a.epochs, a.kp, a.kv)
+    cfg = tc.load(a.config, None if a.seed is None else {"seed": a.seed})
+    log = clone_pd_feedforward(cfg, a.out, a.steps, a.epochs, a.kp, a.kv)
     print(json.dumps(log))
     return 0
 
