@@ -205,6 +205,7 @@ class _Plant:
 
     def _init_outputs(self) -> None:
         self._coords = None  # the cached (ref, speed, body, rear) of the current state
+        self._extent = None  # the cached (coordinates it was computed of, rear, front)
         self._loads = None  # cars: (speeds, traction, resistance, gravity, brake) at the current state
         self._every = np.ones(self.B, dtype=np.bool_)
         shape = (self.B, self.n_veh)
@@ -272,8 +273,14 @@ class _Plant:
         return out
 
     def extent_m(self) -> tuple[np.ndarray, np.ndarray]:
-        """(rear, front) positions [m] of every vehicle, each (B, V): what a speed limit binds."""
-        return self.rear_positions() - self.front_offset_m, self.body_positions() + self.front_offset_m
+        """(rear, front) positions [m] of every vehicle, each (B, V), read-only: what a speed
+        limit binds. Computed once per state, with the coordinates."""
+        coords = self._coordinates()
+        if self._extent is None or self._extent[0] is not coords:
+            rear, front = coords[3] - self.front_offset_m, coords[2] + self.front_offset_m
+            rear.flags.writeable = front.flags.writeable = False
+            self._extent = (coords, rear, front)
+        return self._extent[1], self._extent[2]
 
     def feedforward_force_n(self, accel_mps2, v_mps=None, vehicles=slice(None)) -> np.ndarray:
         """T/B force [N] that gives the vehicles ``vehicles`` (a column selection of (B, V)) the

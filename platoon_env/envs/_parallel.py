@@ -95,7 +95,10 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         return [a for a in self.possible_agents if member[self._index[a] + 1]]
 
     def _obs(self, agents=None) -> dict:
-        return {a: self.core.obs[0, self._index[a]].copy() for a in (self.agents if agents is None else agents)}
+        # one copy of the platoon's rows: each agent's observation is a row of it, apart from the
+        # env's buffer that the next step overwrites
+        rows = self.core.obs[0].copy()
+        return {a: rows[self._index[a]] for a in (self.agents if agents is None else agents)}
 
     def step(self, actions: dict):
         if not self.agents:
@@ -112,9 +115,9 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         return self._finish_step()
 
     def _fast_actions(self, actions: dict) -> np.ndarray | None:
-        """The actions (N,) clipped to [-1, 1] when they are exactly one finite number per live
-        agent (the usual case, checked in a few array operations); None otherwise, for
-        :meth:`_checked_actions` to name what is wrong."""
+        """The actions (N,) when they are exactly one finite number per live agent (the usual
+        case, checked in a few array operations; the core clips them to [-1, 1]); None
+        otherwise, for :meth:`_checked_actions` to name what is wrong."""
         if len(actions) != len(self.agents) or len(self.agents) != self.core.N:
             return None
         try:
@@ -123,7 +126,7 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
             return None
         if act.size != self.core.N or not math.isfinite(float(act.sum())):
             return None
-        return np.clip(act.reshape(-1), -1.0, 1.0)
+        return act.reshape(-1)
 
     def _checked_actions(self, actions: dict) -> np.ndarray:
         n = self.core.N
@@ -147,20 +150,31 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
     def _finish_step(self):
         core = self.core
         term, trunc = bool(core.terminated[0]), bool(core.truncated[0])
+        all_infos = core.agent_infos(0)
+        if not core.events:
+            # every follower is an agent from reset to the episode's end, in index order: the
+            # dicts straight from the core's rows
+            agents = self.agents
+            obs = dict(zip(agents, core.obs[0].copy(), strict=True))
+            rewards = dict(zip(agents, core.rewards[0].tolist(), strict=True))
+            terminations = dict.fromkeys(agents, term)
+            truncations = dict.fromkeys(agents, trunc)
+            infos = dict(zip(agents, all_infos, strict=True))
+            self._render_step()
+            if term or trunc:
+                self.agents = []
+            return obs, rewards, terminations, truncations, infos
         # joins and leaves: a leaver's last step terminates it (info "left_platoon"), a joiner
         # appears with its first observation (info "joined_platoon")
         agents = self.agents
-        left = ()
-        if core.events:
-            members = self._members()
-            left = {a for a in agents if a not in members}
-            agents = agents + [a for a in members if a not in agents]
+        members = self._members()
+        left = {a for a in agents if a not in members}
+        agents = agents + [a for a in members if a not in agents]
         obs = self._obs(agents)
         reward_list = core.rewards[0].tolist()
         rewards = {a: reward_list[self._index[a]] for a in agents}
         terminations = {a: term or a in left for a in agents}
         truncations = {a: trunc for a in agents}
-        all_infos = core.agent_infos(0)
         infos = {a: all_infos[self._index[a]] for a in agents}
         self._render_step()
         if term or trunc:

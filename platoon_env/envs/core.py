@@ -60,6 +60,7 @@ clipped to ``[-obs_clip, obs_clip]``); see :meth:`PlatoonCore.observation_names`
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -79,7 +80,15 @@ from ..control.supervision import SpeedSupervision
 from ..plant import CarPlant, TrainPlant
 from ..plant import finite as _finite
 from .config import PlatoonEnvConfig, TrainPlatoonConfig
-from .step_kernel import COLUMN_KEYS, REWARD_KEYS, SCALE_KEYS, TERM_KEYS, demand_step, receive_observe_reward
+from .step_kernel import (
+    COLUMN_KEYS,
+    REWARD_KEYS,
+    SCALE_KEYS,
+    TERM_KEYS,
+    demand_step,
+    period_bookkeeping,
+    receive_observe_reward,
+)
 
 OWN_NAMES = ("speed", "accel", "spacing_error", "gap_rate", "prev_action", "rank")
 LEADER_NAMES = ("leader_mask", "leader_position_error", "leader_relative_speed", "leader_accel", "leader_age")
@@ -220,6 +229,7 @@ class PlatoonCore:
         self.dt = cfg.control_period_s
         self.max_steps = int(round(cfg.episode_length_s / self.dt))
         self.route = _resolve_route(cfg, road=not self.train)
+        self._route_length_m = self.route.length_m
         self.plant = _make_plant(cfg, self.train, self.B, self.route, self._pool_seeds())
         self._check_route_feasible()
         self.supervision = SpeedSupervision.for_mode(self.mode) if cfg.speed_supervision else None
@@ -270,6 +280,9 @@ class PlatoonCore:
         self.truncated = np.zeros(self.B, dtype=bool)
         self.collided = np.zeros((self.B, self.N), dtype=bool)
         self.emergency = np.zeros(self.B, dtype=bool)  # the leader's emergency brake is on
+        brake_s = self.cfg.leader_emergency_brake_s
+        self._emergency_brake_s = math.nan if brake_s is None else float(brake_s)
+        self._all_active = np.ones(self.B, dtype=bool)  # every platoon steps (never written)
         self.overspeed = np.zeros((self.B, self.V))  # speed above the lowest limit over each vehicle [m/s]
         self.limit_scale = np.ones(self.B)  # the speed-limit scaling of each platoon's episode
         self.spacing_error = np.zeros((self.B, self.N))
@@ -404,9 +417,12 @@ class PlatoonCore:
     #: beyond every vehicle's brake, which caps it (the full brake)
     EMERGENCY_DECEL_MPS2 = 50.0
 
-    def _decel_scale(self, shape) -> np.ndarray:
+    def _decel_scale(self, shape):
         """Deceleration of action -1 per platoon, broadcast to an action array of ``shape``
-        ((B, N) or (B,) for the platoons, (N,) for the single platoon of B = 1)."""
+        ((B, N) or (B,) for the platoons, (N,) for the single platoon of B = 1): a number while
+        no leader brakes in an emergency (the usual case, without a temporary array)."""
+        if not self.emergency.any():
+            return self.max_decel
         scale = np.where(self.emergency, self.EMERGENCY_DECEL_MPS2, self.max_decel)
         if len(shape) == 2 or (len(shape) == 1 and self.B > 1 and shape[0] == self.B):
             return scale.reshape((self.B,) + (1,) * (len(shape) - 1))
@@ -415,7 +431,7 @@ class PlatoonCore:
     def action_to_accel(self, action) -> np.ndarray:
         """Normalised action in [-1, 1] -> acceleration demand [m/s^2] (clipped first): +1 the drive
         mode's acceleration, -1 its deceleration (the full brake during an emergency brake)."""
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        a = _clip_unit(np.asarray(action, dtype=float))
         return np.where(a >= 0.0, a * self.max_accel, a * self._decel_scale(a.shape))
 
     @property
@@ -433,12 +449,12 @@ class PlatoonCore:
             return self.action_to_accel(action)
         if law_accel is None:
             raise ValueError("residual action mode: the adaptive law's demands (law_accel) are needed")
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        a = _clip_unit(np.asarray(action, dtype=float))
         return np.asarray(law_accel, dtype=float) + self.cfg.residual_scale_mps2 * a
 
     def accel_to_action(self, accel) -> np.ndarray:
         a = np.asarray(accel, dtype=float)
-        return np.clip(np.where(a >= 0.0, a / self.max_accel, a / self._decel_scale(a.shape)), -1.0, 1.0)
+        return _clip_unit(np.where(a >= 0.0, a / self.max_accel, a / self._decel_scale(a.shape)))
 
     # ------------------------------------------------------------------ reset
     def reset_platoon(self, b: int, rng: np.random.Generator) -> None:
@@ -585,6 +601,7 @@ class PlatoonCore:
         plant = self.plant
         x, v, a = plant.ref_positions(), plant.speeds(), plant.accel
         body, rear = plant.body_positions(), plant.rear_positions()
+        front = plant.extent_m()[1]
         payload = self._payload
         payload[..., 0] = x
         payload[..., 1] = v
@@ -603,11 +620,11 @@ class PlatoonCore:
             self.emergency,
             plant.traction_power[:, 1:],
             self.steps,
-            body[:, 0] + plant.front_offset_m,
+            front[:, 0],
             self._gap_policy,
             self._policy,
             self._vehicle_length_m,
-            self.route.length_m,
+            self._route_length_m,
             self.max_steps,
             self.dt,
             self.rank,
@@ -696,7 +713,7 @@ class PlatoonCore:
         dt = self.dt
         # a copy: the supervision caps it in place
         demand = np.array(accel_demand, dtype=float).reshape(self.B, self.N)
-        active = np.ones(self.B, dtype=bool) if skip is None else ~np.asarray(skip, dtype=bool)
+        active = self._all_active if skip is None else ~np.asarray(skip, dtype=bool)
         plant = self.plant
         rear_m, front_m = plant.extent_m()
         v = plant.speeds()
@@ -752,13 +769,20 @@ class PlatoonCore:
             outside = ~self.membership.member[:, 1:]
             if outside.any():
                 act = np.where(outside, self.accel_to_action(demand), act)
-        # the active platoons' bookkeeping (boolean masks: no index arrays)
+        # the active platoons' clock, commands, previous actions and emergency flags
+        period_bookkeeping(
+            active,
+            self.cmd,
+            self.prev_cmd,
+            act,
+            self.prev_action,
+            self.steps,
+            self.t,
+            dt,
+            self.emergency,
+            self._emergency_brake_s,
+        )
         rows = active[:, None]
-        np.copyto(self.cmd, self.prev_cmd, where=rows)
-        np.copyto(self.prev_action, np.clip(act, -1.0, 1.0), where=rows)
-        np.copyto(self.t, self.steps * dt + dt, where=active)
-        self.steps += active
-        self._update_emergency(active)
         if self.events:  # joins and leaves due now, before the observation of this time
             np.copyto(self.left, False, where=rows)
             np.copyto(self.joined, False, where=rows)
@@ -879,27 +903,29 @@ class PlatoonCore:
             self.jerk[b],
             self.overspeed[b, 1:],
         )
-        clean = _finite if failed else np.asarray
-        lists = [clean(c).tolist() for c in columns]
+        table = np.array(columns).T  # (N, keys): one conversion to Python floats (np.stack costs more)
+        rows = (_finite(table) if failed else table).tolist()
         term_rows = (-self._terms[:, b, :]).T.tolist()
         coll = self.collided[b].tolist()
-        emergency, t = bool(self.emergency[b]), float(self.t[b])
-        message = self.plant.failure_message(b) if failed else None
+        common = {"emergency": bool(self.emergency[b]), "numerical_failure": failed, "time_s": float(self.t[b])}
+        if failed:
+            common["failure_message"] = self.plant.failure_message(b)
+        keys = self.AGENT_INFO_KEYS
         out = []
-        for i, row in enumerate(zip(*lists, strict=True)):  # a dict per follower: the API's shape
-            info = dict(zip(self.AGENT_INFO_KEYS, row, strict=True))
+        for i in range(len(rows)):  # a dict per follower: the API's shape
+            info = dict(zip(keys, rows[i], strict=True))
             info["reward_terms"] = dict(zip(TERM_KEYS, term_rows[i], strict=True))
             info["collision"] = coll[i]
-            info["emergency"] = emergency
-            info["numerical_failure"] = failed
-            info["time_s"] = t
-            if failed:
-                info["failure_message"] = message
-            if self.events:
-                info["member"] = bool(self.membership.member[b, i + 1])
-                info["left_platoon"] = bool(self.left[b, i])
-                info["joined_platoon"] = bool(self.joined[b, i])
+            info.update(common)
             out.append(info)
+        if self.events:
+            member, left, joined = (
+                self.membership.member[b, 1:].tolist(),
+                self.left[b].tolist(),
+                self.joined[b].tolist(),
+            )
+            for i, info in enumerate(out):
+                info["member"], info["left_platoon"], info["joined_platoon"] = member[i], left[i], joined[i]
         return out
 
     def agent_info(self, b: int, i: int) -> dict:
@@ -921,6 +947,12 @@ class PlatoonCore:
         if failed:
             info["failure_message"] = self.plant.failure_message(b)
         return info
+
+
+def _clip_unit(a: np.ndarray) -> np.ndarray:
+    """``a`` clipped to [-1, 1] (two ufunc calls: ``np.clip``'s wrappers cost more than the
+    operation on a step's few actions)."""
+    return np.minimum(np.maximum(a, -1.0), 1.0)
 
 
 def check_actions(actions, names) -> np.ndarray:

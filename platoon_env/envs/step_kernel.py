@@ -585,3 +585,34 @@ __all__ = [
     "observe_reward",
     "receive_observe_reward",
 ]
+
+
+@njit(cache=True)
+def period_bookkeeping(
+    active,
+    command_mps2,
+    prev_command_mps2,
+    actions,
+    prev_action,
+    steps,
+    t_s,
+    dt_s: float,
+    emergency,
+    emergency_brake_s: float,
+) -> None:
+    """The clock and the records of the period just run, for the ``active`` platoons (B,): the
+    command of the period (``command_mps2`` from the actuators' ``prev_command_mps2``), the
+    actions clipped to [-1, 1] as the previous action, the step count and time, and the leader's
+    emergency brake, on from ``emergency_brake_s`` (NaN: never) so that the next period brakes."""
+    n_platoons, n_followers = prev_action.shape
+    for b in range(n_platoons):
+        if not active[b]:
+            continue
+        for i in range(n_followers):
+            command_mps2[b, i] = prev_command_mps2[b, i]
+            prev_action[b, i] = min(max(actions[b, i], -1.0), 1.0)
+        # the time of a step count, not a running sum: the same clock as the driver's
+        t_s[b] = steps[b] * dt_s + dt_s
+        steps[b] += 1
+        if t_s[b] >= emergency_brake_s - 1e-9:
+            emergency[b] = True
