@@ -85,6 +85,7 @@ from .step_kernel import (
     REWARD_KEYS,
     SCALE_KEYS,
     TERM_KEYS,
+    actions_to_accel,
     demand_step,
     period_bookkeeping,
     receive_observe_reward,
@@ -430,9 +431,18 @@ class PlatoonCore:
 
     def action_to_accel(self, action) -> np.ndarray:
         """Normalised action in [-1, 1] -> acceleration demand [m/s^2] (clipped first): +1 the drive
-        mode's acceleration, -1 its deceleration (the full brake during an emergency brake)."""
-        a = _clip_unit(np.asarray(action, dtype=float))
-        return np.where(a >= 0.0, a * self.max_accel, a * self._decel_scale(a.shape))
+        mode's acceleration, -1 its deceleration (the full brake during an emergency brake).
+        ``action`` (B, N), (B,) one per platoon, or any shape for platoon 0 (a B = 1 env's (N,))."""
+        a = np.asarray(action, dtype=float)
+        if a.ndim == 2:
+            rows, emergency = a, self.emergency
+        elif a.ndim == 1 and self.B > 1 and a.shape[0] == self.B:
+            rows, emergency = a.reshape(self.B, 1), self.emergency
+        else:
+            rows, emergency = a.reshape(1, -1), self.emergency[:1]
+        out = np.empty(rows.shape)
+        actions_to_accel(rows, emergency, float(self.max_accel), float(self.max_decel), self.EMERGENCY_DECEL_MPS2, out)
+        return out.reshape(a.shape)
 
     @property
     def residual(self) -> bool:

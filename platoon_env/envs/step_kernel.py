@@ -616,3 +616,23 @@ def period_bookkeeping(
         steps[b] += 1
         if t_s[b] >= emergency_brake_s - 1e-9:
             emergency[b] = True
+
+
+@njit(cache=True)
+def actions_to_accel(
+    actions, emergency, max_accel_mps2: float, max_decel_mps2: float, emergency_decel_mps2: float, out
+):
+    """Normalised actions (rows, n) -> acceleration demands [m/s^2] in ``out``: each action
+    clipped to [-1, 1], +1 the drive mode's ``max_accel_mps2``, -1 its ``max_decel_mps2``, or
+    ``emergency_decel_mps2`` in the rows whose leader brakes in an emergency (``emergency``
+    (rows,)). A NaN action stays NaN (the caller checks actions before a step)."""
+    n_rows, n = actions.shape
+    for r in range(n_rows):
+        decel = emergency_decel_mps2 if emergency[r] else max_decel_mps2
+        for i in range(n):
+            a = actions[r, i]
+            if a > 1.0:
+                a = 1.0
+            elif a < -1.0:
+                a = -1.0
+            out[r, i] = a * max_accel_mps2 if a >= 0.0 else a * decel
