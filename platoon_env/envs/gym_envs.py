@@ -122,10 +122,14 @@ class _PlatoonGymEnv(RenderingMixin, gym.Env):
                 acts[self.learner] = a[0]
         core.step(demand[None, :], actions=acts[None, :])
         reward = float(core.rewards[0].sum() if self.learner is None else core.rewards[0, self.learner])
+        terminated = bool(core.terminated[0])
+        if self.learner is not None and core.events and core.left[0, self.learner]:
+            # the learner left the platoon: its task ends here, as PettingZoo terminates a leaver
+            terminated = True
         self._render_step()
         if self.render_mode == "human":
             self.render()
-        return self._obs(), reward, bool(core.terminated[0]), bool(core.truncated[0]), self._info()
+        return self._obs(), reward, terminated, bool(core.truncated[0]) and not terminated, self._info()
 
     def _law_demand(self) -> np.ndarray:
         """The adaptive law's demands (N,) for the current step, computed once per step (the law
@@ -163,7 +167,11 @@ _GYM_DOC = """
     topology lets it receive. ``info`` carries the platoon's spacing errors and gaps (arrays, every
     variant) and, in the single-follower variants, the learner's physical quantities under
     ``"learner"``; the reset's ``info`` also has the episode's drawn conditions under
-    ``"episode_setup"`` (start, drive mode, limit scaling, masses, surface, delay). Arguments:
+    ``"episode_setup"`` (start, drive mode, limit scaling, masses, surface, delay). With
+    ``membership_events``, a single-follower episode terminates at the step where the learner
+    leaves the platoon (``info["learner"]["left_platoon"]``); a learner that joins later drives in
+    the adjacent lane until its join whatever its action, with a zero observation and reward 0.
+    Arguments:
     ``render_mode`` plus the config fields as keyword arguments (or ``config=``).
 """
 

@@ -193,3 +193,38 @@ def test_membership_events_are_kept_as_plain_sorted_tuples():
     assert 'membership_events = [[3.0, "leave", 2, 1.5], [6.0, "join", 5]]' in dumps(
         {"env": {"membership_events": cfg.membership_events}}
     )
+
+
+def test_a_single_follower_episode_ends_when_the_learner_leaves():
+    import gymnasium as gym
+
+    env = gym.make(
+        "platoon_env/CarPlatoonSingleFollower-v0",
+        learning_follower=2,
+        membership_events=((1.0, "leave", 2),),
+        n_followers=3,
+        randomize=False,
+        episode_length_s=4.0,
+    )
+    env.reset(seed=0)
+    steps, terminated, truncated, info = 0, False, False, {}
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(np.zeros(1, np.float32))
+        steps += 1
+    # the leave is due at t = 1.0 s: the tenth 0.1 s step ends the learner's episode, terminated
+    assert steps == 10 and terminated and not truncated
+    assert info["learner"]["left_platoon"] and not info["learner"]["member"]
+    # another follower leaving does not end the learner's episode
+    env = gym.make(
+        "platoon_env/CarPlatoonSingleFollower-v0",
+        learning_follower=1,
+        membership_events=((1.0, "leave", 2),),
+        n_followers=3,
+        randomize=False,
+        episode_length_s=2.0,
+    )
+    env.reset(seed=0)
+    for _ in range(20):
+        _, _, terminated, truncated, info = env.step(np.zeros(1, np.float32))
+        assert not terminated
+    assert truncated and info["learner"]["member"]
