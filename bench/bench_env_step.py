@@ -16,7 +16,8 @@ Rows (medians of ``--repeats`` timed runs of ``--steps`` steps after a warm-up):
 * the car kernel alone in two processes at the same time against one (the machine's own scaling
   over its two cores for a kernel-bound step, the ceiling of the async row), and the async /
   sync ratio of a pure-CPU env whose step is as long as the car env's (:class:`BusyEnv`): what
-  Gymnasium's two vector envs give any env of that step length here at that moment;
+  Gymnasium's two vector envs give any env of that step length here at that moment; and the
+  time of a vector step of two envs that do nothing, sync and async (the async path's own cost);
 * ``Ant-v5`` (random actions) when MuJoCo is installed (``pip install "gymnasium[mujoco]"``),
   timed in turn with the two car B = 1 rows, round by round: each ratio to Ant-v5 is the median
   of the per-round ratios, printed with their range.
@@ -171,8 +172,9 @@ class BusyEnv:
         return _Busy()
 
 
-def busy_async_over_sync(step_s: float, steps: int, repeats: int) -> float:
-    """async / sync vector steps/s of two :class:`BusyEnv` (``step_s`` each) on two processes."""
+def busy_vector_rates(step_s: float, steps: int, repeats: int) -> tuple[float, float]:
+    """(sync, async) vector steps/s of two :class:`BusyEnv` (``step_s`` each), the async one on
+    two worker processes."""
     import gymnasium as gym
 
     rates = []
@@ -189,7 +191,7 @@ def busy_async_over_sync(step_s: float, steps: int, repeats: int) -> float:
         run()
         rates.append(_median_rate(run, repeats))
         env.close()
-    return rates[1] / rates[0]
+    return rates[0], rates[1]
 
 
 def ant_runner(steps: int):
@@ -260,7 +262,10 @@ def main(argv=None) -> None:
     asyn, _ = vector_env_rate("platoon_env/CarPlatoon-v0", 2, steps, repeats, "async", with_kernel=False)
     scaling = two_process_kernel_scaling(steps, repeats)
     # a pure-CPU env as long as one car env step (in the sync row), through the same two paths
-    busy = busy_async_over_sync(1.0 / sync, steps, repeats)
+    busy_sync, busy_async = busy_vector_rates(1.0 / sync, steps, repeats)
+    busy = busy_async / busy_sync
+    # the same with no work in the step: what one vector step of each path costs by itself
+    idle_sync, idle_async = busy_vector_rates(0.0, steps, repeats)
     rows.append(("CarPlatoon-v0 make_vec sync, 2 envs", sync, None))
     rows.append(("CarPlatoon-v0 make_vec async, 2 processes", asyn, None))
     if ant is not None:
@@ -287,7 +292,8 @@ def main(argv=None) -> None:
     print(
         f"  async / sync make_vec on 2 processes: {asyn / sync:.2f} (target >= 1.7); the car kernel alone in two "
         f"processes at once: {scaling:.2f}x one process; a pure-CPU env of the same step length: async / sync "
-        f"{busy:.2f} (this machine's ceilings, from this run)"
+        f"{busy:.2f} (this machine's ceilings, from this run); a vector step of two envs that do nothing: "
+        f"{1e6 / idle_sync:.0f} us sync, {1e6 / idle_async:.0f} us async"
     )
     print(
         f"  train parallel env B=1: {train:.0f} env steps/s at 0.1 ms (its kernel alone: {train_kernel:.0f}), "
