@@ -195,17 +195,21 @@ def test_membership_events_are_kept_as_plain_sorted_tuples():
     )
 
 
-def test_a_single_follower_episode_ends_when_the_learner_leaves():
+def _single_follower_env(learning_follower: int, episode_length_s: float):
     import gymnasium as gym
 
-    env = gym.make(
+    return gym.make(
         "platoon_env/CarPlatoonSingleFollower-v0",
-        learning_follower=2,
+        learning_follower=learning_follower,
         membership_events=((1.0, "leave", 2),),
         n_followers=3,
         randomize=False,
-        episode_length_s=4.0,
+        episode_length_s=episode_length_s,
     )
+
+
+def test_a_single_follower_episode_ends_when_the_learner_leaves():
+    env = _single_follower_env(learning_follower=2, episode_length_s=4.0)
     env.reset(seed=0)
     steps, terminated, truncated, info = 0, False, False, {}
     while not (terminated or truncated):
@@ -215,14 +219,7 @@ def test_a_single_follower_episode_ends_when_the_learner_leaves():
     assert steps == 10 and terminated and not truncated
     assert info["learner"]["left_platoon"] and not info["learner"]["member"]
     # another follower leaving does not end the learner's episode
-    env = gym.make(
-        "platoon_env/CarPlatoonSingleFollower-v0",
-        learning_follower=1,
-        membership_events=((1.0, "leave", 2),),
-        n_followers=3,
-        randomize=False,
-        episode_length_s=2.0,
-    )
+    env = _single_follower_env(learning_follower=1, episode_length_s=2.0)
     env.reset(seed=0)
     for _ in range(20):
         _, _, terminated, truncated, info = env.step(np.zeros(1, np.float32))
