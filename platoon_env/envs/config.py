@@ -7,6 +7,7 @@ Every field has an SI default and is validated at construction; a bad value rais
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,7 +73,9 @@ class PlatoonEnvConfig:
     control_period_s: float = 0.1
     #: dynamics integration step [s], or "paper" (0.1 ms, the paper's step) or "training" (the
     #: family's validated larger step: cars ``CAR_TRAINING_STEP_S``, validated for the PF topology
-    #: only, trains ``RAIL_TRAINING_STEP_S``); a name is resolved to its number at construction
+    #: only, trains ``RAIL_TRAINING_STEP_S``); a name is resolved to its number at construction,
+    #: "training" fitted to the bound of the worst mass that ``mass_factor`` draws (trains with the
+    #: default range: 0.1 s / 176), a number above that bound refused (``_fit_step_to_masses``)
     dt_s: Any = 1e-4
     #: sampling interval of the dynamics records of a step [s] (None: one per control period);
     #: evaluation sets 0.01 s for ride comfort (``PlatoonCore.vertical_accel_last_step``)
@@ -234,6 +237,7 @@ class PlatoonEnvConfig:
         check_range(o, "beacon_period_s", self.beacon_period_s, 0.0, 2.0, unit="s")
         from ..dynamics.steps import resolve_step_s
 
+        requested_dt = self.dt_s
         object.__setattr__(self, "dt_s", resolve_step_s(o, "dt_s", self.dt_s, "car" if self._ROAD else "train"))
         check_range(o, "dt_s", self.dt_s, 1e-6, self._max_step_s(), unit="s")
         from ..control.actuators import check_actuator_lag
@@ -366,6 +370,36 @@ class PlatoonEnvConfig:
         ):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(f"{o}.{name} = {getattr(self, name)!r} must be True or False")
+        self._fit_step_to_masses(o, requested_dt)
+
+    def _fit_step_to_masses(self, o: str, requested_dt) -> None:
+        """The step must hold for every vehicle an episode can draw, not only the nominal one:
+        the explicit-step bound moves with the mass (trains: a lighter carbody speeds up the
+        coupler lock-up mode; cars: a heavier car stiffens the tyre carcass), so a step checked
+        only when a light draw comes up would end some resets with an error. ``dt_s =
+        "training"`` becomes the largest whole fraction of the control period within the bound
+        of the worst mass of ``mass_factor`` when the validated step is above it (a smaller
+        step is closer to the 0.1 ms reference, so the validation still holds); a number above
+        it is refused here, naming the mass range."""
+        factors = tuple(self.mass_factor) if self.rand("mass") else (1.0,)
+        # each bound is monotonic in the mass: the ends of the range are the worst cases
+        bound, mode, factor = min(self._step_bound_s(f) + (f,) for f in factors)
+        if self.dt_s <= bound:
+            return
+        if isinstance(requested_dt, str) and requested_dt == "training":
+            n = math.ceil(self.control_period_s / bound * (1.0 - 1e-12))
+            object.__setattr__(self, "dt_s", self.control_period_s / n)
+            return
+        raise ParameterError(
+            f"{o}.dt_s = {self.dt_s:.6g} s is above {bound:.6g} s, the explicit-step bound of the {mode} mode "
+            f"at mass factor {factor:g} (mass_factor = {self.mass_factor}, drawn per episode): choose dt_s <= "
+            f"{bound:.6g} s, dt_s = 'training' (fitted to the mass range), or a narrower mass_factor"
+        )
+
+    def _step_bound_s(self, mass_factor: float) -> tuple[float, str]:
+        """(largest explicit step [s], limiting mode) of this family's vehicle at ``mass_factor``
+        times its mass; the families override it."""
+        return math.inf, ""
 
     def _max_step_s(self) -> float:
         """Upper end of the allowed ``dt_s`` [s]; each vehicle's own stability check follows."""
@@ -417,6 +451,14 @@ class CarPlatoonConfig(PlatoonEnvConfig):
         car = self.car if isinstance(self.car, CarParams) else CarParams()
         return car.stability_step_bound_s()[0]
 
+    def _step_bound_s(self, mass_factor: float) -> tuple[float, str]:
+        from ..dynamics import CarParams
+
+        car = self.car if isinstance(self.car, CarParams) else CarParams()
+        if mass_factor != 1.0:  # as the plant scales a car at a reset
+            car = dataclasses.replace(car, mass_kg=car.mass_kg * mass_factor)
+        return car.stability_step_bound_s()
+
 
 @dataclass(frozen=True)
 class TrainPlatoonConfig(PlatoonEnvConfig):
@@ -445,6 +487,15 @@ class TrainPlatoonConfig(PlatoonEnvConfig):
     #: the train (None: TrainParams(), T-M-M-M-M-T)
     train: Any = None
     _ROAD = False
+
+    def _step_bound_s(self, mass_factor: float) -> tuple[float, str]:
+        from ..dynamics.rail_params import TrainParams, carriage_step_bound_s
+
+        train = self.train if isinstance(self.train, TrainParams) else TrainParams()
+        carriage = train.carriage
+        if mass_factor != 1.0:  # as the plant scales each carbody at a reset
+            carriage = dataclasses.replace(carriage, carbody_mass_kg=carriage.carbody_mass_kg * mass_factor)
+        return carriage_step_bound_s(carriage, train.coupler)
 
 
 __all__ = [
