@@ -146,11 +146,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     ev.add_argument(
         "--dt",
-        type=float,
         default=None,
         metavar="S",
-        help="dynamics integration step [s] for every policy (default: the env's, 0.1 ms); e.g. a "
-        "trained policy's training step",
+        help="dynamics integration step [s] for every policy (default: the env's, 0.1 ms), e.g. a "
+        "trained policy's training step, or paper or training (each scenario's env fits the "
+        "training step to its mass range)",
     )
     ev.add_argument("--out", default="runs/evaluate", metavar="DIR", help="output directory")
     ev.add_argument("--bootstrap-reps", type=int, default=2000, metavar="N", help="bootstrap resamples")
@@ -278,6 +278,11 @@ def _evaluate(parser: argparse.ArgumentParser, args) -> int:
     if args.dt is not None:
         from .envs.config import CarPlatoonConfig
 
+        if args.dt not in ("paper", "training"):
+            try:
+                args.dt = float(args.dt)
+            except ValueError:
+                parser.error(f"argument --dt: {args.dt!r} is not a step in s, paper or training")
         try:
             CarPlatoonConfig(dt_s=args.dt)
         except ParameterError as e:

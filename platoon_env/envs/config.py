@@ -377,8 +377,9 @@ class PlatoonEnvConfig:
         the explicit-step bound moves with the mass (trains: a lighter carbody speeds up the
         coupler lock-up mode; cars: a heavier car stiffens the tyre carcass), so a step checked
         only when a light draw comes up would end some resets with an error. ``dt_s =
-        "training"`` becomes the largest whole fraction of the control period within the bound
-        of the worst mass of ``mass_factor`` when the validated step is above it (a smaller
+        "training"`` becomes the largest whole fraction of the control period (of the record
+        interval, when one is set) within the bound of the worst mass of ``mass_factor`` when
+        the validated step is above it (a smaller
         step is closer to the 0.1 ms reference, so the validation still holds); a number above
         it is refused here, naming the mass range."""
         factors = tuple(self.mass_factor) if self.rand("mass") else (1.0,)
@@ -387,8 +388,10 @@ class PlatoonEnvConfig:
         if self.dt_s <= bound:
             return
         if isinstance(requested_dt, str) and requested_dt == "training":
-            n = math.ceil(self.control_period_s / bound * (1.0 - 1e-12))
-            object.__setattr__(self, "dt_s", self.control_period_s / n)
+            # a whole fraction of the record interval when there is one (it divides the period)
+            base = self.control_period_s if self.record_interval_s is None else self.record_interval_s
+            n = math.ceil(base / bound * (1.0 - 1e-12))
+            object.__setattr__(self, "dt_s", base / n)
             return
         raise ParameterError(
             f"{o}.dt_s = {self.dt_s:.6g} s is above {bound:.6g} s, the explicit-step bound of the {mode} mode "

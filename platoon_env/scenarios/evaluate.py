@@ -210,7 +210,7 @@ def evaluate(
     episodes: int,
     *,
     episode_length_s: float | None = None,
-    dt_s: float | None = None,
+    dt_s: float | str | None = None,
     progress: bool = False,
 ):
     """Run every policy on every scenario for ``episodes`` episodes (the scenario's first seeds);
@@ -252,8 +252,8 @@ def evaluate(
         overrides = {"record_interval_s": COMFORT_RECORD_INTERVAL_S}
         if episode_length_s is not None:
             overrides["episode_length_s"] = float(episode_length_s)
-        if dt_s is not None:
-            overrides["dt_s"] = float(dt_s)
+        if dt_s is not None:  # a name ("training") is resolved by each scenario's config, for its masses
+            overrides["dt_s"] = dt_s if isinstance(dt_s, str) else float(dt_s)
         try:
             env = sc.make_env(**overrides)
         except ParameterError as e:  # e.g. a leader event after the shortened episode's end

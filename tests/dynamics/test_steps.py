@@ -83,6 +83,10 @@ def test_the_training_step_fits_the_mass_range_that_episodes_draw():
     n = round(cfg.control_period_s / cfg.dt_s)
     assert abs(n * cfg.dt_s - cfg.control_period_s) < 1e-12
     assert cfg.dt_s <= bound < cfg.control_period_s / (n - 1)
+    # with comfort records every 10 ms the step divides the record interval too
+    rec = TrainPlatoonConfig(dt_s="training", record_interval_s=0.01)
+    m = round(0.01 / rec.dt_s)
+    assert abs(m * rec.dt_s - 0.01) < 1e-15 and rec.dt_s <= bound < 0.01 / (m - 1)
     # every reset works, the light draws too (before, about half of them raised)
     env = train_platoon_v0.parallel_env(dt_s="training", n_followers=2, episode_length_s=1.0)
     factors = []

@@ -138,6 +138,7 @@ def _cli_error(capsys, argv):
         (["--suite", "train-nominal", "--policy", "adaptive", "--route", "ROAD"], "--route"),
         (["--suite", "car-nominal", "--policy", "adaptive", "--episode-length", "-1"], "--episode-length"),
         (["--suite", "car-nominal", "--policy", "adaptive", "--dt", "0.01"], "--dt"),
+        (["--suite", "car-nominal", "--policy", "adaptive", "--dt", "fast"], "--dt"),
     ],
 )
 def test_cli_errors_name_the_option(capsys, argv, option):
@@ -274,3 +275,15 @@ def test_a_scenario_that_cannot_be_shortened_is_listed_as_not_run():
     rows, skipped = evaluate(late, parse_policy_args(["adaptive"]), 1, episode_length_s=30.0)
     assert rows == [] and len(skipped) == 1
     assert "leader_emergency_brake_s" in skipped[0]["reason"]
+
+
+def test_cli_training_step_fits_each_scenarios_masses(tmp_path, capsys):
+    # train-mismatch draws carbodies down to 0.8x: "training" must become a step within their
+    # coupler bound there (a fixed 0.625 ms would be refused), every condition runs
+    out = tmp_path / "ev"
+    argv = ["evaluate", "--suite", "train-mismatch", "--policy", "adaptive", "--episodes", "1"]
+    argv += ["--episode-length", "0.2", "--dt", "training", "--out", str(out), "--quiet", "--no-figures"]
+    assert main(argv + ["--bootstrap-reps", "200"]) == 0
+    capsys.readouterr()
+    rows = json.loads((out / "results.json").read_text())
+    assert {r["scenario"].split("/")[2].split("@")[0] for r in rows} == {"light", "heavy", "wet", "heavy-wet"}
