@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._validation import ParameterError, check_choice, check_nonnegative
+from ._validation import ParameterError, check_choice, check_nonnegative, check_positive, check_range
 from .control.actuators import actuate_acceleration, car_actuation, check_actuator_lag
 from .control.cruise import CAR_DRIVE_MODES, LeaderCruiseControl
 from .control.membership import (  # noqa: F401 (JOIN_OFFSET_M: the driver's public name)
@@ -290,6 +290,10 @@ def _follower_control(
     spacing controller and the V2V channel (None: ideal)."""
     from .control import CommunicationChannel
 
+    # checked here, not only by the channel: an ideal run builds none, and a negative delay
+    # must not pass as an ideal channel
+    check_range("simulate", "delay_s", delay_s, 0.0, 2.0, unit="s")
+    check_range("simulate", "packet_loss", packet_loss, 0.0, 1.0, hi_open=True)
     headway_s = _run_headway(controller, headway_s)
     law = make_spacing_controller(controller, topology, _spacing_policy(spacing_m, headway_s))
     channel = None
@@ -299,8 +303,12 @@ def _follower_control(
 
 
 def _n_control_steps(duration_s: float | None, control_period_s: float) -> int:
-    """Control steps of a run: ``duration_s``, or at most an hour when it runs to the route end."""
-    return int(round((duration_s if duration_s is not None else 3600.0) / control_period_s))
+    """Control steps of a run: ``duration_s``, or at most an hour when it runs to the route end;
+    at least one (a period and a duration that are not positive are errors naming them)."""
+    check_range("simulate", "control_period_s", control_period_s, 0.0, 1.0, lo_open=True, unit="s")
+    if duration_s is not None:
+        check_positive("simulate", "duration_s", duration_s, "s")
+    return max(1, int(round((duration_s if duration_s is not None else 3600.0) / control_period_s)))
 
 
 def make_spacing_controller(name: str, topology, policy):

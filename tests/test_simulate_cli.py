@@ -205,6 +205,22 @@ def test_bad_input_is_one_line_naming_it_and_exit_2(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
+    "option, value, field",
+    [
+        ("--delay", "-1", "delay_s"),  # an ideal run builds no channel: not passed as ideal
+        ("--packet-loss", "-0.1", "packet_loss"),
+        ("--control-period", "0", "control_period_s"),
+        ("--control-period", "-0.1", "control_period_s"),
+    ],
+)
+def test_bad_run_options_name_their_field_and_exit_2(tmp_path, capsys, option, value, field):
+    assert main(["simulate", "car", option, value, "--duration", "1", "--out", str(tmp_path), "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert f"platoon: error: simulate.{field} = {value} " in err, err
+    assert not (tmp_path / "summary.json").exists()
+
+
+@pytest.mark.parametrize(
     "case, dt, want",
     [("car", "paper", 1e-4), ("car", "training", "car"), ("train", "training", "train"), ("car", "2.5e-4", 2.5e-4)],
 )
