@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import inspect
 import math
 from pathlib import Path
 from typing import Any
@@ -126,6 +127,19 @@ def _unknown(owner: str, table: dict, allowed) -> None:
         )
 
 
+def _check_algo_keys(owner: str, algorithm: str, algo: dict) -> None:
+    """The ``[algo]`` keys must be keyword arguments of the SB3 algorithm's constructor (checked
+    when SB3 is installed; its own checks of the values run when the model is built)."""
+    try:
+        import stable_baselines3 as sb3
+    except ImportError:  # resolving a config needs no SB3; training does
+        return
+    params = inspect.signature(getattr(sb3, algorithm).__init__).parameters
+    set_by_trainer = {"self", "policy", "env", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}
+    allowed = set(params) - set_by_trainer
+    _unknown(owner, algo, allowed)
+
+
 def env_config_class(family: str):
     from ..envs import CarPlatoonConfig, TrainPlatoonConfig
 
@@ -200,6 +214,7 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
     for k in ("seed", "env", "policy", "device", "verbose", "tensorboard_log"):
         if k in algo:
             raise ParameterError(f"{owner}.algo.{k} is set by the trainer (top-level seed/device, out for the logs)")
+    _check_algo_keys(f"{owner}.algo", cfg["algorithm"], algo)
     cfg["algo"] = algo
     nz = cfg["normalize"]
     for k in ("obs", "reward"):

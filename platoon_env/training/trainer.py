@@ -274,15 +274,20 @@ def new_model(cfg: dict, venv, tensorboard_log: str | None = None):
             gamma=cfg["algo"].get("gamma", 0.99),
         )
     algo_cls = {"PPO": PPO, "SAC": SAC}[cfg["algorithm"]]
-    return algo_cls(
-        "MlpPolicy",
-        venv,
-        seed=cfg["seed"],
-        device=cfg["device"],
-        verbose=0,
-        tensorboard_log=tensorboard_log,
-        **cfg["algo"],
-    )
+    try:
+        return algo_cls(
+            "MlpPolicy",
+            venv,
+            seed=cfg["seed"],
+            device=cfg["device"],
+            verbose=0,
+            tensorboard_log=tensorboard_log,
+            **cfg["algo"],
+        )
+    except (ValueError, TypeError, AssertionError) as e:
+        # SB3 and torch check the values (a negative learning rate, a batch size that does not
+        # fit the rollout, a wrong type): name the table they came from
+        raise ParameterError(f"training config.algo ({cfg['algorithm']}): {e}") from e
 
 
 def train(cfg: dict, resume=None, quiet: bool = False) -> dict:

@@ -183,6 +183,10 @@ def test_training_config_errors_are_named(tmp_path, capsys):
         tc.resolve({"eval": {"envs": [{"name": "a"}, {"name": "a"}]}})
     with pytest.raises(ParameterError, match="algo.seed is set by the trainer"):
         tc.resolve({"algo": {"seed": 1}})
+    # the [algo] keys are the SB3 algorithm's keyword arguments (PPO has no buffer_size)
+    with pytest.raises(ParameterError, match=r"algo: unknown key.*'buffer_size'.*allowed: batch_size"):
+        tc.resolve({"algo": {"buffer_size": 1000}})
+    assert tc.resolve({"algorithm": "SAC", "algo": {"buffer_size": 1000}})["algo"]["buffer_size"] == 1000
     bad = tmp_path / "bad.toml"
     bad.write_text("family = car\n")
     with pytest.raises(ParameterError, match="not valid TOML"):
@@ -190,6 +194,11 @@ def test_training_config_errors_are_named(tmp_path, capsys):
     # the command prints the named error (exit code 2), no traceback
     assert cli_main(["train", str(bad)]) == 2
     assert "platoon train: error: training config" in capsys.readouterr().err
+    # a value SB3 or torch refuses when the model is built is named too
+    lr = tmp_path / "lr.toml"
+    lr.write_text(f'family = "car"\nn_platoons = 1\nout = "{tmp_path / "run"}"\n[algo]\nlearning_rate = -1.0\n')
+    assert cli_main(["train", str(lr)]) == 2
+    assert "platoon train: error: training config.algo (PPO): Invalid learning rate" in capsys.readouterr().err
 
 
 def test_shipped_configs_resolve_and_round_trip(tmp_path):
