@@ -22,6 +22,7 @@ observation entry, as in training.
 from __future__ import annotations
 
 import pickle
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -171,7 +172,13 @@ def load_trained_policy(path, env, deterministic: bool = True) -> TrainedPolicy:
     algos = {"PPO": PPO, "SAC": SAC}
     if algorithm not in algos:
         raise ParameterError(f"load_trained_policy: algorithm {algorithm!r} is not one of {tuple(algos)}")
-    model = algos[algorithm].load(str(files["model"]), device="cpu")
+    try:
+        model = algos[algorithm].load(str(files["model"]), device="cpu")
+    except (ValueError, KeyError, EOFError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError) as e:
+        raise ParameterError(
+            f"load_trained_policy: {str(files['model'])!r} is not a loadable {algorithm} model of "
+            f"Stable-Baselines3 ({e})"
+        ) from e
     vecnorm = None
     if files["vecnormalize"] is not None:
         with open(files["vecnormalize"], "rb") as f:

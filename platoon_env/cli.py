@@ -228,7 +228,15 @@ def _evaluate(parser: argparse.ArgumentParser, args) -> int:
     pretrained = list_pretrained()
     for e in entries:
         spec = e.spec
-        if spec in BASELINES or Path(spec).exists():
+        if spec in BASELINES:
+            continue
+        if Path(spec).exists():
+            from .training.trainer import checkpoint_files
+
+            try:  # a model zip, or a run directory with one: named here, before any rollout
+                checkpoint_files(spec)
+            except ParameterError as err:
+                parser.error(f"argument --policy: {err}")
             continue
         if spec.startswith(RLLIB_PREFIX):
             if Path(spec[len(RLLIB_PREFIX) :]).exists():

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -247,6 +248,8 @@ def checkpoint_files(path) -> dict:
         p = p / "model.zip"
     if not p.is_file():
         raise ParameterError(f"checkpoint {str(p)!r} does not exist (give a model .zip or a run directory)")
+    if not zipfile.is_zipfile(p):
+        raise ParameterError(f"checkpoint {str(p)!r} is not a Stable-Baselines3 model (not a zip archive)")
     stem = p.name[: -len(".zip")] if p.name.endswith(".zip") else p.name
     if stem == "model":
         vn, rb = p.parent / "vecnormalize.pkl", p.parent / "replay_buffer.pkl"

@@ -287,3 +287,26 @@ def test_cli_training_step_fits_each_scenarios_masses(tmp_path, capsys):
     capsys.readouterr()
     rows = json.loads((out / "results.json").read_text())
     assert {r["scenario"].split("/")[2].split("@")[0] for r in rows} == {"light", "heavy", "wet", "heavy-wet"}
+
+
+def test_cli_a_file_that_is_no_model_is_named_before_any_rollout(tmp_path, capsys):
+    bad = tmp_path / "model.zip"
+    bad.write_text("not a zip archive")
+    err = _cli_error(capsys, ["evaluate", "--suite", "car-nominal", "--policy", str(bad)])
+    assert "error: argument --policy: checkpoint" in err and "is not a Stable-Baselines3 model" in err
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    err = _cli_error(capsys, ["evaluate", "--suite", "car-nominal", "--policy", str(run_dir)])
+    assert "error: argument --policy: checkpoint" in err and "does not exist" in err
+    # a zip archive that is no SB3 model: load_trained_policy names it (listed as not run)
+    import zipfile
+
+    from agents.trained import load_trained_policy
+    from platoon_env import car_platoon_v0
+    from platoon_env._validation import ParameterError
+
+    fake = tmp_path / "fake.zip"
+    with zipfile.ZipFile(fake, "w") as z:
+        z.writestr("readme.txt", "hello")
+    with pytest.raises(ParameterError, match="is not a loadable PPO model"):
+        load_trained_policy(fake, car_platoon_v0.parallel_env())
