@@ -172,9 +172,12 @@ def load_trained_policy(path, env, deterministic: bool = True) -> TrainedPolicy:
     algos = {"PPO": PPO, "SAC": SAC}
     if algorithm not in algos:
         raise ParameterError(f"load_trained_policy: algorithm {algorithm!r} is not one of {tuple(algos)}")
+    # what SB3's loader raises for a file that is not its model (an assertion for a zip without data)
+    not_a_model = (ValueError, KeyError, EOFError, RuntimeError, AssertionError)
+    not_a_model += (zipfile.BadZipFile, pickle.UnpicklingError)
     try:
         model = algos[algorithm].load(str(files["model"]), device="cpu")
-    except (ValueError, KeyError, EOFError, RuntimeError, zipfile.BadZipFile, pickle.UnpicklingError) as e:
+    except not_a_model as e:
         raise ParameterError(
             f"load_trained_policy: {str(files['model'])!r} is not a loadable {algorithm} model of "
             f"Stable-Baselines3 ({e})"
