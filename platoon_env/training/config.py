@@ -20,6 +20,8 @@ A configuration is a TOML file (layout in ``train/configs/README.md``; shipped r
                    # suites = ["car-v2v", ...], split = "validation" (each condition of each suite is one
                    # eval env: its conditions over [env], its split's first seeds)
     [checkpoint]   # every_steps
+    [bc]           # PPO: coef (0: off), kp, kv, kpl, kvl of a behaviour-cloning term towards the
+                   # PD feed-forward teacher (platoon_env.training.imitation)
 
 Every key is checked: an unknown one is a :class:`~platoon_env._validation.ParameterError`
 listing the allowed ones, a bad value names the key and the allowed range. The resolved
@@ -77,6 +79,9 @@ DEFAULTS: dict[str, Any] = {
         "split": "validation",
     },
     "checkpoint": {"every_steps": 200_000},
+    #: PPO only: a behaviour-cloning term coef * mean((mean action - teacher action)^2) in the
+    #: loss, the teacher being the PD feed-forward law of .imitation with these gains (coef 0: off)
+    "bc": {"coef": 0.0, "kp": 1.0, "kv": 2.0, "kpl": 0.0, "kvl": 0.0},
     #: "sb3" (this process, Stable-Baselines3) or "rllib" (Ray RLlib, see .rllib_backend)
     "backend": "sb3",
     #: RLlib-only keys (env runners, learners, policies, cluster address): .rllib_backend.RLLIB_DEFAULTS
@@ -236,6 +241,15 @@ def resolve(raw: dict, overrides: dict | None = None) -> dict:
             raise ParameterError(f"{owner}.eval.envs: the name {e['name']!r} is also a condition of eval.suites")
         names.add(e["name"])
     _check_int(f"{owner}.checkpoint", "every_steps", cfg["checkpoint"]["every_steps"], 0)
+    bc = cfg["bc"]
+    for k in ("coef", "kp", "kv", "kpl", "kvl"):
+        if isinstance(bc[k], bool) or not isinstance(bc[k], (int, float)):
+            raise ParameterError(f"{owner}.bc.{k} = {bc[k]!r} must be a number")
+        check_range(f"{owner}.bc", k, bc[k], 0.0, None)
+    if bc["coef"] > 0 and (cfg["algorithm"] != "PPO" or cfg["backend"] != "sb3"):
+        raise ParameterError(f"{owner}.bc.coef > 0 needs algorithm = 'PPO' on the sb3 backend")
+    if bc["coef"] > 0 and cls(**_env_kwargs(cfg["env"])).action_mode != "absolute":
+        raise ParameterError(f"{owner}.bc.coef > 0: the PD feed-forward teacher drives absolute actions")
     if not isinstance(cfg["rllib"], dict):
         raise ParameterError(f"{owner}.rllib must be a table")
     if cfg["backend"] == "rllib":  # its own checks and translation of the shared keys (no ray import)

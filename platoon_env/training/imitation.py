@@ -22,10 +22,22 @@ from .._validation import ParameterError
 
 
 def pd_feedforward_actions(
-    obs: np.ndarray, names: list[str], env_cfg, kp_per_s2: float = 0.2, kv_per_s: float = 0.7
+    obs: np.ndarray,
+    names: list[str],
+    env_cfg,
+    kp_per_s2: float = 0.2,
+    kv_per_s: float = 0.7,
+    kpl_per_s2: float = 0.0,
+    kvl_per_s: float = 0.0,
 ) -> np.ndarray:
     """Absolute actions (slots, 1) of ``a = a_pred + kp e + kv de/dt`` from raw (unnormalised)
-    slot observations with entry ``names`` of an env with configuration ``env_cfg``."""
+    slot observations with entry ``names`` of an env with configuration ``env_cfg``.
+
+    ``kpl``, ``kvl`` (default 0: the predecessor-only law) add ``kpl e_L + kvl de_L/dt`` where
+    the follower reads the leader beyond its predecessor (leader slot pinned and a predecessor
+    slot of its own, e.g. PLF from the second follower on): ``e_L`` the leader position error
+    ``p_0 - p_i - D_i`` and ``de_L/dt`` the leader's speed minus the own, from the leader's data
+    as received over V2V extrapolated over its age at the received speed and acceleration."""
     from ..control.cruise import CAR_DRIVE_MODES, TRAIN_DRIVE_MODES
 
     if env_cfg.action_mode != "absolute":
@@ -45,6 +57,19 @@ def pd_feedforward_actions(
         + kp_per_s2 * o[:, col["spacing_error"]] * env_cfg.position_scale_m
         + kv_per_s * o[:, col["gap_rate"]] * env_cfg.relative_speed_scale_mps
     )
+    if kpl_per_s2 or kvl_per_s:
+        lead = (o[:, names.index("leader_mask")] > 0.5) & (o[:, col["rank-1_mask"]] > 0.5)
+        # the leader's data as received is ``age`` old: extrapolated to now at its received
+        # speed and acceleration (the adaptive law does the same), else every lost packet
+        # steps the position error by the leader's speed times the period
+        age = o[:, names.index("leader_age")] * env_cfg.age_scale_s
+        a_lead = o[:, col["leader_accel"]] * env_cfg.accel_scale_mps2
+        v_lead = o[:, names.index("speed")] * env_cfg.speed_scale_mps
+        v_lead = v_lead + o[:, names.index("leader_relative_speed")] * env_cfg.relative_speed_scale_mps
+        e_lead = o[:, names.index("leader_position_error")] * env_cfg.position_scale_m
+        e_lead = e_lead + v_lead * age + 0.5 * a_lead * age**2
+        dv_lead = o[:, names.index("leader_relative_speed")] * env_cfg.relative_speed_scale_mps + a_lead * age
+        demand = demand + np.where(lead, kpl_per_s2 * e_lead + kvl_per_s * dv_lead, 0.0)
     from ..envs.config import CarPlatoonConfig
 
     modes = CAR_DRIVE_MODES if isinstance(env_cfg, CarPlatoonConfig) else TRAIN_DRIVE_MODES
@@ -118,7 +143,14 @@ def behaviour_clone(model, teacher, steps: int, epochs: int = 10, batch_size: in
 
 
 def clone_pd_feedforward(
-    cfg: dict, out, steps: int, epochs: int = 10, kp_per_s2: float = 0.2, kv_per_s: float = 0.7
+    cfg: dict,
+    out,
+    steps: int,
+    epochs: int = 10,
+    kp_per_s2: float = 0.2,
+    kv_per_s: float = 0.7,
+    kpl_per_s2: float = 0.0,
+    kvl_per_s: float = 0.0,
 ) -> dict:
     """A new model of the resolved training config ``cfg``, cloned from the PD feed-forward
     teacher on the config's training env, saved as ``out/model.zip`` with
@@ -144,7 +176,7 @@ def clone_pd_feedforward(
     names = model.get_env().get_attr("observation_names", [0])[0]
 
     def teacher(raw):
-        return pd_feedforward_actions(raw, names, env_cfg, kp_per_s2, kv_per_s)
+        return pd_feedforward_actions(raw, names, env_cfg, kp_per_s2, kv_per_s, kpl_per_s2, kvl_per_s)
 
     log = behaviour_clone(model, teacher, steps, epochs=epochs, seed=cfg["seed"])
     model.save(out / "model.zip")
@@ -152,10 +184,120 @@ def clone_pd_feedforward(
     if vn is not None:
         vn.save(str(out / "vecnormalize.pkl"))
     tc.write(cfg, out / "config.toml")
-    log.update(kp_per_s2=kp_per_s2, kv_per_s=kv_per_s, epochs=int(epochs), wall_s=time.perf_counter() - t0)
+    log.update(
+        kp_per_s2=kp_per_s2,
+        kv_per_s=kv_per_s,
+        kpl_per_s2=kpl_per_s2,
+        kvl_per_s=kvl_per_s,
+        epochs=int(epochs),
+        wall_s=time.perf_counter() - t0,
+    )
     (out / "clone_log.json").write_text(json.dumps(log, indent=1))
     model.get_env().close()
     return log
 
 
-__all__ = ["behaviour_clone", "clone_pd_feedforward", "pd_feedforward_actions"]
+def bc_regularized_ppo_class():
+    """SB3 PPO whose loss has one more term, ``coef * mean((mean action - teacher action)^2)``
+    over each minibatch (the teacher's actions from the minibatch's observations, un-normalised
+    with the current VecNormalize statistics), so that the fine-tuning stays near the cloned law
+    where the PPO objective does not pay to leave it. Set :attr:`bc_teacher` (raw observations
+    -> actions) and :attr:`bc_coef` after building or loading the model; ``bc_coef = 0`` is PPO.
+    The update is SB3 2.x's ``PPO.train`` with that term added (and logged as ``train/bc_loss``)."""
+    import torch as th
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import explained_variance
+    from torch.nn import functional as F
+
+    class BCRegularizedPPO(PPO):
+        bc_coef: float = 0.0
+        bc_teacher = None
+
+        def _excluded_save_params(self) -> list[str]:
+            return [*super()._excluded_save_params(), "bc_teacher"]
+
+        def _teacher_targets(self, obs: th.Tensor) -> th.Tensor:
+            o = obs.detach().cpu().numpy()
+            vn = self.get_vec_normalize_env()
+            if vn is not None:
+                o = vn.unnormalize_obs(o)
+            return th.as_tensor(np.asarray(self.bc_teacher(o), dtype=np.float32), device=obs.device)
+
+        def train(self) -> None:  # SB3 2.x PPO.train with the behaviour-cloning term
+            if not self.bc_coef or self.bc_teacher is None:
+                return super().train()
+            self.policy.set_training_mode(True)
+            self._update_learning_rate(self.policy.optimizer)
+            clip_range = self.clip_range(self._current_progress_remaining)
+            if self.clip_range_vf is not None:
+                clip_range_vf = self.clip_range_vf(self._current_progress_remaining)
+            entropy_losses, pg_losses, value_losses, bc_losses, clip_fractions = [], [], [], [], []
+            continue_training = True
+            for _epoch in range(self.n_epochs):
+                approx_kl_divs = []
+                for rollout_data in self.rollout_buffer.get(self.batch_size):
+                    actions = rollout_data.actions
+                    values, log_prob, entropy = self.policy.evaluate_actions(rollout_data.observations, actions)
+                    values = values.flatten()
+                    advantages = rollout_data.advantages
+                    if self.normalize_advantage and len(advantages) > 1:
+                        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                    ratio = th.exp(log_prob - rollout_data.old_log_prob)
+                    policy_loss_1 = advantages * ratio
+                    policy_loss_2 = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
+                    policy_loss = -th.min(policy_loss_1, policy_loss_2).mean()
+                    pg_losses.append(policy_loss.item())
+                    clip_fractions.append(th.mean((th.abs(ratio - 1) > clip_range).float()).item())
+                    if self.clip_range_vf is None:
+                        values_pred = values
+                    else:
+                        values_pred = rollout_data.old_values + th.clamp(
+                            values - rollout_data.old_values, -clip_range_vf, clip_range_vf
+                        )
+                    value_loss = F.mse_loss(rollout_data.returns, values_pred)
+                    value_losses.append(value_loss.item())
+                    entropy_loss = -th.mean(-log_prob) if entropy is None else -th.mean(entropy)
+                    entropy_losses.append(entropy_loss.item())
+                    mean = self.policy.get_distribution(rollout_data.observations).distribution.mean
+                    bc_loss = th.mean((mean - self._teacher_targets(rollout_data.observations)) ** 2)
+                    bc_losses.append(bc_loss.item())
+                    loss = (
+                        policy_loss
+                        + self.ent_coef * entropy_loss
+                        + self.vf_coef * value_loss
+                        + float(self.bc_coef) * bc_loss
+                    )
+                    with th.no_grad():
+                        log_ratio = log_prob - rollout_data.old_log_prob
+                        approx_kl_div = th.mean((th.exp(log_ratio) - 1) - log_ratio).cpu().numpy()
+                        approx_kl_divs.append(approx_kl_div)
+                    if self.target_kl is not None and approx_kl_div > 1.5 * self.target_kl:
+                        continue_training = False
+                        break
+                    self.policy.optimizer.zero_grad()
+                    loss.backward()
+                    th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                    self.policy.optimizer.step()
+                self._n_updates += 1
+                if not continue_training:
+                    break
+            explained_var = explained_variance(
+                self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()
+            )
+            self.logger.record("train/entropy_loss", np.mean(entropy_losses))
+            self.logger.record("train/policy_gradient_loss", np.mean(pg_losses))
+            self.logger.record("train/value_loss", np.mean(value_losses))
+            self.logger.record("train/bc_loss", np.mean(bc_losses))
+            self.logger.record("train/approx_kl", np.mean(approx_kl_divs))
+            self.logger.record("train/clip_fraction", np.mean(clip_fractions))
+            self.logger.record("train/loss", loss.item())
+            self.logger.record("train/explained_variance", explained_var)
+            if hasattr(self.policy, "log_std"):
+                self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+            self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+            self.logger.record("train/clip_range", clip_range)
+
+    return BCRegularizedPPO
+
+
+__all__ = ["bc_regularized_ppo_class", "behaviour_clone", "clone_pd_feedforward", "pd_feedforward_actions"]

@@ -257,9 +257,10 @@ def checkpoint_files(path) -> dict:
     return {"model": p, "vecnormalize": vn if vn.is_file() else None, "replay_buffer": rb if rb.is_file() else None}
 
 
-def new_model(cfg: dict, venv, tensorboard_log: str | None = None):
+def new_model(cfg: dict, venv, tensorboard_log: str | None = None, algo_cls=None):
     """A fresh SB3 model of a resolved config on ``venv`` (:func:`make_train_env`), wrapped in
-    ``VecNormalize`` as the config's ``[normalize]`` says."""
+    ``VecNormalize`` as the config's ``[normalize]`` says (``algo_cls``: a subclass of the
+    config's algorithm to build instead)."""
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -273,7 +274,7 @@ def new_model(cfg: dict, venv, tensorboard_log: str | None = None):
             clip_reward=nz["clip_reward"],
             gamma=cfg["algo"].get("gamma", 0.99),
         )
-    algo_cls = {"PPO": PPO, "SAC": SAC}[cfg["algorithm"]]
+    algo_cls = algo_cls or {"PPO": PPO, "SAC": SAC}[cfg["algorithm"]]
     return algo_cls(
         "MlpPolicy",
         venv,
@@ -294,6 +295,11 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
 
     torch.set_num_threads(cfg["torch_threads"])
     algo_cls = {"PPO": PPO, "SAC": SAC}[cfg["algorithm"]]
+    bc = cfg["bc"]
+    if bc["coef"] > 0:
+        from .imitation import bc_regularized_ppo_class
+
+        algo_cls = bc_regularized_ppo_class()
     out = Path(cfg["out"])
     out.mkdir(parents=True, exist_ok=True)
     tc.write(cfg, out / "config.toml")
@@ -314,9 +320,17 @@ def train(cfg: dict, resume=None, quiet: bool = False) -> dict:
             model.load_replay_buffer(str(files["replay_buffer"]))
         reset = False
     else:
-        model = new_model(cfg, venv, tensorboard_log=str(out / "tb"))
+        model = new_model(cfg, venv, tensorboard_log=str(out / "tb"), algo_cls=algo_cls)
         venv = model.get_env()
         reset = True
+    if bc["coef"] > 0:
+        from .imitation import pd_feedforward_actions
+
+        env_cfg, names = tc.env_config(cfg), venv.get_attr("observation_names", [0])[0]
+        model.bc_coef = float(bc["coef"])
+        model.bc_teacher = lambda raw: pd_feedforward_actions(
+            raw, names, env_cfg, bc["kp"], bc["kv"], bc["kpl"], bc["kvl"]
+        )
     remaining = cfg["total_timesteps"] - (0 if reset else model.num_timesteps)
     t_start = time.perf_counter()
     steps0 = model.num_timesteps

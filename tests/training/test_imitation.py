@@ -90,3 +90,65 @@ def test_cloned_policy_reproduces_the_teacher_and_resumes(tmp_path):
     before = PPO.load(init / "model.zip").policy.state_dict()
     after = PPO.load(tmp_path / "run" / "model.zip").policy.state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before)
+
+
+def test_teacher_leader_terms_only_where_the_leader_is_read_beyond_the_predecessor():
+    from platoon_env.envs import CarFollowerVecEnv
+    from platoon_env.training.imitation import pd_feedforward_actions
+
+    env = CarFollowerVecEnv(2, seed=5, n_followers=4, topology="PLF", randomize_delay=False, delay_s=0.2)
+    obs = env.reset()
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        obs, *_ = env.step(rng.uniform(-0.5, 0.5, (8, 1)).astype(np.float32))
+    names, cfg = env.observation_names, env.config
+    base = pd_feedforward_actions(obs, names, cfg, 1.0, 2.0)
+    both = pd_feedforward_actions(obs, names, cfg, 1.0, 2.0, 0.5, 1.5)
+    c = {n: names.index(n) for n in names}
+    first = obs[:, c["rank-1_mask"]] < 0.5  # follower 1: its predecessor is the leader
+    np.testing.assert_array_equal(both[first], base[first])
+    # the rest: kpl e_L + kvl de_L/dt on the leader's data extrapolated over its age
+    o = obs[~first].astype(float)
+    age = o[:, c["leader_age"]] * cfg.age_scale_s
+    assert age.max() > 0.1
+    a0 = o[:, c["leader_accel"]] * cfg.accel_scale_mps2
+    dv = o[:, c["leader_relative_speed"]] * cfg.relative_speed_scale_mps
+    v0 = o[:, c["speed"]] * cfg.speed_scale_mps + dv
+    e0 = o[:, c["leader_position_error"]] * cfg.position_scale_m + v0 * age + 0.5 * a0 * age**2
+    a_pred = o[:, c["rank-1_accel"]] * cfg.accel_scale_mps2
+    demand = a_pred + o[:, c["spacing_error"]] * cfg.position_scale_m + 2.0 * o[:, c["gap_rate"]] * 5.0
+    demand += 0.5 * e0 + 1.5 * (dv + a0 * age)
+    want = np.clip(np.where(demand >= 0, demand / 1.5, demand / 3.0), -1, 1)
+    np.testing.assert_allclose(both[~first].ravel(), want, atol=2e-5)
+
+
+def test_bc_term_in_the_ppo_loss(tmp_path):
+    """[bc] coef > 0: PPO with the behaviour-cloning term trains, logs it, and saves a model
+    that loads as plain PPO; the config refuses it where the teacher cannot drive."""
+    from stable_baselines3 import PPO
+
+    from platoon_env._validation import ParameterError
+    from platoon_env.training import config as tc
+    from platoon_env.training.trainer import train
+
+    raw = {
+        "n_platoons": 2,
+        "total_timesteps": 200,
+        "progress_bar": False,
+        "out": str(tmp_path / "run"),
+        "env": {"n_followers": 3, "episode_length_s": 5.0, "action_mode": "absolute"},
+        "algo": {"n_steps": 25, "batch_size": 50, "n_epochs": 1, "policy_kwargs": {"net_arch": [16, 16]}},
+        "eval": {"episodes": 1, "every_steps": 0},
+        "checkpoint": {"every_steps": 0},
+        "bc": {"coef": 10.0, "kp": 1.0, "kv": 2.0},
+    }
+    cfg = tc.resolve(raw)
+    out = train(cfg, quiet=True)
+    assert out["agent_steps"] >= 200
+    PPO.load(tmp_path / "run" / "model.zip")
+    with pytest.raises(ParameterError, match="absolute actions"):
+        tc.resolve({**raw, "env": {**raw["env"], "action_mode": "residual"}})
+    with pytest.raises(ParameterError, match="needs algorithm = 'PPO'"):
+        tc.resolve({**raw, "algorithm": "SAC", "algo": {}})
+    with pytest.raises(ParameterError, match="bc.coef"):
+        tc.resolve({**raw, "bc": {"coef": -1.0}})
