@@ -1,0 +1,129 @@
+"""Evaluate PD feed-forward teacher laws (and optionally models) as ``platoon evaluate`` does.
+
+    .venv/bin/python train/eval_teacher.py --teacher KP,KV[,KPL,KVL] [--teacher ...]
+        [--policy SPEC ...] [--suite car-nominal ...] [--split validation] [--episodes 8]
+        [--episode-length 30] [--out DIR]
+
+Each ``--teacher`` is the law ``a = a_pred + kp e + kv de/dt (+ kpl e_L + kvl de_L/dt where the
+leader is read beyond the predecessor)`` of :func:`platoon_env.training.imitation.pd_feedforward_actions`,
+run from the observations in absolute mode; ``--policy`` adds baselines or models as
+``platoon evaluate`` takes them (the adaptive law is always included). Prints, per suite, the IQM
+spacing and jerk RMS, the collision rate and the ratios to the law's IQMs (the goal's criteria),
+and writes the outputs of ``platoon evaluate`` into ``--out``. Default split: validation (model
+selection); never pick a model on the held-out split.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def _teacher_class(kp: float, kv: float, kpl: float, kvl: float):
+    from agents.policies import Policy
+    from platoon_env.training.imitation import pd_feedforward_actions
+
+    class TeacherPolicy(Policy):
+        name = f"pd_ff({kp:g},{kv:g},{kpl:g},{kvl:g})"
+
+        def act(self, observations: dict) -> dict:
+            live = [i for i, a in enumerate(self.agents) if a in observations]
+            m = self._matrix(observations)
+            act = pd_feedforward_actions(m, self.names, self.cfg, kp, kv, kpl, kvl).ravel()
+            return {a: act[i : i + 1].astype("float32") for i, a in enumerate(self.agents) if i in live}
+
+    return TeacherPolicy
+
+
+def goal_summary(aggregates: list[dict], law: str = "adaptive") -> dict:
+    """Per suite and policy: IQM spacing / jerk, collision rate, ratios to the law's IQMs."""
+    by = {(a["suite"], a["policy"]): a for a in aggregates}
+    out = {}
+    for (suite, pol), a in by.items():
+        ref = by.get((suite, law))
+        s, j = a["spacing_rms_m_iqm"], a["jerk_rms_mps3_iqm"]
+        out.setdefault(suite, {})[pol] = {
+            "spacing_iqm_m": s,
+            "jerk_iqm_mps3": j,
+            "collision_rate": a["collision_rate"],
+            "spacing_ratio": s / ref["spacing_rms_m_iqm"] if ref else None,
+            "jerk_ratio": j / ref["jerk_rms_mps3_iqm"] if ref else None,
+        }
+    return out
+
+
+def meets_goal(summary: dict, pol: str) -> bool:
+    """The issue's criteria on these suites: no collision; spacing and jerk below the law's on
+    car-actuator and car-v2v; spacing at most 1.5x the law's on car-nominal."""
+    ok = True
+    for suite, rows in summary.items():
+        r = rows[pol]
+        ok &= r["collision_rate"] == 0.0
+        if suite in ("car-actuator", "car-v2v"):
+            ok &= r["spacing_ratio"] < 1.0 and r["jerk_ratio"] < 1.0
+        if suite == "car-nominal":
+            ok &= r["spacing_ratio"] <= 1.5
+    return bool(ok)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import agents.resolve as resolve
+    from platoon_env.scenarios.evaluate import aggregate, evaluate, parse_policy_args
+    from platoon_env.scenarios.suites import SUITES
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--teacher", action="append", default=[], help="KP,KV[,KPL,KVL]")
+    ap.add_argument("--policy", action="append", default=[])
+    ap.add_argument("--suite", action="append", default=None)
+    ap.add_argument("--split", default="validation")
+    ap.add_argument("--episodes", type=int, default=8)
+    ap.add_argument("--episode-length", type=float, default=30.0)
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args(argv)
+    suites = a.suite or ["car-nominal", "car-actuator", "car-v2v"]
+    specs = ["adaptive"]
+    for t in a.teacher:
+        g = [float(x) for x in t.split(",")] + [0.0, 0.0]
+        name = "teacher:" + t
+        resolve.BASELINES[name] = _teacher_class(*g[:4])
+        specs.append(name)
+    specs += a.policy
+    entries = parse_policy_args(specs)
+    scenarios = [sc for s in suites for sc in SUITES[s].scenarios(a.split)]
+    rows, skipped = evaluate(scenarios, entries, a.episodes, episode_length_s=a.episode_length)
+    agg = aggregate(rows, by="suite", reps=200)
+    summary = goal_summary(agg)
+    for suite, pols in summary.items():
+        for pol, r in pols.items():
+            ratio = "" if r["spacing_ratio"] is None else f"  ratio {r['spacing_ratio']:.2f}x / {r['jerk_ratio']:.2f}x"
+            print(
+                f"{suite:13s} {pol:40s} spacing {r['spacing_iqm_m']:.4f} m  jerk {r['jerk_iqm_mps3']:.3f}"
+                f"  coll {r['collision_rate']:.3f}{ratio}"
+            )
+    for pol in dict.fromkeys(e.label for e in entries):
+        if pol != "adaptive":
+            print(f"goal on {a.split} ({', '.join(suites)}): {pol}: {'MET' if meets_goal(summary, pol) else 'not met'}")
+    per_sc = {}
+    for r in rows:
+        k = (r["scenario"].split("/", 2)[2], r["policy"])
+        per_sc.setdefault(k, []).append(r)
+    for (sc, pol), rs in sorted(per_sc.items()):
+        import numpy as np
+
+        print(
+            f"  {sc:28s} {pol:40s} spacing mean {np.mean([r['spacing_rms_m'] for r in rs]):.4f}"
+            f" jerk {np.mean([r['jerk_rms_mps3'] for r in rs]):.3f} coll {sum(r['collision'] for r in rs)}/{len(rs)}"
+        )
+    if a.out:
+        out = Path(a.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "rows.json").write_text(json.dumps(rows, indent=1, default=str))
+        (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    if skipped:
+        print("skipped:", skipped)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
