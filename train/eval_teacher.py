@@ -16,6 +16,7 @@ selection); never pick a model on the held-out split.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -55,7 +56,8 @@ def goal_summary(aggregates: list[dict], law: str = "adaptive") -> dict:
 
 def meets_goal(summary: dict, pol: str) -> bool:
     """The issue's criteria on these suites: no collision; spacing and jerk below the law's on
-    car-actuator and car-v2v; spacing at most 1.5x the law's on car-nominal."""
+    car-actuator and car-v2v; spacing at most 1.5x the law's on car-nominal (and no collision on
+    a stress suite)."""
     ok = True
     for suite, rows in summary.items():
         r = rows[pol]
@@ -80,6 +82,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--episode-length", type=float, default=30.0)
     ap.add_argument("--out", default=None)
+    ap.add_argument(
+        "--stress",
+        action="append",
+        default=[],
+        metavar="LAG",
+        help="one more scenario (suite 'stress'): actuator lag LAG [s] with the jerk limit, PF, on the "
+        "split's route and seeds (a margin check beyond car-actuator's 0.2 s)",
+    )
+    ap.add_argument(
+        "--stress-route",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="a road (e.g. train/make_stress_route.py's) on which the --stress scenarios and every "
+        "condition of car-actuator also run (suites 'stress' and 'stress-actuator'); never a held-out route",
+    )
     a = ap.parse_args(argv)
     suites = a.suite or ["car-nominal", "car-actuator", "car-v2v"]
     specs = ["adaptive"]
@@ -91,6 +109,29 @@ def main(argv: list[str] | None = None) -> int:
     specs += a.policy
     entries = parse_policy_args(specs)
     scenarios = [sc for s in suites for sc in SUITES[s].scenarios(a.split)]
+    from platoon_env.scenarios.suites import HELD_OUT_ROUTES
+
+    for f in a.stress_route:
+        if Path(f).name in HELD_OUT_ROUTES["car"]:
+            ap.error(f"--stress-route {f}: a held-out route")
+        for sc in SUITES["car-actuator"].scenarios(a.split):
+            moved = sc.on_route(f)
+            scenarios.append(dataclasses.replace(moved, suite="stress-actuator", name="stress-" + moved.name))
+    for lag in a.stress:
+        base = SUITES["car-actuator"].scenarios(a.split)[-1]  # lag0.2-jerk
+        routes = {sc.route for sc in SUITES["car-actuator"].scenarios(a.split)} | set(a.stress_route)
+        for r in routes:
+            where = "builtin" if r is None else Path(r).stem
+            scenarios.append(
+                dataclasses.replace(
+                    base,
+                    name=f"stress/{a.split}/lag{lag}-jerk@{where}",
+                    suite="stress",
+                    condition=f"lag{lag}-jerk",
+                    route=r,
+                    config={**base.config, "actuator_lag_s": float(lag), "jerk_limit": True},
+                )
+            )
     rows, skipped = evaluate(scenarios, entries, a.episodes, episode_length_s=a.episode_length)
     agg = aggregate(rows, by="suite", reps=200)
     summary = goal_summary(agg)
