@@ -522,10 +522,17 @@ def simulate_car_platoon(
         if duration_s is None and (body[-1] >= route.length_m or emergency.all_stopped(v)):
             break
         for ev, index in membership.apply_due(0, t, x, v):
+            # the law and the V2V channel both work in rank space: a joiner gets a fresh row (its
+            # links primed at their first use), a leaver's row and column go; every other
+            # follower keeps its gains, held packets and packets in flight
             if ev.kind == "join":
                 law.insert_follower(index)
+                if channel is not None:
+                    channel.insert_follower(index)
             else:
                 law.remove_follower(index)
+                if channel is not None:
+                    channel.remove_follower(index)
         m = np.asarray(membership.members(0))
         emergency.update(t, v[0])
         is_member = membership.member[0]

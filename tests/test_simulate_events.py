@@ -88,3 +88,28 @@ def test_law_keeps_working_under_delay_and_packet_loss():
     assert 1.2 * worst_ideal < worst_lossy < 0.5
     # ... but once the leader runs at a steady speed the errors are back to the ideal ones
     assert max(lossy["steady_abs_spacing_error_m"]) < 0.01
+
+
+def test_joins_and_leaves_under_a_delayed_lossy_channel(tmp_path):
+    # the channel follows the membership as the law does (rank space): before, the first
+    # transmit after a leave raised on the channel's held state of the old platoon size
+    events = [MembershipEvent(25.0, "leave", 3), MembershipEvent(30.0, "join", 6)]
+    s = simulate_car_platoon(
+        tmp_path,
+        n_cars=7,
+        duration_s=45.0,
+        events=events,
+        irregularity=False,
+        progress=False,
+        supervision=None,
+        delay_s=0.1,
+        packet_loss=0.1,
+        seed=3,
+    )
+    assert not s["numerical_failure"] and not any(s["collision"])
+    t, e = _errors(tmp_path)
+    # car 4 closes the 12 m gap car 3 left, the joiner settles into its slot, as on an ideal channel
+    k_leave = np.searchsorted(t, 25.02)
+    assert e[3, k_leave] == pytest.approx(12.0, abs=0.2)
+    assert e[3, t >= 20.0].min() > -2.0 and np.abs(e[3, t >= 40.0]).max() < 0.2
+    assert np.nanmin(e[5]) > -1.0 and np.abs(e[5, t >= 42.0]).max() < 0.2
