@@ -158,7 +158,7 @@ class _ControllerPolicy(Policy):
 
     def accel(self, observations: dict) -> np.ndarray:
         """Acceleration demands (N,) [m/s^2] (before the action scaling)."""
-        if self.cfg.membership_events:
+        if self.cfg.membership_events or self.cfg.random_membership:
             return self._member_accel(observations)
         return self.controller.step(self.received(observations), self.dt)
 

@@ -89,7 +89,7 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
 
     def _members(self) -> list[str]:
         """The followers in the platoon now (all without ``membership_events``), in name order."""
-        if not self.core.events:
+        if not self.core.membership_changes:
             return list(self.possible_agents)
         member = self.core.membership.member[0]
         return [a for a in self.possible_agents if member[self._index[a] + 1]]
@@ -151,7 +151,7 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         core = self.core
         term, trunc = bool(core.terminated[0]), bool(core.truncated[0])
         all_infos = core.agent_infos(0)
-        if not core.events:
+        if not core.membership_changes:
             # every follower is an agent from reset to the episode's end, in index order: the
             # dicts straight from the core's rows
             agents = self.agents

@@ -116,6 +116,17 @@ class PlatoonEnvConfig:
     #: joiner starts there behind its slot and joins at the rank its position gives). A named
     #: topology only. Empty (default): a fixed platoon
     membership_events: tuple = ()
+    #: random joins and leaves, drawn per episode and platoon from the reset seed (training on
+    #: platoons that change): with probability ``random_leave_probability`` one follower, uniform
+    #: among the followers (among all but the last when a join is drawn too), leaves; with
+    #: probability ``random_join_probability`` the last follower starts in the adjacent lane and
+    #: joins at the tail; each at a time uniform in ``random_event_window`` (fractions of the
+    #: episode length). The semantics of ``membership_events``, with which they do not combine;
+    #: a named topology and at least 2 followers. A leave that would empty the platoon (the
+    #: only member leaving before the joiner joins) is not drawn. 0 (default): none
+    random_leave_probability: float = 0.0
+    random_join_probability: float = 0.0
+    random_event_window: Range = (0.25, 0.75)
     #: append the observation entry ``emergency`` (1 while the leader's emergency brake is on);
     #: off by default so that the observation layout of policies trained without it is kept
     observe_emergency: bool = False
@@ -285,6 +296,26 @@ class PlatoonEnvConfig:
             check_range(
                 o, "leader_emergency_brake_s", self.leader_emergency_brake_s, 0.0, self.episode_length_s, unit="s"
             )
+        check_range(o, "random_leave_probability", self.random_leave_probability, 0.0, 1.0)
+        check_range(o, "random_join_probability", self.random_join_probability, 0.0, 1.0)
+        object.__setattr__(
+            self, "random_event_window", _check_pair(o, "random_event_window", self.random_event_window, 0.0, 1.0)
+        )
+        if self.random_membership:
+            from ..control import Topology
+
+            if self.membership_events:
+                raise ParameterError(
+                    f"{o}: random joins and leaves (random_leave_probability, random_join_probability) do "
+                    "not combine with membership_events; use one or the other"
+                )
+            if self.n_followers < 2:
+                raise ParameterError(
+                    f"{o}.random_leave_probability / random_join_probability need n_followers >= 2 (got "
+                    f"{self.n_followers}): one follower must stay in the platoon"
+                )
+            if isinstance(self.topology, Topology) and not self.topology.is_named:
+                raise ParameterError(f"{o}: random joins and leaves need a named topology ({', '.join(TOPOLOGIES)})")
         if self.membership_events:
             from ..control import Topology
             from ..control.membership import check_events
@@ -422,6 +453,11 @@ class PlatoonEnvConfig:
         """What a collision costs per remaining step of the episode: :attr:`max_step_cost` with
         ``collision_cost = "remaining"``, 0 with ``"penalty"``."""
         return self.max_step_cost if self.collision_cost == "remaining" else 0.0
+
+    @property
+    def random_membership(self) -> bool:
+        """Are joins and leaves drawn per episode (``random_*_probability`` above 0)?"""
+        return self.random_leave_probability > 0.0 or self.random_join_probability > 0.0
 
     def rand(self, name: str) -> bool:
         """Is the randomisation ``randomize_<name>`` on (and the master switch too)?"""

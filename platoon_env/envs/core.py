@@ -218,9 +218,13 @@ class PlatoonCore:
         self.topology = cfg.topology if isinstance(cfg.topology, Topology) else Topology.named(cfg.topology, self.N)
         # who is in which platoon (joins and leaves: ``membership_events``; else all, always)
         self.events = check_events(cfg.membership_events, self.V, "membership_events", cfg.episode_length_s)
+        #: do followers join and leave (fixed ``membership_events`` or drawn per episode)?
+        self.membership_changes = bool(self.events) or cfg.random_membership
+        #: each platoon's events of its current episode (the fixed ones, or its draw)
+        self.episode_events: list[tuple] = [self.events] * self.B
         self.membership = Membership(self.B, self.V)
         self.links = platoon_links(self.topology)  # (N, N + 1) [leader | followers]
-        if self.events:
+        if self.membership_changes:
             # members change: every follower receives every other vehicle's broadcasts, and its
             # rank's topology says which ones it uses
             self.links = np.ones((self.N, self.V), dtype=bool)
@@ -304,7 +308,7 @@ class PlatoonCore:
         # per step: which followers left / joined the platoon at the step's end (events only)
         self.left = np.zeros((self.B, self.N), dtype=bool)
         self.joined = np.zeros((self.B, self.N), dtype=bool)
-        if self.events:  # the law's inputs in rank space
+        if self.membership_changes:  # the law's inputs in rank space
             self._own_r = np.zeros((self.B, self.N, 3))
             self._rx_r = np.zeros((self.B, self.N, self.V, 3))
             self._age_r = np.zeros((self.B, self.N, self.V))
@@ -521,6 +525,9 @@ class PlatoonCore:
         wet = bool(u_wet < cfg.wet_probability) if cfg.rand("friction") else cfg.friction == "wet"
         k_pool = k_pool_draw
         delay = u_delay if cfg.rand("delay") else cfg.delay_s
+        # 8 joins and leaves: drawn after everything else, and only when asked for, so that every
+        # other draw of a seed is the same with and without them
+        events = self._draw_membership_events(rng) if cfg.random_membership else self.events
         # initial speed: a fraction of the lower of the limit at the last vehicle and the next one
         k_seg = int(np.searchsorted(self.route.speed_limit_start_m, x_last, "right")) - 1
         v0 = frac * float(np.min(self.route.speed_limit_mps[k_seg : k_seg + 2] * scale))
@@ -535,7 +542,31 @@ class PlatoonCore:
             "irregularity_index": k_pool,
             "delay_s": delay,
             "channel_seed": channel_seed,
+            "membership_events": events,
         }
+
+    def _draw_membership_events(self, rng: np.random.Generator) -> tuple:
+        """One episode's random joins and leaves (config ``random_leave_probability``,
+        ``random_join_probability``, ``random_event_window``): a tail join of the last follower
+        and a leave of one follower, each with its probability, at uniform times in the window."""
+        cfg, N = self.cfg, self.N
+        lo, hi = cfg.random_event_window
+        u_leave, u_leaver, u_t_leave = rng.random(3)
+        u_join, u_t_join = rng.random(2)
+        join = bool(u_join < cfg.random_join_probability)
+        leave = bool(u_leave < cfg.random_leave_probability)
+        horizon = cfg.episode_length_s
+        events = []
+        if join:
+            events.append((round((lo + u_t_join * (hi - lo)) * horizon, 6), "join", N))
+        if leave:
+            candidates = N - 1 if join else N  # the joiner does not leave
+            leaver = 1 + min(int(u_leaver * candidates), candidates - 1)
+            events.append((round((lo + u_t_leave * (hi - lo)) * horizon, 6), "leave", leaver))
+        try:
+            return check_events(tuple(events), self.V, "random membership events", horizon)
+        except ParameterError:  # the only member would leave before the joiner joins: no leave
+            return check_events(tuple(e for e in events if e[1] == "join"), self.V, "random membership events", horizon)
 
     def _place_platoon(self, b: int, ep: dict) -> None:
         """Platoon ``b``'s vehicles at their start (the last one first, each behind the one
@@ -548,7 +579,9 @@ class PlatoonCore:
         x[-1] = ep["start_m"]
         for i in range(N - 1, -1, -1):  # follower index i has the vehicle ahead at reference index i
             x[i] = x[i + 1] + float(self.policy.desired_gap(v0)) + float(err0[i])
-        joiners = joiners_of(self.events)
+        events = ep["membership_events"]
+        self.episode_events[b] = events
+        joiners = joiners_of(events)
         if joiners:  # joiners in the adjacent lane behind their slots, the rearmost vehicle at the start
             gaps = [float(self.policy.desired_gap(v0)) + float(err0[i]) for i in range(N)]
             x = start_positions(gaps, joiners, ep["start_m"])
@@ -560,8 +593,8 @@ class PlatoonCore:
         if self.channel is not None:
             self.channel.reset_platoon(b, ep["delay_s"], ep["channel_seed"])
         self.law.reset(b)
-        if self.events:
-            self.membership.reset_platoon(b, self.events)
+        if self.membership_changes:
+            self.membership.reset_platoon(b, events)
             self.law.n_members[b] = self.membership.n_members[b]
             self._apply_events(b, 0.0)  # those at t = 0
         self.episode[b] = {
@@ -574,6 +607,8 @@ class PlatoonCore:
             "irregularity_seed": self.plant.pool_seeds[ep["irregularity_index"]],
             "delay_s": ep["delay_s"],
         }
+        if self.membership_changes:  # the episode's joins and leaves, as (time_s, kind, follower)
+            self.episode[b]["membership_events"] = [e.as_tuple() for e in events]
 
     def _clear_episode_state(self, b: int) -> None:
         """Platoon ``b``'s clock, actuators, rewards and flags at the start of an episode."""
@@ -678,12 +713,12 @@ class PlatoonCore:
         plant = self.plant
         own = np.stack([plant.ref_positions()[:, 1:], plant.speeds()[:, 1:], plant.accel[:, 1:]], axis=2)
         if which is None:
-            if self.events:
+            if self.membership_changes:
                 return self._member_law(own, np.ones(self.B, dtype=bool))
             return self.law.step_arrays(own, self._rx, self._age, self.dt)
         active = np.zeros(self.B, dtype=bool)
         active[np.asarray(which, dtype=np.int64)] = True
-        if self.events:
+        if self.membership_changes:
             out = self._member_law(own, active)
         else:
             out = self.law.step_arrays(own, self._rx, self._age, self.dt, active)
@@ -727,7 +762,7 @@ class PlatoonCore:
         plant = self.plant
         rear_m, front_m = plant.extent_m()
         v = plant.speeds()
-        if self.events:  # the followers outside the platoon drive in the adjacent lane
+        if self.membership_changes:  # the followers outside the platoon drive in the adjacent lane
             member, target = self.membership.member, self.membership.lane_target_mps
             policy = self.policy
             lane_demand_kernel(
@@ -775,7 +810,7 @@ class PlatoonCore:
             if actions is None
             else np.asarray(actions, dtype=float).reshape(self.B, self.N)
         )
-        if self.events:  # a follower outside the platoon drove its lane's demand, whatever its action
+        if self.membership_changes:  # a follower outside the platoon drove its lane's demand, whatever its action
             outside = ~self.membership.member[:, 1:]
             if outside.any():
                 act = np.where(outside, self.accel_to_action(demand), act)
@@ -793,7 +828,7 @@ class PlatoonCore:
             self._emergency_brake_s,
         )
         rows = active[:, None]
-        if self.events:  # joins and leaves due now, before the observation of this time
+        if self.membership_changes:  # joins and leaves due now, before the observation of this time
             np.copyto(self.left, False, where=rows)
             np.copyto(self.joined, False, where=rows)
             for b in np.flatnonzero(active & (self.t >= self.membership.next_event_s - 1e-9)):
@@ -928,7 +963,7 @@ class PlatoonCore:
             info["collision"] = coll[i]
             info.update(common)
             out.append(info)
-        if self.events:
+        if self.membership_changes:
             member, left, joined = (
                 self.membership.member[b, 1:].tolist(),
                 self.left[b].tolist(),

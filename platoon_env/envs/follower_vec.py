@@ -23,7 +23,8 @@ follower every step, on the state the policy observes), so that a residual polic
 corrects. :func:`agents.trained.load_trained_policy` rebuilds it from the parallel env's
 observations.
 
-Joins and leaves (config ``membership_events``): every slot stays, since an SB3 slot cannot leave.
+Joins and leaves (config ``membership_events``, or drawn per episode with
+``random_leave_probability`` / ``random_join_probability``): every slot stays, since an SB3 slot cannot leave.
 A follower outside its platoon (before it joins, after it leaves) is masked: its observation is
 zeros, its reward 0, its action ignored (the adjacent lane's speed loop drives it), its info has
 ``member`` False (``left_platoon`` / ``joined_platoon`` at its events), and its slot is done only

@@ -123,7 +123,7 @@ class _PlatoonGymEnv(RenderingMixin, gym.Env):
         core.step(demand[None, :], actions=acts[None, :])
         reward = float(core.rewards[0].sum() if self.learner is None else core.rewards[0, self.learner])
         terminated = bool(core.terminated[0])
-        if self.learner is not None and core.events and core.left[0, self.learner]:
+        if self.learner is not None and core.membership_changes and core.left[0, self.learner]:
             # the learner left the platoon: its task ends here, as PettingZoo terminates a leaver
             terminated = True
         self._render_step()

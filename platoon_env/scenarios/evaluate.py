@@ -188,7 +188,7 @@ def rollout(env, policy, seed: int) -> dict:
     )
     while env.agents:
         obs, _, _, _, infos = env.step(policy.act(obs))
-        if core.events:  # joins and leaves: every follower's values from the core, with the member mask
+        if core.membership_changes:  # joins and leaves: every follower's values from the core, with the member mask
             rows = core.agent_infos(0)
             step = {k: [r[k] for r in rows] for k in keys}
             step["member"] = [r["member"] for r in rows]

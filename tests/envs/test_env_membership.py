@@ -225,3 +225,75 @@ def test_a_single_follower_episode_ends_when_the_learner_leaves():
         _, _, terminated, truncated, info = env.step(np.zeros(1, np.float32))
         assert not terminated
     assert truncated and info["learner"]["member"]
+
+
+def test_random_joins_and_leaves_are_drawn_per_episode_from_the_seed():
+    kw = dict(n_followers=4, episode_length_s=6.0, random_leave_probability=1.0, random_join_probability=0.5)
+    env, again = car_platoon_v0.parallel_env(**kw), car_platoon_v0.parallel_env(**kw)
+    plain = car_platoon_v0.parallel_env(n_followers=4, episode_length_s=6.0)
+    draws = []
+    for seed in range(8):
+        _, info = env.reset(seed=seed)
+        _, info_again = again.reset(seed=seed)
+        _, info_plain = plain.reset(seed=seed)
+        setup = env.core.episode[0]
+        assert setup == again.core.episode[0]  # the same draw from the same seed
+        # every other condition is the one the seed gives without random membership
+        assert {k: v for k, v in setup.items() if k != "membership_events"} == plain.core.episode[0]
+        events = setup["membership_events"]
+        kinds = [e[1] for e in events]
+        assert kinds.count("leave") == 1 and kinds.count("join") <= 1
+        for t, kind, follower in events:
+            assert 1.5 <= t <= 4.5  # the window (0.25, 0.75) of 6 s
+            if kind == "join":
+                assert follower == 4 and "follower_4" not in env.agents
+        draws.append(tuple(events))
+    assert len(set(draws)) == len(draws)  # different episodes, different events
+    # the episode runs through the events: the leaver terminates with "left_platoon"
+    env.reset(seed=3)
+    (t_leave, _, leaver) = next(e for e in env.core.episode[0]["membership_events"] if e[1] == "leave")
+    while env.agents:
+        _, _, term, _, infos = env.step({a: np.zeros(1, np.float32) for a in env.agents})
+        if f"follower_{leaver}" in infos and infos[f"follower_{leaver}"]["left_platoon"]:
+            assert term[f"follower_{leaver}"] and abs(infos[f"follower_{leaver}"]["time_s"] - t_leave) < 0.1
+            break
+    else:
+        raise AssertionError("the drawn leave did not happen")
+
+
+def test_random_membership_passes_the_parallel_api_test_and_is_validated():
+    env = car_platoon_v0.parallel_env(
+        n_followers=3, episode_length_s=3.0, random_leave_probability=0.5, random_join_probability=0.5
+    )
+    parallel_api_test(env, num_cycles=60)
+    with pytest.raises(ParameterError, match=r"random_leave_probability = 1.5 is outside the allowed range \[0, 1\]"):
+        car_platoon_v0.parallel_env(random_leave_probability=1.5)
+    with pytest.raises(ParameterError, match="do not combine with membership_events"):
+        car_platoon_v0.parallel_env(random_leave_probability=0.5, membership_events=((1.0, "leave", 2),))
+    with pytest.raises(ParameterError, match="need n_followers >= 2"):
+        car_platoon_v0.parallel_env(n_followers=1, random_join_probability=0.5)
+    with pytest.raises(ParameterError, match=r"random_event_window\[1\]"):
+        car_platoon_v0.parallel_env(random_join_probability=0.5, random_event_window=(0.5, 1.2))
+    # probabilities 0 (the default): no membership machinery, the same run as before
+    assert not car_platoon_v0.parallel_env().core.membership_changes
+
+
+def test_random_membership_in_the_parameter_sharing_vector_env_masks_the_slots_outside():
+    from platoon_env.envs import TrainFollowerVecEnv
+
+    env = TrainFollowerVecEnv(
+        2, seed=0, n_followers=3, episode_length_s=4.0, random_leave_probability=1.0, random_join_probability=1.0
+    )
+    env.reset()
+    member = []
+    for _ in range(30):
+        obs, rewards, _, infos = env.step(np.zeros((env.num_envs, 1), np.float32))
+        m = np.array([i["member"] for i in infos])
+        assert (obs[~m] == 0).all() and (rewards[~m] == 0).all()  # outside: zero observation, reward 0
+        member.append(m)
+    member = np.array(member)
+    # each platoon: its last follower joins (out, then in), one other follower leaves (in, then out)
+    for b in range(2):
+        slots = member[:, 3 * b : 3 * b + 3]
+        assert not slots[0, 2] and slots[-1, 2]
+        assert (~slots[-1, :2]).sum() == 1 and slots[0, :2].all()
