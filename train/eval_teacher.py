@@ -2,11 +2,12 @@
 
     .venv/bin/python train/eval_teacher.py --teacher KP,KV[,KPL,KVL] [--teacher ...]
         [--policy SPEC ...] [--suite car-nominal ...] [--split validation] [--episodes 8]
-        [--episode-length 30] [--out DIR]
+        [--episode-length 30] [--dt DT] [--out DIR]
 
 Each ``--teacher`` is the law ``a = a_pred + kp e + kv de/dt (+ kpl e_L + kvl de_L/dt where the
 leader is read beyond the predecessor)`` of :func:`platoon_env.training.imitation.pd_feedforward_actions`,
-run from the observations in absolute mode; ``--policy`` adds baselines or models as
+run from the observations in absolute mode (for the train family pass the train suites and
+``--dt 5e-4``, the step the train recipes use); ``--policy`` adds baselines or models as
 ``platoon evaluate`` takes them (the adaptive law is always included). Prints, per suite, the IQM
 spacing and jerk RMS, the collision rate and the ratios to the law's IQMs (the goal's criteria),
 and writes the outputs of ``platoon evaluate`` into ``--out``. Default split: validation (model
@@ -56,15 +57,15 @@ def goal_summary(aggregates: list[dict], law: str = "adaptive") -> dict:
 
 def meets_goal(summary: dict, pol: str) -> bool:
     """The issue's criteria on these suites: no collision; spacing and jerk below the law's on
-    car-actuator and car-v2v; spacing at most 1.5x the law's on car-nominal (and no collision on
-    a stress suite)."""
+    car-actuator and car-v2v (train-actuator and train-v2v); spacing at most 1.5x the law's on
+    car-nominal (train-nominal) (and no collision on a stress suite)."""
     ok = True
     for suite, rows in summary.items():
         r = rows[pol]
         ok &= r["collision_rate"] == 0.0
-        if suite in ("car-actuator", "car-v2v"):
+        if suite in ("car-actuator", "car-v2v", "train-actuator", "train-v2v"):
             ok &= r["spacing_ratio"] < 1.0 and r["jerk_ratio"] < 1.0
-        if suite == "car-nominal":
+        if suite in ("car-nominal", "train-nominal"):
             ok &= r["spacing_ratio"] <= 1.5
     return bool(ok)
 
@@ -81,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", default="validation")
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--episode-length", type=float, default=30.0)
+    ap.add_argument("--dt", default=None, help="dynamics step [s] or 'training' (None: each scenario's); trains: 5e-4")
     ap.add_argument("--out", default=None)
     ap.add_argument(
         "--stress",
@@ -132,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
                     config={**base.config, "actuator_lag_s": float(lag), "jerk_limit": True},
                 )
             )
-    rows, skipped = evaluate(scenarios, entries, a.episodes, episode_length_s=a.episode_length)
+    dt = None if a.dt is None else (a.dt if a.dt in ("paper", "training") else float(a.dt))
+    rows, skipped = evaluate(scenarios, entries, a.episodes, episode_length_s=a.episode_length, dt_s=dt)
     agg = aggregate(rows, by="suite", reps=200)
     summary = goal_summary(agg)
     for suite, pols in summary.items():
