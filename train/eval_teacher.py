@@ -3,6 +3,7 @@
     .venv/bin/python train/eval_teacher.py --teacher KP,KV[,KPL,KVL] [--teacher ...]
         [--policy SPEC ...] [--suite car-nominal ...] [--split validation] [--episodes 8]
         [--episode-length 30] [--dt DT] [--out DIR]
+        [--stress LAG ...] [--stress-route FILE ...] [--stress-suite SUITE ...]
 
 Each ``--teacher`` is the law ``a = a_pred + kp e + kv de/dt (+ kpl e_L + kvl de_L/dt where the
 leader is read beyond the predecessor)`` of :func:`platoon_env.training.imitation.pd_feedforward_actions`,
@@ -62,6 +63,7 @@ def meets_goal(summary: dict, pol: str) -> bool:
     ok = True
     for suite, rows in summary.items():
         r = rows[pol]
+        suite = suite.removeprefix("stress-")  # --stress-suite: the suite's own criteria on the stress road
         ok &= r["collision_rate"] == 0.0
         if suite in ("car-actuator", "car-v2v", "train-actuator", "train-v2v"):
             ok &= r["spacing_ratio"] < 1.0 and r["jerk_ratio"] < 1.0
@@ -98,7 +100,16 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         metavar="FILE",
         help="a road (e.g. train/make_stress_route.py's) on which the --stress scenarios and every "
-        "condition of car-actuator also run (suites 'stress' and 'stress-actuator'); never a held-out route",
+        "condition of car-actuator (train-actuator for train suites) also run (suites 'stress' and "
+        "'stress-actuator'); never a held-out route",
+    )
+    ap.add_argument(
+        "--stress-suite",
+        action="append",
+        default=[],
+        metavar="SUITE",
+        help="also run this suite's conditions on every --stress-route (suite 'stress-SUITE', judged by "
+        "SUITE's criteria), e.g. train-nominal: the nominal spacing on the stress line's grades",
     )
     a = ap.parse_args(argv)
     suites = a.suite or ["car-nominal", "car-actuator", "car-v2v"]
@@ -113,15 +124,21 @@ def main(argv: list[str] | None = None) -> int:
     scenarios = [sc for s in suites for sc in SUITES[s].scenarios(a.split)]
     from platoon_env.scenarios.suites import HELD_OUT_ROUTES
 
+    # the actuator suite of the family evaluated (train-actuator when train suites are given)
+    act_suite = "train-actuator" if any(s.startswith("train-") for s in suites) else "car-actuator"
     for f in a.stress_route:
-        if Path(f).name in HELD_OUT_ROUTES["car"]:
+        if Path(f).name in HELD_OUT_ROUTES["car"] + HELD_OUT_ROUTES["train"]:
             ap.error(f"--stress-route {f}: a held-out route")
-        for sc in SUITES["car-actuator"].scenarios(a.split):
+        for sc in SUITES[act_suite].scenarios(a.split):
             moved = sc.on_route(f)
             scenarios.append(dataclasses.replace(moved, suite="stress-actuator", name="stress-" + moved.name))
+        for name in a.stress_suite:
+            for sc in SUITES[name].scenarios(a.split):
+                moved = sc.on_route(f)
+                scenarios.append(dataclasses.replace(moved, suite="stress-" + name, name="stress-" + moved.name))
     for lag in a.stress:
-        base = SUITES["car-actuator"].scenarios(a.split)[-1]  # lag0.2-jerk
-        routes = {sc.route for sc in SUITES["car-actuator"].scenarios(a.split)} | set(a.stress_route)
+        base = SUITES[act_suite].scenarios(a.split)[-1]  # the longer lag with the jerk limit
+        routes = {sc.route for sc in SUITES[act_suite].scenarios(a.split)} | set(a.stress_route)
         for r in routes:
             where = "builtin" if r is None else Path(r).stem
             scenarios.append(
@@ -158,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"  {sc:28s} {pol:40s} spacing mean {np.mean([r['spacing_rms_m'] for r in rs]):.4f}"
             f" jerk {np.mean([r['jerk_rms_mps3'] for r in rs]):.3f} coll {sum(r['collision'] for r in rs)}/{len(rs)}"
+            f" worst gap {min(r['min_gap_m'] for r in rs):.2f} m"
         )
     if a.out:
         out = Path(a.out)
