@@ -45,7 +45,6 @@ from .control.cruise import DEFAULT_TRACTION_RESERVE, LeaderCruiseBatch, LeaderC
 from .control.supervision import feedforward_force_n, grade_force_n, platoon_accel_ceiling_kernel
 from .dynamics.car_kernel import advance_car_platoons, centre_of_mass_kernel
 from .dynamics.car_params import car_envelope_kernel
-from .dynamics.rail_kernel import advance_train_platoons
 from .dynamics.rail_params import distribute_train_force_kernel
 from .dynamics.train_platoon import train_centre_of_mass_kernel
 from .route.kernels import grade_at_kernel
@@ -710,7 +709,6 @@ class TrainPlant(_Plant):
         ref, speed = np.empty((2,) + shape)
         accel = np.empty(shape) if active is None else self.accel
         rows = self._every if active is None else np.asarray(active, dtype=np.bool_)
-        state, params, track, track_dx, track_index, coupled = self.sim.kernel_args()
         trac, fric = self._carriage_work[0], self._carriage_work[1]
         train_carriage_forces_kernel(
             forces, v, self._every, self.carriage_mass, self._distribution_args, self.n_per, self._work, trac, fric
@@ -719,26 +717,8 @@ class TrainPlant(_Plant):
         # the multibody kernel is called on its own, not from inside another compiled function:
         # there its fast-math code could be optimised differently, and the in-process run must
         # equal the MPI ranks' bit for bit (tests/parallel)
-        def call(n, dt, record_every, phase, implicit, records, status):
-            return advance_train_platoons(
-                state,
-                params,
-                track,
-                track_dx,
-                track_index,
-                coupled,
-                trac,
-                fric,
-                n,
-                dt,
-                record_every,
-                phase,
-                implicit,
-                records,
-                status,
-            )
-
-        self.last_records = self.sim.run_kernel(call, self.dt, active)
+        self.last_records = self.sim.run_kernel(self.sim.kernel_call(trac, fric), self.dt, active)
+        state = self.sim.state
         train_coordinates_kernel(
             state, self._body_mass, self.n_per, self._ref_offset_m, v, self.dt, rows, ref, speed, accel
         )

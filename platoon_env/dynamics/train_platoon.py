@@ -354,8 +354,16 @@ class TrainPlatoonDynamics(TablePoolMixin):
         leaves them). For callers that advance checked inputs in many short calls (a train
         split across MPI ranks, :mod:`platoon_env.parallel.split`), where the checks would cost
         more than the integration."""
-        trac, fric = traction_force_n, brake_force_n
+        return self._run(self.kernel_call(traction_force_n, brake_force_n), int(n_substeps), active)
+
+    def kernel_call(self, traction_force_n: np.ndarray, brake_force_n: np.ndarray):
+        """``call(n_substeps, dt, record_every, phase, implicit, records, status) -> records
+        written``: :func:`~platoon_env.dynamics.rail_kernel.advance_train_platoons` on this
+        front's :meth:`kernel_args` with these carriage forces (finite float64 (B, N), brakes
+        >= 0), for :meth:`run_kernel` (the plant computes the forces in its own compiled call
+        and runs the kernel on its own through this)."""
         state, params, track, track_dx, track_index, coupled = self.kernel_args()
+        trac, fric = traction_force_n, brake_force_n
 
         def call(n, dt, record_every, phase, implicit, records, status):
             return rk.advance_train_platoons(
@@ -376,7 +384,7 @@ class TrainPlatoonDynamics(TablePoolMixin):
                 status,
             )
 
-        return self._run(call, int(n_substeps), active)
+        return call
 
     def run_kernel(self, call, duration_s: float, active=None) -> StepRecords:
         """Advance by ``duration_s`` (a whole number of steps) through ``call(n_substeps, dt,
