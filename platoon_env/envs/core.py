@@ -220,8 +220,6 @@ class PlatoonCore:
         self.events = check_events(cfg.membership_events, self.V, "membership_events", cfg.episode_length_s)
         #: do followers join and leave (fixed ``membership_events`` or drawn per episode)?
         self.membership_changes = bool(self.events) or cfg.random_membership
-        #: each platoon's events of its current episode (the fixed ones, or its draw)
-        self.episode_events: list[tuple] = [self.events] * self.B
         self.membership = Membership(self.B, self.V)
         self.links = platoon_links(self.topology)  # (N, N + 1) [leader | followers]
         if self.membership_changes:
@@ -580,7 +578,6 @@ class PlatoonCore:
         for i in range(N - 1, -1, -1):  # follower index i has the vehicle ahead at reference index i
             x[i] = x[i + 1] + float(self.policy.desired_gap(v0)) + float(err0[i])
         events = ep["membership_events"]
-        self.episode_events[b] = events
         joiners = joiners_of(events)
         if joiners:  # joiners in the adjacent lane behind their slots, the rearmost vehicle at the start
             gaps = [float(self.policy.desired_gap(v0)) + float(err0[i]) for i in range(N)]
