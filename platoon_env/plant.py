@@ -43,7 +43,7 @@ from ._validation import ParameterError
 from .control.actuators import actuation_kernel_args, car_actuation_kernel
 from .control.cruise import DEFAULT_TRACTION_RESERVE, LeaderCruiseBatch, LeaderCruiseControl
 from .control.supervision import feedforward_force_n, grade_force_n, platoon_accel_ceiling_kernel
-from .dynamics.car_kernel import advance_car_platoons, centre_of_mass_kernel
+from .dynamics.car_kernel import S_X, advance_car_platoons, centre_of_mass_kernel
 from .dynamics.car_params import car_envelope_kernel
 from .dynamics.rail_params import distribute_train_force_kernel
 from .dynamics.train_platoon import train_centre_of_mass_kernel
@@ -146,6 +146,21 @@ def car_wheel_torques_kernel(force_n, speed_mps, every, actuation_args, work, tr
                 brake[b, i] = 0.0
 
 
+#: the rows of :func:`car_coordinates_kernel`'s output block, in order
+CAR_PERIOD_OUTPUTS = (
+    "centre_of_mass_m",
+    "speed_mps",
+    "body_m",
+    "rear_m",
+    "front_m",
+    "traction_limit_n",
+    "resistance_n",
+    "gravity_n",
+    "brake_n",
+)
+(OUT_REF, OUT_SPEED, OUT_BODY, OUT_REAR, OUT_FRONT, OUT_TRACTION, OUT_RESISTANCE, OUT_GRAVITY, OUT_BRAKE) = range(9)
+
+
 @njit(cache=True, error_model="numpy")
 def car_coordinates_kernel(
     state,
@@ -162,27 +177,29 @@ def car_coordinates_kernel(
     gravity_mps2,
     route_tables,
     grade_work,
-    ref_out,
-    speed_out,
+    half_length_m,
     accel_out,
-    traction_limit_out,
-    resistance_out,
-    gravity_out,
-    brake_out,
+    out,
 ):
-    """After a period: each car's centre of mass and its speed (``ref_out``, ``speed_out``), the
-    period-mean accelerations of the platoons ``accel_rows``, and the loads at the new state for
-    the next period: traction and full-brake envelopes, running resistance, grade force at the
-    centre of mass. The component kernels that :class:`CarPlant` calls one by one (each formula
-    once)."""
+    """After a period, into ``out`` (:data:`CAR_PERIOD_OUTPUTS`, B, V): each car's centre of mass
+    and its speed, its carbody's position and its rear and front bumpers (``half_length_m``
+    behind and ahead of it), and the loads at the new state for the next period: traction and
+    full-brake envelopes, running resistance, grade force at the centre of mass; into
+    ``accel_out`` the period-mean accelerations of the platoons ``accel_rows``. The component
+    kernels that :class:`CarPlant` calls one by one (each formula once)."""
+    ref_out, speed_out = out[OUT_REF], out[OUT_SPEED]
     centre_of_mass_kernel(state, mass_fraction, ref_out, speed_out)
     period_mean_accel_kernel(speed_out, speed_before_mps, period_s, accel_rows, accel_out)
-    car_envelope_kernel(speed_out, adhesion_n, every, *envelope_args, traction_limit_out, brake_out)
-    car_resistance_kernel(roll_n, aero_n_per_mps2, speed_out, resistance_out)
+    car_envelope_kernel(speed_out, adhesion_n, every, *envelope_args, out[OUT_TRACTION], out[OUT_BRAKE])
+    car_resistance_kernel(roll_n, aero_n_per_mps2, speed_out, out[OUT_RESISTANCE])
     grade_at_kernel(*route_tables, ref_out, every, grade_work)
     for b in range(ref_out.shape[0]):
         for i in range(ref_out.shape[1]):
-            gravity_out[b, i] = grade_force_n(mass_kg[b, i], gravity_mps2, grade_work[b, i])
+            out[OUT_GRAVITY, b, i] = grade_force_n(mass_kg[b, i], gravity_mps2, grade_work[b, i])
+            body = state[S_X, b, i]
+            out[OUT_BODY, b, i] = body
+            out[OUT_REAR, b, i] = body - half_length_m
+            out[OUT_FRONT, b, i] = body + half_length_m
 
 
 class _Plant:
@@ -400,6 +417,7 @@ class CarPlant(_Plant):
         self.aero = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2
         self.g = p.gravity_mps2
         self.adhesion_n = np.full(shape, p.adhesion_force_limit_n())
+        self._wet = None  # the wet-road tyre (:meth:`_wet_tyres`)
         self._actuation_args = actuation_kernel_args(p)
         self._envelope_args = p.envelope_kernel_args()
         self.route = sim.routes[0]
@@ -433,16 +451,11 @@ class CarPlant(_Plant):
         """Platoon ``b`` starts an episode: cars ``mass_factor`` (V,) times the base mass, on a wet
         or dry road, on irregularity realisation ``pool_k``, at rest on the road at CG positions
         ``x_ref`` (V,) with speed ``v0``."""
-        from .dynamics.tyre import SIMPLE_SURFACE_BCDE
-
         self._use_table(b, pool_k)
-        # wet road: the tyre's friction scaled by the wet/dry peak ratio, as CarParams.on_surface
-        ratio = SIMPLE_SURFACE_BCDE["wet"][2] / SIMPLE_SURFACE_BCDE["dry"][2]
-        wet_tyres = dataclasses.replace(self.base.tyre, friction_scale=self.base.tyre.friction_scale * ratio)
         for i in range(self.n_veh):
             p = self.base
             if mass_factor[i] != 1.0 or wet:
-                p = dataclasses.replace(p, mass_kg=p.mass_kg * float(mass_factor[i]), tyre=wet_tyres if wet else p.tyre)
+                p = p.with_mass(p.mass_kg * float(mass_factor[i]), tyre=self._wet_tyres() if wet else None)
             self.sim.set_car(b, i, p)
             self.m_eq[b, i] = p.equivalent_mass_kg
             self.mass[b, i] = p.mass_kg
@@ -453,6 +466,17 @@ class CarPlant(_Plant):
         self.accel[b] = 0.0
         self.traction_power[b] = 0.0
         self.force[b] = 0.0
+
+    def _wet_tyres(self):
+        """The base tyre on a wet road: its friction scaled by the wet/dry peak ratio, as
+        :meth:`CarParams.on_surface <platoon_env.dynamics.CarParams.on_surface>` (built once)."""
+        if self._wet is None:
+            from .dynamics.tyre import SIMPLE_SURFACE_BCDE
+
+            ratio = SIMPLE_SURFACE_BCDE["wet"][2] / SIMPLE_SURFACE_BCDE["dry"][2]
+            tyre = self.base.tyre
+            self._wet = dataclasses.replace(tyre, friction_scale=tyre.friction_scale * ratio)
+        return self._wet
 
     def comfort_bodies(self) -> np.ndarray:
         """Record index of each follower's carbody for ride comfort (cars: the car itself)."""
@@ -532,8 +556,10 @@ class CarPlant(_Plant):
         v = self.speeds()
         forces = np.ascontiguousarray(forces_n, dtype=float)
         shape = forces.shape
-        ref, speed, power = np.empty((3,) + shape)
-        loads = np.empty((4,) + shape)  # traction, resistance, gravity, brake at the new state
+        # every output of the period in one block, read-only once the kernels wrote it (the
+        # state's coordinates, shared by every caller until the next state)
+        out = np.empty((len(CAR_PERIOD_OUTPUTS),) + shape)
+        power = np.empty(shape)
         accel = np.empty(shape) if active is None else self.accel
         rows = self._every if active is None else np.asarray(active, dtype=np.bool_)
         state, params, road, road_dx, road_index = self.sim.kernel_args()
@@ -564,20 +590,16 @@ class CarPlant(_Plant):
             float(self.g),
             self._route_tables,
             self._grade_work,
-            ref,
-            speed,
+            self.front_offset_m,
             accel,
-            loads[0],
-            loads[1],
-            loads[2],
-            loads[3],
+            out,
         )
+        out.flags.writeable = False
+        ref, speed, body, rear, front, traction, resistance, gravity, brake_n = out
         self.force, self.traction_power, self.accel = forces, power, accel
-        body = self.sim.positions_m
-        for a in (ref, speed, body):
-            a.flags.writeable = False
         self._coords = (ref, speed, body, body)
-        self._loads = (speed, loads[0], loads[1], loads[2], loads[3])
+        self._extent = (self._coords, rear, front)
+        self._loads = (speed, traction, resistance, gravity, brake_n)
 
     def _actuate(self, forces: np.ndarray, v: np.ndarray, active) -> None:
         forces = np.ascontiguousarray(forces, dtype=float)

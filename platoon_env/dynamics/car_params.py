@@ -168,7 +168,7 @@ class CarParams:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        check_range(o, "mass_kg", self.mass_kg, 300.0, 40000.0, unit="kg")
+        self._check_mass_range()
         check_range(o, "wheelbase_m", self.wheelbase_m, 1.0, 8.0, unit="m")
         check_range(
             o, "cg_to_front_axle_m", self.cg_to_front_axle_m, 0.05 * self.wheelbase_m, 0.95 * self.wheelbase_m, unit="m"
@@ -219,6 +219,15 @@ class CarParams:
             )
         if not isinstance(self.tyre, MagicFormulaParams):
             raise ParameterError(f"{o}.tyre must be a MagicFormulaParams, got {type(self.tyre).__name__}")
+        self._check_mass_split()
+
+    def _check_mass_range(self) -> None:
+        check_range(type(self).__name__, "mass_kg", self.mass_kg, 300.0, 40000.0, unit="kg")
+
+    def _check_mass_split(self) -> None:
+        """The checks that involve the mass besides its range: the unsprung share and where it
+        puts the carbody's centre of gravity."""
+        o = type(self).__name__
         unsprung = self.unsprung_mass_front_kg + self.unsprung_mass_rear_kg
         if unsprung >= 0.5 * self.mass_kg:
             raise ParameterError(
@@ -230,6 +239,23 @@ class CarParams:
                 f"{o}.cg_to_front_axle_m = {self.cg_to_front_axle_m:.6g} m puts the carbody CG at "
                 f"{self.sprung_cg_to_front_axle_m:.6g} m, outside the wheelbase (0, {self.wheelbase_m:.6g}) m"
             )
+
+    def with_mass(self, mass_kg: float, tyre: MagicFormulaParams | None = None) -> CarParams:
+        """This car with the mass ``mass_kg`` (and the tyre ``tyre``, if given):
+        ``dataclasses.replace`` that re-checks only what the mass takes part in (an episode's
+        reset draws a mass per car; the full check of every field cost most of a reset)."""
+        new = object.__new__(type(self))  # a shallow copy (copy.copy's protocol cost more than the rest)
+        new.__dict__.update(self.__dict__)
+        object.__setattr__(new, "mass_kg", float(mass_kg))
+        if tyre is not None:
+            if not isinstance(tyre, MagicFormulaParams):
+                raise ParameterError(
+                    f"{type(self).__name__}.tyre must be a MagicFormulaParams, got {type(tyre).__name__}"
+                )
+            object.__setattr__(new, "tyre", tyre)
+        new._check_mass_range()
+        new._check_mass_split()
+        return new
 
     # ---- derived quantities (the kernel parameter vector is built from these) ----
     @property

@@ -199,12 +199,15 @@ class CarPlatoonDynamics(TablePoolMixin):
 
     def _settle(self, b: int, x_m: np.ndarray, v_mps: np.ndarray) -> None:
         table, dx = self.road[self.road_index[b]], float(self.road_dx[self.road_index[b]])
+        rest = [ck.car_rest_state(p, x_m=x_m[i], v_mps=v_mps[i]) for i, p in enumerate(self.cars[b])]
+        # the road under every wheel of the platoon in one query: (front, rear) per car
+        wheels = profile_height_m(table, dx, [w for s in rest for w in (s[ck.S_XWF], s[ck.S_XWR])], ck.T_Z)
         for i, p in enumerate(self.cars[b]):
-            s = ck.car_rest_state(p, x_m=x_m[i], v_mps=v_mps[i])
+            s = rest[i]
             # settle the car on the irregular road: wheels on the profile, the carbody on the
             # line through them (a rigid-body displacement of the static equilibrium); at
             # level-road heights the first substeps would bounce every car
-            z_f, z_r = profile_height_m(table, dx, [s[ck.S_XWF], s[ck.S_XWR]], ck.T_Z)
+            z_f, z_r = wheels[2 * i], wheels[2 * i + 1]
             pitch = -(z_f - z_r) / p.wheelbase_m  # pitch is positive nose-down
             s[ck.S_ZWF], s[ck.S_ZWR] = z_f, z_r
             s[ck.S_PITCH] = pitch
@@ -301,7 +304,13 @@ class CarPlatoonDynamics(TablePoolMixin):
         written = call(n, self.dt_s, self.record_every, phase, records, status)
         restore(status)
         first = self._substeps // self.record_every + 1
-        time_s = (first + np.arange(n_rec)) * self.record_every * self.dt_s
+        # sample k at step (first + k) * record_every: exact integers, then one product each (the
+        # few samples of a control period in Python floats, which NumPy's array operations cost more than)
+        step_s = self.dt_s
+        if n_rec <= 8:
+            time_s = np.array([(first + k) * self.record_every * step_s for k in range(n_rec)])
+        else:
+            time_s = np.arange(first, first + n_rec) * self.record_every * step_s
         self._substeps += n
         self.time_s = self._substeps * self.dt_s
         assert written == n_rec

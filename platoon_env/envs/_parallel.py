@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -103,10 +101,11 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             raise RuntimeError(f"{type(self).__name__}.step called after the episode ended; call reset()")
-        act = self._fast_actions(actions)
-        if act is None:
-            act = self._checked_actions(actions)
         core = self.core
+        act = self._fast_actions(actions)
+        if act is not None and not core.residual and core.step_actions(act[None, :]):
+            return self._finish_step()  # the usual case: checked, converted and run in one go
+        act = self._checked_actions(actions)
         if core.residual:
             # the previous-action observation is the normalised demand, the same in both modes
             core.step(core.demand_from_actions(act[None, :], core.law_accel([0])))
@@ -115,16 +114,16 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         return self._finish_step()
 
     def _fast_actions(self, actions: dict) -> np.ndarray | None:
-        """The actions (N,) when they are exactly one finite number per live agent (the usual
-        case, checked in a few array operations; the core clips them to [-1, 1]); None
-        otherwise, for :meth:`_checked_actions` to name what is wrong."""
+        """The actions (N,) when they are exactly one number per live agent (the usual case,
+        in one array operation; the core checks that they are finite and clips them to
+        [-1, 1]); None otherwise, for :meth:`_checked_actions` to name what is wrong."""
         if len(actions) != len(self.agents) or len(self.agents) != self.core.N:
             return None
         try:
             act = np.array([actions[a] for a in self.possible_agents], dtype=float)
         except (KeyError, ValueError, TypeError):
             return None
-        if act.size != self.core.N or not math.isfinite(float(act.sum())):
+        if act.size != self.core.N:
             return None
         return act.reshape(-1)
 

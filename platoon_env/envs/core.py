@@ -87,6 +87,7 @@ from .step_kernel import (
     TERM_KEYS,
     actions_to_accel,
     demand_step,
+    info_table,
     period_bookkeeping,
     receive_observe_reward,
 )
@@ -301,6 +302,8 @@ class PlatoonCore:
         self._preview = np.zeros((self.B, self.N, 3))
         self._terms = np.zeros((len(TERM_KEYS), self.B, self.N))
         self.terms = {k: self._terms[n] for n, k in enumerate(TERM_KEYS)}
+        # one platoon's infos as a table (:meth:`agent_infos`)
+        self._info_table = np.zeros((self.N, len(self.AGENT_INFO_KEYS) + len(TERM_KEYS)))
         self._payload = np.zeros((self.B, self.V, 3))
         self._forces = np.zeros((self.B, self.V))
         # per step: which followers left / joined the platoon at the step's end (events only)
@@ -394,6 +397,31 @@ class PlatoonCore:
         stand_in = self.channel or ChannelBatch(self.B, self.links, min_call_interval_s=self.dt)
         self._channel_args = stand_in.kernel_args()
         self._membership_args = self.membership.kernel_args()
+        # demand_step's arguments after the state's loads: arrays updated in place and constants
+        plant = self.plant
+        self._demand_tail = (
+            plant.mass,
+            plant.m_eq,
+            float(plant.g),
+            self._route_tables,
+            self._cruise_args,
+            self._cruise_outputs,
+            self._cruise_mode,
+            self.limit_scale,
+            float(plant.length_m),
+            float(self.cruise.traction_reserve),
+            self.supervision is not None,
+            self._supervision_args,
+            self._actuation_limits,
+            bool(cfg.jerk_limit),
+            float(cfg.actuator_lag_s),
+            self.dt,
+            self.prev_cmd,
+            self.lag_state,
+            self.delivered,
+            self._forces,
+            self._membership_args,
+        )
         self._outputs = (
             self.obs,
             self.spacing_error,
@@ -443,7 +471,7 @@ class PlatoonCore:
         else:
             rows, emergency = a.reshape(1, -1), self.emergency[:1]
         out = np.empty(rows.shape)
-        actions_to_accel(rows, emergency, float(self.max_accel), float(self.max_decel), self.EMERGENCY_DECEL_MPS2, out)
+        actions_to_accel(*self._action_scales(rows, emergency), out)
         return out.reshape(a.shape)
 
     @property
@@ -644,10 +672,6 @@ class PlatoonCore:
         x, v, a = plant.ref_positions(), plant.speeds(), plant.accel
         body, rear = plant.body_positions(), plant.rear_positions()
         front = plant.extent_m()[1]
-        payload = self._payload
-        payload[..., 0] = x
-        payload[..., 1] = v
-        payload[..., 2] = a
         observe_args = (
             active,
             plant.status,
@@ -687,7 +711,7 @@ class PlatoonCore:
             plant.front_offset_m,
             self.limit_scale,
             self.t,
-            payload,
+            self._payload,
             self._rx,
             self._age,
             self._preview,
@@ -751,10 +775,33 @@ class PlatoonCore:
         derived from the demands); ``skip`` (B,) bool: platoons whose state must not change
         (masked inside the compiled call).
         """
-        cfg = self.cfg
-        dt = self.dt
         # a copy: the supervision caps it in place
         demand = np.array(accel_demand, dtype=float).reshape(self.B, self.N)
+        act = None if actions is None else np.asarray(actions, dtype=float).reshape(self.B, self.N)
+        self._advance(demand, act, skip)
+
+    def step_actions(self, actions) -> bool:
+        """Advance every platoon by one control period from the normalised actions (B, N) of the
+        absolute action mode (:meth:`action_to_accel`, in the same compiled call that checks
+        them): :meth:`step` without the intermediate demand array. Returns False, having
+        changed nothing, when an action is not finite (the caller names it)."""
+        if self.residual:
+            raise ValueError("PlatoonCore.step_actions: residual action mode; use step() with the law's demands")
+        act = np.asarray(actions, dtype=float).reshape(self.B, self.N)
+        demand = np.empty((self.B, self.N))
+        if not actions_to_accel(*self._action_scales(act, self.emergency), demand):
+            return False
+        self._advance(demand, act, None)
+        return True
+
+    def _action_scales(self, rows, emergency) -> tuple:
+        """:func:`~platoon_env.envs.step_kernel.actions_to_accel`'s arguments before its output."""
+        return rows, emergency, float(self.max_accel), float(self.max_decel), self.EMERGENCY_DECEL_MPS2
+
+    def _advance(self, demand: np.ndarray, act, skip) -> None:
+        """:meth:`step` on ``demand`` (B, N), owned (capped in place), and the recorded actions
+        ``act`` (B, N) or None."""
+        dt = self.dt
         active = self._all_active if skip is None else ~np.asarray(skip, dtype=bool)
         plant = self.plant
         rear_m, front_m = plant.extent_m()
@@ -767,46 +814,13 @@ class PlatoonCore:
             )
         traction, resistance, gravity, brake = plant.loads_n(v)
         demand_step(
-            active,
-            self.emergency,
-            demand,
-            rear_m,
-            front_m,
-            v,
-            traction,
-            resistance,
-            gravity,
-            brake,
-            plant.mass,
-            plant.m_eq,
-            float(plant.g),
-            self._route_tables,
-            self._cruise_args,
-            self._cruise_outputs,
-            self._cruise_mode,
-            self.limit_scale,
-            float(plant.length_m),
-            float(self.cruise.traction_reserve),
-            self.supervision is not None,
-            self._supervision_args,
-            self._actuation_limits,
-            bool(cfg.jerk_limit),
-            float(cfg.actuator_lag_s),
-            dt,
-            self.prev_cmd,
-            self.lag_state,
-            self.delivered,
-            self._forces,
-            self._membership_args,
+            active, self.emergency, demand, rear_m, front_m, v, traction, resistance, gravity, brake, *self._demand_tail
         )
         plant.advance_forces(self._forces, active=None if skip is None else active)
         if skip is not None and not active.any():
             return
-        act = (
-            self.accel_to_action(demand)
-            if actions is None
-            else np.asarray(actions, dtype=float).reshape(self.B, self.N)
-        )
+        if act is None:
+            act = self.accel_to_action(demand)
         if self.membership_changes:  # a follower outside the platoon drove its lane's demand, whatever its action
             outside = ~self.membership.member[:, 1:]
             if outside.any():
@@ -824,8 +838,8 @@ class PlatoonCore:
             self.emergency,
             self._emergency_brake_s,
         )
-        rows = active[:, None]
         if self.membership_changes:  # joins and leaves due now, before the observation of this time
+            rows = active[:, None]
             np.copyto(self.left, False, where=rows)
             np.copyto(self.joined, False, where=rows)
             for b in np.flatnonzero(active & (self.t >= self.membership.next_event_s - 1e-9)):
@@ -932,31 +946,34 @@ class PlatoonCore:
         """Physical quantities of every follower of platoon ``b`` (SI units), one dict each."""
         failed = bool(self.plant.status[b] != 0)
         plant = self.plant
-        columns = (
-            self.spacing_error[b],
-            self.bumper_gap[b],
-            self.gap_rate[b],
-            plant.speeds()[b, 1:],
-            plant.accel[b, 1:],
-            self.cmd[b],
-            self.delivered[b],
-            plant.force[b, 1:],
-            plant.traction_power[b, 1:],
-            self.jerk[b],
-            self.overspeed[b, 1:],
+        table = self._info_table
+        info_table(
+            b,
+            self.spacing_error,
+            self.bumper_gap,
+            self.gap_rate,
+            plant.speeds(),
+            plant.accel,
+            self.cmd,
+            self.delivered,
+            plant.force,
+            plant.traction_power,
+            self.jerk,
+            self.overspeed,
+            self._terms,
+            table,
         )
-        table = np.array(columns).T  # (N, keys): one conversion to Python floats (np.stack costs more)
-        rows = (_finite(table) if failed else table).tolist()
-        term_rows = (-self._terms[:, b, :]).T.tolist()
+        rows = (_finite(table) if failed else table).tolist()  # one conversion to Python floats
         coll = self.collided[b].tolist()
         common = {"emergency": bool(self.emergency[b]), "numerical_failure": failed, "time_s": float(self.t[b])}
         if failed:
             common["failure_message"] = self.plant.failure_message(b)
         keys = self.AGENT_INFO_KEYS
+        n_keys = len(keys)
         out = []
-        for i in range(len(rows)):  # a dict per follower: the API's shape
-            info = dict(zip(keys, rows[i], strict=True))
-            info["reward_terms"] = dict(zip(TERM_KEYS, term_rows[i], strict=True))
+        for i, row in enumerate(rows):  # a dict per follower: the API's shape
+            info = dict(zip(keys, row, strict=False))  # its first n_keys entries: zip stops at keys' end
+            info["reward_terms"] = dict(zip(TERM_KEYS, row[n_keys:], strict=True))
             info["collision"] = coll[i]
             info.update(common)
             out.append(info)

@@ -351,7 +351,8 @@ def receive_observe_reward(
     (its outputs) and ``membership`` ``(order, member_rank, n_members, member)``
     (:meth:`Membership.kernel_args <platoon_env.control.membership.Membership.kernel_args>`).
 
-    ``payload`` (B, V, 3) is every vehicle's (controller coordinate, speed, acceleration);
+    ``payload`` (B, V, 3) is written with every vehicle's (controller coordinate, speed,
+    acceleration) first;
     ``received`` (B, N, V, 3), ``age_s`` (B, N, V), ``preview`` (B, N, 3) and ``overspeed_mps``
     (B, V) are written for the active platoons. Returns True when the channel needs its loss
     draws refilled (:meth:`ChannelBatch.refill_draws`) before its next call.
@@ -360,6 +361,13 @@ def receive_observe_reward(
     body_m, rear_m, v_mps = observe_args[5], observe_args[6], observe_args[3]
     pinned = observe_args[21]
     limit_start_m, limit_mps, limit_min_table = route_tables[0], route_tables[1], route_tables[2]
+    # what every vehicle sends: its controller coordinate, speed and acceleration
+    x_m, a_mps2 = observe_args[2], observe_args[4]
+    for b in range(payload.shape[0]):
+        for j in range(payload.shape[1]):
+            payload[b, j, 0] = x_m[b, j]
+            payload[b, j, 1] = v_mps[b, j]
+            payload[b, j, 2] = a_mps2[b, j]
     refill = False
     if has_channel:
         refill = channel_transmit(t_s, payload, active, *channel_args)
@@ -583,6 +591,7 @@ __all__ = [
     "TERM_KEYS",
     "demand_step",
     "observe_reward",
+    "info_table",
     "receive_observe_reward",
 ]
 
@@ -625,14 +634,59 @@ def actions_to_accel(
     """Normalised actions (rows, n) -> acceleration demands [m/s^2] in ``out``: each action
     clipped to [-1, 1], +1 the drive mode's ``max_accel_mps2``, -1 its ``max_decel_mps2``, or
     ``emergency_decel_mps2`` in the rows whose leader brakes in an emergency (``emergency``
-    (rows,)). A NaN action stays NaN (the caller checks actions before a step)."""
+    (rows,)). Returns whether every action is finite (a NaN action stays NaN, an infinite one
+    is clipped: the caller refuses either)."""
     n_rows, n = actions.shape
+    finite = True
     for r in range(n_rows):
         decel = emergency_decel_mps2 if emergency[r] else max_decel_mps2
         for i in range(n):
             a = actions[r, i]
+            finite = finite and math.isfinite(a)
             if a > 1.0:
                 a = 1.0
             elif a < -1.0:
                 a = -1.0
             out[r, i] = a * max_accel_mps2 if a >= 0.0 else a * decel
+    return finite
+
+
+@njit(cache=True)
+def info_table(
+    b: int,
+    spacing_error_m,
+    gap_m,
+    gap_rate_mps,
+    speed_mps,
+    accel_mps2,
+    command_mps2,
+    delivered_mps2,
+    force_n,
+    traction_power_w,
+    jerk_mps3,
+    overspeed_mps,
+    terms,
+    out,
+) -> None:
+    """Platoon ``b``'s per-follower infos as one table ``out`` (N, 11 + T): row i holds
+    follower i's quantities in :attr:`PlatoonCore.AGENT_INFO_KEYS
+    <platoon_env.envs.core.PlatoonCore.AGENT_INFO_KEYS>` order (the per-vehicle arrays (B, V)
+    read at vehicle i + 1, the per-follower ones (B, N) at i), then its reward terms ``terms``
+    (T, B, N) negated (costs, reported as rewards). One call, so that the infos are one
+    ``tolist()`` of this table: stacking the eleven arrays in NumPy cost more than the dicts."""
+    n_followers = out.shape[0]
+    n_terms = terms.shape[0]
+    for i in range(n_followers):
+        out[i, 0] = spacing_error_m[b, i]
+        out[i, 1] = gap_m[b, i]
+        out[i, 2] = gap_rate_mps[b, i]
+        out[i, 3] = speed_mps[b, i + 1]
+        out[i, 4] = accel_mps2[b, i + 1]
+        out[i, 5] = command_mps2[b, i]
+        out[i, 6] = delivered_mps2[b, i]
+        out[i, 7] = force_n[b, i + 1]
+        out[i, 8] = traction_power_w[b, i + 1]
+        out[i, 9] = jerk_mps3[b, i]
+        out[i, 10] = overspeed_mps[b, i + 1]
+        for k in range(n_terms):
+            out[i, 11 + k] = -terms[k, b, i]
