@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -103,9 +105,12 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
             raise RuntimeError(f"{type(self).__name__}.step called after the episode ended; call reset()")
         core = self.core
         act = self._fast_actions(actions)
-        if act is not None and not core.residual and core.step_actions(act[None, :]):
-            return self._finish_step()  # the usual case: checked, converted and run in one go
-        act = self._checked_actions(actions)
+        if act is not None and not core.residual:
+            if core.step_actions(act[None, :]):
+                return self._finish_step()  # the usual case: checked, converted and run in one go
+            act = None  # an action is not finite: named below
+        if act is None or not math.isfinite(float(act.sum())):
+            act = self._checked_actions(actions)
         if core.residual:
             # the previous-action observation is the normalised demand, the same in both modes
             core.step(core.demand_from_actions(act[None, :], core.law_accel([0])))

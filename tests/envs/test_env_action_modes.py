@@ -62,3 +62,35 @@ def test_bad_action_mode_values_are_named():
     with pytest.raises(ParameterError, match=r"residual_scale_mps2 = 0 .*\(0, 10\]"):
         CarPlatoonConfig(residual_scale_mps2=0.0)
     assert TrainPlatoonConfig().residual_scale_mps2 == 0.3 and CarPlatoonConfig().residual_scale_mps2 == 1.0
+
+
+def test_step_actions_equals_step_on_the_converted_demands_and_refuses_non_finite_actions():
+    """PlatoonCore.step_actions (the parallel env's usual path: actions checked and converted in
+    the compiled call) runs exactly what step(action_to_accel(a), actions=a) runs, emergency
+    brake included; a non-finite action returns False and changes nothing."""
+    from platoon_env.envs.core import PlatoonCore
+
+    cfg = CarPlatoonConfig(n_followers=3, episode_length_s=3.0, leader_emergency_brake_s=1.0)
+    fast, ref = PlatoonCore(cfg, 2), PlatoonCore(cfg, 2)
+    for core in (fast, ref):
+        for b in range(2):
+            core.reset_platoon(b, np.random.default_rng(b))
+    rng = np.random.default_rng(7)
+    for _ in range(20):  # across the emergency brake at 1 s (action -1 is the full brake there)
+        a = rng.uniform(-1.5, 1.5, (2, 3))  # beyond [-1, 1]: clipped by both
+        assert fast.step_actions(a)
+        ref.step(ref.action_to_accel(a), actions=a)
+        np.testing.assert_array_equal(fast.obs, ref.obs)
+        np.testing.assert_array_equal(fast.rewards, ref.rewards)
+        np.testing.assert_array_equal(fast.plant.speeds(), ref.plant.speeds())
+    assert fast.emergency.all()
+    before = (fast.obs.copy(), fast.t.copy(), fast.plant.speeds().copy())
+    for bad in (np.nan, np.inf):
+        a = np.zeros((2, 3))
+        a[1, 2] = bad
+        assert not fast.step_actions(a)
+    np.testing.assert_array_equal(fast.obs, before[0])
+    np.testing.assert_array_equal(fast.t, before[1])
+    np.testing.assert_array_equal(fast.plant.speeds(), before[2])
+    with pytest.raises(ValueError, match="residual"):
+        PlatoonCore(CarPlatoonConfig(n_followers=3, action_mode="residual"), 1).step_actions(np.zeros((1, 3)))
