@@ -13,6 +13,10 @@ Rows (medians of ``--repeats`` timed runs of ``--steps`` steps after a warm-up):
   paper's step and at the validated training step;
 * ``gymnasium.make_vec("platoon_env/CarPlatoon-v0", num_envs=2)`` with ``"async"`` (two worker
   processes) against ``"sync"``;
+* the car vector env at B = 2 and B = 64 with ``n_processes=2`` (the calling process steps half
+  the platoons, one worker process the other half, through shared memory) against
+  ``n_processes=1``, timed in turn round by round: the ratio is the median of the per-round
+  ratios (issue 11's "async vector env on 2 processes", target >= 1.7x);
 * the car kernel alone in two processes at the same time against one (the machine's own scaling
   over its two cores for a kernel-bound step, the ceiling of the async row), and the async /
   sync ratio of a pure-CPU env whose step is as long as the car env's (:class:`BusyEnv`): what
@@ -31,6 +35,7 @@ runs, their ratios much less.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -115,6 +120,51 @@ def vector_env_rate(
     bound = kernel_rate(env.unwrapped.core, steps, repeats) * num_envs if with_kernel else None
     env.close()
     return rate, bound
+
+
+def _busy_cpu_s() -> float:
+    """CPU seconds the whole machine spent outside idle and I/O wait since boot (Linux)."""
+    with open("/proc/stat") as f:
+        fields = [int(x) for x in f.readline().split()[1:]]
+    return (sum(fields) - fields[3] - fields[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def _process_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) of process ``pid`` so far (Linux)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def multiprocess_vector_rates(num_envs: int, steps: int, repeats: int) -> tuple[dict, float]:
+    """Platoon steps/s of the car vector env with ``n_processes`` 1 and 2, timed in turn round by
+    round: ``{n_processes: [rate per round]}``, and the cores that other processes of the machine
+    kept busy meanwhile (on average: the two processes of ``n_processes=2`` need both cores)."""
+    import gymnasium as gym
+
+    envs = {n: gym.make_vec("platoon_env/CarPlatoon-v0", num_envs=num_envs, n_processes=n) for n in (1, 2)}
+    pids = [os.getpid()] + [w.process.pid for w in envs[2].unwrapped._pool.workers]
+    envs[1].action_space.seed(0)
+    acts = [envs[1].action_space.sample() for _ in range(16)]
+    runs = {}
+    for n, env in envs.items():
+        env.reset(seed=0)
+
+        def run(env=env):
+            for k in range(steps):
+                env.step(acts[k % 16])
+            return steps * num_envs
+
+        run()
+        runs[n] = run
+    try:
+        ours, busy, t = sum(_process_cpu_s(p) for p in pids), _busy_cpu_s(), time.perf_counter()
+        rates = interleaved_rates(runs, repeats)
+        ours, busy = sum(_process_cpu_s(p) for p in pids) - ours, _busy_cpu_s() - busy
+        return rates, min(max(busy - ours, 0.0) / (time.perf_counter() - t), float(os.cpu_count()))
+    finally:
+        for env in envs.values():
+            env.close()
 
 
 def _kernel_rate_in_process(steps: int, repeats: int, start, out) -> None:
@@ -231,6 +281,7 @@ def main(argv=None) -> None:
     from platoon_env import car_platoon_v0, train_platoon_v0
     from platoon_env._validation import ParameterError
 
+    load_before = os.getloadavg()[0]
     rows = []
     # the car env at both steps and Ant-v5 timed in turn, round by round: their ratios are
     # the medians of the per-round ratios (the machine's speed drifts within a run)
@@ -266,8 +317,13 @@ def main(argv=None) -> None:
     busy = busy_async / busy_sync
     # the same with no work in the step: what one vector step of each path costs by itself
     idle_sync, idle_async = busy_vector_rates(0.0, steps, repeats)
+    # the vector env on 2 processes against 1, at B = 2 and 64, timed in turn
+    multi = {b: multiprocess_vector_rates(b, st, repeats) for b, st in ((2, steps), (64, max(2, steps // 8)))}
     rows.append(("CarPlatoon-v0 make_vec sync, 2 envs", sync, None))
     rows.append(("CarPlatoon-v0 make_vec async, 2 processes", asyn, None))
+    for b, (r, _) in multi.items():
+        for n in (1, 2):
+            rows.append((f"car vector env B={b}, n_processes={n} (platoon steps/s)", statistics.median(r[n]), None))
     if ant is not None:
         rows.append(("Gymnasium MuJoCo Ant-v5 (timed in turn with the car rows)", ant, None))
 
@@ -295,11 +351,24 @@ def main(argv=None) -> None:
         f"{busy:.2f} (this machine's ceilings, from this run); a vector step of two envs that do nothing: "
         f"{1e6 / idle_sync:.0f} us sync, {1e6 / idle_async:.0f} us async"
     )
+
+    def multi_ratio(b):  # median over rounds of n_processes=2 / n_processes=1 within each round
+        rates, others = multi[b]
+        r = [two / one for one, two in zip(rates[1], rates[2], strict=True)]
+        return f"{statistics.median(r):.2f} at B={b} (rounds {min(r):.2f}-{max(r):.2f}; other jobs: {others:.2f} cores)"
+
+    print(
+        f"  async vector env on 2 processes: {multi_ratio(2)}, {multi_ratio(64)} (target >= 1.7); "
+        f"B=2 on 2 processes / make_vec sync of 2 single envs: {statistics.median(multi[2][0][2]) / sync:.2f}"
+    )
     print(
         f"  train parallel env B=1: {train:.0f} env steps/s at 0.1 ms (its kernel alone: {train_kernel:.0f}), "
         f"{train_t:.0f} at the training step (issue 11 measured 462 before the rework; target >= 2x that)"
     )
-    print(f"medians of {repeats} runs of {steps} steps; one env step = 0.1 s of simulated time")
+    print(
+        f"medians of {repeats} runs of {steps} steps; one env step = 0.1 s of simulated time; load average "
+        f"{load_before:.2f} before the run, {os.getloadavg()[0]:.2f} after"
+    )
 
 
 if __name__ == "__main__":
