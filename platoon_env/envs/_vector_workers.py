@@ -172,6 +172,7 @@ class _Worker:
         self.views = self.layout.views(self.buf)
         self.go, self.done = ctx.Semaphore(0), ctx.Semaphore(0)
         self.seq = 0  # the number of the last command sent (0: the start)
+        self.pending = True  # the reply to the last command is not yet taken (the start's: the env built)
         self.conn, child = ctx.Pipe()
         self.process = ctx.Process(
             target=_worker_main,
@@ -241,6 +242,7 @@ class WorkerPool:
                 )
             if w.views["reply"][0] == w.seq:
                 break
+        w.pending = False
         if w.views["status"][0] != 0:
             while True:
                 if not w.conn.poll(_CLOSE_TIMEOUT_S):
@@ -252,9 +254,23 @@ class WorkerPool:
                 exc.add_note(f"raised in {w.describe()}:\n{tb}")
             raise exc
 
-    @staticmethod
-    def _command(w: _Worker, cmd: int) -> None:
+    def _drain(self, w: _Worker) -> None:
+        """Take the reply to ``w``'s last command if a wait for it was cut short (by
+        KeyboardInterrupt, say): the worker may still be running it, so the block must not be
+        written before it answered. That command's outputs and error are dropped; a dead worker
+        still raises."""
+        if not w.pending:
+            return
+        try:
+            self._wait(w)
+        except Exception:  # noqa: BLE001
+            if not self.workers:  # the worker died and the pool is closed
+                raise
+
+    def _command(self, w: _Worker, cmd: int) -> None:
+        self._drain(w)
         w.seq += 1
+        w.pending = True
         w.views["seq"][0] = w.seq
         w.views["command"][0] = cmd
         w.go.release()
@@ -262,12 +278,14 @@ class WorkerPool:
     def send_step(self, actions: np.ndarray) -> None:
         """Start a step of every worker on its slice of ``actions`` (the whole batch)."""
         for w in self.workers:
+            self._drain(w)
             w.views["actions"][...] = actions[w.start : w.stop]
             self._command(w, _STEP)
 
     def send_reset(self, seeds: list, options_of) -> None:
         """Start a reset of every worker; ``options_of(start, stop)`` gives a worker's options."""
         for w in self.workers:
+            self._drain(w)
             w.conn.send((seeds[w.start : w.stop], options_of(w.start, w.stop)))
             self._command(w, _RESET)
 
