@@ -18,6 +18,7 @@ from __future__ import annotations
 import atexit
 import multiprocessing as mp
 import os
+import pickle
 import signal
 import time
 import traceback
@@ -108,20 +109,19 @@ def _write(views: dict, obs, infos, rewards=None, terminated=None, truncated=Non
 def _worker_main(env_cls, n_envs, offset, env_kwargs, fields, buf, go, done, conn, spin_window_s) -> None:
     """A worker's loop: build the group's env, then serve commands until close (or the parent's end)."""
     # Ctrl-C in a terminal reaches every process of its group: the parent's is the one to act on
-    # (an interrupted wait leaves a reply that the next command skips), the worker carries on
+    # (an interrupted wait leaves a reply that the next command takes first), the worker carries on
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     views = Layout(fields).views(buf)
-    status, seq, reply = views["status"], views["seq"], views["reply"]
+    seq = views["seq"]
     parent = mp.parent_process()
     alive = parent.is_alive if parent is not None else (lambda: True)
     env = None
+    error = None
     try:
         env = env_cls(n_envs, _index_offset=offset, **env_kwargs)
-        status[0] = 0
     except BaseException as e:  # noqa: BLE001  (any failure is the parent's to raise)
-        _send_error(conn, 0, e, status)
-    reply[0] = 0
-    done.release()
+        error = _error_message(0, e)
+    _answer(views, done, conn, 0, error)
     if env is None:
         return
     while True:
@@ -130,10 +130,9 @@ def _worker_main(env_cls, n_envs, offset, env_kwargs, fields, buf, go, done, con
         cmd, n = int(views["command"][0]), int(seq[0])
         if cmd == _CLOSE:
             env.close()
-            status[0] = 0
-            reply[0] = n
-            done.release()
+            _answer(views, done, conn, n, None)
             break
+        error = None
         try:
             if cmd == _STEP:
                 obs, rewards, terminated, truncated, infos = env.step(views["actions"].copy())
@@ -144,22 +143,31 @@ def _worker_main(env_cls, n_envs, offset, env_kwargs, fields, buf, go, done, con
                 _write(views, obs, infos)
             else:
                 raise RuntimeError(f"unknown worker command {cmd}")
-            status[0] = 0
         except BaseException as e:  # noqa: BLE001
-            _send_error(conn, n, e, status)
-        reply[0] = n
-        done.release()
+            error = _error_message(n, e)
+        _answer(views, done, conn, n, error)
     conn.close()
 
 
-def _send_error(conn, n: int, e: BaseException, status) -> None:
-    """Send the exception of command ``n`` (with its traceback) to the parent."""
+def _error_message(n: int, e: BaseException) -> tuple:
+    """``(n, exception, traceback)`` of command ``n``'s failure, picklable."""
     tb = traceback.format_exc()
     try:
-        conn.send((n, e, tb))
+        pickle.dumps(e)
     except Exception:  # noqa: BLE001  (an exception that does not pickle)
-        conn.send((n, RuntimeError(f"{type(e).__name__}: {e}"), tb))
-    status[0] = 1
+        e = RuntimeError(f"{type(e).__name__}: {e}")
+    return n, e, tb
+
+
+def _answer(views: dict, done, conn, n: int, error) -> None:
+    """Reply to command ``n``: status and reply in the block, ``done`` released, then the error
+    (if any) through the pipe. In this order, because an error larger than the pipe's buffer
+    blocks its send until the parent reads it, which it does once it has the reply."""
+    views["status"][0] = 0 if error is None else 1
+    views["reply"][0] = n
+    done.release()
+    if error is not None:
+        conn.send(error)
 
 
 class _Worker:
@@ -171,8 +179,9 @@ class _Worker:
         self.buf = ctx.RawArray("b", self.layout.nbytes)
         self.views = self.layout.views(self.buf)
         self.go, self.done = ctx.Semaphore(0), ctx.Semaphore(0)
-        self.seq = 0  # the number of the last command sent (0: the start)
-        self.pending = True  # the reply to the last command is not yet taken (the start's: the env built)
+        self.seq = 0  # the number of the last command sent (0: the start, answered once the env is built)
+        self.answered = -1  # the number of the last command whose reply the parent took
+        self.views["reply"][0] = -1  # nothing answered yet
         self.conn, child = ctx.Pipe()
         self.process = ctx.Process(
             target=_worker_main,
@@ -229,9 +238,10 @@ class WorkerPool:
 
     # ------------------------------------------------------------------
     def _wait(self, w: _Worker, timeout_s: float | None = None) -> None:
-        """Wait for the reply to ``w``'s last command; raises its error. A reply to an earlier
-        command (one whose wait was interrupted, by KeyboardInterrupt say) is skipped."""
-        while True:
+        """Wait for the reply to ``w``'s last command; raises its error. Each reply releases
+        ``done`` once; a count left over by a wait that was cut short brings an earlier reply
+        number, and the wait goes on."""
+        while w.answered != w.seq:
             if not acquire(w.done, self.spin_window_s, w.process.is_alive, timeout_s):
                 code = w.process.exitcode
                 self.close()
@@ -240,40 +250,56 @@ class WorkerPool:
                 raise RuntimeError(
                     f"{w.describe()} died (exit code {code}); the vector env's workers were stopped, build a new env"
                 )
-            if w.views["reply"][0] == w.seq:
-                break
-        w.pending = False
+            w.answered = int(w.views["reply"][0])
         if w.views["status"][0] != 0:
-            while True:
-                if not w.conn.poll(_CLOSE_TIMEOUT_S):
-                    raise RuntimeError(f"{w.describe()} reported an error but sent none")
-                n, exc, tb = w.conn.recv()
-                if n == w.seq:  # not the error of an earlier command whose wait was interrupted
-                    break
+            exc, tb = self._error(w)
             if hasattr(exc, "add_note"):
                 exc.add_note(f"raised in {w.describe()}:\n{tb}")
             raise exc
+
+    @staticmethod
+    def _error(w: _Worker) -> tuple:
+        """The exception and traceback that ``w`` sends after its failed reply to the last command
+        (an earlier command's, whose wait was cut short, is skipped)."""
+        while True:
+            if w.conn.poll(_POLL_S):
+                n, exc, tb = w.conn.recv()
+                if n == w.seq:
+                    return exc, tb
+            elif not w.process.is_alive() and not w.conn.poll(0):
+                raise RuntimeError(f"{w.describe()} reported an error and died before sending it")
 
     def _drain(self, w: _Worker) -> None:
         """Take the reply to ``w``'s last command if a wait for it was cut short (by
         KeyboardInterrupt, say): the worker may still be running it, so the block must not be
         written before it answered. That command's outputs and error are dropped; a dead worker
         still raises."""
-        if not w.pending:
+        if w.answered == w.seq:
+            return
+        if w.views["reply"][0] == w.seq:
+            # answered, and the cut-short wait took its count just before it stopped, or the count
+            # is (about to be) there: take it if so (an extra one would only be skipped later)
+            w.done.acquire(True, _POLL_S)
+            w.answered = w.seq
+            if w.views["status"][0] != 0:
+                self._error(w)  # read, so that a large error does not block the worker's send
             return
         try:
             self._wait(w)
         except Exception:  # noqa: BLE001
-            if not self.workers:  # the worker died and the pool is closed
+            if not w.process.is_alive():
                 raise
 
     def _command(self, w: _Worker, cmd: int) -> None:
-        self._drain(w)
-        w.seq += 1
-        w.pending = True
-        w.views["seq"][0] = w.seq
+        """Send command ``cmd`` to ``w`` (its data already in the block). The block's number is
+        written before the release and ``w.seq`` after it: a KeyboardInterrupt before the
+        release leaves the command unsent and nothing pending (the next command takes the same
+        number); one in the single step between the release and ``w.seq`` is not covered."""
+        n = w.seq + 1
         w.views["command"][0] = cmd
+        w.views["seq"][0] = n
         w.go.release()
+        w.seq = n
 
     def send_step(self, actions: np.ndarray) -> None:
         """Start a step of every worker on its slice of ``actions`` (the whole batch)."""
@@ -286,8 +312,10 @@ class WorkerPool:
         """Start a reset of every worker; ``options_of(start, stop)`` gives a worker's options."""
         for w in self.workers:
             self._drain(w)
-            w.conn.send((seeds[w.start : w.stop], options_of(w.start, w.stop)))
+            # the command first, then its data: the worker reads the pipe once it has the command,
+            # and data larger than the pipe's buffer blocks the send until it does
             self._command(w, _RESET)
+            w.conn.send((seeds[w.start : w.stop], options_of(w.start, w.stop)))
 
     def collect(self) -> list[dict]:
         """Wait for every worker's reply; their block views (raises the first worker error
@@ -310,6 +338,7 @@ class WorkerPool:
         for w in workers:
             if w.process.is_alive():
                 try:
+                    self._drain(w)  # a command whose wait was cut short: its error is dropped
                     self._command(w, _CLOSE)
                 except Exception:  # noqa: BLE001  (closing a broken worker: terminate it below)
                     pass

@@ -53,6 +53,7 @@ class PlatoonVectorEnv(RenderingMixin, VectorEnv):
             other group each (the first ``B % n_processes`` groups hold one platoon more). Through
             ``gymnasium.make_vec(id, num_envs=B, n_processes=2)`` (a keyword of the vector entry
             point: ``make_vec`` refuses ``vector_kwargs`` in this mode). ``close()`` stops them.
+            The env's ``core`` is then the calling process's group's, its first platoons only.
         spin_window_s: with ``n_processes > 1``, how long each side of a step spins on its
             semaphore (burning its core) before it blocks; a blocked process's wake-up costs a few
             hundred microseconds here, as long as a whole car step. 0 blocks at once; a worker
@@ -127,6 +128,8 @@ class PlatoonVectorEnv(RenderingMixin, VectorEnv):
             probe.close()
             try:
                 self._group = type(self)(sizes[0], **group_kwargs)
+                # the calling process's group only (its first sizes[0] platoons, rendering's
+                # platoon 0 among them): the workers' cores live in their processes
                 self.core = self._group.core
                 self._pool.wait_started()
             except BaseException:

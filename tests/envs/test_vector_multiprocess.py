@@ -225,15 +225,94 @@ def test_make_vec_refuses_vector_kwargs_in_vector_entry_point_mode():
         gym.make_vec("platoon_env/CarPlatoon-v0", num_envs=2, vector_kwargs={"n_processes": 2})
 
 
-def test_interrupted_wait_leaves_no_stale_reply(car):
-    """A wait for the workers cut short (KeyboardInterrupt, say) leaves their reply pending: the
-    next command skips it, and the outputs are that command's."""
+class _Deadline:
+    """Fail (instead of hanging the suite) when the block takes longer than ``seconds``."""
+
+    def __init__(self, seconds: int) -> None:
+        self.seconds = seconds
+
+    def _expired(self, signum, frame):
+        raise TimeoutError(f"still blocked after {self.seconds} s: a hang")
+
+    def __enter__(self):
+        self.previous = signal.signal(signal.SIGALRM, self._expired)
+        signal.alarm(self.seconds)
+
+    def __exit__(self, *exc):
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, self.previous)
+
+
+def test_interrupted_wait_then_the_next_command_waits_for_the_worker(car):
+    """A step cut short after its send (KeyboardInterrupt in the wait, say) leaves the worker
+    running it, or not yet awake: the next step first takes that reply, so the worker runs both
+    steps, each on its own actions. Sent at once to a sleeping worker (whose wake-up takes a few
+    hundred microseconds here), the second command would otherwise overwrite the first's."""
     env, ref = car
     _assert_same(env.reset(seed=8), ref.reset(seed=8))
-    a = np.full(env.action_space.shape, 0.2)
-    pool = env.unwrapped._pool
-    pool.send_step(a)  # as if step() had been interrupted after sending: the reply stays pending
-    ref.step(a)
-    env.unwrapped._group.step(a[:2])  # the parent's own group of that step
-    env.unwrapped._autoreset[:] = False
-    _assert_same(env.step(a), ref.step(a))
+    a1, a2 = np.full(env.action_space.shape, 0.7), np.full(env.action_space.shape, -0.4)
+    env.unwrapped._group.step(a1[:2])  # the calling process's group of the cut-short step, first
+    time.sleep(env.unwrapped._pool.spin_window_s + 0.05)  # the worker stopped spinning: asleep
+    with _Deadline(30):
+        env.unwrapped._pool.send_step(a1)  # the cut-short step: sent, its reply never taken
+        got = env.step(a2)
+    ref.step(a1)
+    _assert_same(got, ref.step(a2))
+
+
+def test_keyboard_interrupt_after_the_reply_was_taken(car, monkeypatch):
+    """A KeyboardInterrupt right after the wait took the worker's count (the reply is in the
+    block): the next command neither waits for that count again nor hangs."""
+    from platoon_env.envs import _vector_workers
+
+    env, ref = car
+    _assert_same(env.reset(seed=9), ref.reset(seed=9))
+    a1, a2 = np.full(env.action_space.shape, 0.3), np.full(env.action_space.shape, -0.2)
+    real = _vector_workers.acquire
+
+    def interrupted(sem, *args, **kwargs):
+        taken = real(sem, *args, **kwargs)
+        raise KeyboardInterrupt(f"after acquire returned {taken}")
+
+    monkeypatch.setattr(_vector_workers, "acquire", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        env.step(a1)  # the calling process's group stepped, the worker's reply taken but not read
+    monkeypatch.undo()
+    ref.step(a1)
+    with _Deadline(30):
+        got = env.step(a2)
+    _assert_same(got, ref.step(a2))
+
+
+def test_large_reset_options_and_closing_after_a_failed_cut_short_command():
+    env = CarPlatoonVectorEnv(2, n_processes=2, **KW)
+    ref = CarPlatoonVectorEnv(2, **KW)
+    big = {"note": np.zeros(250_000)}  # 2 MB through the pipe: more than its buffer
+    with _Deadline(60):
+        _assert_same(env.reset(seed=3, options=big), ref.reset(seed=3, options=big))
+    procs = [w.process for w in env._pool.workers]
+    env._pool.send_reset([0, -3], lambda start, stop: None)  # the worker's reset fails, its wait cut short
+    t = time.perf_counter()
+    env.close()  # takes the failed reply, then stops the worker as usual
+    assert time.perf_counter() - t < 5.0
+    assert all(not p.is_alive() and p.exitcode == 0 for p in procs)
+    ref.close()
+
+
+class _LargeErrorEnv(CarPlatoonVectorEnv):
+    """A vector env whose reset of a group that does not start at 0 raises an error larger than
+    the pipe's buffer (in the worker process)."""
+
+    def reset(self, *, seed=None, options=None):
+        if self._index_offset > 0:
+            raise ValueError("x" * 300_000)
+        return super().reset(seed=seed, options=options)
+
+
+def test_worker_error_larger_than_the_pipe_buffer():
+    # "fork": the worker has the test's class without importing this module
+    env = _LargeErrorEnv(2, n_processes=2, start_method="fork", **KW)
+    with _Deadline(60), pytest.raises(ValueError) as got:
+        env.reset(seed=0)
+    assert str(got.value) == "x" * 300_000
+    env.close()
