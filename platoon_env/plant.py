@@ -252,6 +252,11 @@ class _Plant:
             self._coords = coords
         return self._coords
 
+    def coordinates(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(:meth:`ref_positions`, :meth:`speeds`, :meth:`body_positions`, :meth:`rear_positions`)
+        in one call (read-only; what a control step reads of every vehicle)."""
+        return self._coordinates()
+
     def state_changed(self) -> None:
         """The dynamics' state changed outside this plant (a driver reset the front itself)."""
         self._coords = None
@@ -594,7 +599,7 @@ class CarPlant(_Plant):
             accel,
             out,
         )
-        out.flags.writeable = False
+        out.setflags(write=False)
         ref, speed, body, rear, front, traction, resistance, gravity, brake_n = out
         self.force, self.traction_power, self.accel = forces, power, accel
         self._coords = (ref, speed, body, body)

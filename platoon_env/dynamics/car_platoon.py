@@ -9,7 +9,7 @@ once per call, never per substep.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -30,12 +30,13 @@ def road_table(samples: RouteSamples) -> np.ndarray:
     return table
 
 
-@dataclass(frozen=True)
-class StepRecords:
+class StepRecords(NamedTuple):
     """Records of one :meth:`CarPlatoonDynamics.advance` call.
 
     ``data[b, i, k, c]``: platoon b, car i, sample k, channel c (see ``channels``);
     ``time_s[k]``: simulation time of sample k [s]. Axle quantities are per axle (two tyres).
+    Immutable (a named tuple: an env builds one per control step, in a fifth of a frozen
+    dataclass's time).
     """
 
     time_s: np.ndarray
@@ -307,7 +308,9 @@ class CarPlatoonDynamics(TablePoolMixin):
         # sample k at step (first + k) * record_every: exact integers, then one product each (the
         # few samples of a control period in Python floats, which NumPy's array operations cost more than)
         step_s = self.dt_s
-        if n_rec <= 8:
+        if n_rec == 1:  # an env's control period at its record interval
+            time_s = np.array([first * self.record_every * step_s])
+        elif n_rec <= 8:
             time_s = np.array([(first + k) * self.record_every * step_s for k in range(n_rec)])
         else:
             time_s = np.arange(first, first + n_rec) * self.record_every * step_s

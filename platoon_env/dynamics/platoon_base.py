@@ -154,13 +154,17 @@ class TablePoolMixin:
 STATUS_SKIPPED = 99
 
 
+def _keep(out) -> None:
+    """:func:`masked_status`'s restore when every platoon is active: the call wrote ``status`` itself."""
+
+
 def masked_status(status: np.ndarray, active, skipped_code: int = STATUS_SKIPPED):
     """The status array a kernel call gets: skipped platoons (``active`` False) carry
     ``skipped_code``, which the kernels treat as any non-OK status (frozen, not integrated).
     Returns ``(array for the call, restore)``; ``restore(array)`` writes the call's statuses
     of the active platoons back."""
     if active is None:
-        return status, lambda out: None
+        return status, _keep
     act = np.asarray(active, dtype=bool)
     call = status.copy()
     call[~act & (status == 0)] = skipped_code

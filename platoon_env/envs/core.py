@@ -301,7 +301,6 @@ class PlatoonCore:
         self._age = np.zeros((self.B, self.N, self.V))
         self._preview = np.zeros((self.B, self.N, 3))
         self._terms = np.zeros((len(TERM_KEYS), self.B, self.N))
-        self.terms = {k: self._terms[n] for n, k in enumerate(TERM_KEYS)}
         # one platoon's infos as a table (:meth:`agent_infos`)
         self._info_table = np.zeros((self.N, len(self.AGENT_INFO_KEYS) + len(TERM_KEYS)))
         self._payload = np.zeros((self.B, self.V, 3))
@@ -316,6 +315,14 @@ class PlatoonCore:
             self._law_out = np.zeros((self.B, self.N))
         self._precompute_slots()
         self._kernel_constants()
+
+    @property
+    def terms(self) -> dict[str, np.ndarray]:
+        """The last step's reward terms (costs, >= 0), ``{name: (B, N) view}`` in
+        :data:`~platoon_env.envs.step_kernel.TERM_KEYS` order. Views made on each access: views
+        kept as attributes would come back from a pickle as copies, apart from the block the
+        compiled call writes."""
+        return {k: self._terms[n] for n, k in enumerate(TERM_KEYS)}
 
     def observation_names(self) -> list[str]:
         """The name of every observation column of a follower (:func:`observation_layout`)."""
@@ -393,6 +400,7 @@ class PlatoonCore:
         mode = self.cruise.mode
         self._cruise_mode = (mode.planning_fraction, mode.max_decel_mps2, mode.margin_mps, mode.preview_s)
         self._actuation_limits = (float(self.max_accel), float(self.max_decel), float(self.mode.max_jerk_mps3))
+        self._max_accel, self._max_decel = self._actuation_limits[:2]  # step_actions' scales
         # without a channel, a stand-in's arrays fill the compiled call's channel arguments (never called)
         stand_in = self.channel or ChannelBatch(self.B, self.links, min_call_interval_s=self.dt)
         self._channel_args = stand_in.kernel_args()
@@ -654,8 +662,7 @@ class PlatoonCore:
         self.joined[b] = False
         self.emergency[b] = False
         self._update_emergency(np.array([b]))
-        for v in self.terms.values():
-            v[b] = 0.0
+        self._terms[:, b] = 0.0
 
     # ------------------------------------------------------------------ observation
     def _observe(self, which: np.ndarray, score: bool = False) -> None:
@@ -669,8 +676,8 @@ class PlatoonCore:
 
     def _observe_active(self, active: np.ndarray, score: bool) -> None:
         plant = self.plant
-        x, v, a = plant.ref_positions(), plant.speeds(), plant.accel
-        body, rear = plant.body_positions(), plant.rear_positions()
+        x, v, body, rear = plant.coordinates()
+        a = plant.accel
         front = plant.extent_m()[1]
         observe_args = (
             active,
@@ -789,7 +796,8 @@ class PlatoonCore:
             raise ValueError("PlatoonCore.step_actions: residual action mode; use step() with the law's demands")
         act = np.asarray(actions, dtype=float).reshape(self.B, self.N)
         demand = np.empty((self.B, self.N))
-        if not actions_to_accel(*self._action_scales(act, self.emergency), demand):
+        scales = self._max_accel, self._max_decel, self.EMERGENCY_DECEL_MPS2
+        if not actions_to_accel(act, self.emergency, *scales, demand):
             return False
         self._advance(demand, act, None)
         return True
@@ -964,19 +972,13 @@ class PlatoonCore:
             table,
         )
         rows = (_finite(table) if failed else table).tolist()  # one conversion to Python floats
-        coll = self.collided[b].tolist()
-        common = {"emergency": bool(self.emergency[b]), "numerical_failure": failed, "time_s": float(self.t[b])}
+        build = _agent_info_dict
+        emergency, t_s = bool(self.emergency[b]), float(self.t[b])
+        out = [build(row, c, emergency, failed, t_s) for row, c in zip(rows, self.collided[b].tolist(), strict=True)]
         if failed:
-            common["failure_message"] = self.plant.failure_message(b)
-        keys = self.AGENT_INFO_KEYS
-        n_keys = len(keys)
-        out = []
-        for i, row in enumerate(rows):  # a dict per follower: the API's shape
-            info = dict(zip(keys, row, strict=False))  # its first n_keys entries: zip stops at keys' end
-            info["reward_terms"] = dict(zip(TERM_KEYS, row[n_keys:], strict=True))
-            info["collision"] = coll[i]
-            info.update(common)
-            out.append(info)
+            message = self.plant.failure_message(b)
+            for info in out:
+                info["failure_message"] = message
         if self.membership_changes:
             member, left, joined = (
                 self.membership.member[b, 1:].tolist(),
@@ -1006,6 +1008,31 @@ class PlatoonCore:
         if failed:
             info["failure_message"] = self.plant.failure_message(b)
         return info
+
+
+def _info_dict_builder(keys: tuple[str, ...], term_keys: tuple[str, ...]):
+    """``build(row, collision, emergency, numerical_failure, time_s) -> dict``: one follower's
+    info dict from its row of the info table (``keys`` then ``term_keys``, the latter nested
+    under ``"reward_terms"``). Generated once from the key tuples as a single dict display, the
+    way :func:`collections.namedtuple` generates its methods: a display with constant keys
+    builds in a third of the time of ``dict(zip(...))`` plus updates (0.8 against 2.3 us a
+    follower here), and a step builds one per follower."""
+    n = len(keys)
+    names = [f"r{k}" for k in range(n + len(term_keys))]
+    items = ", ".join(f"{key!r}: {names[k]}" for k, key in enumerate(keys))
+    terms = ", ".join(f"{key!r}: {names[n + k]}" for k, key in enumerate(term_keys))
+    source = (
+        "def build(row, collision, emergency, numerical_failure, time_s):\n"
+        f"    {', '.join(names)}, = row\n"
+        f"    return {{{items}, 'reward_terms': {{{terms}}}, 'collision': collision, "
+        "'emergency': emergency, 'numerical_failure': numerical_failure, 'time_s': time_s}\n"
+    )
+    namespace: dict = {}
+    exec(compile(source, f"<agent info dict of {n} + {len(term_keys)} keys>", "exec"), namespace)
+    return namespace["build"]
+
+
+_agent_info_dict = _info_dict_builder(PlatoonCore.AGENT_INFO_KEYS, TERM_KEYS)
 
 
 def _clip_unit(a: np.ndarray) -> np.ndarray:

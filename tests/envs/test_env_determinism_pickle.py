@@ -76,6 +76,25 @@ def test_pickle_round_trip_mid_episode():
                 assert r1[a] == r2[a]
 
 
+def test_unpickled_env_reports_the_reward_terms_it_computes():
+    # NumPy views come back from a pickle as copies: a view of the compiled call's terms block
+    # kept as an attribute went stale in the copy (core.terms, the reset's clearing)
+    env = car_platoon_v0.parallel_env(n_followers=2, episode_length_s=3.0)
+    env.reset(seed=2)
+    zero = {a: np.zeros(1, np.float32) for a in env.possible_agents}
+    for _ in range(3):
+        env.step(zero)
+    copy = pickle.loads(pickle.dumps(env))
+    for _ in range(2):
+        _, _, _, _, infos = copy.step(zero)
+    for i, agent in enumerate(copy.possible_agents):
+        for key, value in infos[agent]["reward_terms"].items():
+            assert copy.core.terms[key][0, i] == -value
+    _, infos = copy.reset(seed=3)
+    assert not any(v.any() for v in copy.core.terms.values())
+    assert all(v == 0.0 for info in infos.values() for v in info["reward_terms"].values())
+
+
 def test_wet_surface_reaches_the_tyre_and_rail_parameters():
     from platoon_env.dynamics import car_kernel as ck
     from platoon_env.dynamics import rail_kernel as rk

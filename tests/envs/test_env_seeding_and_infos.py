@@ -93,3 +93,44 @@ def test_a_missing_agent_action_is_an_error_naming_it():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="no action for follower_2"):
         env.step({"follower_1": np.zeros(1), "follower_3": np.zeros(1)})
+
+
+def test_agent_infos_are_the_cores_arrays_in_the_documented_order():
+    # the info dicts are built by a generated function (core._info_dict_builder): each entry must
+    # be the core's / plant's array value of that follower, in the order of AGENT_INFO_KEYS
+    from platoon_env.envs.core import TERM_KEYS, PlatoonCore
+
+    env = car_platoon_v0.parallel_env(n_followers=3, leader_emergency_brake_s=0.3, **SHORT)
+    env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        _, _, _, _, infos = env.step({a: rng.uniform(-1, 1, 1) for a in env.agents})
+    core, plant = env.core, env.core.plant
+    source = {
+        "spacing_error_m": core.spacing_error[0],
+        "gap_m": core.bumper_gap[0],
+        "relative_speed_mps": core.gap_rate[0],
+        "speed_mps": plant.speeds()[0, 1:],
+        "accel_mps2": plant.accel[0, 1:],
+        "accel_command_mps2": core.cmd[0],
+        "accel_delivered_mps2": core.delivered[0],
+        "force_demand_n": plant.force[0, 1:],
+        "traction_power_w": plant.traction_power[0, 1:],
+        "jerk_mps3": core.jerk[0],
+        "overspeed_mps": core.overspeed[0, 1:],
+    }
+    assert tuple(source) == PlatoonCore.AGENT_INFO_KEYS
+    for i, agent in enumerate(env.possible_agents):
+        info = infos[agent]
+        expected_keys = [*PlatoonCore.AGENT_INFO_KEYS, "reward_terms", "collision", "emergency"]
+        assert list(info)[: len(expected_keys)] == expected_keys
+        assert list(info["reward_terms"]) == list(TERM_KEYS)
+        for key, values in source.items():
+            assert info[key] == float(values[i]), key
+        for key in TERM_KEYS:
+            assert info["reward_terms"][key] == -float(core.terms[key][0, i]), key  # as rewards: signed
+        assert info["emergency"] is True  # the leader brakes from 0.3 s on
+        assert info["time_s"] == float(core.t[0]) and info["numerical_failure"] is False
+        assert info["collision"] is bool(core.collided[0, i])
+        if not info["collision"]:  # a collision adds its penalty
+            assert sum(info["reward_terms"].values()) == pytest.approx(float(core.rewards[0, i]), rel=1e-12)
