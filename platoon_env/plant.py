@@ -47,7 +47,7 @@ from .dynamics.car_kernel import S_X, advance_car_platoons, centre_of_mass_kerne
 from .dynamics.car_params import car_envelope_kernel
 from .dynamics.rail_params import distribute_train_force_kernel
 from .dynamics.train_platoon import train_centre_of_mass_kernel
-from .route.kernels import grade_at_kernel
+from .route.kernels import grade_at_kernel, unpack_tables
 
 
 def finite(a, nan: float = 0.0, posinf: float | None = None, neginf: float | None = None):
@@ -175,7 +175,7 @@ def car_coordinates_kernel(
     aero_n_per_mps2,
     mass_kg,
     gravity_mps2,
-    route_tables,
+    route_packed,
     grade_work,
     half_length_m,
     accel_out,
@@ -192,7 +192,7 @@ def car_coordinates_kernel(
     period_mean_accel_kernel(speed_out, speed_before_mps, period_s, accel_rows, accel_out)
     car_envelope_kernel(speed_out, adhesion_n, every, *envelope_args, out[OUT_TRACTION], out[OUT_BRAKE])
     car_resistance_kernel(roll_n, aero_n_per_mps2, speed_out, out[OUT_RESISTANCE])
-    grade_at_kernel(*route_tables, ref_out, every, grade_work)
+    grade_at_kernel(*unpack_tables(route_packed), ref_out, every, grade_work)
     for b in range(ref_out.shape[0]):
         for i in range(ref_out.shape[1]):
             out[OUT_GRAVITY, b, i] = grade_force_n(mass_kg[b, i], gravity_mps2, grade_work[b, i])
@@ -436,7 +436,7 @@ class CarPlant(_Plant):
             self._mass_fraction = sim.mass_fraction
             self._work = np.empty((5, self.B, self.n_veh))
             self._grade_work = np.empty((self.B, self.n_veh))
-            self._route_tables = tuple(self.route.kernel_tables())  # a plain tuple: numba unpacks it
+            self._route_tables = self.route.packed_kernel_tables()  # one array (kernels.unpack_tables)
 
     # ------------------------------------------------------------------ episodes (environments)
     def use_irregularity_pool(self, seeds) -> None:

@@ -251,6 +251,52 @@ def leader_cruise_kernel(
         )
 
 
+#: rows of :attr:`LeaderCruiseBatch.block`, the batch's per-platoon arrays in one (rows, B)
+#: block: the law's state, the drive-mode fields, the masses [kg] and the kernel's outputs. One
+#: array for a compiled caller instead of twenty (each array argument costs its unboxing).
+BATCH_ROWS = (*_STATE_KEYS, *_MODE_FIELDS, "equivalent_mass_kg", "mass_kg", "accel_out", "force_out")
+_ROW = {name: k for k, name in enumerate(BATCH_ROWS)}
+ROW_INTEGRAL, ROW_V_COMMAND, ROW_ACCEL, ROW_PREVIOUS_ERROR = (_ROW[k] for k in _STATE_KEYS)
+ROW_MAX_ACCEL, ROW_MAX_DECEL, ROW_MAX_JERK = _ROW["max_accel_mps2"], _ROW["max_decel_mps2"], _ROW["max_jerk_mps3"]
+ROW_KP, ROW_KI, ROW_KD = _ROW["kp_per_s"], _ROW["ki_per_s2"], _ROW["kd"]
+ROW_INTEGRAL_LIMIT = _ROW["integral_term_limit_mps2"]
+ROW_MARGIN, ROW_PREVIEW, ROW_PLANNING = _ROW["margin_mps"], _ROW["preview_s"], _ROW["planning_fraction"]
+ROW_EQUIVALENT_MASS, ROW_MASS = _ROW["equivalent_mass_kg"], _ROW["mass_kg"]
+ROW_ACCEL_OUT, ROW_FORCE_OUT = _ROW["accel_out"], _ROW["force_out"]
+
+
+@njit(cache=True, error_model="numpy")
+def leader_cruise_block_kernel(block, gravity_mps2, v_ref_mps, v_mps, dt_s, ceiling_mps2, active, grade, resistance_n):
+    """:func:`leader_cruise_kernel` on a :attr:`LeaderCruiseBatch.block` (rows
+    :data:`BATCH_ROWS`): the state, drive-mode and mass rows as its leading arguments, the
+    outputs into the ``accel_out`` and ``force_out`` rows."""
+    leader_cruise_kernel(
+        block[ROW_INTEGRAL],
+        block[ROW_V_COMMAND],
+        block[ROW_ACCEL],
+        block[ROW_PREVIOUS_ERROR],
+        block[ROW_MAX_ACCEL],
+        block[ROW_MAX_DECEL],
+        block[ROW_MAX_JERK],
+        block[ROW_KP],
+        block[ROW_KI],
+        block[ROW_KD],
+        block[ROW_INTEGRAL_LIMIT],
+        block[ROW_EQUIVALENT_MASS],
+        block[ROW_MASS],
+        gravity_mps2,
+        v_ref_mps,
+        v_mps,
+        dt_s,
+        ceiling_mps2,
+        active,
+        grade,
+        resistance_n,
+        block[ROW_ACCEL_OUT],
+        block[ROW_FORCE_OUT],
+    )
+
+
 def cruise_law_step(state: dict, mode, v_ref, v_mps, dt_s: float, ceiling_mps2, active=None) -> np.ndarray:
     """One control period of the cruise law for arrays of leaders: S-curve command, PID with
     conditional integration, value, traction-ceiling and jerk limits. ``state``: arrays
@@ -439,31 +485,51 @@ class LeaderCruiseBatch:
             "LeaderCruiseBatch", "traction_reserve", traction_reserve, 0.0, 1.0, lo_open=True
         )
         b = self.n_platoons
-        self.mode = SimpleNamespace(**{f: np.zeros(b) for f in _MODE_FIELDS})
+        # every per-platoon array a row of one block (:data:`BATCH_ROWS`); the named arrays are
+        # views of it made on access (a view kept as an attribute would come back from a pickle
+        # as a copy, apart from the block)
+        self.block = np.zeros((len(BATCH_ROWS), b))
+        self.block[ROW_V_COMMAND] = np.nan  # no command before the first period
+        self.block[[ROW_EQUIVALENT_MASS, ROW_MASS]] = 1.0
         self.modes: list[DriveMode | None] = [None] * b
         self.limit_scale = np.ones(b)
-        self.equivalent_mass_kg = np.ones(b)
-        self.mass_kg = np.ones(b)
-        self.state = _cruise_state(b)
-        self._accel_out = np.zeros(b)
-        self._force_out = np.zeros(b)
+
+    @property
+    def mode(self) -> SimpleNamespace:
+        """The drive-mode fields as (B,) arrays (views of :attr:`block`)."""
+        return SimpleNamespace(**{f: self.block[_ROW[f]] for f in _MODE_FIELDS})
+
+    @property
+    def state(self) -> dict[str, np.ndarray]:
+        """The law's state ``integral``, ``v_command``, ``accel``, ``previous_error`` (B,) (views)."""
+        return {k: self.block[_ROW[k]] for k in _STATE_KEYS}
+
+    @property
+    def equivalent_mass_kg(self) -> np.ndarray:
+        return self.block[ROW_EQUIVALENT_MASS]
+
+    @property
+    def mass_kg(self) -> np.ndarray:
+        return self.block[ROW_MASS]
 
     def reset_platoon(
         self, b: int, mode: DriveMode, *, equivalent_mass_kg: float, mass_kg: float, limit_scale: float = 1.0
     ) -> None:
         """Platoon ``b`` starts an episode: its leader's drive mode, masses and limit scaling."""
         self.modes[b] = mode
+        block = self.block
         for f in _MODE_FIELDS:
-            getattr(self.mode, f)[b] = getattr(mode, f)
+            block[_ROW[f], b] = getattr(mode, f)
         self.limit_scale[b] = limit_scale
-        self.equivalent_mass_kg[b] = equivalent_mass_kg
-        self.mass_kg[b] = mass_kg
-        for value in self.state.values():
-            value[b] = np.nan if value is self.state["v_command"] else 0.0
+        block[ROW_EQUIVALENT_MASS, b] = equivalent_mass_kg
+        block[ROW_MASS, b] = mass_kg
+        for k in _STATE_KEYS:
+            block[_ROW[k], b] = 0.0
+        block[ROW_V_COMMAND, b] = np.nan
 
     def preview_m(self, v_mps) -> np.ndarray:
         """(B,) distance ahead of each leader that its braking curves are referred to [m]."""
-        return np.maximum(v_mps, 0.0) * self.mode.preview_s
+        return np.maximum(v_mps, 0.0) * self.block[ROW_PREVIEW]
 
     def kernel_args(self) -> tuple:
         """The fourteen leading arguments of :func:`leader_cruise_kernel` (the first eleven are
@@ -473,18 +539,19 @@ class LeaderCruiseBatch:
         ``integral_term_limit_mps2``, then ``equivalent_mass_kg``, ``mass_kg`` (B,) and
         ``gravity_mps2``. The arrays are this batch's own (updated in place by the kernel and
         by :meth:`reset_platoon`)."""
+        block = self.block
         return (
-            *(self.state[k] for k in _STATE_KEYS),
-            *(getattr(self.mode, f) for f in _LAW_MODE_FIELDS),
-            self.equivalent_mass_kg,
-            self.mass_kg,
+            *(block[_ROW[k]] for k in _STATE_KEYS),
+            *(block[_ROW[f]] for f in _LAW_MODE_FIELDS),
+            block[ROW_EQUIVALENT_MASS],
+            block[ROW_MASS],
             float(self.gravity_mps2),
         )
 
     def kernel_outputs(self) -> tuple[np.ndarray, np.ndarray]:
         """The output arrays ``(accel_out, force_out)`` (B,) of :func:`leader_cruise_kernel`,
         owned by this batch (overwritten by every :meth:`force_demand`)."""
-        return self._accel_out, self._force_out
+        return self.block[ROW_ACCEL_OUT], self.block[ROW_FORCE_OUT]
 
     def force_demand(
         self, front_m, v_mps, dt_s: float, *, rear_m, accel_ceiling_mps2, resistance_n, active=None
@@ -506,4 +573,4 @@ class LeaderCruiseBatch:
             flat_float(resistance_n, b),
             *self.kernel_outputs(),
         )
-        return self._force_out.copy()
+        return self.block[ROW_FORCE_OUT].copy()

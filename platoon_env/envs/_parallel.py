@@ -106,31 +106,33 @@ class PlatoonParallelEnv(RenderingMixin, ParallelEnv):
         core = self.core
         act = self._fast_actions(actions)
         if act is not None and not core.residual:
-            if core.step_actions(act[None, :]):
+            if core.step_actions(act):
                 return self._finish_step()  # the usual case: checked, converted and run in one go
             act = None  # an action is not finite: named below
         if act is None or not math.isfinite(float(act.sum())):
             act = self._checked_actions(actions)
+        rows = act.reshape(1, core.N)  # the core's (B, N) with B = 1
         if core.residual:
             # the previous-action observation is the normalised demand, the same in both modes
-            core.step(core.demand_from_actions(act[None, :], core.law_accel([0])))
+            core.step(core.demand_from_actions(rows, core.law_accel([0])))
         else:
-            core.step(core.action_to_accel(act)[None, :], actions=act[None, :])
+            core.step(core.action_to_accel(rows), actions=rows)
         return self._finish_step()
 
     def _fast_actions(self, actions: dict) -> np.ndarray | None:
-        """The actions (N,) when they are exactly one number per live agent (the usual case,
-        in one array operation; the core checks that they are finite and clips them to
-        [-1, 1]); None otherwise, for :meth:`_checked_actions` to name what is wrong."""
-        if len(actions) != len(self.agents) or len(self.agents) != self.core.N:
+        """The actions as the core's (1, N) rows when they are exactly one number per live agent
+        (the usual case, in one array operation; the core checks that they are finite and clips
+        them to [-1, 1]); None otherwise, for :meth:`_checked_actions` to name what is wrong."""
+        n = self.core.N
+        if len(actions) != len(self.agents) or len(self.agents) != n:
             return None
         try:
             act = np.array([actions[a] for a in self.possible_agents], dtype=float)
         except (KeyError, ValueError, TypeError):
             return None
-        if act.size != self.core.N:
+        if act.size != n:
             return None
-        return act.reshape(-1)
+        return act.reshape(1, n)
 
     def _checked_actions(self, actions: dict) -> np.ndarray:
         n = self.core.N

@@ -87,7 +87,6 @@ from .step_kernel import (
     TERM_KEYS,
     actions_to_accel,
     demand_step,
-    info_table,
     period_bookkeeping,
     receive_observe_reward,
 )
@@ -287,6 +286,10 @@ class PlatoonCore:
         brake_s = self.cfg.leader_emergency_brake_s
         self._emergency_brake_s = math.nan if brake_s is None else float(brake_s)
         self._all_active = np.ones(self.B, dtype=bool)  # every platoon steps (never written)
+        self._demand_shape = (self.B, self.N)
+        # receive_observe_reward's bookkeeping argument when it has none to do (the actions' place
+        # holds an array of their type)
+        self._no_bookkeeping = (False, np.zeros((self.B, self.N)), math.nan)
         self.overspeed = np.zeros((self.B, self.V))  # speed above the lowest limit over each vehicle [m/s]
         self.limit_scale = np.ones(self.B)  # the speed-limit scaling of each platoon's episode
         self.spacing_error = np.zeros((self.B, self.N))
@@ -301,8 +304,8 @@ class PlatoonCore:
         self._age = np.zeros((self.B, self.N, self.V))
         self._preview = np.zeros((self.B, self.N, 3))
         self._terms = np.zeros((len(TERM_KEYS), self.B, self.N))
-        # one platoon's infos as a table (:meth:`agent_infos`)
-        self._info_table = np.zeros((self.N, len(self.AGENT_INFO_KEYS) + len(TERM_KEYS)))
+        # every platoon's infos as a table (:meth:`agent_infos`), written by the observation's call
+        self._info_table = np.zeros((self.B, self.N, len(self.AGENT_INFO_KEYS) + len(TERM_KEYS)))
         self._payload = np.zeros((self.B, self.V, 3))
         self._forces = np.zeros((self.B, self.V))
         # per step: which followers left / joined the platoon at the step's end (events only)
@@ -393,12 +396,8 @@ class PlatoonCore:
         self._gap_policy = np.array([self.gap_policy.standstill_m, self.gap_policy.headway_s])
         self._policy = np.array([self.policy.standstill_m, self.policy.headway_s])
         self._vehicle_length_m = float(self.plant.L if self.train else cfg.vehicle_length_m)
-        self._route_tables = tuple(self.route.kernel_tables())
-        # the leaders' cruise state and drive-mode arrays (updated in place, per platoon at each reset)
-        self._cruise_args, self._cruise_outputs = self.cruise.kernel_args(), self.cruise.kernel_outputs()
+        self._route_tables = self.route.packed_kernel_tables()  # one array for the compiled calls
         self._supervision_args = self.supervision.kernel_args() if self.supervision is not None else (0.0, 0.0, 0.0)
-        mode = self.cruise.mode
-        self._cruise_mode = (mode.planning_fraction, mode.max_decel_mps2, mode.margin_mps, mode.preview_s)
         self._actuation_limits = (float(self.max_accel), float(self.max_decel), float(self.mode.max_jerk_mps3))
         self._max_accel, self._max_decel = self._actuation_limits[:2]  # step_actions' scales
         # without a channel, a stand-in's arrays fill the compiled call's channel arguments (never called)
@@ -412,9 +411,8 @@ class PlatoonCore:
             plant.m_eq,
             float(plant.g),
             self._route_tables,
-            self._cruise_args,
-            self._cruise_outputs,
-            self._cruise_mode,
+            self.cruise.block,  # the leaders' cruise state and drive modes (in place, per platoon at each reset)
+            float(self.cruise.gravity_mps2),
             self.limit_scale,
             float(plant.length_m),
             float(self.cruise.traction_reserve),
@@ -609,14 +607,15 @@ class PlatoonCore:
         N, V = self.N, self.V
         v0, err0 = ep["initial_speed_mps"], ep["initial_spacing_error_m"]
         # carbody positions (trains: front carriages), the last vehicle first, then forwards
+        gap0 = float(self.policy.desired_gap(v0))  # every vehicle starts at the speed v0
         x = np.empty(V)
         x[-1] = ep["start_m"]
         for i in range(N - 1, -1, -1):  # follower index i has the vehicle ahead at reference index i
-            x[i] = x[i + 1] + float(self.policy.desired_gap(v0)) + float(err0[i])
+            x[i] = x[i + 1] + gap0 + float(err0[i])
         events = ep["membership_events"]
         joiners = joiners_of(events)
         if joiners:  # joiners in the adjacent lane behind their slots, the rearmost vehicle at the start
-            gaps = [float(self.policy.desired_gap(v0)) + float(err0[i]) for i in range(N)]
+            gaps = [gap0 + float(err0[i]) for i in range(N)]
             x = start_positions(gaps, joiners, ep["start_m"])
         self.limit_scale[b] = ep["speed_limit_scale"]
         self.plant.reset_platoon(b, x, v0, ep["mass_factor"], ep["friction"] == "wet", ep["irregularity_index"])
@@ -674,7 +673,10 @@ class PlatoonCore:
         active[which] = True
         self._observe_active(active, score)
 
-    def _observe_active(self, active: np.ndarray, score: bool) -> None:
+    def _observe_active(self, active: np.ndarray, score: bool, actions=None) -> None:
+        """:meth:`_observe` on the (B,) mask ``active``; ``actions`` (B, N): the period's
+        bookkeeping first, in the same compiled call (:func:`period_bookkeeping
+        <platoon_env.envs.step_kernel.period_bookkeeping>`)."""
         plant = self.plant
         x, v, body, rear = plant.coordinates()
         a = plant.accel
@@ -727,6 +729,8 @@ class PlatoonCore:
             self._outputs,
             self._membership_args,
             score,
+            (self.cmd, self.delivered, plant.force, plant.traction_power, self._info_table),
+            self._no_bookkeeping if actions is None else (True, actions, self._emergency_brake_s),
         )
         if refill:
             self.channel.refill_draws()
@@ -794,8 +798,10 @@ class PlatoonCore:
         changed nothing, when an action is not finite (the caller names it)."""
         if self.residual:
             raise ValueError("PlatoonCore.step_actions: residual action mode; use step() with the law's demands")
-        act = np.asarray(actions, dtype=float).reshape(self.B, self.N)
-        demand = np.empty((self.B, self.N))
+        act = np.asarray(actions, dtype=float)
+        if act.shape != self._demand_shape:
+            act = act.reshape(self._demand_shape)
+        demand = np.empty(self._demand_shape)
         scales = self._max_accel, self._max_decel, self.EMERGENCY_DECEL_MPS2
         if not actions_to_accel(act, self.emergency, *scales, demand):
             return False
@@ -833,7 +839,14 @@ class PlatoonCore:
             outside = ~self.membership.member[:, 1:]
             if outside.any():
                 act = np.where(outside, self.accel_to_action(demand), act)
-        # the active platoons' clock, commands, previous actions and emergency flags
+        act = np.ascontiguousarray(act, dtype=float)  # one compiled signature
+        # the active platoons' clock, commands, previous actions and emergency flags; then the
+        # observations, the jerk of the period-mean acceleration of the centre of mass (the
+        # longitudinal motion the controller makes, without the suspension vibration that an
+        # instantaneous sample aliases), rewards and episode ends
+        if not self.membership_changes:
+            self._observe_active(active, score=True, actions=act)  # the bookkeeping in the same call
+            return
         period_bookkeeping(
             active,
             self.cmd,
@@ -846,15 +859,12 @@ class PlatoonCore:
             self.emergency,
             self._emergency_brake_s,
         )
-        if self.membership_changes:  # joins and leaves due now, before the observation of this time
-            rows = active[:, None]
-            np.copyto(self.left, False, where=rows)
-            np.copyto(self.joined, False, where=rows)
-            for b in np.flatnonzero(active & (self.t >= self.membership.next_event_s - 1e-9)):
-                self._apply_events(int(b), float(self.t[b]))
-        # observations, then the jerk of the period-mean acceleration of the centre of mass (the
-        # longitudinal motion the controller makes, without the suspension vibration that an
-        # instantaneous sample aliases), rewards and episode ends
+        # joins and leaves due now, before the observation of this time
+        rows = active[:, None]
+        np.copyto(self.left, False, where=rows)
+        np.copyto(self.joined, False, where=rows)
+        for b in np.flatnonzero(active & (self.t >= self.membership.next_event_s - 1e-9)):
+            self._apply_events(int(b), float(self.t[b]))
         self._observe_active(active, score=True)
 
     def _update_emergency(self, which: np.ndarray) -> None:
@@ -953,24 +963,7 @@ class PlatoonCore:
     def agent_infos(self, b: int) -> list[dict]:
         """Physical quantities of every follower of platoon ``b`` (SI units), one dict each."""
         failed = bool(self.plant.status[b] != 0)
-        plant = self.plant
-        table = self._info_table
-        info_table(
-            b,
-            self.spacing_error,
-            self.bumper_gap,
-            self.gap_rate,
-            plant.speeds(),
-            plant.accel,
-            self.cmd,
-            self.delivered,
-            plant.force,
-            plant.traction_power,
-            self.jerk,
-            self.overspeed,
-            self._terms,
-            table,
-        )
+        table = self._info_table[b]  # written with the state by the observation's compiled call
         rows = (_finite(table) if failed else table).tolist()  # one conversion to Python floats
         build = _agent_info_dict
         emergency, t_s = bool(self.emergency[b]), float(self.t[b])

@@ -27,7 +27,14 @@ from numba import njit
 
 from ..control.actuators import actuate_acceleration_kernel
 from ..control.communication import channel_transmit
-from ..control.cruise import leader_cruise_kernel
+from ..control.cruise import (
+    ROW_FORCE_OUT,
+    ROW_MARGIN,
+    ROW_MAX_DECEL,
+    ROW_PLANNING,
+    ROW_PREVIEW,
+    leader_cruise_block_kernel,
+)
 from ..control.supervision import feedforward_force_n, platoon_accel_ceiling_kernel
 from ..route.kernels import (
     accel_cap,
@@ -38,6 +45,7 @@ from ..route.kernels import (
     overspeed,
     reference_speed,
     segment_value,
+    unpack_tables,
 )
 
 #: the observation columns the kernel writes, in the order of its ``columns`` argument
@@ -325,7 +333,7 @@ def receive_observe_reward(
     has_channel: bool,
     channel_args,
     links,
-    route_tables,
+    route_packed,
     front_offset_m: float,
     limit_scale,
     t_s,
@@ -338,6 +346,8 @@ def receive_observe_reward(
     outputs,
     membership,
     score: bool,
+    info_args,
+    bookkeeping,
 ) -> bool:
     """The whole observation side of a step in one call: the V2V channel
     (:func:`~platoon_env.control.communication.channel_transmit` with ``channel_args`` of
@@ -345,11 +355,17 @@ def receive_observe_reward(
     if ``has_channel``), what each follower holds (the channel's output on the ``links`` (N, V),
     its own sensors' true states elsewhere), the speed-limit preview at the leader's received
     front, every vehicle's overspeed over its extent (the route's compiled queries on
-    ``route_tables`` = :meth:`Route.kernel_tables <platoon_env.route.Route.kernel_tables>`, the
+    ``route_packed`` = :meth:`Route.packed_kernel_tables <platoon_env.route.Route.packed_kernel_tables>`, the
     limits times ``limit_scale`` (B,)), then :func:`observe_reward` with ``observe_args`` (its
     arguments from ``active`` to ``reward``, without the four computed here), ``outputs``
     (its outputs) and ``membership`` ``(order, member_rank, n_members, member)``
-    (:meth:`Membership.kernel_args <platoon_env.control.membership.Membership.kernel_args>`).
+    (:meth:`Membership.kernel_args <platoon_env.control.membership.Membership.kernel_args>`),
+    and last each active platoon's infos, :func:`info_table` into ``info_args`` = ``(command_mps2,
+    delivered_mps2, force_n, traction_power_w, out)`` with ``out`` (B, N, 11 + T) (in this call:
+    a separate call of its own cost more than the table's writes). ``bookkeeping`` =
+    ``(run, actions, emergency_brake_s)``: with ``run``, :func:`period_bookkeeping` of the period
+    just run comes first, on ``actions`` (B, N) (the step's clock, commands and flags: in the same
+    call when nothing happens between them, that is without membership events).
 
     ``payload`` (B, V, 3) is written with every vehicle's (controller coordinate, speed,
     acceleration) first;
@@ -358,9 +374,22 @@ def receive_observe_reward(
     draws refilled (:meth:`ChannelBatch.refill_draws`) before its next call.
     """
     active = observe_args[0]
+    if bookkeeping[0]:
+        period_bookkeeping(
+            active,
+            info_args[0],
+            observe_args[8],
+            bookkeeping[1],
+            observe_args[7],
+            observe_args[12],
+            t_s,
+            observe_args[19],
+            observe_args[10],
+            bookkeeping[2],
+        )
     body_m, rear_m, v_mps = observe_args[5], observe_args[6], observe_args[3]
     pinned = observe_args[21]
-    limit_start_m, limit_mps, limit_min_table = route_tables[0], route_tables[1], route_tables[2]
+    limit_start_m, limit_mps, limit_min_table = unpack_tables(route_packed)[:3]
     # what every vehicle sends: its controller coordinate, speed and acceleration
     x_m, a_mps2 = observe_args[2], observe_args[4]
     for b in range(payload.shape[0]):
@@ -402,6 +431,27 @@ def receive_observe_reward(
     observe_reward(
         *observe_args[:7], received, age_s, preview, overspeed_mps, *observe_args[7:], *outputs, *membership[:3], score
     )
+    command_mps2, delivered_mps2, force_n, traction_power_w, info_out = info_args
+    spacing_error_m, bumper_gap_m, gap_rate_mps, jerk_mps3 = outputs[1:5]
+    terms = outputs[7]
+    for b in range(n_platoons):
+        if active[b]:
+            info_table(
+                b,
+                spacing_error_m,
+                bumper_gap_m,
+                gap_rate_mps,
+                v_mps,
+                a_mps2,
+                command_mps2,
+                delivered_mps2,
+                force_n,
+                traction_power_w,
+                jerk_mps3,
+                overspeed_mps,
+                terms,
+                info_out[b],
+            )
     return refill
 
 
@@ -420,10 +470,9 @@ def demand_step(
     mass_kg,
     equivalent_mass_kg,
     gravity_mps2: float,
-    route_tables,
-    cruise_args,
-    cruise_outputs,
-    cruise_mode,
+    route_packed,
+    cruise_block,
+    cruise_gravity_mps2: float,
     limit_scale,
     leader_length_m: float,
     traction_reserve: float,
@@ -444,10 +493,11 @@ def demand_step(
     (:mod:`platoon_env.simulate`):
 
     1. each leader's T/B force: its full brake (``brake_n``) during an emergency brake, else the
-       platoon-aware cruise control (:func:`~platoon_env.control.cruise.leader_cruise_kernel`):
-       the reference speed from the limits between the platoon's rear and the leader's front
-       (:func:`~platoon_env.route.kernels.reference_speed`, the drive mode's ``cruise_mode``
-       arrays ``(planning_fraction, max_decel_mps2, margin_mps, preview_s)``), the acceleration
+       platoon-aware cruise control (:func:`~platoon_env.control.cruise.leader_cruise_block_kernel`
+       on ``cruise_block``, :attr:`LeaderCruiseBatch.block <platoon_env.control.cruise.LeaderCruiseBatch.block>`,
+       with ``cruise_gravity_mps2``): the reference speed from the limits between the platoon's
+       rear and the leader's front (:func:`~platoon_env.route.kernels.reference_speed`, the drive
+       mode's planning fraction, deceleration, margin and preview rows), the acceleration
        every vehicle can follow with ``traction_reserve`` of its traction on the steepest grade
        along the platoon and the preview ahead, the feed-forward on the grade at the leader's
        centre (``leader_length_m`` behind its front);
@@ -465,18 +515,19 @@ def demand_step(
 
     Inputs (B, V) at the step's start: ``rear_m``, ``front_m`` (each vehicle's extent),
     ``v_mps``, the loads ``traction_n``, ``resistance_n``, ``gravity_n`` (at the centre of mass),
-    ``brake_n`` (full brake, magnitude), the masses; ``cruise_args``, ``cruise_outputs`` of
-    :meth:`LeaderCruiseBatch.kernel_args <platoon_env.control.cruise.LeaderCruiseBatch.kernel_args>`
-    and ``kernel_outputs``. Platoons with ``active`` False are left untouched. ``membership``
+    ``brake_n`` (full brake, magnitude), the masses; the leaders' force requests go to the
+    block's ``force_out`` row. Platoons with ``active`` False are left untouched. ``membership``
     ``(order, member_rank, n_members, member)`` (:meth:`Membership.kernel_args
     <platoon_env.control.membership.Membership.kernel_args>`): the platoon's rear is its last
     member's, and the acceleration ceiling holds for the members (a vehicle outside the
     platoon drives on its own demand, capped by the supervision like every vehicle).
     """
     n_platoons, n_vehicles = v_mps.shape
+    route_tables = unpack_tables(route_packed)  # the route's six arrays (:meth:`Route.packed_kernel_tables`)
     limit_start_m, limit_mps, limit_min_table = route_tables[0], route_tables[1], route_tables[2]
     station_m, station_grade, grade_max_table = route_tables[3], route_tables[4], route_tables[5]
-    planning_fraction, max_decel_mps2, margin_mps, preview_s = cruise_mode
+    planning_fraction, max_decel_mps2 = cruise_block[ROW_PLANNING], cruise_block[ROW_MAX_DECEL]
+    margin_mps, preview_s = cruise_block[ROW_MARGIN], cruise_block[ROW_PREVIEW]
     v_ref = np.empty(n_platoons)
     v_lead = np.empty(n_platoons)
     ceiling = np.full(n_platoons, np.inf)
@@ -520,10 +571,10 @@ def demand_step(
         active,
         ceiling,
     )
-    leader_cruise_kernel(
-        *cruise_args, v_ref, v_lead, dt_s, ceiling, cruising, grade_lead, resistance_lead, *cruise_outputs
+    leader_cruise_block_kernel(
+        cruise_block, cruise_gravity_mps2, v_ref, v_lead, dt_s, ceiling, cruising, grade_lead, resistance_lead
     )
-    force_request = cruise_outputs[1]
+    force_request = cruise_block[ROW_FORCE_OUT]
     max_accel = np.empty(n_platoons)
     max_decel = np.empty(n_platoons)
     max_jerk = np.empty(n_platoons)

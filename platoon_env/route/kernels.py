@@ -180,6 +180,45 @@ def interp(xp, fp, x):
 
 
 # ------------------------------------------------------------------- scalar route queries
+#: the header of :func:`pack_tables`' array: the sizes that locate the six tables in it
+PACKED_HEADER = 4
+
+
+def pack_tables(tables) -> np.ndarray:
+    """A route's six kernel arrays (:class:`~platoon_env.route.RouteTables`) in one read-only
+    float64 array, for a compiled step that takes them as one argument instead of six (each
+    array argument costs its unboxing at every call): a header ``(n_limits, limit levels,
+    n_stations, grade levels)``, then the arrays in order, flattened. :func:`unpack_tables`
+    gives the six back as views, equal to the originals."""
+    limit_start_m, limit_mps, limit_min_table, station_m, station_grade, grade_max_table = tables
+    header = [limit_start_m.size, limit_min_table.shape[0], station_m.size, grade_max_table.shape[0]]
+    parts = [np.asarray(header, dtype=np.float64)] + [np.ravel(a) for a in tables]
+    packed = np.concatenate(parts).astype(np.float64, copy=False)
+    packed.setflags(write=False)
+    return packed
+
+
+@njit(cache=True, inline="always")
+def unpack_tables(packed):
+    """The six arrays of :func:`pack_tables`' ``packed``, as (contiguous) views of it, in the
+    order of :meth:`Route.kernel_tables <platoon_env.route.Route.kernel_tables>`."""
+    n_limits, limit_levels = int(packed[0]), int(packed[1])
+    n_stations, grade_levels = int(packed[2]), int(packed[3])
+    o = PACKED_HEADER
+    limit_start_m = packed[o : o + n_limits]
+    o += n_limits
+    limit_mps = packed[o : o + n_limits]
+    o += n_limits
+    limit_min_table = packed[o : o + limit_levels * n_limits].reshape((limit_levels, n_limits))
+    o += limit_levels * n_limits
+    station_m = packed[o : o + n_stations]
+    o += n_stations
+    station_grade = packed[o : o + n_stations]
+    o += n_stations
+    grade_max_table = packed[o : o + grade_levels * n_stations].reshape((grade_levels, n_stations))
+    return limit_start_m, limit_mps, limit_min_table, station_m, station_grade, grade_max_table
+
+
 @njit(cache=True)
 def segment_value(starts, values, x_m):
     """Value at ``x_m`` of a piecewise-constant profile (a route's speed limits or curvature):

@@ -181,6 +181,7 @@ class Route:
     _limit_table: np.ndarray = field(init=False, repr=False)
     _grade_table: np.ndarray = field(init=False, repr=False)
     _tables: RouteTables = field(init=False, repr=False)
+    _packed: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         owner = "Route"
@@ -242,6 +243,7 @@ class Route:
             "_tables",
             RouteTables(starts, limits, self._limit_table, distance, grade, self._grade_table),
         )
+        object.__setattr__(self, "_packed", kernels.pack_tables(self._tables))
 
     def _segments(self, owner: str, start_name: str, value_name: str, length: float):
         starts = _frozen_float_array(owner, start_name, getattr(self, start_name))
@@ -338,6 +340,11 @@ class Route:
         :mod:`platoon_env.route.kernels` (every kernel there takes them first:
         ``kernel(*route.kernel_tables(), ...)``), read-only."""
         return self._tables
+
+    def packed_kernel_tables(self) -> np.ndarray:
+        """:meth:`kernel_tables` in one read-only array (:func:`~platoon_env.route.kernels.pack_tables`;
+        a compiled caller gets the six back with :func:`~platoon_env.route.kernels.unpack_tables`)."""
+        return self._packed
 
     def grade_at(self, x_m):
         """Grade dz/dx (dimensionless) at ``x_m`` (m): station central differences, linearly

@@ -258,3 +258,18 @@ def test_kernel_tables_are_the_routes_read_only_arrays():
         n = t.station_grade.size - w + 1
         np.testing.assert_array_equal(t.grade_max_table[j, :n], [t.station_grade[i : i + w].max() for i in range(n)])
     assert all(not a.flags.writeable for a in t)
+
+
+@njit
+def _unpacked_copies(packed):
+    a, b, c, d, e, f = rk.unpack_tables(packed)
+    return a.copy(), b.copy(), c.copy(), d.copy(), e.copy(), f.copy()
+
+
+@pytest.mark.parametrize("route", [*ROUTES[:6], default_road(), default_metro_line()], ids=lambda r: r.name)
+def test_packed_tables_unpack_to_the_kernel_tables_bit_for_bit(route):
+    packed = route.packed_kernel_tables()
+    assert packed.dtype == np.float64 and not packed.flags.writeable
+    for got, want in zip(_unpacked_copies(packed), route.kernel_tables(), strict=True):
+        assert got.shape == want.shape
+        np.testing.assert_array_equal(got, want)
