@@ -253,7 +253,7 @@ def leader_cruise_kernel(
 
 #: rows of :attr:`LeaderCruiseBatch.block`, the batch's per-platoon arrays in one (rows, B)
 #: block: the law's state, the drive-mode fields, the masses [kg] and the kernel's outputs. One
-#: array for a compiled caller instead of twenty (each array argument costs its unboxing).
+#: array for a compiled caller instead of nineteen (each array argument costs its unboxing).
 BATCH_ROWS = (*_STATE_KEYS, *_MODE_FIELDS, "equivalent_mass_kg", "mass_kg", "accel_out", "force_out")
 _ROW = {name: k for k, name in enumerate(BATCH_ROWS)}
 ROW_INTEGRAL, ROW_V_COMMAND, ROW_ACCEL, ROW_PREVIOUS_ERROR = (_ROW[k] for k in _STATE_KEYS)

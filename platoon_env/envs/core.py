@@ -24,9 +24,11 @@ stages per control period and no Python loop over platoons or followers. The pip
    computes the centres of mass, the period-mean accelerations and (cars) the next period's
    loads (three compiled calls, :meth:`CarPlant.advance_forces
    <platoon_env.plant.CarPlant.advance_forces>`);
-3. :func:`~platoon_env.envs.step_kernel.receive_observe_reward`: the V2V channel, what each
-   follower holds, the limit preview, the overspeeds, the measurements, observations, rewards
-   and episode ends.
+3. :func:`~platoon_env.envs.step_kernel.receive_observe_reward`: the period's bookkeeping (clock,
+   commands, previous actions, emergency flags; a call of its own before the joins and leaves
+   when ``membership_events`` are configured), the V2V channel, what each follower holds, the
+   limit preview, the overspeeds, the measurements, observations, rewards, episode ends and the
+   infos table of :meth:`PlatoonCore.agent_infos`.
 
 Joins and leaves (``membership_events``): :class:`~platoon_env.control.membership.Membership`
 holds each platoon's order, ranks and member count as arrays that both compiled calls and the
@@ -428,6 +430,40 @@ class PlatoonCore:
             self._forces,
             self._membership_args,
         )
+        # receive_observe_reward's arguments that are the same objects at every call: its leading
+        # ones and observe_reward's after the state's (built once; a tuple of the objects
+        # themselves, which a pickle restores as they are)
+        self._receive_head = (
+            self.channel is not None,
+            self._channel_args,
+            self.links,
+            self._route_tables,
+            plant.front_offset_m,
+            self.limit_scale,
+            self.t,
+            self._payload,
+            self._rx,
+            self._age,
+            self._preview,
+            self.overspeed,
+        )
+        self._observe_constants = (
+            self._gap_policy,
+            self._policy,
+            self._vehicle_length_m,
+            self._route_length_m,
+            self.max_steps,
+            self.dt,
+            self.rank,
+            self.pinned,
+            self._slot_offsets,
+            self._slot_sender,
+            self._slot_valid,
+            self._slot_columns,
+            self._columns,
+            self._scales,
+            self._reward,
+        )
         self._outputs = (
             self.obs,
             self.spacing_error,
@@ -696,35 +732,9 @@ class PlatoonCore:
             plant.traction_power[:, 1:],
             self.steps,
             front[:, 0],
-            self._gap_policy,
-            self._policy,
-            self._vehicle_length_m,
-            self._route_length_m,
-            self.max_steps,
-            self.dt,
-            self.rank,
-            self.pinned,
-            self._slot_offsets,
-            self._slot_sender,
-            self._slot_valid,
-            self._slot_columns,
-            self._columns,
-            self._scales,
-            self._reward,
-        )
+        ) + self._observe_constants
         refill = receive_observe_reward(
-            self.channel is not None,
-            self._channel_args,
-            self.links,
-            self._route_tables,
-            plant.front_offset_m,
-            self.limit_scale,
-            self.t,
-            self._payload,
-            self._rx,
-            self._age,
-            self._preview,
-            self.overspeed,
+            *self._receive_head,
             observe_args,
             self._outputs,
             self._membership_args,
