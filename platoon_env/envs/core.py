@@ -323,10 +323,11 @@ class PlatoonCore:
 
     @property
     def terms(self) -> dict[str, np.ndarray]:
-        """The last step's reward terms (costs, >= 0), ``{name: (B, N) view}`` in
-        :data:`~platoon_env.envs.step_kernel.TERM_KEYS` order. Views made on each access: views
-        kept as attributes would come back from a pickle as copies, apart from the block the
-        compiled call writes."""
+        """The last step's weighted reward terms, ``{name: (B, N) view}`` in
+        :data:`~platoon_env.envs.step_kernel.TERM_KEYS` order (costs: a step's reward is minus
+        their sum, less a collision's penalty). Views made on each access: views kept as
+        attributes would come back from a pickle as copies, apart from the block the compiled
+        call writes."""
         return {k: self._terms[n] for n, k in enumerate(TERM_KEYS)}
 
     def observation_names(self) -> list[str]:
